@@ -1,0 +1,83 @@
+"""The discrete-time L1 adaptive controller that runs at the control rate.
+
+One control step, in order (at t_k = k dt, with X_k measured):
+
+1. every ``T_s / dt`` steps: sigma = Gamma (Xhat_k - X_k), then held constant;
+2. u_k = C_f xf_k + D_f [sigma1; sigma2; drive_k; 0]  (the filter output);
+3. the caller applies u_k, possibly saturated, and reports what it applied;
+4. xf_{k+1} = A_f xf_k + B_f [sigma; drive_k; u_applied - u_k],
+   Xhat_{k+1} = A_d Xhat_k + B_d [omega0 u_applied + sigma1; sigma2].
+
+Feeding the applied input to both the predictor and the filter (step 4) is what keeps
+the adaptive law from winding up when an actuator limit binds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from l1.design import L1Design
+
+
+@dataclass(frozen=True)
+class L1Step:
+    """What one control step computed.
+
+    Attributes:
+        u: the filter's input command (for a Cartesian design: force [N], world frame).
+        sigma: current [sigma1; sigma2] estimates (matched then unmatched).
+        prediction_error: Xhat - X at this step, in the state's units.
+    """
+
+    u: np.ndarray
+    sigma: np.ndarray
+    prediction_error: np.ndarray
+
+
+class L1AdaptiveController:
+    """State predictor, piecewise-constant adaptation and filter of one :class:`L1Design`."""
+
+    def __init__(self, design: L1Design) -> None:
+        self.design = design
+        self._ad, self._bd = design.predictor_discrete
+        law = design.control_law_discrete
+        self._af, self._bf, self._cf, self._df = (np.asarray(law.A), np.asarray(law.B),
+                                                  np.asarray(law.C), np.asarray(law.D))
+        self._gamma = design.adaptation_gain
+        self._omega0 = design.omega0
+        self.reset(np.zeros(design.n))
+
+    def reset(self, x0: np.ndarray) -> None:
+        """Start from rest: Xhat = X0, sigma = 0, filter state 0."""
+        self.x_hat = np.asarray(x0, float).copy()
+        self.sigma = np.zeros(self.design.n)
+        self.filter_state = np.zeros(self._af.shape[0])
+        self._k = 0
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None
+
+    def compute(self, x: np.ndarray, drive: np.ndarray) -> L1Step:
+        """Steps 1-2: adapt (when due) and return the command for measured state ``x``."""
+        error = self.x_hat - x
+        if self._k % self.design.steps_per_adaptation == 0:
+            self.sigma = self._gamma @ error
+        inputs = np.concatenate([self.sigma, drive, np.zeros(self.design.m)])
+        u = self._cf @ self.filter_state + self._df @ inputs
+        self._pending = (u, inputs)
+        return L1Step(u=u, sigma=self.sigma.copy(), prediction_error=error)
+
+    def commit(self, u_applied: np.ndarray | None = None) -> None:
+        """Step 4: advance predictor and filter with the input actually applied."""
+        if self._pending is None:
+            raise RuntimeError("commit() called before compute()")
+        u, inputs = self._pending
+        applied = u if u_applied is None else np.asarray(u_applied, float)
+        m = self.design.m
+        inputs[-m:] = applied - u
+        self.filter_state = self._af @ self.filter_state + self._bf @ inputs
+        sigma1, sigma2 = self.sigma[:m], self.sigma[m:]
+        self.x_hat = self._ad @ self.x_hat + self._bd @ np.concatenate(
+            [self._omega0 @ applied + sigma1, sigma2])
+        self._k += 1
+        self._pending = None
