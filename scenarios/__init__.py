@@ -1,0 +1,1 @@
+"""Scenario files, the runner and command line (``l1wbc``), metrics and figures."""

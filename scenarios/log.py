@@ -1,0 +1,73 @@
+"""The time series of one controller's run, and its npz file format.
+
+Every array has one row per control step (time t_k = k dt, before the step's
+plant integration). Arrays, with units (world frame, task axes as in the scenario):
+
+    t          (N,)       time [s]
+    q, v       (N, nv)    generalized position / velocity of the plant [m, rad; m/s, rad/s]
+    X          (N, 2k)    true task state [p_1, v_1, p_2, v_2, ...] [m, m/s]
+    X_measured (N, 2k)    what the controller saw (with noise) [m, m/s]
+    r          (N, k)     commanded EE position [m]
+    r_pd       (N, 2k)    commanded [r_1, rdot_1, ...] [m, m/s]
+    u          (N, k)     commanded task force [N]
+    u_applied  (N, k)     task force the applied efforts realize [N]
+    tau        (N, nv)    applied joint efforts [N, N m]
+    sigma      (N, ns)    adaptive estimates [sigma1; sigma2] (ns = 0 without L1)
+    push       (N, 3)     external force on the base [N]
+    ee         (N, 3)     end-effector position in 3-D [m]
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ARRAYS = ("t", "q", "v", "X", "X_measured", "r", "r_pd", "u", "u_applied", "tau", "sigma",
+          "push", "ee")
+
+
+@dataclass
+class RunLog:
+    """One controller's rollout on one scenario.
+
+    Attributes:
+        controller: controller name (``pd``, ``l1``, ``l1pd``, ``l1pd_ff``).
+        scenario: the fully resolved scenario (a plain dict, as loaded and validated).
+        arrays: the named arrays of the module docstring.
+        status: ``"ok"`` or ``"diverged"``.
+        message: why a run stopped early (empty when it did not).
+        qp_info: per-step allocator diagnostics (status, iterations, solve_time_s, ...).
+    """
+
+    controller: str
+    scenario: dict
+    arrays: dict[str, np.ndarray]
+    status: str = "ok"
+    message: str = ""
+    qp_info: list[dict] = field(default_factory=list)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``<path>`` as an npz with the arrays plus a JSON ``meta`` entry."""
+        path = Path(path)
+        meta = {"controller": self.controller, "scenario": self.scenario,
+                "status": self.status, "message": self.message}
+        np.savez_compressed(path, meta=np.array(json.dumps(meta)), **self.arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> RunLog:
+        """Read a file written by :meth:`save`."""
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            arrays = {name: data[name] for name in data.files if name != "meta"}
+        return cls(controller=meta["controller"], scenario=meta["scenario"], arrays=arrays,
+                   status=meta["status"], message=meta["message"])
