@@ -1,0 +1,123 @@
+"""From a :class:`~scenarios.config.Scenario` to the objects a run needs.
+
+One place turns configuration into robots, the command, the push, the L1 design, the
+task-space controllers and the allocator, so the runner and the design checks agree.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from l1.design import L1Design, paper_design
+from l1.filters import integrator_filter, second_order_filter
+from robots.planar_arm import PlanarArmParams, configuration, planar_arm
+from robots.robot import Robot
+from scenarios.config import Scenario
+from wbc.allocation import Allocator
+from wbc.registry import make_allocator
+from wbc.task_space import CartesianPD, L1Cartesian, Reference, TaskSpaceController
+
+DRIVE_OF = {"l1": "kg", "l1pd": "pd", "l1pd_ff": "pd+kg"}
+"""Drive term of each L1 controller name (``pd`` has no L1 part)."""
+
+
+def plant_params(s: Scenario) -> PlanarArmParams:
+    """The true robot's parameters."""
+    p = s.plant
+    return PlanarArmParams(base_mass=p.base_mass, arm_mass=p.arm_mass, arm_length=p.arm_length,
+                           arm_com_ratio=p.arm_com_ratio, object_mass=p.object_mass,
+                           gravity=p.gravity)
+
+
+def controller_params(s: Scenario) -> PlanarArmParams:
+    """The controllers' model: the plant's kinematics with the expected object mass."""
+    p = plant_params(s)
+    return PlanarArmParams(base_mass=p.base_mass, arm_mass=p.arm_mass, arm_length=p.arm_length,
+                           arm_com_ratio=p.arm_com_ratio,
+                           object_mass=s.controller.expected_mass, gravity=p.gravity)
+
+
+def plant_robot(s: Scenario) -> Robot:
+    """The true robot (Pinocchio model with the true object mass)."""
+    return planar_arm(plant_params(s))
+
+
+def controller_robot(s: Scenario) -> Robot:
+    """The controllers' own robot model (its own pin.Data)."""
+    return planar_arm(controller_params(s))
+
+
+def initial_configuration(s: Scenario) -> np.ndarray:
+    """q0 = [x_b, theta] [m, rad]."""
+    return configuration(s.initial.base_x, math.radians(s.initial.theta_deg))
+
+
+@dataclass(frozen=True)
+class RampCommand:
+    """Hold ``start``, ramp linearly by ``delta`` over [t_start, t_end], then hold [m, s]."""
+
+    start: np.ndarray
+    delta: np.ndarray
+    t_start: float
+    t_end: float
+
+    def __call__(self, t: float) -> Reference:
+        """Commanded position and velocity at time ``t``."""
+        span = self.t_end - self.t_start
+        if t < self.t_start or span <= 0.0:
+            done = 0.0 if t < self.t_start else 1.0
+            return Reference(self.start + done * self.delta, np.zeros_like(self.delta))
+        if t >= self.t_end:
+            return Reference(self.start + self.delta, np.zeros_like(self.delta))
+        return Reference(self.start + (t - self.t_start) / span * self.delta, self.delta / span)
+
+
+def command(s: Scenario, start: np.ndarray) -> RampCommand:
+    """The scenario's command, starting at the initial EE position ``start``."""
+    c = s.command
+    return RampCommand(np.asarray(start, float), np.asarray(c.delta, float), c.t_start, c.t_end)
+
+
+def push(s: Scenario):
+    """World-frame force on the base [N] as a function of time, or None."""
+    amp, freq = s.disturbance.amplitude, s.disturbance.frequency
+    if amp == 0.0:
+        return None
+    omega = 2.0 * math.pi * freq
+
+    def force(t: float) -> np.ndarray:
+        return np.array([amp * math.sin(omega * t), 0.0, 0.0])
+
+    return force
+
+
+def l1_design(s: Scenario) -> L1Design:
+    """The L1 design of the scenario (paper structure, gains from the file)."""
+    cfg = s.controller.l1
+    if cfg.filter == "integrator":
+        d = integrator_filter()
+    else:
+        d = second_order_filter(cfg.filter_bandwidth)
+    block = np.asarray(cfg.a_m_block, float)
+    return paper_design(
+        s.controller.expected_mass, a_m=np.kron(np.eye(2), block), k=cfg.k * np.eye(2), d=d,
+        adaptation_period=cfg.adaptation_period, control_period=s.controller.control_period,
+        use_eta2m=cfg.eta2m)
+
+
+def task_controller(name: str, s: Scenario, design: L1Design | None = None
+                    ) -> TaskSpaceController:
+    """The task-space controller called ``name`` (pd, l1, l1pd, l1pd_ff)."""
+    k_pd = np.asarray(s.controller.kpd, float)
+    if name == "pd":
+        return CartesianPD(k_pd)
+    return L1Cartesian(design or l1_design(s), k_pd, DRIVE_OF[name])
+
+
+def allocator(s: Scenario) -> Allocator:
+    """The allocation step named by ``controller.allocator``."""
+    limit = None if s.plant.effort_limit is None else np.asarray(s.plant.effort_limit, float)
+    return make_allocator(s.controller.allocator, limit, s.controller.qp_solver)

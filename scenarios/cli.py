@@ -1,0 +1,118 @@
+"""The ``l1wbc`` command line (also ``python -m scenarios``).
+
+Exit codes: 0 success; 1 a run diverged (its partial results are still written);
+2 bad input (one message naming the key and the value, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from l1.errors import L1DesignError
+from scenarios import report
+from scenarios.config import builtin_names, load_scenario, read_raw
+from scenarios.schema import ScenarioError
+from wbc.registry import AllocatorSpecError
+
+PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7")
+BAD_INPUT = (ScenarioError, L1DesignError, AllocatorSpecError)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="l1wbc", description="L1-adaptive Cartesian control: run the paper's scenarios.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run one scenario for one or more controllers")
+    run.add_argument("scenario", help="built-in scenario name or path to a TOML file")
+    run.add_argument("--controller", action="append", metavar="NAME",
+                     help="pd, l1, l1pd or l1pd_ff (repeatable; default: the file's list)")
+    run.add_argument("--out", type=Path, help="output folder (default: results/<name>)")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario value by dotted key, value parsed as TOML")
+
+    paper = sub.add_parser("paper", help="run the paper's five figure scenarios")
+    paper.add_argument("--out", type=Path, default=Path("results/paper"))
+
+    check = sub.add_parser("check", help="print the design checks without simulating")
+    check.add_argument("scenario")
+    check.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+
+    sub.add_parser("list", help="list the built-in scenarios")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "list":
+            return _list()
+        if args.command == "check":
+            scenario = load_scenario(args.scenario, args.set)
+            print(report.design_report_text(scenario))
+            return 0
+        if args.command == "run":
+            return _run(args)
+        return _paper(args)
+    except BAD_INPUT as exc:
+        print(f"l1wbc: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("l1wbc: interrupted", file=sys.stderr)
+        return 130
+
+
+def _list() -> int:
+    for name in builtin_names():
+        raw, _ = read_raw(name)
+        print(f"{name:16s} {raw.get('description', '')}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario, args.set)
+    controllers = args.controller or scenario.controllers
+    for i, name in enumerate(controllers):
+        if name not in ("pd", "l1", "l1pd", "l1pd_ff"):
+            raise ScenarioError(f"--controller[{i}]", name, "must be one of pd, l1, l1pd, l1pd_ff")
+    out = args.out or Path("results") / scenario.name
+    result = report.run_scenario(scenario, controllers, out)
+    print(report.metrics_table({scenario.name: result.metrics}))
+    for message in result.messages:
+        print(f"l1wbc: {message}", file=sys.stderr)
+    print(f"wrote {out}/ (metrics.json, {', '.join(c + '.npz' for c in controllers)}, "
+          f"{result.figure.name})")
+    return 1 if result.messages else 0
+
+
+def _paper(args: argparse.Namespace) -> int:
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    summary, failed = {}, False
+    for name in PAPER_SCENARIOS:
+        scenario = load_scenario(name)
+        print(f"running {name}: {scenario.description}", flush=True)
+        result = report.run_scenario(scenario, scenario.controllers, out / name)
+        summary[name] = result.metrics
+        for message in result.messages:
+            failed = True
+            print(f"l1wbc: {message}", file=sys.stderr)
+    noise = report.noise_study(out / "paper-noise")
+    table = report.metrics_table(summary)
+    noise_table = report.noise_table(noise)
+    print(table)
+    print()
+    print(noise_table)
+    (out / "summary.json").write_text(json.dumps({"paper": summary, "noise": noise}, indent=2))
+    (out / "summary.md").write_text(report.metrics_markdown(summary) + "\n\n"
+                                    + report.noise_markdown(noise) + "\n")
+    print(f"wrote {out}/ (summary.json, summary.md, one folder per scenario with figure)")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

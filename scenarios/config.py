@@ -1,0 +1,302 @@
+"""Scenario files: what is simulated, with which plant, command, disturbance and gains.
+
+A scenario is a TOML file whose tables mirror the dataclasses below; every key has a
+default (the paper's values), so a file states only what it changes. Any key can be
+overridden from the command line with ``--set dotted.key=value`` (value parsed as TOML).
+Units are SI throughout; angles in scenario files are in degrees (``*_deg``).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from scenarios.schema import ScenarioError, from_dict, to_dict
+
+CONTROLLERS = ("pd", "l1", "l1pd", "l1pd_ff")
+FILTERS = ("integrator", "second_order")
+MAX_ARM_ANGLE_DEG = 80.0
+"""Commands must keep |theta| below this: the arm is singular when vertical (90 deg)."""
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """The simulated (true) robot.
+
+    Attributes:
+        base_mass: m_b [kg]. arm_mass: m_a [kg]. arm_length: l [m].
+        arm_com_ratio: l_a, rod COM at l_a * l [-]. object_mass: true m_o [kg].
+        gravity: [m/s^2] along -z.
+        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
+        substeps: integrator steps per control period.
+        effort_limit: per-actuator |effort| limit [N, N m], or absent for none.
+    """
+
+    base_mass: float = 0.85
+    arm_mass: float = 0.4
+    arm_length: float = 0.3
+    arm_com_ratio: float = 0.5
+    object_mass: float = 5.0
+    gravity: float = 9.81
+    integrator: str = "rk4"
+    substeps: int = 2
+    effort_limit: list[float] | None = None
+
+
+@dataclass(frozen=True)
+class InitialConfig:
+    """Initial state, at rest. base_x [m]; theta_deg: arm angle from +x towards +z [deg]."""
+
+    base_x: float = 0.0
+    theta_deg: float = 30.0
+
+
+@dataclass(frozen=True)
+class CommandConfig:
+    """Piecewise-linear EE command: hold, ramp by ``delta`` over [t_start, t_end], hold.
+
+    Attributes:
+        delta: (dx, dz) displacement of the command from the start point [m].
+        t_start, t_end: ramp start and end [s].
+    """
+
+    delta: list[float] = field(default_factory=lambda: [0.20, 0.05])
+    t_start: float = 1.0
+    t_end: float = 3.0
+
+
+@dataclass(frozen=True)
+class DisturbanceConfig:
+    """Horizontal push on the base, amplitude * sin(2 pi frequency t) [N, Hz]."""
+
+    amplitude: float = 0.0
+    frequency: float = 0.0
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """White Gaussian noise on the measured task state (std per sample) [m, m/s]."""
+
+    position_std: float = 0.0
+    velocity_std: float = 0.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class L1Config:
+    """The L1 adaptive law (design.md section 2).
+
+    Attributes:
+        a_m_block: per-axis 2x2 block of A_m (A_m = blockdiag over axes) [1/s^2, 1/s].
+        k: filter gain K = k I [1/s].
+        adaptation_period: T_s [s].
+        filter: ``"integrator"`` (D = 1/s) or ``"second_order"`` (D = w_f / (s (s + w_f))).
+        filter_bandwidth: w_f of the second-order filter [rad/s].
+        eta2m: include eta2m = H_m^-1 H_um sigma2 in the control law.
+        omega_range: [low, high] of the input gain omega the checks must cover [-].
+    """
+
+    a_m_block: list[list[float]] = field(default_factory=lambda: [[0.0, 1.0], [-1.0, -1.4]])
+    k: float = 50.0
+    adaptation_period: float = 0.01
+    filter: str = "integrator"
+    filter_bandwidth: float = 200.0
+    eta2m: bool = True
+    omega_range: list[float] = field(default_factory=lambda: [0.5, 2.0])
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """What the controllers know and how they run.
+
+    Attributes:
+        expected_mass: m_hat, the object mass the controllers assume [kg].
+        control_period: dt of the control loop [s].
+        kpd: K_PD, (k, 2k) on the interleaved error [N/m, N s/m].
+        allocator: ``"jt"``, ``"qp_force"``, ``"qp_dynamics"`` or ``"pkg.module:Class"``.
+        qp_solver: ``"proxsuite"`` or ``"qpsolvers:<name>"``.
+        l1: the L1 law.
+    """
+
+    expected_mass: float = 5.0
+    control_period: float = 0.001
+    kpd: list[list[float]] = field(
+        default_factory=lambda: [[1000.0, 100.0, 0.0, 0.0], [0.0, 0.0, 1000.0, 100.0]])
+    allocator: str = "jt"
+    qp_solver: str = "proxsuite"
+    l1: L1Config = field(default_factory=L1Config)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete scenario. ``controllers`` lists the ones ``l1wbc run`` runs by default."""
+
+    name: str = "custom"
+    description: str = ""
+    controllers: list[str] = field(default_factory=lambda: ["pd", "l1pd"])
+    duration: float = 10.0
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    initial: InitialConfig = field(default_factory=InitialConfig)
+    command: CommandConfig = field(default_factory=CommandConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+    def to_dict(self) -> dict:
+        """Plain-dict form (what ``metrics.json`` and the npz files store)."""
+        return to_dict(self)
+
+
+# --- finding and reading files ---------------------------------------------------------
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenarios shipped in ``scenarios/data``."""
+    root = resources.files("scenarios") / "data"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def read_raw(name_or_file: str) -> tuple[dict, str]:
+    """The TOML table of a built-in name or a file path, and where it came from."""
+    path = Path(name_or_file)
+    if name_or_file in builtin_names():
+        source = resources.files("scenarios") / "data" / f"{name_or_file}.toml"
+        text = source.read_text()
+    elif path.is_file():
+        source, text = path, path.read_text()
+    else:
+        raise ScenarioError("scenario", name_or_file, "is neither a file nor a built-in "
+                            f"scenario (built-in: {', '.join(builtin_names())})")
+    try:
+        return tomllib.loads(text), str(source)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("scenario", str(source), f"is not valid TOML: {exc}") from exc
+
+
+def parse_override(assignment: str) -> tuple[str, Any]:
+    """``"a.b=VALUE"`` -> (``"a.b"``, VALUE parsed as TOML; bare words are strings)."""
+    key, sep, text = assignment.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ScenarioError("--set", assignment, "must look like dotted.key=value")
+    try:
+        return key, tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        if text.strip().replace("_", "").replace("-", "").replace(".", "").replace(
+                ":", "").isalnum():
+            return key, text.strip()
+        raise ScenarioError(f"--set {key}", text, "is not a TOML value") from None
+
+
+def apply_override(raw: dict, key: str, value: Any) -> None:
+    """Set ``raw[a][b]... = value`` for dotted ``key``, creating tables as needed."""
+    parts = key.split(".")
+    node = raw
+    for i, part in enumerate(parts[:-1]):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ScenarioError(".".join(parts[: i + 1]), child, "is not a table")
+        node = child
+    node[parts[-1]] = value
+
+
+def load_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Read, override, type-check and validate a scenario."""
+    raw, _ = read_raw(name_or_file)
+    for assignment in overrides:
+        apply_override(raw, *parse_override(assignment))
+    scenario = from_dict(Scenario, raw)
+    validate(scenario)
+    return scenario
+
+
+# --- semantic checks -------------------------------------------------------------------
+
+
+def _positive(key: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0.0):
+        raise ScenarioError(key, value, "must be positive")
+
+
+def _non_negative(key: str, value: float) -> None:
+    if not (math.isfinite(value) and value >= 0.0):
+        raise ScenarioError(key, value, "must be zero or positive")
+
+
+def validate(s: Scenario) -> None:
+    """Range and consistency checks beyond types; raises :class:`ScenarioError`."""
+    p, c, ctl = s.plant, s.command, s.controller
+    for name in ("base_mass", "arm_mass", "arm_length", "object_mass", "gravity"):
+        _positive(f"plant.{name}", getattr(p, name))
+    if not 0.0 < p.arm_com_ratio <= 1.0:
+        raise ScenarioError("plant.arm_com_ratio", p.arm_com_ratio, "must lie in (0, 1]")
+    if p.integrator not in ("rk4", "semi_implicit_euler"):
+        raise ScenarioError("plant.integrator", p.integrator, "must be 'rk4' or "
+                            "'semi_implicit_euler'")
+    if p.substeps < 1:
+        raise ScenarioError("plant.substeps", p.substeps, "must be at least 1")
+    if p.effort_limit is not None:
+        if len(p.effort_limit) != 2:
+            raise ScenarioError("plant.effort_limit", p.effort_limit,
+                                "needs one limit per actuator: [base force N, arm torque N m]")
+        for i, lim in enumerate(p.effort_limit):
+            _positive(f"plant.effort_limit[{i}]", lim)
+    _positive("duration", s.duration)
+    _positive("controller.expected_mass", ctl.expected_mass)
+    _positive("controller.control_period", ctl.control_period)
+    if ctl.control_period > s.duration:
+        raise ScenarioError("controller.control_period", ctl.control_period,
+                            f"is longer than duration = {s.duration}")
+    if not s.controllers:
+        raise ScenarioError("controllers", s.controllers, "must name at least one controller")
+    for i, name in enumerate(s.controllers):
+        if name not in CONTROLLERS:
+            raise ScenarioError(f"controllers[{i}]", name, f"must be one of {CONTROLLERS}")
+    if len(ctl.kpd) != 2 or any(len(row) != 4 for row in ctl.kpd):
+        raise ScenarioError("controller.kpd", ctl.kpd, "must be a 2 x 4 matrix")
+    l1 = ctl.l1
+    if len(l1.a_m_block) != 2 or any(len(row) != 2 for row in l1.a_m_block):
+        raise ScenarioError("controller.l1.a_m_block", l1.a_m_block, "must be a 2 x 2 matrix")
+    _positive("controller.l1.k", l1.k)
+    _positive("controller.l1.adaptation_period", l1.adaptation_period)
+    if l1.filter not in FILTERS:
+        raise ScenarioError("controller.l1.filter", l1.filter, f"must be one of {FILTERS}")
+    _positive("controller.l1.filter_bandwidth", l1.filter_bandwidth)
+    if len(l1.omega_range) != 2 or not 0.0 < l1.omega_range[0] <= l1.omega_range[1]:
+        raise ScenarioError("controller.l1.omega_range", l1.omega_range,
+                            "must be [low, high] with 0 < low <= high")
+    _non_negative("disturbance.amplitude", s.disturbance.amplitude)
+    _non_negative("disturbance.frequency", s.disturbance.frequency)
+    _non_negative("noise.position_std", s.noise.position_std)
+    _non_negative("noise.velocity_std", s.noise.velocity_std)
+    if len(c.delta) != 2:
+        raise ScenarioError("command.delta", c.delta, "must be [dx, dz] in m")
+    if not 0.0 <= c.t_start <= c.t_end:
+        raise ScenarioError("command.t_end", c.t_end,
+                            f"must satisfy 0 <= t_start ({c.t_start}) <= t_end")
+    _check_reach(s)
+
+
+def _check_reach(s: Scenario) -> None:
+    """The start and the command path must stay reachable and away from theta = 90 deg."""
+    theta0 = s.initial.theta_deg
+    if abs(theta0) >= MAX_ARM_ANGLE_DEG:
+        raise ScenarioError("initial.theta_deg", theta0, f"must satisfy |theta| < "
+                            f"{MAX_ARM_ANGLE_DEG} deg (the arm is singular when vertical)")
+    length = s.plant.arm_length
+    z_start = length * math.sin(math.radians(theta0))
+    z_end = z_start + s.command.delta[1]
+    # The command is linear in z, so its extremes are the end points.
+    limit = length * math.sin(math.radians(MAX_ARM_ANGLE_DEG))
+    if abs(z_end) >= length:
+        raise ScenarioError("command.delta", s.command.delta,
+                            f"ends at z = {z_end:.4f} m, out of the arm's reach |z| < {length} m")
+    if abs(z_end) > limit:
+        angle = math.degrees(math.asin(z_end / length))
+        raise ScenarioError("command.delta", s.command.delta,
+                            f"ends at z = {z_end:.4f} m (theta = {angle:.1f} deg), within "
+                            f"{90 - MAX_ARM_ANGLE_DEG:.0f} deg of the arm's vertical singularity")

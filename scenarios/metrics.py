@@ -1,0 +1,80 @@
+"""Scalar metrics of one run (what ``metrics.json`` stores and the tables print).
+
+All errors are end-effector position errors P_e - r in the world frame:
+
+* ``rms_error_mm`` / ``max_error_mm``: RMS / max of the Euclidean error over the run;
+* ``ss_error_mm``: mean |error| per task axis (x, z) over the last ``STEADY_WINDOW_S``;
+* ``peak_effort``: max |effort| per actuator over the run [N, N m];
+* ``settle_time_s``: time after the ramp ends (``command.t_end``) from which the
+  Euclidean error stays below ``SETTLE_BAND_M``; null if it never does;
+* ``effort_std``: standard deviation of each effort over the steady window [N, N m]
+  (with a constant command and no push, this is the effort noise that measurement
+  noise causes);
+* QP runs add ``qp_failures``, ``qp_solve_us`` (median, p99) and ``qp_iterations``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scenarios.log import RunLog
+
+STEADY_WINDOW_S = 2.0
+SETTLE_BAND_M = 0.005
+
+
+def compute_metrics(log: RunLog) -> dict:
+    """Metrics of ``log`` as a JSON-friendly dict (see the module docstring)."""
+    t = log.t
+    error = log.ee[:, _task_axes(log)] - log.r
+    norm = np.linalg.norm(error, axis=1)
+    duration = log.scenario["duration"]
+    steady = t >= duration - STEADY_WINDOW_S
+    if not steady.any():
+        steady = np.ones_like(t, dtype=bool)
+    t_end = log.scenario["command"]["t_end"]
+    tau_steady = log.tau[steady]
+    out = {
+        "status": log.status,
+        "message": log.message,
+        "rms_error_mm": 1e3 * float(np.sqrt(np.mean(norm**2))),
+        "max_error_mm": 1e3 * float(np.max(norm)),
+        "ss_error_mm": [1e3 * float(x) for x in np.mean(np.abs(error[steady]), axis=0)],
+        "peak_effort": [float(x) for x in np.max(np.abs(log.tau), axis=0)],
+        "settle_time_s": _settle_time(t, norm, t_end),
+        "effort_std": [float(x) for x in np.std(tau_steady, axis=0)],
+        "final_time_s": float(t[-1]) if len(t) else 0.0,
+    }
+    if log.qp_info:
+        out.update(_qp_metrics(log.qp_info))
+    return out
+
+
+def _task_axes(log: RunLog) -> list[int]:
+    return [0, 2] if log.r.shape[1] == 2 else list(range(log.r.shape[1]))
+
+
+def _settle_time(t: np.ndarray, norm: np.ndarray, t_end: float) -> float | None:
+    outside = np.nonzero((norm > SETTLE_BAND_M) & (t >= t_end))[0]
+    after = t >= t_end
+    if not after.any():
+        return None
+    if len(outside) == 0:
+        return 0.0
+    last = outside[-1]
+    if last == len(t) - 1:
+        return None
+    return float(t[last + 1] - t_end)
+
+
+def _qp_metrics(info: list[dict]) -> dict:
+    times = np.array([i.get("solve_time_s", np.nan) for i in info], float) * 1e6
+    iters = np.array([i.get("iterations", 0) for i in info], float)
+    failures = sum(1 for i in info if i.get("fallback", False))
+    finite = times[np.isfinite(times)]
+    return {
+        "qp_failures": int(failures),
+        "qp_solve_us": [float(np.median(finite)), float(np.percentile(finite, 99))]
+        if len(finite) else [None, None],
+        "qp_iterations": float(np.median(iters)) if len(iters) else None,
+    }

@@ -1,0 +1,41 @@
+"""Figures in the paper's style: EE x and z against the command, one panel per controller."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from scenarios.log import RunLog  # noqa: E402
+
+TITLES = {"pd": "Cartesian PD", "l1": "L1 adaptive", "l1pd": "L1 + Cartesian PD",
+          "l1pd_ff": "L1 + PD + K_g r"}
+
+
+def tracking_figure(logs: list[RunLog], title: str, path: str | Path) -> Path:
+    """Write a PNG with x_e(t), z_e(t) and their commands for each controller."""
+    fig, axes = plt.subplots(1, len(logs), figsize=(4.6 * len(logs), 3.6), sharey=True,
+                             squeeze=False)
+    for ax, log in zip(axes[0], logs, strict=True):
+        t, ee, r = log.t, log.ee, log.r
+        ax.plot(t, ee[:, 0], color="C0", label="$x_e$")
+        ax.plot(t, r[:, 0], color="C0", ls="--", lw=1.0, label="$r_x$")
+        ax.plot(t, ee[:, 2], color="C3", label="$z_e$")
+        ax.plot(t, r[:, 1], color="C3", ls="--", lw=1.0, label="$r_z$")
+        name = TITLES.get(log.controller, log.controller)
+        if log.status != "ok":
+            name += f" ({log.status})"
+        ax.set_title(name)
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("end-effector position [m]")
+    axes[0][-1].legend(loc="center right", fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,97 @@
+"""Closed-loop simulation of one scenario with one controller.
+
+Per control step k (t_k = k dt): the plant's state is measured (task state with the
+scenario's noise), the task-space controller computes a force, the allocator turns it
+into efforts, the controller is told which force those efforts realize, and the plant
+integrates over dt with the efforts held. A run that leaves the plausible envelope
+(non-finite state, EE error above ``DIVERGENCE_ERROR_M``) stops there; the log keeps
+everything computed up to that step and says when and why.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robots.plant import Plant
+from scenarios import build
+from scenarios.config import Scenario
+from scenarios.log import RunLog
+
+DIVERGENCE_ERROR_M = 1.0
+"""An end-effector error above this [m] stops the run as diverged."""
+DIVERGENCE_SPEED = 100.0
+"""A joint speed above this [m/s or rad/s] stops the run as diverged."""
+
+
+def simulate(s: Scenario, controller_name: str) -> RunLog:
+    """Run ``controller_name`` on scenario ``s`` and return its :class:`RunLog`."""
+    plant_robot = build.plant_robot(s)
+    ctrl_robot = build.controller_robot(s)
+    plant = Plant(plant_robot, build.initial_configuration(s), integrator=s.plant.integrator,
+                  substeps=s.plant.substeps, push=build.push(s))
+    controller = build.task_controller(controller_name, s)
+    allocator = build.allocator(s)
+    allocator.reset(ctrl_robot)
+    rng = np.random.default_rng(s.noise.seed)
+    noise_std = np.tile([s.noise.position_std, s.noise.velocity_std], 2)
+
+    dt = s.controller.control_period
+    steps = int(round(s.duration / dt))
+    kin = ctrl_robot.kinematics(plant.state.q, plant.state.v)
+    reference = build.command(s, kin.position)
+    push = plant.push
+    controller.reset(kin.state)
+
+    nv, k = plant_robot.model.nv, ctrl_robot.task_dim
+    n_sigma = getattr(getattr(controller, "design", None), "n", 0)
+    arrays = {
+        "t": np.zeros(steps), "q": np.zeros((steps, plant_robot.model.nq)),
+        "v": np.zeros((steps, nv)), "X": np.zeros((steps, 2 * k)),
+        "X_measured": np.zeros((steps, 2 * k)), "r": np.zeros((steps, k)),
+        "r_pd": np.zeros((steps, 2 * k)), "u": np.zeros((steps, k)),
+        "u_applied": np.zeros((steps, k)), "tau": np.zeros((steps, nv)),
+        "sigma": np.zeros((steps, n_sigma)), "push": np.zeros((steps, 3)),
+        "ee": np.zeros((steps, 3)),
+    }
+    qp_info: list[dict] = []
+    status, message, done = "ok", "", steps
+    axes = list(ctrl_robot.task_axes)
+    for i in range(steps):
+        t = i * dt
+        q, v = plant.state.q, plant.state.v
+        kin = ctrl_robot.kinematics(q, v)
+        x_true = kin.state
+        x_meas = x_true + rng.normal(0.0, 1.0, x_true.shape) * noise_std if noise_std.any() \
+            else x_true
+        ref = reference(t)
+        cmd = controller.command(x_meas, ref)
+        result = allocator.allocate(cmd.force, kin, q, v)
+        controller.observe_applied(result.applied_force)
+        if result.info:
+            qp_info.append(result.info)
+
+        arrays["t"][i] = t
+        arrays["q"][i], arrays["v"][i] = q, v
+        arrays["X"][i], arrays["X_measured"][i] = x_true, x_meas
+        arrays["r"][i], arrays["r_pd"][i] = ref.position, ref.pd
+        arrays["u"][i], arrays["u_applied"][i] = cmd.force, result.applied_force
+        arrays["tau"][i] = result.tau
+        arrays["sigma"][i] = cmd.sigma
+        if push is not None:
+            arrays["push"][i] = push(t)
+        arrays["ee"][i, axes] = kin.position
+
+        error = np.linalg.norm(kin.position - ref.position)
+        if not (np.all(np.isfinite(x_true)) and np.all(np.isfinite(result.tau))) \
+                or error > DIVERGENCE_ERROR_M or np.max(np.abs(v)) > DIVERGENCE_SPEED:
+            status = "diverged"
+            message = (f"{controller_name} diverged at t = {t:.3f} s (EE error {error:.3g} m, "
+                       f"max joint speed {np.max(np.abs(v)):.3g}); stopped")
+            done = i + 1
+            break
+        plant.step(result.tau, dt)
+
+    if done < steps:
+        arrays = {name: a[:done] for name, a in arrays.items()}
+    return RunLog(controller=controller_name, scenario=s.to_dict(), arrays=arrays,
+                  status=status, message=message, qp_info=qp_info)
