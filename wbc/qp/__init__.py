@@ -1,0 +1,65 @@
+"""QP allocation layer: tasks and constraints -> one dense QP -> a named solver backend.
+
+Quick map (see each module's docstring for the details):
+
+* :mod:`wbc.qp.problem` -- :class:`VariableLayout`, :class:`TickContext`, the term
+  protocols :class:`Task`, :class:`Equality`, :class:`Inequality`, :class:`Bound`,
+  and :class:`QPFormulation`, which stacks them into one preallocated :class:`DenseQP`;
+* :mod:`wbc.qp.terms` -- built-in terms (end-effector acceleration, realized force,
+  dynamics, effort and joint-limit bounds, regularization);
+* :mod:`wbc.qp.solvers` -- backends by name (``"proxsuite"``, ``"qpsolvers:<name>"``)
+  returning a :class:`SolveResult`;
+* :mod:`wbc.qp.allocators` -- :class:`QPAllocator` (the base for your own),
+  :class:`QPForceAllocator` (``qp_force``), :class:`QPDynamicsAllocator` (``qp_dynamics``)
+  and :func:`make_qp_allocator`.
+"""
+
+from wbc.qp.allocators import (
+    QP_ALLOCATORS,
+    QPAllocator,
+    QPDynamicsAllocator,
+    QPForceAllocator,
+    make_qp_allocator,
+)
+from wbc.qp.problem import (
+    Bound,
+    DenseQP,
+    Equality,
+    Inequality,
+    QPFormulation,
+    Task,
+    TickContext,
+    VariableLayout,
+)
+from wbc.qp.solvers import (
+    DEFAULT_SOLVER,
+    ProxsuiteSolver,
+    QPSolver,
+    QpsolversSolver,
+    SolveResult,
+    available_solvers,
+    make_solver,
+)
+
+__all__ = [
+    "DEFAULT_SOLVER",
+    "QP_ALLOCATORS",
+    "Bound",
+    "DenseQP",
+    "Equality",
+    "Inequality",
+    "ProxsuiteSolver",
+    "QPAllocator",
+    "QPDynamicsAllocator",
+    "QPForceAllocator",
+    "QPFormulation",
+    "QPSolver",
+    "QpsolversSolver",
+    "SolveResult",
+    "Task",
+    "TickContext",
+    "VariableLayout",
+    "available_solvers",
+    "make_qp_allocator",
+    "make_solver",
+]

@@ -1,0 +1,312 @@
+"""QP allocators: ``qp_force`` and ``qp_dynamics``, and the base class for your own.
+
+Both implement :class:`wbc.allocation.Allocator`. Efforts are those of the actuated
+joints, ``tau`` (na,), entering the dynamics as ``S^T tau`` with a selection matrix S
+(na, nv); S = I (every joint actuated, the paper's robot) unless ``selection`` is
+given. ``AllocationResult.tau`` is always the generalized effort ``S^T tau`` (nv,).
+
+Every tick fills ``AllocationResult.info`` with ``status`` (str), ``iterations`` (int),
+``solve_time_s`` (float, [s]), ``objective`` (float), ``fallback`` (bool) and ``solver``.
+
+Failure handling (the safe command). A tick fails when the inputs or the assembled QP
+are not finite, a term raises, the backend does not report an optimal solution, or its
+solution violates a constraint by more than ``feasibility_tol``. The allocator then logs
+a warning (logger ``wbc.qp.allocators``), counts it in ``failures``, sets
+``info["fallback"] = True`` and returns the paper's mapping restricted to the actuators
+and clipped to the limits, ``clip(S J^T F, -limit, limit)`` (what ``jt`` does), or zero
+efforts if that command is not finite either.
+
+Returned efforts are clipped to the limits, so ``|tau| <= limit`` holds exactly even when
+a backend stops a tolerance outside a bound. ``applied_force`` is the least-squares task
+force of the returned efforts, :func:`wbc.allocation.force_from_efforts`.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+import numpy as np
+
+from robots.robot import Robot, TaskKinematics
+from wbc.allocation import AllocationResult, force_from_efforts
+from wbc.qp.problem import QPFormulation, TickContext, VariableLayout
+from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
+from wbc.qp.terms import (
+    BlockTargetTask,
+    DynamicsEquality,
+    EffortBound,
+    EndEffectorAccelerationTask,
+    JointLimitAccelerationBound,
+    RealizedForceTask,
+)
+
+logger = logging.getLogger(__name__)
+
+QP_ALLOCATORS = ("qp_force", "qp_dynamics")
+
+
+class QPAllocator:
+    """Base class: a QP on a decision vector, solved once per :meth:`allocate`.
+
+    Subclasses implement :meth:`formulation` (the layout and the terms, built once per
+    :meth:`reset`) and usually :meth:`prepare` (per-tick quantities the terms read from
+    ``ctx``). The layout must contain a block ``"tau"`` of length na (override
+    :meth:`efforts` otherwise).
+
+    Args:
+        effort_limit: |tau| limit per actuated joint [N or N m]; None uses the model's
+            ``effortLimit`` (inf where unlimited; all inf for the paper's robot).
+        solver: backend name, see :func:`wbc.qp.solvers.available_solvers`.
+        selection: S (na, nv); None for every joint actuated.
+        feasibility_tol: largest accepted constraint violation of a solution.
+    """
+
+    name = "qp"
+
+    def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
+                 solver: str = DEFAULT_SOLVER, selection: np.ndarray | None = None,
+                 feasibility_tol: float = 1e-4) -> None:
+        if effort_limit is not None:
+            effort_limit = np.asarray(effort_limit, dtype=float)
+            if effort_limit.ndim != 1 or np.isnan(effort_limit).any() or (effort_limit <= 0).any():
+                raise ValueError(f"effort_limit must be a 1-D array of positive values, "
+                                 f"got {effort_limit!r}")
+        self.effort_limit = effort_limit
+        self.solver: QPSolver = make_solver(solver)
+        self._selection_arg = None if selection is None else np.atleast_2d(selection)
+        self.feasibility_tol = float(feasibility_tol)
+        self.failures = 0
+        """Number of ticks that fell back to the safe command since the last reset."""
+        self._form: QPFormulation | None = None
+
+    # -- hooks for subclasses ---------------------------------------------------------
+
+    def formulation(self, robot: Robot) -> QPFormulation:
+        """Build the layout and the terms (called by :meth:`reset`)."""
+        raise NotImplementedError
+
+    def prepare(self, ctx: TickContext) -> None:
+        """Compute per-tick quantities into ``ctx`` before the QP is assembled."""
+
+    def efforts(self, x: np.ndarray) -> np.ndarray:
+        """Actuated efforts tau (na,) from the QP solution x."""
+        assert self._form is not None
+        return x[self._form.layout.slice("tau")]
+
+    # -- Allocator protocol -----------------------------------------------------------
+
+    def reset(self, robot: Robot) -> None:
+        """Resolve S and the limits for ``robot``, build the formulation, reset the solver."""
+        nv = robot.model.nv
+        sel = np.eye(nv) if self._selection_arg is None else np.asarray(self._selection_arg, float)
+        if sel.shape[1] != nv:
+            raise ValueError(f"selection must have {nv} columns, got shape {sel.shape}")
+        self.selection = sel
+        na = sel.shape[0]
+        if self.effort_limit is None:
+            limit = sel @ robot.effort_limit if na != nv else robot.effort_limit.copy()
+        else:
+            limit = self.effort_limit
+        if limit.shape != (na,):
+            raise ValueError(f"effort_limit needs {na} entries (one per actuated joint), "
+                             f"got {limit.shape[0]}")
+        self.limit = np.where(np.isfinite(limit), limit, np.inf)
+        self.robot = robot
+        self._form = self.formulation(robot)
+        self._ctx = TickContext(robot=robot, q=np.zeros(robot.model.nq), v=np.zeros(nv),
+                                kin=None, force=np.zeros(robot.task_dim))  # type: ignore[arg-type]
+        self.solver.reset()
+        self.failures = 0
+
+    def allocate(self, force: np.ndarray, kin: TaskKinematics, q: np.ndarray,
+                 v: np.ndarray) -> AllocationResult:
+        """Solve this tick's QP; fall back to the clipped J^T F on any failure."""
+        if self._form is None:
+            raise RuntimeError(f"{type(self).__name__}.reset(robot) must be called first")
+        ctx = self._ctx
+        ctx.q, ctx.v, ctx.kin, ctx.force = q, v, kin, np.asarray(force, float)
+        result: SolveResult | None = None
+        reason = ""
+        try:
+            if not (np.isfinite(ctx.force).all() and np.isfinite(q).all()
+                    and np.isfinite(v).all() and np.isfinite(kin.jacobian).all()):
+                reason = "non-finite input"
+            else:
+                self.prepare(ctx)
+                qp = self._form.build(ctx)
+                if not qp.is_finite():
+                    reason = "non-finite QP data"
+                else:
+                    result = self.solver.solve(qp)
+                    if not result.success:
+                        reason = result.status
+                    elif qp.max_violation(result.x) > self.feasibility_tol:
+                        reason = f"{result.status} but violation {qp.max_violation(result.x):.2e}"
+                        self.solver.reset()
+        except Exception as exc:  # a term or backend blew up: never crash a run
+            reason = f"exception: {type(exc).__name__}: {exc}"
+        if reason:
+            return self._fallback(ctx, reason, result)
+        assert result is not None
+        tau = np.clip(self.efforts(result.x), -self.limit, self.limit)
+        return self._result(kin, tau, result, fallback=False)
+
+    # -- internals ----------------------------------------------------------------------
+
+    def _result(self, kin: TaskKinematics, tau: np.ndarray, result: SolveResult | None,
+                fallback: bool, status: str | None = None) -> AllocationResult:
+        generalized = self.selection.T @ tau
+        finite = np.isfinite(self.limit)
+        margin = 1e-6 * np.maximum(1.0, self.limit[finite])
+        saturated = bool((np.abs(tau[finite]) >= self.limit[finite] - margin).any())
+        info = {
+            "status": status if status is not None else (result.status if result else "none"),
+            "iterations": result.iterations if result else -1,
+            "solve_time_s": result.solve_time_s if result else 0.0,
+            "objective": result.objective if result and not fallback else float("nan"),
+            "fallback": fallback,
+            "solver": self.solver.name,
+        }
+        applied = (force_from_efforts(kin.jacobian, generalized)
+                   if np.isfinite(kin.jacobian).all() else np.zeros(kin.jacobian.shape[0]))
+        return AllocationResult(tau=generalized, applied_force=applied, saturated=saturated,
+                                info=info)
+
+    def _fallback(self, ctx: TickContext, reason: str,
+                  result: SolveResult | None) -> AllocationResult:
+        self.failures += 1
+        logger.warning("%s (%s): QP failed (%s); applying clipped J^T F", self.name,
+                       self.solver.name, reason)
+        command = self.selection @ (ctx.kin.jacobian.T @ ctx.force)
+        if not np.isfinite(command).all():
+            command = np.zeros(self.selection.shape[0])
+        tau = np.clip(command, -self.limit, self.limit)
+        return self._result(ctx.kin, tau, result, fallback=True, status=reason)
+
+
+class QPForceAllocator(QPAllocator):
+    """``qp_force``: the closest achievable J^T F to the commanded F under effort limits.
+
+    Decision: actuated efforts tau (na). Problem::
+
+        min_tau  ||P S^T tau - P J^T F||^2 + r ||tau - S J^T F||^2
+        s.t.     -limit <= tau <= limit            (native box)
+
+    with P = (J J^T)^-1 J, so ``P S^T tau`` is the task force [N] the efforts realize
+    (the least-squares ``force_from_efforts``) and ``P J^T F = F`` for a full-row-rank J.
+    Why this form: the error is measured where the command lives, in task space, so a
+    saturating command keeps the direction of the force as well as the limits allow,
+    whereas ``min ||tau - J^T F||^2`` (the other candidate) is separable and gives back
+    plain clipping. The small regularization r (``regularization``, default 1e-4) makes
+    H positive definite and fixes the null-space efforts of redundant robots.
+    With no bound active both terms vanish at tau = S J^T F, so the QP returns exactly
+    the paper's J^T F (to solver tolerance).
+    """
+
+    name = "qp_force"
+
+    def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
+                 solver: str = DEFAULT_SOLVER, selection: np.ndarray | None = None,
+                 regularization: float = 1e-4, feasibility_tol: float = 1e-4) -> None:
+        super().__init__(effort_limit, solver, selection, feasibility_tol)
+        self.regularization = float(regularization)
+
+    def formulation(self, robot: Robot) -> QPFormulation:
+        """tau block; realized-force task, regularization to S J^T F, effort box."""
+        layout = VariableLayout((("tau", self.selection.shape[0]),))
+        tasks = [RealizedForceTask(layout, self.selection, robot.task_dim),
+                 BlockTargetTask(layout, "tau", "tau_jt", self.regularization,
+                                 name="effort_regularization")]
+        return QPFormulation(layout, tasks, bounds=[EffortBound(layout, self.limit)])
+
+    def prepare(self, ctx: TickContext) -> None:
+        """tau_jt = S J^T F, the paper's efforts."""
+        ctx.extras["tau_jt"] = self.selection @ (ctx.kin.jacobian.T @ ctx.force)
+
+
+class QPDynamicsAllocator(QPAllocator):
+    """``qp_dynamics``: the dynamics-consistent QP on joint accelerations and efforts.
+
+    Decision x = [a (nv); tau (na)]. Problem::
+
+        min   w_ee ||J a + Jdot v - a_des||^2 + w_a ||a - a_jt||^2 + w_tau ||tau - tau_jt||^2
+        s.t.  M(q) a + h(q, v) = S^T tau                      (controller's model)
+              -limit <= tau <= limit                           (box)
+              a_min(q, v) <= a <= a_max(q, v)                  (finite joint limits only)
+
+    How the force command becomes the target. F (from the L1 / PD law) already contains
+    the gravity-compensating part (learned by the adaptation, or the PD's steady offset),
+    so it must not be combined with the model's gravity a second time. The target is the
+    end-effector acceleration the controller's model predicts under the paper's mapping::
+
+        tau_jt = S J^T F,   a_jt = M^-1 (S^T tau_jt - h),   a_des = J a_jt + Jdot v
+
+    (M, h from the controller's Pinocchio model, with the expected object mass m_hat).
+    Identity (tested): with no bound active, x = (a_jt, tau_jt) zeroes every task and
+    satisfies the equality, so the QP returns tau = S J^T F exactly -- the paper's
+    command -- and, when M, h are the plant's, the plant's EE acceleration under that
+    tau is a_des. For a square J with full actuation (the paper's robot) tau = J^T F holds
+    for ANY nominal model: M and h cancel. They matter only when limits bind: then the
+    QP trades off in the model's acceleration metric (EE acceleration first, weight
+    ``task_weight``; ``posture_weight`` keeps the joint accelerations of redundant robots
+    near a_jt; ``effort_weight`` makes H positive definite).
+
+    Args:
+        joint_limit_horizon: T [s] of :class:`~wbc.qp.terms.JointLimitAccelerationBound`,
+            used when the model has finite position limits.
+    """
+
+    name = "qp_dynamics"
+
+    def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
+                 solver: str = DEFAULT_SOLVER, selection: np.ndarray | None = None,
+                 task_weight: float = 1.0, posture_weight: float = 1e-3,
+                 effort_weight: float = 1e-6, joint_limit_horizon: float = 0.05,
+                 feasibility_tol: float = 1e-4) -> None:
+        super().__init__(effort_limit, solver, selection, feasibility_tol)
+        self.task_weight, self.posture_weight = float(task_weight), float(posture_weight)
+        self.effort_weight = float(effort_weight)
+        self.joint_limit_horizon = float(joint_limit_horizon)
+
+    def formulation(self, robot: Robot) -> QPFormulation:
+        """Blocks a, tau; EE-acceleration, posture and effort tasks; dynamics; bounds."""
+        layout = VariableLayout((("a", robot.model.nv), ("tau", self.selection.shape[0])))
+        tasks = [
+            EndEffectorAccelerationTask(layout, robot.task_dim, weight=self.task_weight),
+            BlockTargetTask(layout, "a", "a_jt", self.posture_weight, name="posture"),
+            BlockTargetTask(layout, "tau", "tau_jt", self.effort_weight,
+                            name="effort_regularization"),
+        ]
+        bounds: list = [EffortBound(layout, self.limit)]
+        joint_limits = JointLimitAccelerationBound(layout, robot, self.joint_limit_horizon)
+        if joint_limits.active:
+            bounds.append(joint_limits)
+        return QPFormulation(layout, tasks, equalities=[DynamicsEquality(layout, self.selection)],
+                             bounds=bounds)
+
+    def prepare(self, ctx: TickContext) -> None:
+        """M, h of the controller's model; tau_jt, a_jt and a_des (see class docstring)."""
+        robot = ctx.robot
+        ctx.mass_matrix = robot.mass_matrix(ctx.q)
+        ctx.nonlinear_effects = robot.nonlinear_effects(ctx.q, ctx.v)
+        tau_jt = self.selection @ (ctx.kin.jacobian.T @ ctx.force)
+        a_jt = np.linalg.solve(ctx.mass_matrix, self.selection.T @ tau_jt
+                               - ctx.nonlinear_effects)
+        ctx.extras["tau_jt"] = tau_jt
+        ctx.extras["a_jt"] = a_jt
+        ctx.extras["ee_acceleration_target"] = (ctx.kin.jacobian @ a_jt
+                                                + ctx.kin.bias_acceleration)
+
+
+def make_qp_allocator(name: str, effort_limit: Sequence[float] | np.ndarray | None = None,
+                      solver: str = DEFAULT_SOLVER, **options: float) -> QPAllocator:
+    """Build ``"qp_force"`` or ``"qp_dynamics"`` (extra keyword options go to the class)."""
+    if name == "qp_force":
+        return QPForceAllocator(effort_limit, solver, **options)  # type: ignore[arg-type]
+    if name == "qp_dynamics":
+        return QPDynamicsAllocator(effort_limit, solver, **options)  # type: ignore[arg-type]
+    from wbc.registry import AllocatorSpecError
+
+    raise AllocatorSpecError("controller.allocator", name,
+                             f"unknown QP allocator; use one of {QP_ALLOCATORS}")

@@ -1,0 +1,317 @@
+"""The QP layer's data model: decision layout, task/constraint protocols, one dense QP.
+
+A QP allocator is written as *terms* on a decision vector ``x`` (for example joint
+efforts, or joint accelerations stacked with efforts):
+
+* a :class:`Task` is a weighted least-squares term ``||A x - b||^2_W`` (W diagonal);
+* an :class:`Equality` is ``A x = b``;
+* an :class:`Inequality` is ``l <= C x <= u`` (rows may use +-inf);
+* a :class:`Bound` is ``lb <= x[indices] <= ub`` on some entries of ``x`` (the solver's
+  native box constraints where it has them).
+
+Each term receives a :class:`TickContext` (the measured state, the command and whatever
+the allocator precomputed for the tick) and returns arrays of fixed shape. The
+:class:`QPFormulation` stacks all terms into ONE :class:`DenseQP` whose buffers are
+allocated once, at construction, and overwritten in place every tick:
+
+    minimize    1/2 x^T H x + g^T x  (+ constant)
+    subject to  A x = b,   l <= C x <= u,   lb <= x <= ub
+
+with H = 2 sum_i A_i^T W_i A_i, g = -2 sum_i A_i^T W_i b_i and constant
+sum_i b_i^T W_i b_i, so that the objective value equals the summed task costs.
+
+The split mirrors the usual whole-body-control libraries: tasks and limits are small
+objects that only know how to linearize themselves at the current state; the
+formulation only stacks; the solver (``wbc.qp.solvers``) only solves.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from robots.robot import Robot, TaskKinematics
+
+
+@dataclass(frozen=True)
+class VariableLayout:
+    """Named contiguous blocks of the decision vector, e.g. ``(("a", 2), ("tau", 2))``.
+
+    Units are those of the block (joint accelerations [m/s^2 or rad/s^2], efforts
+    [N or N m], task forces [N], ...).
+    """
+
+    blocks: tuple[tuple[str, int], ...]
+
+    def __post_init__(self) -> None:
+        names = [name for name, _ in self.blocks]
+        if len(set(names)) != len(names):
+            raise ValueError(f"duplicate block names in {names}")
+        if any(size < 0 for _, size in self.blocks):
+            raise ValueError(f"block sizes must be >= 0: {self.blocks}")
+
+    @property
+    def size(self) -> int:
+        """Length n of the decision vector."""
+        return sum(size for _, size in self.blocks)
+
+    def slice(self, name: str) -> slice:
+        """Slice of block ``name`` in the decision vector."""
+        start = 0
+        for block, size in self.blocks:
+            if block == name:
+                return slice(start, start + size)
+            start += size
+        raise KeyError(f"no block {name!r} in {[b for b, _ in self.blocks]}")
+
+    def indices(self, name: str) -> np.ndarray:
+        """Integer indices of block ``name``."""
+        s = self.slice(name)
+        return np.arange(s.start, s.stop)
+
+
+@dataclass
+class TickContext:
+    """What a task or constraint may read at one control tick (filled by the allocator).
+
+    Attributes:
+        robot: the controller's model (nominal masses; not the plant's).
+        q: measured generalized position (Pinocchio ordering).
+        v: measured generalized velocity [m/s, rad/s].
+        kin: end-effector kinematics at (q, v): position [m], Jacobian, Jdot v [m/s^2].
+        force: commanded task-space force F [N], world frame.
+        mass_matrix: M(q) of the controller's model, (nv, nv), or None if not needed.
+        nonlinear_effects: h(q, v) = C v + g of the controller's model, (nv,), or None.
+        extras: per-tick quantities an allocator precomputes for its terms (by name).
+    """
+
+    robot: Robot
+    q: np.ndarray
+    v: np.ndarray
+    kin: TaskKinematics
+    force: np.ndarray
+    mass_matrix: np.ndarray | None = None
+    nonlinear_effects: np.ndarray | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Task(Protocol):
+    """A weighted least-squares term ``sum_j weight_j (A x - b)_j^2``.
+
+    Attributes:
+        name: label used in error messages.
+        dim: number of rows of A (fixed for the life of the formulation).
+        weight: scalar or per-row weights (dim,), >= 0 [1 / unit of b squared].
+    """
+
+    name: str
+    dim: int
+    weight: float | np.ndarray
+
+    def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
+        """(A, b) with A of shape (dim, n) and b of shape (dim,) at this tick."""
+        ...
+
+
+@runtime_checkable
+class Equality(Protocol):
+    """Equality constraint ``A x = b`` with ``dim`` rows."""
+
+    name: str
+    dim: int
+
+    def equality(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
+        """(A, b), shapes (dim, n) and (dim,)."""
+        ...
+
+
+@runtime_checkable
+class Inequality(Protocol):
+    """Two-sided linear inequality ``l <= C x <= u`` with ``dim`` rows (+-inf allowed)."""
+
+    name: str
+    dim: int
+
+    def inequality(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, l, u), shapes (dim, n), (dim,), (dim,)."""
+        ...
+
+
+@runtime_checkable
+class Bound(Protocol):
+    """Box ``lb <= x[indices] <= ub`` on some decision entries (+-inf allowed).
+
+    Several bounds on the same entry intersect (the tightest one wins).
+    """
+
+    name: str
+    indices: np.ndarray
+
+    def bounds(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
+        """(lb, ub), each of shape (len(indices),)."""
+        ...
+
+
+@dataclass
+class DenseQP:
+    """One dense QP, 1/2 x^T H x + g^T x + constant s.t. A x = b, l <= C x <= u, lb <= x <= ub.
+
+    All arrays are allocated once (:meth:`zeros`) and overwritten in place.
+    """
+
+    H: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    C: np.ndarray
+    l: np.ndarray  # noqa: E741 - the conventional name
+    u: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    constant: float = 0.0
+
+    @classmethod
+    def zeros(cls, n: int, n_eq: int, n_in: int) -> DenseQP:
+        """Buffers for n variables, n_eq equalities and n_in inequalities."""
+        return cls(H=np.zeros((n, n)), g=np.zeros(n), A=np.zeros((n_eq, n)), b=np.zeros(n_eq),
+                   C=np.zeros((n_in, n)), l=np.full(n_in, -np.inf), u=np.full(n_in, np.inf),
+                   lb=np.full(n, -np.inf), ub=np.full(n, np.inf))
+
+    @property
+    def n(self) -> int:
+        """Number of decision variables."""
+        return self.g.shape[0]
+
+    @property
+    def n_eq(self) -> int:
+        """Number of equality rows."""
+        return self.b.shape[0]
+
+    @property
+    def n_in(self) -> int:
+        """Number of general inequality rows."""
+        return self.l.shape[0]
+
+    def objective(self, x: np.ndarray) -> float:
+        """Task cost at x: 1/2 x^T H x + g^T x + constant (= sum of weighted residuals)."""
+        return float(0.5 * x @ self.H @ x + self.g @ x + self.constant)
+
+    def is_finite(self) -> bool:
+        """False when any matrix or right-hand side holds NaN or inf (bounds may be inf)."""
+        return bool(np.isfinite(self.H).all() and np.isfinite(self.g).all()
+                    and np.isfinite(self.A).all() and np.isfinite(self.b).all()
+                    and np.isfinite(self.C).all() and not np.isnan(self.l).any()
+                    and not np.isnan(self.u).any() and not np.isnan(self.lb).any()
+                    and not np.isnan(self.ub).any())
+
+    def max_violation(self, x: np.ndarray) -> float:
+        """Largest constraint violation at x (equality residual, inequality and box excess)."""
+        worst = 0.0
+        if self.n_eq:
+            worst = max(worst, float(np.abs(self.A @ x - self.b).max()))
+        if self.n_in:
+            cx = self.C @ x
+            worst = max(worst, float(np.maximum(self.l - cx, cx - self.u).max()))
+        if self.n:
+            worst = max(worst, float(np.maximum(self.lb - x, x - self.ub).max()))
+        return max(worst, 0.0)
+
+
+class QPFormulation:
+    """Stacks tasks and constraints into one :class:`DenseQP` of fixed dimensions.
+
+    Args:
+        layout: the decision vector's blocks.
+        tasks: least-squares terms (at least one; their sum must make H positive
+            definite on the feasible set for solvers that need it, e.g. quadprog).
+        equalities, inequalities, bounds: constraints.
+
+    Dimensions are fixed here; :meth:`build` only overwrites the preallocated buffers
+    and checks each term's shapes (a wrong shape raises ``ValueError`` naming the term).
+    """
+
+    def __init__(self, layout: VariableLayout, tasks: Sequence[Task],
+                 equalities: Sequence[Equality] = (), inequalities: Sequence[Inequality] = (),
+                 bounds: Sequence[Bound] = ()) -> None:
+        if not tasks:
+            raise ValueError("a QP formulation needs at least one task")
+        self.layout = layout
+        self.tasks = tuple(tasks)
+        self.equalities = tuple(equalities)
+        self.inequalities = tuple(inequalities)
+        self.bounds = tuple(bounds)
+        n = layout.size
+        for bound in self.bounds:
+            idx = np.asarray(bound.indices)
+            if idx.size and (idx.min() < 0 or idx.max() >= n):
+                raise ValueError(f"bound {bound.name!r}: indices outside 0..{n - 1}")
+        self.qp = DenseQP.zeros(n, sum(e.dim for e in self.equalities),
+                                sum(c.dim for c in self.inequalities))
+        # scratch buffers, one per task, so that build() allocates nothing of size n x n
+        self._weighted = [np.zeros((t.dim, n)) for t in self.tasks]
+        self._weights = [np.broadcast_to(np.asarray(t.weight, float), (t.dim,)).copy()
+                         for t in self.tasks]
+        self._hess = np.zeros((n, n))
+        self._grad = np.zeros(n)
+        for t, w in zip(self.tasks, self._weights, strict=True):
+            if (w < 0).any() or not np.isfinite(w).all():
+                raise ValueError(f"task {t.name!r}: weights must be finite and >= 0, got {w}")
+
+    def build(self, ctx: TickContext) -> DenseQP:
+        """Evaluate every term at ``ctx`` and write the QP into the preallocated buffers."""
+        qp, n = self.qp, self.qp.n
+        qp.H.fill(0.0)
+        qp.g.fill(0.0)
+        constant = 0.0
+        for task, w, wa in zip(self.tasks, self._weights, self._weighted, strict=True):
+            a_mat, b_vec = task.residual(ctx)
+            _check(task.name, "A", a_mat, (task.dim, n))
+            _check(task.name, "b", b_vec, (task.dim,))
+            np.multiply(a_mat, w[:, None], out=wa)
+            np.matmul(a_mat.T, wa, out=self._hess)
+            qp.H += self._hess
+            np.matmul(b_vec, wa, out=self._grad)
+            qp.g -= self._grad
+            constant += float(b_vec @ (w * b_vec))
+        qp.H *= 2.0
+        qp.g *= 2.0
+        qp.constant = constant
+        row = 0
+        for eq in self.equalities:
+            a_mat, b_vec = eq.equality(ctx)
+            _check(eq.name, "A", a_mat, (eq.dim, n))
+            _check(eq.name, "b", b_vec, (eq.dim,))
+            qp.A[row:row + eq.dim] = a_mat
+            qp.b[row:row + eq.dim] = b_vec
+            row += eq.dim
+        row = 0
+        for ineq in self.inequalities:
+            c_mat, lo, hi = ineq.inequality(ctx)
+            _check(ineq.name, "C", c_mat, (ineq.dim, n))
+            _check(ineq.name, "l", lo, (ineq.dim,))
+            _check(ineq.name, "u", hi, (ineq.dim,))
+            qp.C[row:row + ineq.dim] = c_mat
+            qp.l[row:row + ineq.dim] = lo
+            qp.u[row:row + ineq.dim] = hi
+            row += ineq.dim
+        qp.lb.fill(-np.inf)
+        qp.ub.fill(np.inf)
+        for bound in self.bounds:
+            lo, hi = bound.bounds(ctx)
+            size = (len(bound.indices),)
+            _check(bound.name, "lb", lo, size)
+            _check(bound.name, "ub", hi, size)
+            idx = bound.indices
+            qp.lb[idx] = np.maximum(qp.lb[idx], lo)
+            qp.ub[idx] = np.minimum(qp.ub[idx], hi)
+        return qp
+
+
+def _check(term: str, what: str, array: np.ndarray, shape: tuple[int, ...]) -> None:
+    if np.shape(array) != shape:
+        raise ValueError(f"QP term {term!r}: {what} has shape {np.shape(array)}, "
+                         f"expected {shape}")

@@ -1,0 +1,256 @@
+"""QP solver backends chosen by name: ``"proxsuite"`` or ``"qpsolvers:<solver>"``.
+
+Every backend solves a :class:`~wbc.qp.problem.DenseQP` and returns a
+:class:`SolveResult`; it never raises for a numerical failure (the result says
+``success=False``), only for programming errors.
+
+* ``"proxsuite"`` (default) -- one persistent ``proxsuite.proxqp.dense.QP`` per backend
+  instance: ``init`` on the first tick, then ``update`` and a warm start from the
+  previous result (``WARM_START_WITH_PREVIOUS_RESULT``); native box constraints;
+  ``eps_abs = 1e-6``, ``eps_rel = 0`` and ``check_duality_gap = True`` (ProxQP's default
+  eps_abs = 1e-3 lets warm starts stop ~1e-3 off an active bound). The status is
+  checked every tick; after a failure the next tick re-initializes from scratch.
+* ``"qpsolvers:<name>"`` -- a one-shot call of ``qpsolvers.solve_problem`` for any
+  installed qpsolvers backend (daqp, quadprog, osqp, proxqp, ...), warm-started with
+  the previous solution where the backend uses one. Two-sided inequalities become
+  ``G x <= h`` rows (infinite sides dropped).
+
+``solve_time_s`` is the wall-clock time [s] of the backend call including data
+transfer (``update`` + ``solve`` for proxsuite; the whole ``solve_problem`` call for
+qpsolvers), measured with ``time.perf_counter``. ``iterations`` is -1 when the backend
+does not report it (daqp through qpsolvers). ``objective`` is the formulation's task
+cost at the returned x (same definition for every backend).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from wbc.qp.problem import DenseQP
+
+DEFAULT_SOLVER = "proxsuite"
+QPSOLVERS_PREFIX = "qpsolvers:"
+
+# tolerances passed to qpsolvers backends so that they are comparable to proxsuite's
+_QPSOLVERS_OPTIONS: dict[str, dict[str, Any]] = {
+    "osqp": {"eps_abs": 1e-6, "eps_rel": 0.0, "polish": False, "max_iter": 20000},
+    "proxqp": {"eps_abs": 1e-6, "eps_rel": 0.0, "check_duality_gap": True},
+}
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """Outcome of one QP solve.
+
+    Attributes:
+        x: primal solution (NaN-filled when nothing usable came back).
+        success: True only if the backend reports an optimal solution and x is finite.
+        status: backend status as text (e.g. ``"PROXQP_SOLVED"``, ``"found"``).
+        iterations: solver iterations, -1 if the backend does not report them.
+        solve_time_s: wall-clock time of the backend call [s].
+        objective: task cost at x (NaN if x is not finite).
+    """
+
+    x: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    objective: float
+
+
+@runtime_checkable
+class QPSolver(Protocol):
+    """A QP backend. ``solve`` may keep state between calls (warm starts)."""
+
+    name: str
+
+    def solve(self, qp: DenseQP) -> SolveResult:
+        """Solve ``qp``; never raises for numerical failures."""
+        ...
+
+    def reset(self) -> None:
+        """Forget warm-start state (called before each run)."""
+        ...
+
+
+def available_solvers() -> list[str]:
+    """Names accepted by :func:`make_solver` on this installation."""
+    names = []
+    try:
+        import proxsuite  # noqa: F401
+
+        names.append(DEFAULT_SOLVER)
+    except ImportError:  # pragma: no cover - depends on installation
+        pass
+    try:
+        import qpsolvers
+
+        names += [QPSOLVERS_PREFIX + s for s in qpsolvers.available_solvers]
+    except ImportError:  # pragma: no cover - depends on installation
+        pass
+    return names
+
+
+def make_solver(name: str) -> QPSolver:
+    """The backend called ``name``; raises ``AllocatorSpecError`` listing the valid names."""
+    from wbc.registry import AllocatorSpecError
+
+    available = available_solvers()
+    if not isinstance(name, str) or name not in available:
+        raise AllocatorSpecError("controller.qp_solver", name,
+                                 f"unknown QP solver; available: {', '.join(available)}")
+    if name == DEFAULT_SOLVER:
+        return ProxsuiteSolver()
+    return QpsolversSolver(name.removeprefix(QPSOLVERS_PREFIX))
+
+
+def _objective(qp: DenseQP, x: np.ndarray) -> float:
+    return qp.objective(x) if np.isfinite(x).all() else float("nan")
+
+
+class ProxsuiteSolver:
+    """Persistent, warm-started ProxQP dense solver (see module docstring).
+
+    Args:
+        eps_abs: absolute primal/dual residual tolerance.
+        eps_rel: relative tolerance (0: purely absolute).
+        max_iter: iteration cap; hitting it is a failure.
+        check_duality_gap: also require the duality gap below tolerance.
+        warm_start: warm-start each tick from the previous result.
+    """
+
+    name = DEFAULT_SOLVER
+
+    def __init__(self, eps_abs: float = 1e-6, eps_rel: float = 0.0, max_iter: int = 1000,
+                 check_duality_gap: bool = True, warm_start: bool = True) -> None:
+        from proxsuite import proxqp
+
+        self._proxqp = proxqp
+        self.eps_abs, self.eps_rel, self.max_iter = eps_abs, eps_rel, max_iter
+        self.check_duality_gap, self.warm_start = check_duality_gap, warm_start
+        self._solver: Any = None
+        self._dims: tuple[int, int, int] | None = None
+        self.initializations = 0
+        """How many times the persistent QP was (re)built; 1 for a clean run."""
+
+    def reset(self) -> None:
+        """Drop the persistent QP; the next solve calls ``init`` again."""
+        self._solver, self._dims = None, None
+
+    def _create(self, qp: DenseQP) -> Any:
+        proxqp = self._proxqp
+        solver = proxqp.dense.QP(qp.n, qp.n_eq, qp.n_in, True)
+        s = solver.settings
+        s.eps_abs, s.eps_rel, s.max_iter = self.eps_abs, self.eps_rel, self.max_iter
+        s.eps_duality_gap_abs, s.eps_duality_gap_rel = self.eps_abs, 0.0
+        s.check_duality_gap = self.check_duality_gap
+        s.initial_guess = (proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                           if self.warm_start else proxqp.InitialGuess.NO_INITIAL_GUESS)
+        s.verbose = False
+        self.initializations += 1
+        return solver
+
+    def solve(self, qp: DenseQP) -> SolveResult:
+        """``init`` (first tick or after a failure) or ``update``, then ``solve``."""
+        dims = (qp.n, qp.n_eq, qp.n_in)
+        eq = (qp.A, qp.b) if qp.n_eq else (None, None)
+        ineq = (qp.C, qp.l, qp.u) if qp.n_in else (None, None, None)
+        start = time.perf_counter()
+        try:
+            if self._solver is None or self._dims != dims:
+                self._solver = self._create(qp)
+                self._dims = dims
+                self._solver.init(qp.H, qp.g, *eq, *ineq, qp.lb, qp.ub)
+            else:
+                self._solver.update(qp.H, qp.g, *eq, *ineq, qp.lb, qp.ub)
+            self._solver.solve()
+        except Exception as exc:  # proxsuite raises on malformed input
+            self.reset()
+            return SolveResult(np.full(qp.n, np.nan), False, f"exception: {exc}", -1,
+                               time.perf_counter() - start, float("nan"))
+        elapsed = time.perf_counter() - start
+        results = self._solver.results
+        x = np.array(results.x, dtype=float)
+        status = results.info.status
+        ok = status == self._proxqp.QPSolverOutput.PROXQP_SOLVED and bool(np.isfinite(x).all())
+        if not ok:
+            self.reset()  # never warm start from a failed result
+        return SolveResult(x, ok, status.name, int(results.info.iter), elapsed,
+                           _objective(qp, x))
+
+
+class QpsolversSolver:
+    """One-shot solve through ``qpsolvers.solve_problem`` with backend ``backend``.
+
+    Args:
+        backend: a name in ``qpsolvers.available_solvers``.
+        options: keyword arguments for the backend (defaults set comparable tolerances
+            for osqp and proxqp).
+    """
+
+    def __init__(self, backend: str, **options: Any) -> None:
+        import qpsolvers
+
+        if backend not in qpsolvers.available_solvers:
+            raise ValueError(f"qpsolvers has no installed backend {backend!r}")
+        self._qpsolvers = qpsolvers
+        self.backend = backend
+        self.name = QPSOLVERS_PREFIX + backend
+        self.options = {**_QPSOLVERS_OPTIONS.get(backend, {}), **options}
+        self._sparse = backend not in qpsolvers.dense_solvers
+        self._previous: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous solution (used as ``initvals``)."""
+        self._previous = None
+
+    def _problem(self, qp: DenseQP) -> Any:
+        g_rows, h_rows = None, None
+        if qp.n_in:
+            upper, lower = np.isfinite(qp.u), np.isfinite(qp.l)
+            if upper.any() or lower.any():
+                g_rows = np.vstack([qp.C[upper], -qp.C[lower]])
+                h_rows = np.concatenate([qp.u[upper], -qp.l[lower]])
+        lb = qp.lb if np.isfinite(qp.lb).any() else None
+        ub = qp.ub if np.isfinite(qp.ub).any() else None
+        a_eq, b_eq = (qp.A, qp.b) if qp.n_eq else (None, None)
+        p_mat = qp.H
+        if self._sparse:
+            from scipy import sparse
+
+            p_mat = sparse.csc_matrix(p_mat)
+            g_rows = None if g_rows is None else sparse.csc_matrix(g_rows)
+            a_eq = None if a_eq is None else sparse.csc_matrix(a_eq)
+        return self._qpsolvers.Problem(p_mat, qp.g, g_rows, h_rows, a_eq, b_eq, lb, ub)
+
+    def solve(self, qp: DenseQP) -> SolveResult:
+        """Build a ``qpsolvers.Problem`` and call ``solve_problem``."""
+        start = time.perf_counter()
+        try:
+            solution = self._qpsolvers.solve_problem(
+                self._problem(qp), solver=self.backend, initvals=self._previous,
+                **self.options)
+        except Exception as exc:  # qpsolvers raises e.g. ProblemError, ValueError
+            self.reset()
+            return SolveResult(np.full(qp.n, np.nan), False, f"exception: {exc}", -1,
+                               time.perf_counter() - start, float("nan"))
+        elapsed = time.perf_counter() - start
+        x = (np.full(qp.n, np.nan) if solution.x is None
+             else np.asarray(solution.x, dtype=float).copy())
+        ok = bool(solution.found) and bool(np.isfinite(x).all())
+        self._previous = x if ok else None
+        return SolveResult(x, ok, "found" if ok else "not found", _iterations(solution.extras),
+                           elapsed, _objective(qp, x))
+
+
+def _iterations(extras: dict) -> int:
+    info = extras.get("info")
+    for value in (getattr(info, "iter", None), extras.get("iterations")):
+        if value is not None:
+            return int(np.ravel(value)[0])
+    return -1
