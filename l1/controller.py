@@ -3,13 +3,15 @@
 One control step, in order (at t_k = k dt, with X_k measured):
 
 1. every ``T_s / dt`` steps: sigma = Gamma (Xhat_k - X_k), then held constant;
-2. u_k = C_f xf_k + D_f [sigma1; sigma2; drive_k; 0]  (the filter output);
+2. u_k = C_f xf_k + D_f [sigma1; sigma2; drive_k]  (the filter output);
 3. the caller applies u_k, possibly saturated, and reports what it applied;
-4. xf_{k+1} = A_f xf_k + B_f [sigma; drive_k; u_applied - u_k],
+4. xf_{k+1} = A_f xf_k + B_f [sigma; drive_k],
    Xhat_{k+1} = A_d Xhat_k + B_d [omega0 u_applied + sigma1; sigma2].
 
-Feeding the applied input to both the predictor and the filter (step 4) is what keeps
-the adaptive law from winding up when an actuator limit binds.
+Feeding the applied input to the predictor (step 4) keeps the estimates sigma equal to
+the true uncertainty when an actuator limit binds (fed the command instead, sigma would
+absorb the saturation deficit and the loop would wind up); the filter is a stable
+low-pass of (sigma, drive), so its state stays bounded whatever the actuators do.
 """
 
 from __future__ import annotations
@@ -62,7 +64,7 @@ class L1AdaptiveController:
         error = self.x_hat - x
         if self._k % self.design.steps_per_adaptation == 0:
             self.sigma = self._gamma @ error
-        inputs = np.concatenate([self.sigma, drive, np.zeros(self.design.m)])
+        inputs = np.concatenate([self.sigma, drive])
         u = self._cf @ self.filter_state + self._df @ inputs
         self._pending = (u, inputs)
         return L1Step(u=u, sigma=self.sigma.copy(), prediction_error=error)
@@ -74,7 +76,6 @@ class L1AdaptiveController:
         u, inputs = self._pending
         applied = u if u_applied is None else np.asarray(u_applied, float)
         m = self.design.m
-        inputs[-m:] = applied - u
         self.filter_state = self._af @ self.filter_state + self._bf @ inputs
         sigma1, sigma2 = self.sigma[:m], self.sigma[m:]
         self.x_hat = self._ad @ self.x_hat + self._bd @ np.concatenate(

@@ -140,7 +140,7 @@ class L1Design:
 
     @cached_property
     def control_law(self) -> control.StateSpace:
-        """Continuous filter from (sigma1, sigma2, drive, delta) to u; see l1.filters."""
+        """Continuous filter from (sigma1, sigma2, drive) to u; see l1.filters."""
         return l1_control_law(self.a_m, self.b_m, self.b_um, self.c, self.k, self.d,
                               self.omega0, self.use_eta2m)
 

@@ -2,15 +2,18 @@
 
 The L1 control law (design.md section 2, paper eqs. 13-14) is
 
-    u(s) = -K D(s) eta(s),   eta = omega0 u_applied + sigma1 + eta2m - drive,
+    u(s) = -K D(s) eta(s),   eta = omega0 u + sigma1 + eta2m - drive,
     eta2m(s) = H_m(s)^-1 H_um(s) sigma2(s),
 
-with H_m = C (sI - A_m)^-1 B_m and H_um = C (sI - A_m)^-1 B_um. Writing
-u_applied = u + delta (delta = what saturation removed) and solving the omega0 u loop
-algebraically gives one proper linear system from (sigma1, sigma2, drive, delta) to u:
+with H_m = C (sI - A_m)^-1 B_m and H_um = C (sI - A_m)^-1 B_um. Solving the omega0 u
+loop algebraically gives one proper linear system from (sigma1, sigma2, drive) to u:
 
-    u = G(s) (sigma1 + H_m^-1 H_um sigma2 - drive + omega0 delta),
-    G(s) = -(I + K D omega0)^-1 K D.
+    u = G(s) (sigma1 + H_m^-1 H_um sigma2 - drive),   G(s) = -(I + K D omega0)^-1 K D.
+
+G is a stable low-pass (C(s) = -G is the L1 filter), so u stays bounded when an
+actuator saturates; the saturation reaches the law through the predictor, which is fed
+the applied input (see :mod:`l1.controller`). Feeding the applied input into the
+omega0 u loop instead would integrate the saturation deficit (wind-up) for D = 1/s.
 
 H_m^-1 H_um is improper in general (for the paper's A_m it is m_hat (s + 1.4) per axis);
 only the product G H_m^-1 H_um has to be proper, which is what :func:`l1_control_law`
@@ -84,38 +87,49 @@ def _entries(sys: control.StateSpace | control.TransferFunction) -> list[list]:
 
 
 def _clean(tf: control.TransferFunction) -> control.TransferFunction:
-    """Cancel common poles and zeros and drop negligible coefficients."""
+    """Cancel common poles and zeros; normalize to a monic denominator.
+
+    A numerator that is negligible against the denominator (round-off of an exact
+    zero) becomes 0; leading numerator coefficients that are round-off are trimmed.
+    """
     num = np.atleast_1d(np.squeeze(tf.num[0][0])).astype(float)
     den = np.atleast_1d(np.squeeze(tf.den[0][0])).astype(float)
-    scale = np.max(np.abs(den))
-    num = np.where(np.abs(num) < _TOL * max(scale, np.max(np.abs(num), initial=0.0)), 0.0, num)
-    if not np.any(num):
+    if np.max(np.abs(num), initial=0.0) <= 1e-14 * np.max(np.abs(den)):
         return control.tf([0.0], [1.0])
-    out = control.tf(np.trim_zeros(num, "f"), np.trim_zeros(den, "f")).minreal(tol=1e-7)
-    lead = out.den[0][0][0]
-    return control.tf(np.asarray(out.num[0][0]) / lead, np.asarray(out.den[0][0]) / lead)
+    lead = np.argmax(np.abs(num) > 1e-13 * np.max(np.abs(num)))
+    out = control.tf(num[lead:], np.trim_zeros(den, "f")).minreal(tol=1e-7)
+    lead_den = out.den[0][0][0]
+    return control.tf(np.asarray(out.num[0][0]) / lead_den,
+                      np.asarray(out.den[0][0]) / lead_den)
 
 
 def _is_zero(tf: control.TransferFunction) -> bool:
     return not np.any(np.abs(tf.num[0][0]) > 0.0)
 
 
-def _solve(lhs: list[list], rhs: list[list]) -> list[list]:
-    """Solve lhs(s) X(s) = rhs(s) over SISO rational functions (Gauss-Jordan)."""
-    n = len(lhs)
-    a = [row[:] + rhs_row[:] for row, rhs_row in zip(lhs, rhs, strict=True)]
-    for col in range(n):
-        pivot = max(range(col, n), key=lambda r: _magnitude(a[r][col]))
-        if _is_zero(a[pivot][col]):
-            raise L1DesignError("c", "C (sI - A_m)^-1 B_m", "H_m(s) is singular: not invertible")
-        a[col], a[pivot] = a[pivot], a[col]
-        p = a[col][col]
-        a[col] = [_clean(x / p) for x in a[col]]
-        for r in range(n):
-            if r != col and not _is_zero(a[r][col]):
-                f = a[r][col]
-                a[r] = [_clean(x - f * y) for x, y in zip(a[r], a[col], strict=True)]
-    return [row[n:] for row in a]
+def _poly_from_values(fn, degree: int, radius: float) -> np.ndarray:
+    """Coefficients (highest first) of the polynomial p of degree <= ``degree`` with
+    p(s) = fn(s), by interpolation at points on a circle of ``radius`` (one FFT)."""
+    count = degree + 1
+    phase = np.exp(1j * np.pi / count)  # half-step rotation keeps points off the real axis
+    points = radius * phase * np.exp(2j * np.pi * np.arange(count) / count)
+    values = np.array([fn(p) for p in points])
+    scaled = np.fft.fft(values) / count  # c_k (radius * phase)^k
+    coeffs = (scaled / (radius * phase) ** np.arange(count)).real
+    size = np.abs(scaled)
+    coeffs[size < 1e-10 * size.max()] = 0.0
+    return np.trim_zeros(coeffs[::-1], "f") if np.any(coeffs) else np.zeros(1)
+
+
+def _polynomial_matrix(a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """s -> C adj(sI - A) B = det(sI - A) C (sI - A)^-1 B (a polynomial matrix)."""
+    n = a.shape[0]
+
+    def value(s: complex) -> np.ndarray:
+        shifted = s * np.eye(n) - a
+        return np.linalg.det(shifted) * (c @ np.linalg.solve(shifted, b))
+
+    return value
 
 
 def _magnitude(tf: control.TransferFunction) -> float:
@@ -140,12 +154,33 @@ def _matmul(a: list[list], b: list[list]) -> list[list]:
 def unmatched_to_matched(
     a_m: np.ndarray, b_m: np.ndarray, b_um: np.ndarray, c: np.ndarray
 ) -> list[list[control.TransferFunction]]:
-    """Entries of H_m(s)^-1 H_um(s) (m x (n-m)), possibly improper."""
-    zeros_m = np.zeros((c.shape[0], b_m.shape[1]))
-    zeros_um = np.zeros((c.shape[0], b_um.shape[1]))
-    h_m = _entries(control.ss(a_m, b_m, c, zeros_m))
-    h_um = _entries(control.ss(a_m, b_um, c, zeros_um))
-    return _solve(h_m, h_um)
+    """Entries of H_m(s)^-1 H_um(s) (m x (n-m)), possibly improper.
+
+    With N(s) = C adj(sI - A_m) B, H_m^-1 H_um = N_m^-1 N_um, so by Cramer's rule entry
+    (i, j) is det(N_m with column i replaced by N_um[:, j]) / det(N_m): ratios of
+    polynomials of degree <= m (n - 1), found by interpolation, then reduced.
+    """
+    n, m = b_m.shape
+    n_m = _polynomial_matrix(a_m, b_m, c)
+    n_um = _polynomial_matrix(a_m, b_um, c)
+    degree = m * (n - 1)
+    radius = 1.5 * max(1.0, float(np.max(np.abs(np.linalg.eigvals(a_m)))))
+    den = _poly_from_values(lambda s: np.linalg.det(n_m(s)), degree, radius)
+    if not np.any(den):
+        raise L1DesignError("c", c.tolist(), "H_m(s) = C (sI - A_m)^-1 B_m is singular")
+    out = []
+    for i in range(m):
+        row = []
+        for j in range(b_um.shape[1]):
+            def replaced(s: complex, i: int = i, j: int = j) -> complex:
+                mat = n_m(s).copy()
+                mat[:, i] = n_um(s)[:, j]
+                return np.linalg.det(mat)
+
+            num = _poly_from_values(replaced, degree, radius)
+            row.append(_clean(control.tf(num, den)))
+        out.append(row)
+    return out
 
 
 def l1_control_law(
@@ -160,14 +195,13 @@ def l1_control_law(
 ) -> control.StateSpace:
     """The whole L1 filter as one proper continuous-time state-space system.
 
-    Inputs, in order: sigma1 (m), sigma2 (n - m), drive (m), delta (m); output: u (m).
-    ``delta = u_applied - u`` lets saturation reach the filter (no wind-up). With
+    Inputs, in order: sigma1 (m), sigma2 (n - m), drive (m); output: u (m). With
     ``use_eta2m = False`` the sigma2 columns are zero (eta2m dropped).
     """
     m = b_m.shape[1]
     n_um = b_um.shape[1]
     g = filter_loop(d, k, omega0)
-    b_shared = np.hstack([g.B, -g.B, g.B @ omega0])  # sigma1, drive, delta
+    b_shared = np.hstack([g.B, -g.B])  # sigma1, drive
     if use_eta2m and n_um > 0:
         g_p = _matmul(_entries(g), unmatched_to_matched(a_m, b_m, b_um, c))
         for i, row in enumerate(g_p):
@@ -187,10 +221,10 @@ def l1_control_law(
     a = np.block([[g.A, np.zeros((ng, npp))], [np.zeros((npp, ng)), gp_ss.A]])
     b = np.block([
         [b_shared[:, :m], np.zeros((ng, n_um)), b_shared[:, m:]],
-        [np.zeros((npp, m)), gp_ss.B, np.zeros((npp, 2 * m))],
+        [np.zeros((npp, m)), gp_ss.B, np.zeros((npp, m))],
     ])
     cmat = np.hstack([g.C, gp_ss.C])
-    dmat = np.hstack([np.zeros((m, m)), gp_ss.D, np.zeros((m, 2 * m))])
+    dmat = np.hstack([np.zeros((m, m)), gp_ss.D, np.zeros((m, m))])
     law = control.ss(a, b, cmat, dmat)
     if law.nstates > 0:
         law = control.minreal(law, tol=1e-9, verbose=False)
