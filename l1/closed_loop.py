@@ -7,8 +7,8 @@ controller exactly as ``l1.controller`` and ``wbc.task_space`` run it, step k:
 1. X_k = C x_k; on adaptation steps (k mod N = 0, N = T_s / dt)
    sigma = Gamma (Xhat_k - X_k), otherwise sigma is held;
 2. drive_k = -K_PD dX_k for drives ``"pd"`` and ``"pd+kg"``, 0 for ``"kg"``;
-3. u_k = C_f xf_k + D_f [sigma; drive_k; 0];
-4. xf_{k+1} = A_f xf_k + B_f [sigma; drive_k; 0],
+3. u_k = C_f xf_k + D_f [sigma; drive_k];
+4. xf_{k+1} = A_f xf_k + B_f [sigma; drive_k],
    Xhat_{k+1} = A_d Xhat_k + B_d [omega0 u_k + sigma1; sigma2]  (the commanded u_k);
 5. the plant receives its input ``delay`` steps late.
 
