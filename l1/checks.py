@@ -286,7 +286,7 @@ def design_report(
         dom = res.continuous_eigenvalues[0]
         checks.append(CheckResult(
             "closed_loop_eigenvalues", res.stable, res.spectral_radius,
-            f"spectral radius over {res.period * 1e3:g} ms; slowest pole "
+            f"spectral radius over {res.period * 1e3:g} ms; least-damped pole "
             f"{dom.real:.4g}{dom.imag:+.4g}j 1/s"))
         dm = closed_loop.delay_margin(plant, design, k_pd, drive, max_delay, delay_on,
                                       control_period)
