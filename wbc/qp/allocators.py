@@ -78,6 +78,8 @@ class QPAllocator:
         self.feasibility_tol = float(feasibility_tol)
         self.failures = 0
         """Number of ticks that fell back to the safe command since the last reset."""
+        self.last_solution: SolveResult | None = None
+        """The backend's result of the latest tick (None if no QP was solved)."""
         self._form: QPFormulation | None = None
 
     # -- hooks for subclasses ---------------------------------------------------------
@@ -93,6 +95,17 @@ class QPAllocator:
         """Actuated efforts tau (na,) from the QP solution x."""
         assert self._form is not None
         return x[self._form.layout.slice("tau")]
+
+    def blocks(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """The decision vector x split into its named blocks (e.g. ``"a"``, ``"tau"``)."""
+        assert self._form is not None
+        layout = self._form.layout
+        return {name: x[layout.slice(name)] for name, _ in layout.blocks}
+
+    @property
+    def context(self) -> TickContext:
+        """The latest tick's context (its ``extras`` hold the targets the terms used)."""
+        return self._ctx
 
     # -- Allocator protocol -----------------------------------------------------------
 
@@ -127,6 +140,7 @@ class QPAllocator:
         ctx = self._ctx
         ctx.q, ctx.v, ctx.kin, ctx.force = q, v, kin, np.asarray(force, float)
         result: SolveResult | None = None
+        self.last_solution = None
         reason = ""
         try:
             if not (np.isfinite(ctx.force).all() and np.isfinite(q).all()
@@ -138,7 +152,7 @@ class QPAllocator:
                 if not qp.is_finite():
                     reason = "non-finite QP data"
                 else:
-                    result = self.solver.solve(qp)
+                    result = self.last_solution = self.solver.solve(qp)
                     if not result.success:
                         reason = result.status
                     elif qp.max_violation(result.x) > self.feasibility_tol:
@@ -195,27 +209,34 @@ class QPForceAllocator(QPAllocator):
 
     with P = (J J^T)^-1 J, so ``P S^T tau`` is the task force [N] the efforts realize
     (the least-squares ``force_from_efforts``) and ``P J^T F = F`` for a full-row-rank J.
-    Why this form: the error is measured where the command lives, in task space, so a
-    saturating command keeps the direction of the force as well as the limits allow,
-    whereas ``min ||tau - J^T F||^2`` (the other candidate) is separable and gives back
-    plain clipping. The small regularization r (``regularization``, default 1e-4) makes
-    H positive definite and fixes the null-space efforts of redundant robots.
-    With no bound active both terms vanish at tau = S J^T F, so the QP returns exactly
-    the paper's J^T F (to solver tolerance).
+    Why this form: the error is measured where the command lives, in task space
+    (per-axis weights ``force_weight`` [1/N^2]), whereas ``min ||tau - J^T F||^2`` (the
+    other candidate) is separable in the box and gives back plain clipping. The small
+    regularization r (``regularization``, default 1e-4) makes H positive definite and
+    fixes the null-space efforts of redundant robots. With no bound active both terms
+    vanish at tau = S J^T F, so the QP returns the paper's J^T F (to solver tolerance).
+
+    "Closest" is Euclidean and not direction-preserving: when the arm torque saturates,
+    the QP may add a sideways force that frees arm torque for the saturated axis. At
+    theta = 30 deg, F = (0, 100) N and an 8 N m arm limit, clipping realizes (0, 30.8) N
+    (error 69 N), qp_force (30.0, 48.1) N (error 60 N). Weight the axes to change that.
     """
 
     name = "qp_force"
 
     def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
                  solver: str = DEFAULT_SOLVER, selection: np.ndarray | None = None,
-                 regularization: float = 1e-4, feasibility_tol: float = 1e-4) -> None:
+                 regularization: float = 1e-4, force_weight: float | np.ndarray = 1.0,
+                 feasibility_tol: float = 1e-4) -> None:
         super().__init__(effort_limit, solver, selection, feasibility_tol)
         self.regularization = float(regularization)
+        self.force_weight = force_weight
 
     def formulation(self, robot: Robot) -> QPFormulation:
         """tau block; realized-force task, regularization to S J^T F, effort box."""
         layout = VariableLayout((("tau", self.selection.shape[0]),))
-        tasks = [RealizedForceTask(layout, self.selection, robot.task_dim),
+        tasks = [RealizedForceTask(layout, self.selection, robot.task_dim,
+                                   weight=self.force_weight),
                  BlockTargetTask(layout, "tau", "tau_jt", self.regularization,
                                  name="effort_regularization")]
         return QPFormulation(layout, tasks, bounds=[EffortBound(layout, self.limit)])

@@ -37,7 +37,7 @@ QPSOLVERS_PREFIX = "qpsolvers:"
 
 # tolerances passed to qpsolvers backends so that they are comparable to proxsuite's
 _QPSOLVERS_OPTIONS: dict[str, dict[str, Any]] = {
-    "osqp": {"eps_abs": 1e-6, "eps_rel": 0.0, "polish": False, "max_iter": 20000},
+    "osqp": {"eps_abs": 1e-6, "eps_rel": 0.0, "max_iter": 20000},
     "proxqp": {"eps_abs": 1e-6, "eps_rel": 0.0, "check_duality_gap": True},
 }
 

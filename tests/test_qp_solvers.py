@@ -1,0 +1,139 @@
+"""Backends: agreement, persistent warm start vs cold solves, failures, solver names."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from robots.planar_arm import configuration, planar_arm
+from tests.qp_helpers import random_states, state
+from wbc.qp import ProxsuiteSolver, QPForceAllocator, available_solvers, make_qp_allocator
+from wbc.registry import AllocatorSpecError, make_allocator
+
+ROBOT = planar_arm()
+LIMIT = np.array([40.0, 8.0])
+BACKENDS = ["qpsolvers:daqp", "qpsolvers:quadprog", "qpsolvers:proxqp", "qpsolvers:osqp"]
+
+
+@pytest.mark.parametrize("name", ["qp_force", "qp_dynamics"])
+@pytest.mark.parametrize("solver", BACKENDS)
+def test_backends_agree_with_proxsuite(name, solver) -> None:
+    if solver not in available_solvers():
+        pytest.skip(f"{solver} not installed")
+    reference = make_qp_allocator(name, effort_limit=LIMIT)
+    other = make_qp_allocator(name, effort_limit=LIMIT, solver=solver)
+    reference.reset(ROBOT)
+    other.reset(ROBOT)
+    for q, v, kin, force in random_states(ROBOT, 25, seed=2):
+        a, b = reference.allocate(force, kin, q, v), other.allocate(force, kin, q, v)
+        assert not a.info["fallback"] and not b.info["fallback"]
+        np.testing.assert_allclose(a.tau, b.tau, atol=2e-4)
+        assert a.info["objective"] == pytest.approx(b.info["objective"], rel=1e-4, abs=1e-4)
+
+
+def trajectory(ticks: int = 400):
+    """A smooth sweep of the arm with a command that saturates part of the time."""
+    for i in range(ticks):
+        t = i * 1e-3 * 5
+        theta = 0.5 + 0.6 * np.sin(2 * np.pi * 0.3 * t)
+        q = configuration(0.1 * np.sin(t), theta)
+        v = np.array([0.1 * np.cos(t), 0.6 * 2 * np.pi * 0.3 * np.cos(2 * np.pi * 0.3 * t)])
+        force = np.array([30.0 * np.sin(2 * t), 40.0 + 30.0 * np.sin(3 * t)])
+        yield q, v, ROBOT.kinematics(q, v), force
+
+
+@pytest.mark.parametrize("name", ["qp_force", "qp_dynamics"])
+def test_persistent_warm_start_matches_cold_solves(name) -> None:
+    warm = make_qp_allocator(name, effort_limit=LIMIT)
+    cold = make_qp_allocator(name, effort_limit=LIMIT)
+    warm.reset(ROBOT)
+    cold.reset(ROBOT)
+    cold.solver = ProxsuiteSolver(warm_start=False)
+    saturated = 0
+    for q, v, kin, force in trajectory():
+        cold.solver.reset()  # a fresh init every tick
+        a, b = warm.allocate(force, kin, q, v), cold.allocate(force, kin, q, v)
+        assert not a.info["fallback"] and not b.info["fallback"]
+        # eps_abs = 1e-6: warm starts may stop a few 1e-6 off an active bound
+        np.testing.assert_allclose(a.tau, b.tau, atol=5e-5)
+        saturated += a.saturated
+    assert warm.solver.initializations == 1  # one init, then update + warm start
+    assert 50 < saturated < 350
+
+
+def test_nan_command_falls_back_to_a_finite_command(caplog) -> None:
+    allocator = make_qp_allocator("qp_dynamics", effort_limit=LIMIT)
+    allocator.reset(ROBOT)
+    q, v, kin = state(ROBOT, 30.0)
+    with caplog.at_level(logging.WARNING, logger="wbc.qp.allocators"):
+        result = allocator.allocate(np.array([np.nan, 10.0]), kin, q, v)
+    assert result.info["fallback"] and result.info["status"] == "non-finite input"
+    np.testing.assert_array_equal(result.tau, np.zeros(2))
+    assert allocator.failures == 1 and "QP failed" in caplog.text
+    good = allocator.allocate(np.array([0.0, 10.0]), kin, q, v)
+    assert not good.info["fallback"]
+
+
+def test_solver_failure_falls_back_to_clipped_jt_and_recovers(caplog) -> None:
+    allocator = QPForceAllocator(effort_limit=LIMIT)
+    allocator.reset(ROBOT)
+    allocator.solver = ProxsuiteSolver(max_iter=1)  # too few iterations for an active bound
+    q, v, kin = state(ROBOT, 30.0)
+    force = np.array([0.0, 100.0])
+    with caplog.at_level(logging.WARNING, logger="wbc.qp.allocators"):
+        result = allocator.allocate(force, kin, q, v)
+    info = result.info
+    assert info["fallback"] and info["status"] == "PROXQP_MAX_ITER_REACHED"
+    assert set(info) >= {"status", "iterations", "solve_time_s", "objective", "fallback"}
+    np.testing.assert_allclose(result.tau, np.clip(kin.jacobian.T @ force, -LIMIT, LIMIT))
+    assert result.saturated and "PROXQP_MAX_ITER_REACHED" in caplog.text
+    allocator.solver = ProxsuiteSolver()
+    assert not allocator.allocate(force, kin, q, v).info["fallback"]
+
+
+def test_exception_in_a_term_falls_back() -> None:
+    allocator = make_qp_allocator("qp_force", effort_limit=LIMIT)
+    allocator.reset(ROBOT)
+    q, v, kin = state(ROBOT, 89.99999)  # J^T nearly singular is fine; make J J^T singular:
+    singular = type(kin)(kin.position, kin.velocity, np.zeros((2, 2)), kin.bias_acceleration)
+    result = allocator.allocate(np.array([1.0, 1.0]), singular, q, v)
+    assert result.info["fallback"] and result.info["status"].startswith("exception")
+    np.testing.assert_array_equal(result.tau, np.zeros(2))
+
+
+def test_infeasible_qp_falls_back() -> None:
+    """Joint limit demands more braking than the effort limit allows."""
+    from robots.planar_arm import PlanarArmParams, build_planar_arm_model
+    from robots.robot import Robot
+
+    model = build_planar_arm_model(PlanarArmParams())
+    model.upperPositionLimit = np.array([10.0, np.deg2rad(31.0)])
+    model.lowerPositionLimit = np.array([-10.0, -np.pi])
+    limited = Robot(model=model, ee_frame="ee", task_axes=(0, 2), base_joint="base_x")
+    for solver in ("proxsuite", "qpsolvers:daqp"):
+        allocator = make_qp_allocator("qp_dynamics", effort_limit=[50.0, 5.0], solver=solver)
+        allocator.reset(limited)
+        q, v, kin = state(limited, 30.0, 0.0, (0.0, 3.0))
+        result = allocator.allocate(np.array([0.0, 10.0]), kin, q, v)
+        assert result.info["fallback"], solver
+        assert (np.abs(result.tau) <= [50.0, 5.0]).all()
+
+
+def test_unknown_solver_lists_the_available_ones() -> None:
+    with pytest.raises(AllocatorSpecError) as err:
+        make_qp_allocator("qp_force", solver="qpsolvers:nosuch")
+    assert err.value.field == "controller.qp_solver" and err.value.value == "qpsolvers:nosuch"
+    for name in ("proxsuite", "qpsolvers:daqp", "qpsolvers:quadprog"):
+        assert name in err.value.reason
+    with pytest.raises(AllocatorSpecError, match="controller.qp_solver"):
+        make_allocator("qp_dynamics", None, "cplex")
+    with pytest.raises(AllocatorSpecError, match="controller.allocator"):
+        make_qp_allocator("qp_magic")
+
+
+def test_registry_builds_the_qp_allocators() -> None:
+    for name, cls in (("qp_force", "QPForceAllocator"), ("qp_dynamics", "QPDynamicsAllocator")):
+        allocator = make_allocator(name, LIMIT, "qpsolvers:daqp")
+        assert type(allocator).__name__ == cls and allocator.solver.name == "qpsolvers:daqp"
