@@ -1,0 +1,149 @@
+"""What a robot looks like: named primitive shapes attached to named frames.
+
+A :class:`Drawable` is the whole description the viewer needs: shapes fixed in link
+frames, a placement function ``q -> {link: 4x4 world pose}``, and which world axes the
+task vectors (``r``, ``u`` of a :class:`~scenarios.log.RunLog`) live on. Nothing here
+imports meshcat; a URDF/mesh robot can be added as another Drawable whose shapes are
+meshes and whose placements come from Pinocchio's forward kinematics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+import pinocchio as pin
+
+from robots.planar_arm import PlanarArmParams, build_planar_arm_model
+from robots.robot import Robot
+
+ShapeKind = Literal["box", "cylinder", "sphere"]
+
+
+@dataclass(frozen=True)
+class Shape:
+    """One primitive, rigidly attached to a link frame.
+
+    Attributes:
+        name: scene-tree name of the shape (unique within its link).
+        link: frame the shape is attached to.
+        kind: ``box`` (size = x, y, z lengths [m]), ``cylinder`` (size = length, radius [m],
+            axis along the shape frame's y, as in three.js) or ``sphere`` (size = (radius,) [m]).
+        size: dimensions [m], see ``kind``.
+        offset: pose of the shape's centre in the link frame (4x4, translation in m).
+        tint: ``"primary"`` takes the controller's colour, ``"dark"`` a darker shade of it,
+            ``"neutral"`` is grey whatever the controller.
+    """
+
+    name: str
+    link: str
+    kind: ShapeKind
+    size: tuple[float, ...]
+    offset: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
+    tint: Literal["primary", "dark", "neutral"] = "primary"
+
+
+class Drawable(Protocol):
+    """The drawable description of one robot (see the module docstring)."""
+
+    shapes: tuple[Shape, ...]
+    task_axes: tuple[int, ...]
+    """World axes (0 = x, 1 = y, 2 = z) of the task vectors r and u."""
+
+    def placements(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """World pose (4x4, m) of every link that carries shapes, at configuration q."""
+        ...
+
+    def base_position(self, q: np.ndarray) -> np.ndarray:
+        """World point [m] where an external push on the base is drawn."""
+        ...
+
+
+def translation(p) -> np.ndarray:
+    """4x4 homogeneous translation by p [m]."""
+    m = np.eye(4)
+    m[:3, 3] = p
+    return m
+
+
+def _along_x(length: float) -> np.ndarray:
+    """Offset of a cylinder of ``length`` [m] from the link origin along local +x."""
+    m = translation([length / 2.0, 0.0, 0.0])
+    m[:3, :3] = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # local y -> x
+    return m
+
+
+class PinocchioFrames:
+    """Placements of named frames of a Pinocchio model (shared by every Drawable)."""
+
+    def __init__(self, model: pin.Model, links: tuple[str, ...]) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.frame_ids = {name: model.getFrameId(name) for name in links}
+        for name, fid in self.frame_ids.items():
+            if fid >= model.nframes:
+                raise ValueError(f"frame {name!r} is not in model {model.name!r}")
+
+    def __call__(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return {name: self.data.oMf[fid].homogeneous.copy() for name, fid in
+                self.frame_ids.items()}
+
+
+class PlanarArmDrawable:
+    """The paper's base + arm + object as a base block, a rod and a sphere.
+
+    q = [x_b, theta] (m, rad); theta is measured from +x towards +z (rotation about -y),
+    so the object sits at (x_b + l cos theta, 0, l sin theta). The block is drawn just
+    below the pivot, the sphere's volume grows with the object mass (5 kg: 3.5 cm radius).
+    """
+
+    task_axes = (0, 2)
+
+    def __init__(self, params: PlanarArmParams | None = None) -> None:
+        self.params = params or PlanarArmParams()
+        length = self.params.arm_length
+        radius = 0.035 * (self.params.object_mass / 5.0) ** (1.0 / 3.0)
+        self.shapes = (
+            Shape("block", "base", "box", (0.16, 0.10, 0.07), translation([0.0, 0.0, -0.045])),
+            Shape("pivot", "base", "sphere", (0.018,), tint="neutral"),
+            Shape("rod", "arm_link", "cylinder", (length, 0.012), _along_x(length)),
+            Shape("object", "arm_link", "sphere", (float(np.clip(radius, 0.015, 0.08)),),
+                  translation([length, 0.0, 0.0]), tint="dark"),
+        )
+        self._frames = PinocchioFrames(build_planar_arm_model(self.params), ("base", "arm_link"))
+
+    @classmethod
+    def from_robot(cls, robot: Robot) -> PlanarArmDrawable:
+        """Geometry of a :func:`robots.planar_arm.planar_arm` robot (arm length from ``ee``)."""
+        frame = robot.model.frames[robot.ee_frame_id]
+        return cls(PlanarArmParams(arm_length=float(np.linalg.norm(frame.placement.translation))))
+
+    def placements(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        return self._frames(q)
+
+    def base_position(self, q: np.ndarray) -> np.ndarray:
+        return np.array([float(q[0]), 0.0, -0.045])
+
+
+def params_from_plant(plant: dict) -> PlanarArmParams:
+    """:class:`PlanarArmParams` from a scenario's ``plant`` table (extra keys ignored)."""
+    names = {f.name for f in dataclasses.fields(PlanarArmParams)}
+    return PlanarArmParams(**{k: float(v) for k, v in plant.items() if k in names})
+
+
+def drawable_for(obj) -> Drawable:
+    """A Drawable for PlanarArmParams, a planar-arm Robot, a scenario dict or a Drawable."""
+    if isinstance(obj, PlanarArmParams):
+        return PlanarArmDrawable(obj)
+    if isinstance(obj, Robot):
+        if obj.model.name != "planar_base_arm":
+            raise ValueError(f"no drawable description for robot model {obj.model.name!r} yet")
+        return PlanarArmDrawable.from_robot(obj)
+    if isinstance(obj, dict):
+        return PlanarArmDrawable(params_from_plant(obj.get("plant", {})))
+    if hasattr(obj, "shapes") and hasattr(obj, "placements"):
+        return obj
+    raise TypeError(f"cannot draw a {type(obj).__name__}")
