@@ -13,6 +13,7 @@ from pathlib import Path
 
 from l1.errors import L1DesignError
 from scenarios import report
+from scenarios.checks import design_report_text
 from scenarios.config import builtin_names, load_scenario, read_raw
 from scenarios.schema import ScenarioError
 from wbc.registry import AllocatorSpecError
@@ -53,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
             return _list()
         if args.command == "check":
             scenario = load_scenario(args.scenario, args.set)
-            print(report.design_report_text(scenario))
+            print(design_report_text(scenario))
             return 0
         if args.command == "run":
             return _run(args)

@@ -95,7 +95,8 @@ class L1Config:
         k: filter gain K = k I [1/s].
         adaptation_period: T_s [s].
         filter: ``"integrator"`` (D = 1/s) or ``"second_order"`` (D = w_f / (s (s + w_f))).
-        filter_bandwidth: w_f of the second-order filter [rad/s].
+        filter_bandwidth: w_f of the second-order filter [rad/s]; the default 2 k makes
+            C(s) = k w_f / (s^2 + w_f s + k w_f) a Butterworth low-pass.
         eta2m: include eta2m = H_m^-1 H_um sigma2 in the control law.
         omega_range: [low, high] of the input gain omega the checks must cover [-].
     """
@@ -104,7 +105,7 @@ class L1Config:
     k: float = 50.0
     adaptation_period: float = 0.01
     filter: str = "integrator"
-    filter_bandwidth: float = 200.0
+    filter_bandwidth: float = 100.0
     eta2m: bool = True
     omega_range: list[float] = field(default_factory=lambda: [0.5, 2.0])
 

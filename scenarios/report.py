@@ -6,6 +6,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from scenarios.checks import controller_reports
 from scenarios.config import Scenario, load_scenario
 from scenarios.log import RunLog
 from scenarios.metrics import compute_metrics
@@ -44,6 +45,8 @@ def run_scenario(s: Scenario, controllers: list[str], out: Path) -> ScenarioResu
             messages.append(log.message)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     (out / "scenario.json").write_text(json.dumps(s.to_dict(), indent=2))
+    checks = {name: rep.to_dict() for name, rep in controller_reports(s, controllers).items()}
+    (out / "checks.json").write_text(json.dumps(checks, indent=2))
     figure = tracking_figure(list(logs.values()), f"{s.name}: {s.description}",
                              out / f"{s.name}.png")
     return ScenarioResult(metrics=metrics, logs=logs, figure=figure, messages=messages)
@@ -131,10 +134,3 @@ def noise_markdown(noise: dict[str, dict]) -> str:
     lines = ["| " + " | ".join(_NOISE_HEADER) + " |", "|" + "---|" * len(_NOISE_HEADER)]
     lines += ["| " + " | ".join(r) + " |" for r in _noise_rows(noise)]
     return "\n".join(lines)
-
-
-def design_report_text(s: Scenario) -> str:
-    """The design checks of scenario ``s`` as printable text."""
-    from scenarios.checks import scenario_design_report
-
-    return scenario_design_report(s).format()

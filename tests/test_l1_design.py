@@ -35,7 +35,8 @@ def test_phi_is_the_integral_of_the_matrix_exponential():
 
 
 def test_adaptation_cancels_the_prediction_error_one_period_ahead():
-    # With sigma = Gamma Xtilde and no uncertainty, Xtilde(T_s) = e^{A T_s} Xtilde + Phi B sigma = 0.
+    # With sigma = Gamma Xtilde and no uncertainty:
+    # Xtilde(T_s) = e^{A T_s} Xtilde + Phi B sigma = 0.
     d = paper_design()
     rng = np.random.default_rng(0)
     for _ in range(5):

@@ -38,8 +38,9 @@ def test_kinematics_and_jacobian_against_finite_differences(params):
     robot = planar_arm(params)
     q, v = np.array([0.1, 0.4]), np.array([0.3, -0.7])
     kin = robot.kinematics(q, v)
-    l, th = params.arm_length, q[1]
-    np.testing.assert_allclose(kin.position, [q[0] + l * np.cos(th), l * np.sin(th)], atol=1e-14)
+    length, th = params.arm_length, q[1]
+    np.testing.assert_allclose(kin.position, [q[0] + length * np.cos(th), length * np.sin(th)],
+                               atol=1e-14)
     eps = 1e-7
     jac_fd = np.column_stack([
         (robot.kinematics(q + eps * e, v).position - robot.kinematics(q - eps * e, v).position)
@@ -48,7 +49,7 @@ def test_kinematics_and_jacobian_against_finite_differences(params):
     np.testing.assert_allclose(kin.velocity, kin.jacobian @ v, atol=1e-14)
     # Jdot v for x_e = x_b + l cos(theta), z_e = l sin(theta).
     np.testing.assert_allclose(kin.bias_acceleration,
-                               [-l * np.cos(th) * v[1] ** 2, -l * np.sin(th) * v[1] ** 2],
+                               [-length * np.cos(th) * v[1] ** 2, -length * np.sin(th) * v[1] ** 2],
                                atol=1e-12)
 
 

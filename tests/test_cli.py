@@ -1,0 +1,113 @@
+"""The l1wbc command line: outputs, overrides, bad input and divergence."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenarios.cli import main
+from scenarios.log import RunLog
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "scenarios", *args], capture_output=True,
+                          text=True, cwd=cwd or ROOT, timeout=300)
+
+
+def test_run_writes_metrics_series_and_figure(tmp_path):
+    out = tmp_path / "fig6"
+    code = main(["run", "paper-fig6", "--controller", "l1pd", "--out", str(out),
+                 "--set", "duration=3.0"])
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    m = metrics["l1pd"]
+    for key in ("rms_error_mm", "max_error_mm", "ss_error_mm", "peak_effort", "settle_time_s"):
+        assert key in m
+    assert len(m["ss_error_mm"]) == 2 and len(m["peak_effort"]) == 2
+    log = RunLog.load(out / "l1pd.npz")
+    assert log.t.shape == (3000,) and log.sigma.shape == (3000, 4)
+    for name in ("t", "q", "v", "X", "r", "u", "tau", "sigma"):
+        assert name in log.arrays
+    assert log.scenario["disturbance"]["amplitude"] == 5.0
+    assert (out / "paper-fig6.png").stat().st_size > 10_000
+
+
+def test_set_overrides_reach_the_simulation(tmp_path):
+    main(["run", "paper-fig4", "--controller", "pd", "--out", str(tmp_path), "--set",
+          "plant.object_mass=10.0", "--set", "duration=4.0", "--set", "command.delta=[0.1, 0.0]"])
+    m = json.loads((tmp_path / "metrics.json").read_text())["pd"]
+    assert m["ss_error_mm"][1] == pytest.approx((0.2 + 10.0) * 9.81, rel=0.05)
+    log = RunLog.load(tmp_path / "pd.npz")
+    np.testing.assert_allclose(log.r[-1] - log.r[0], [0.1, 0.0], atol=1e-12)
+
+
+def test_list_names_every_builtin():
+    result = _cli("list")
+    assert result.returncode == 0
+    for n in (3, 4, 5, 6, 7):
+        assert f"paper-fig{n}" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["run", "paper-fig4", "--set", "plant.objet_mass=5"], "plant.objet_mass"),
+        (["run", "paper-fig4", "--set", "plant.object_mass=-2"], "plant.object_mass = -2.0"),
+        (["run", "paper-fig4", "--set", "plant.object_mass='heavy'"], "must be a number"),
+        (["run", "paper-fig4", "--set", "duration=true"], "duration"),
+        (["run", "paper-fig4", "--set", "controller.l1.a_m_block=[[0,1],[1,-1.4]]"], "a_m"),
+        (["run", "paper-fig4", "--set", "command.delta=[0.0, 0.2]"], "out of the arm's reach"),
+        (["run", "paper-fig4", "--set", "command.delta=[0.0, 0.147]"], "singularity"),
+        (["run", "paper-fig4", "--set", "initial.theta_deg=90"], "initial.theta_deg"),
+        (["run", "no/such/file.toml"], "no/such/file.toml"),
+        (["run", "paper-fig4", "--controller", "lqr"], "lqr"),
+        (["check", "paper-fig4", "--set", "controller.expected_mass=0"], "expected_mass"),
+    ],
+)
+def test_bad_input_is_one_clear_message_and_exit_2(args, needle, tmp_path):
+    result = _cli(*args, "--out", str(tmp_path)) if args[0] == "run" else _cli(*args)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert needle in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_misspelt_key_gets_a_suggestion(tmp_path):
+    result = _cli("run", "paper-fig4", "--set", "plant.objet_mass=5", "--out", str(tmp_path))
+    assert "did you mean 'object_mass'" in result.stderr
+
+
+def test_bad_scenario_file_is_reported(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "bad"\n[plant]\nobject_mass = "five"\n')
+    result = _cli("run", str(bad), "--out", str(tmp_path / "o"))
+    assert result.returncode == 2 and "plant.object_mass = 'five'" in result.stderr
+
+
+def test_diverging_run_stops_says_when_and_keeps_its_data(tmp_path):
+    # Negative damping on z: the loop is unstable, the run must stop and still write.
+    out = tmp_path / "div"
+    result = _cli("run", "paper-fig4", "--controller", "pd", "--out", str(out), "--set",
+                  "controller.kpd=[[1000, 100, 0, 0], [0, 0, 1000, -60]]")
+    assert result.returncode == 1
+    assert "diverged at t = " in result.stderr and "Traceback" not in result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())["pd"]
+    assert metrics["status"] == "diverged"
+    log = RunLog.load(out / "pd.npz")
+    assert 10 < len(log.t) < 10_000
+    assert log.t[-1] == pytest.approx(metrics["final_time_s"])
+
+
+def test_check_prints_eq26_and_the_closed_loop_verdict():
+    result = _cli("check", "paper-fig4")
+    assert result.returncode == 0, result.stderr
+    assert "eq26_l1_norm" in result.stdout and "241.2" in result.stdout
+    assert "only a sufficient condition" in result.stdout
+    assert "stable up to 20 ms" in result.stdout  # L1+PD delay margin (linear analysis)
