@@ -201,12 +201,15 @@ class DenseQP:
         return float(0.5 * x @ self.H @ x + self.g @ x + self.constant)
 
     def is_finite(self) -> bool:
-        """False when any matrix or right-hand side holds NaN or inf (bounds may be inf)."""
-        return bool(np.isfinite(self.H).all() and np.isfinite(self.g).all()
-                    and np.isfinite(self.A).all() and np.isfinite(self.b).all()
-                    and np.isfinite(self.C).all() and not np.isnan(self.l).any()
-                    and not np.isnan(self.u).any() and not np.isnan(self.lb).any()
-                    and not np.isnan(self.ub).any())
+        """False when a matrix or right-hand side holds NaN or inf, or a bound holds NaN.
+
+        Uses sums (one reduction per array): an overflowing sum of huge entries (> 1e308)
+        also counts as not finite, which is what a solver would make of it too.
+        """
+        data = self.H.sum() + self.g.sum() + self.A.sum() + self.b.sum() + self.C.sum()
+        lower = self.l.sum() + self.lb.sum()  # -inf is allowed, NaN is not
+        upper = self.u.sum() + self.ub.sum()
+        return bool(np.isfinite(data) and not np.isnan(lower) and not np.isnan(upper))
 
     def max_violation(self, x: np.ndarray) -> float:
         """Largest constraint violation at x (equality residual, inequality and box excess)."""
@@ -231,7 +234,8 @@ class QPFormulation:
         equalities, inequalities, bounds: constraints.
 
     Dimensions are fixed here; :meth:`build` only overwrites the preallocated buffers
-    and checks each term's shapes (a wrong shape raises ``ValueError`` naming the term).
+    and, on the first call, checks each term's shapes (a wrong shape raises
+    ``ValueError`` naming the term; shapes are fixed by the protocol afterwards).
     """
 
     def __init__(self, layout: VariableLayout, tasks: Sequence[Task],
@@ -255,6 +259,7 @@ class QPFormulation:
         self._weighted = [np.zeros((t.dim, n)) for t in self.tasks]
         self._weights = [np.broadcast_to(np.asarray(t.weight, float), (t.dim,)).copy()
                          for t in self.tasks]
+        self._checked = False
         self._hess = np.zeros((n, n))
         self._grad = np.zeros(n)
         for t, w in zip(self.tasks, self._weights, strict=True):
@@ -264,13 +269,14 @@ class QPFormulation:
     def build(self, ctx: TickContext) -> DenseQP:
         """Evaluate every term at ``ctx`` and write the QP into the preallocated buffers."""
         qp, n = self.qp, self.qp.n
+        check = _check if not self._checked else _skip
         qp.H.fill(0.0)
         qp.g.fill(0.0)
         constant = 0.0
         for task, w, wa in zip(self.tasks, self._weights, self._weighted, strict=True):
             a_mat, b_vec = task.residual(ctx)
-            _check(task.name, "A", a_mat, (task.dim, n))
-            _check(task.name, "b", b_vec, (task.dim,))
+            check(task.name, "A", a_mat, (task.dim, n))
+            check(task.name, "b", b_vec, (task.dim,))
             np.multiply(a_mat, w[:, None], out=wa)
             np.matmul(a_mat.T, wa, out=self._hess)
             qp.H += self._hess
@@ -283,17 +289,17 @@ class QPFormulation:
         row = 0
         for eq in self.equalities:
             a_mat, b_vec = eq.equality(ctx)
-            _check(eq.name, "A", a_mat, (eq.dim, n))
-            _check(eq.name, "b", b_vec, (eq.dim,))
+            check(eq.name, "A", a_mat, (eq.dim, n))
+            check(eq.name, "b", b_vec, (eq.dim,))
             qp.A[row:row + eq.dim] = a_mat
             qp.b[row:row + eq.dim] = b_vec
             row += eq.dim
         row = 0
         for ineq in self.inequalities:
             c_mat, lo, hi = ineq.inequality(ctx)
-            _check(ineq.name, "C", c_mat, (ineq.dim, n))
-            _check(ineq.name, "l", lo, (ineq.dim,))
-            _check(ineq.name, "u", hi, (ineq.dim,))
+            check(ineq.name, "C", c_mat, (ineq.dim, n))
+            check(ineq.name, "l", lo, (ineq.dim,))
+            check(ineq.name, "u", hi, (ineq.dim,))
             qp.C[row:row + ineq.dim] = c_mat
             qp.l[row:row + ineq.dim] = lo
             qp.u[row:row + ineq.dim] = hi
@@ -303,12 +309,17 @@ class QPFormulation:
         for bound in self.bounds:
             lo, hi = bound.bounds(ctx)
             size = (len(bound.indices),)
-            _check(bound.name, "lb", lo, size)
-            _check(bound.name, "ub", hi, size)
+            check(bound.name, "lb", lo, size)
+            check(bound.name, "ub", hi, size)
             idx = bound.indices
             qp.lb[idx] = np.maximum(qp.lb[idx], lo)
             qp.ub[idx] = np.minimum(qp.ub[idx], hi)
+        self._checked = True
         return qp
+
+
+def _skip(term: str, what: str, array: np.ndarray, shape: tuple[int, ...]) -> None:
+    pass
 
 
 def _check(term: str, what: str, array: np.ndarray, shape: tuple[int, ...]) -> None:
