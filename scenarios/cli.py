@@ -1,7 +1,8 @@
 """The ``l1wbc`` command line (also ``python -m scenarios``).
 
 Exit codes: 0 success; 1 a run diverged (its partial results are still written);
-2 bad input (one message naming the key and the value, no traceback).
+2 bad input (one message naming the key and the value, no traceback); 3 the run
+succeeded and was written, but the visualization failed.
 """
 
 from __future__ import annotations
@@ -34,9 +35,22 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="output folder (default: results/<name>)")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario value by dotted key, value parsed as TOML")
+    run.add_argument("--html", type=Path, metavar="FILE",
+                     help="also write a self-contained HTML replay (meshcat animation)")
+    run.add_argument("--viz", action="store_true",
+                     help="replay the rollouts in a live meshcat viewer (127.0.0.1)")
+    run.add_argument("--viz-host", default="127.0.0.1", metavar="HOST",
+                     help="address the viewer's web port binds to (give 0.0.0.0 explicitly "
+                          "to expose it)")
+    run.add_argument("--viz-port", type=int, default=7000, metavar="PORT")
+    run.add_argument("--realtime", action="store_true",
+                     help="with --viz: play at wall-clock speed (default: as fast as the "
+                          "viewer takes 30 frames per simulated second)")
 
     paper = sub.add_parser("paper", help="run the paper's five figure scenarios")
     paper.add_argument("--out", type=Path, default=Path("results/paper"))
+    paper.add_argument("--html", type=Path, metavar="DIR",
+                       help="also write one HTML replay per scenario into DIR")
 
     check = sub.add_parser("check", help="print the design checks without simulating")
     check.add_argument("scenario")
@@ -87,7 +101,38 @@ def _run(args: argparse.Namespace) -> int:
         print(f"l1wbc: {message}", file=sys.stderr)
     print(f"wrote {out}/ (metrics.json, {', '.join(c + '.npz' for c in controllers)}, "
           f"{result.figure.name})")
-    return 1 if result.messages else 0
+    logs = list(result.logs.values())
+    viz_ok = True
+    if args.html:
+        viz_ok &= _visualize(lambda viz: print(f"wrote {viz.export_html(logs, args.html)}"))
+    if args.viz:
+        viz_ok &= _visualize(lambda viz: _live(viz, logs, args))
+    if result.messages:
+        return 1
+    return 0 if viz_ok else 3
+
+
+def _visualize(action) -> bool:
+    """Run a visualization step; its failure is reported, results are already on disk."""
+    try:
+        import robots.viz as viz
+
+        action(viz)
+        return True
+    except Exception as exc:  # noqa: BLE001 - any viewer failure must not lose a run
+        print(f"l1wbc: visualization failed ({type(exc).__name__}: {exc}); the results "
+              "above are written", file=sys.stderr)
+        return False
+
+
+def _live(viz, logs, args: argparse.Namespace) -> None:
+    with viz.start_server(host=args.viz_host, port=args.viz_port,
+                          log_path=Path(args.out or "results") / "meshcat-server.log"
+                          ) as server:
+        print(f"meshcat viewer: {server.web_url} (log: {server.log_path})", flush=True)
+        viz.replay(logs, server, realtime=args.realtime)
+        if sys.stdin.isatty():
+            input("replay done; press Enter to stop the viewer ")
 
 
 def _paper(args: argparse.Namespace) -> int:
@@ -99,6 +144,10 @@ def _paper(args: argparse.Namespace) -> int:
         print(f"running {name}: {scenario.description}", flush=True)
         result = report.run_scenario(scenario, scenario.controllers, out / name)
         summary[name] = result.metrics
+        if args.html:
+            args.html.mkdir(parents=True, exist_ok=True)
+            _visualize(lambda viz, r=result, n=name: viz.export_html(
+                list(r.logs.values()), args.html / f"{n}.html"))
         for message in result.messages:
             failed = True
             print(f"l1wbc: {message}", file=sys.stderr)
