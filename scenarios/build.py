@@ -33,11 +33,14 @@ def plant_params(s: Scenario) -> PlanarArmParams:
 
 
 def controller_params(s: Scenario) -> PlanarArmParams:
-    """The controllers' model: the plant's kinematics with the expected object mass."""
-    p = plant_params(s)
-    return PlanarArmParams(base_mass=p.base_mass, arm_mass=p.arm_mass, arm_length=p.arm_length,
-                           arm_com_ratio=p.arm_com_ratio,
-                           object_mass=s.controller.expected_mass, gravity=p.gravity)
+    """The controllers' model: the plant's kinematics with the expected object mass and
+    the configured base/arm mass and gravity errors."""
+    p, c = plant_params(s), s.controller
+    scale = 1.0 + c.model_mass_error
+    return PlanarArmParams(base_mass=p.base_mass * scale, arm_mass=p.arm_mass * scale,
+                           arm_length=p.arm_length, arm_com_ratio=p.arm_com_ratio,
+                           object_mass=c.expected_mass,
+                           gravity=p.gravity * (1.0 + c.model_gravity_error))
 
 
 def plant_robot(s: Scenario) -> Robot:
@@ -83,13 +86,15 @@ def command(s: Scenario, start: np.ndarray) -> RampCommand:
 
 def push(s: Scenario):
     """World-frame force on the base [N] as a function of time, or None."""
-    amp, freq = s.disturbance.amplitude, s.disturbance.frequency
-    if amp == 0.0:
+    d = s.disturbance
+    amp, omega = d.amplitude, 2.0 * math.pi * d.frequency
+    step, t_step = d.step_amplitude, d.step_time
+    if amp == 0.0 and step == 0.0:
         return None
-    omega = 2.0 * math.pi * freq
 
     def force(t: float) -> np.ndarray:
-        return np.array([amp * math.sin(omega * t), 0.0, 0.0])
+        f = amp * math.sin(omega * t) + (step if t >= t_step else 0.0)
+        return np.array([f, 0.0, 0.0])
 
     return force
 

@@ -71,10 +71,35 @@ class CommandConfig:
 
 @dataclass(frozen=True)
 class DisturbanceConfig:
-    """Horizontal push on the base, amplitude * sin(2 pi frequency t) [N, Hz]."""
+    """Horizontal pushes on the base [N], world x.
+
+    Attributes:
+        amplitude, frequency: sinusoid amplitude * sin(2 pi frequency t) [N, Hz].
+        step_amplitude, step_time: a constant push of step_amplitude from step_time on [N, s].
+    """
 
     amplitude: float = 0.0
     frequency: float = 0.0
+    step_amplitude: float = 0.0
+    step_time: float = 0.0
+
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """Sensor and actuator faults (all off by default).
+
+    Attributes:
+        sensor_delay_steps: the controller sees the task state this many control steps late.
+        actuator_delay_steps: efforts reach the plant this many control steps late.
+        dropout_probability: per-step probability that a measurement is lost; the
+            controller then holds the last sample it received [-].
+        seed: random seed of the dropout process.
+    """
+
+    sensor_delay_steps: int = 0
+    actuator_delay_steps: int = 0
+    dropout_probability: float = 0.0
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -120,6 +145,9 @@ class ControllerConfig:
         kpd: K_PD, (k, 2k) on the interleaved error [N/m, N s/m].
         allocator: ``"jt"``, ``"qp_force"``, ``"qp_dynamics"`` or ``"pkg.module:Class"``.
         qp_solver: ``"proxsuite"`` or ``"qpsolvers:<name>"``.
+        model_mass_error: relative error of the base and arm masses in the controllers'
+            own model (0.1 = 10 % too heavy) [-]; used by model-based allocators.
+        model_gravity_error: relative error of gravity in the controllers' model [-].
         l1: the L1 law.
     """
 
@@ -129,6 +157,8 @@ class ControllerConfig:
         default_factory=lambda: [[1000.0, 100.0, 0.0, 0.0], [0.0, 0.0, 1000.0, 100.0]])
     allocator: str = "jt"
     qp_solver: str = "proxsuite"
+    model_mass_error: float = 0.0
+    model_gravity_error: float = 0.0
     l1: L1Config = field(default_factory=L1Config)
 
 
@@ -145,6 +175,7 @@ class Scenario:
     command: CommandConfig = field(default_factory=CommandConfig)
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
 
     def to_dict(self) -> dict:
@@ -274,6 +305,17 @@ def validate(s: Scenario) -> None:
     _non_negative("disturbance.frequency", s.disturbance.frequency)
     _non_negative("noise.position_std", s.noise.position_std)
     _non_negative("noise.velocity_std", s.noise.velocity_std)
+    _non_negative("disturbance.step_time", s.disturbance.step_time)
+    f = s.faults
+    for name in ("sensor_delay_steps", "actuator_delay_steps"):
+        if getattr(f, name) < 0:
+            raise ScenarioError(f"faults.{name}", getattr(f, name), "must be zero or positive")
+    if not 0.0 <= f.dropout_probability < 1.0:
+        raise ScenarioError("faults.dropout_probability", f.dropout_probability,
+                            "must lie in [0, 1)")
+    for name in ("model_mass_error", "model_gravity_error"):
+        if not getattr(ctl, name) > -1.0:
+            raise ScenarioError(f"controller.{name}", getattr(ctl, name), "must exceed -1")
     if len(c.delta) != 2:
         raise ScenarioError("command.delta", c.delta, "must be [dx, dz] in m")
     if not 0.0 <= c.t_start <= c.t_end:

@@ -11,7 +11,7 @@ plant integration). Arrays, with units (world frame, task axes as in the scenari
     r_pd       (N, 2k)    commanded [r_1, rdot_1, ...] [m, m/s]
     u          (N, k)     commanded task force [N]
     u_applied  (N, k)     task force the applied efforts realize [N]
-    tau        (N, nv)    applied joint efforts [N, N m]
+    tau        (N, nv)    joint efforts applied to the plant (after any actuator delay) [N, N m]
     sigma      (N, ns)    adaptive estimates [sigma1; sigma2] (ns = 0 without L1)
     push       (N, 3)     external force on the base [N]
     ee         (N, 3)     end-effector position in 3-D [m]

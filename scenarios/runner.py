@@ -1,14 +1,19 @@
 """Closed-loop simulation of one scenario with one controller.
 
 Per control step k (t_k = k dt): the plant's state is measured (task state with the
-scenario's noise), the task-space controller computes a force, the allocator turns it
-into efforts, the controller is told which force those efforts realize, and the plant
-integrates over dt with the efforts held. A run that leaves the plausible envelope
+scenario's noise, possibly delayed by ``faults.sensor_delay_steps`` or lost with
+probability ``faults.dropout_probability``, in which case the last sample is held), the
+task-space controller computes a force, the allocator turns it into efforts, the
+controller is told which force those efforts realize, and the plant integrates over dt
+with the efforts held (reaching it ``faults.actuator_delay_steps`` steps late; until
+the first command arrives the actuators give zero). A run that leaves the plausible envelope
 (non-finite state, EE error above ``DIVERGENCE_ERROR_M``) stops there; the log keeps
 everything computed up to that step and says when and why.
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 
@@ -33,7 +38,9 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     allocator = build.allocator(s)
     allocator.reset(ctrl_robot)
     rng = np.random.default_rng(s.noise.seed)
+    dropout_rng = np.random.default_rng(s.faults.seed)
     noise_std = np.tile([s.noise.position_std, s.noise.velocity_std], 2)
+    faults = s.faults
 
     dt = s.controller.control_period
     steps = int(round(s.duration / dt))
@@ -41,6 +48,10 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     reference = build.command(s, kin.position)
     push = plant.push
     controller.reset(kin.state)
+    sensor_line = deque([kin.state] * (faults.sensor_delay_steps + 1),
+                        maxlen=faults.sensor_delay_steps + 1)
+    actuator_line = deque([np.zeros(plant_robot.model.nv)] * faults.actuator_delay_steps)
+    held = kin.state
 
     nv, k = plant_robot.model.nv, ctrl_robot.task_dim
     n_sigma = getattr(getattr(controller, "design", None), "n", 0)
@@ -61,8 +72,13 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
         q, v = plant.state.q, plant.state.v
         kin = ctrl_robot.kinematics(q, v)
         x_true = kin.state
-        x_meas = x_true + rng.normal(0.0, 1.0, x_true.shape) * noise_std if noise_std.any() \
+        sample = x_true + rng.normal(0.0, 1.0, x_true.shape) * noise_std if noise_std.any() \
             else x_true
+        sensor_line.append(sample)
+        if faults.dropout_probability == 0.0 or dropout_rng.random() >= \
+                faults.dropout_probability:
+            held = sensor_line[0]
+        x_meas = held
         ref = reference(t)
         cmd = controller.command(x_meas, ref)
         result = allocator.allocate(cmd.force, kin, q, v)
@@ -75,21 +91,23 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
         arrays["X"][i], arrays["X_measured"][i] = x_true, x_meas
         arrays["r"][i], arrays["r_pd"][i] = ref.position, ref.pd
         arrays["u"][i], arrays["u_applied"][i] = cmd.force, result.applied_force
-        arrays["tau"][i] = result.tau
+        actuator_line.append(result.tau)
+        tau = actuator_line.popleft()
+        arrays["tau"][i] = tau
         arrays["sigma"][i] = cmd.sigma
         if push is not None:
             arrays["push"][i] = push(t)
         arrays["ee"][i, axes] = kin.position
 
         error = np.linalg.norm(kin.position - ref.position)
-        if not (np.all(np.isfinite(x_true)) and np.all(np.isfinite(result.tau))) \
+        if not (np.all(np.isfinite(x_true)) and np.all(np.isfinite(tau))) \
                 or error > DIVERGENCE_ERROR_M or np.max(np.abs(v)) > DIVERGENCE_SPEED:
             status = "diverged"
             message = (f"{controller_name} diverged at t = {t:.3f} s (EE error {error:.3g} m, "
                        f"max joint speed {np.max(np.abs(v)):.3g}); stopped")
             done = i + 1
             break
-        plant.step(result.tau, dt)
+        plant.step(tau, dt)
 
     if done < steps:
         arrays = {name: a[:done] for name, a in arrays.items()}
