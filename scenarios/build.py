@@ -16,6 +16,7 @@ from l1.filters import integrator_filter, second_order_filter
 from robots.planar_arm import PlanarArmParams, configuration, planar_arm
 from robots.robot import Robot
 from scenarios.config import Scenario
+from scenarios.schema import ScenarioError
 from wbc.allocation import Allocator
 from wbc.registry import make_allocator
 from wbc.task_space import CartesianPD, L1Cartesian, Reference, TaskSpaceController
@@ -122,7 +123,32 @@ def task_controller(name: str, s: Scenario, design: L1Design | None = None
     return L1Cartesian(design or l1_design(s), k_pd, DRIVE_OF[name])
 
 
-def allocator(s: Scenario) -> Allocator:
-    """The allocation step named by ``controller.allocator``."""
+def check_effort_limits(s: Scenario) -> None:
+    """Reject ``plant.effort_limit`` below the true gravity load of a hold.
+
+    The holds at the start and at the end of the command must be feasible: the limit
+    must exceed |g(q)| of the TRUE plant (its object mass) at both configurations.
+    """
+    if s.plant.effort_limit is None:
+        return
+    params = plant_params(s)
+    robot = planar_arm(params)
+    limit = np.asarray(s.plant.effort_limit, float)
+    start = initial_configuration(s)
+    z_end = params.arm_length * math.sin(start[1]) + s.command.delta[1]
+    end = configuration(0.0, math.asin(z_end / params.arm_length))
+    for label, q in (("start", start), ("end", end)):
+        load = np.abs(robot.gravity(q))
+        if np.any(load >= limit):
+            raise ScenarioError(
+                "plant.effort_limit", s.plant.effort_limit,
+                f"is below the gravity load at rest at the {label} of the command "
+                f"(theta = {math.degrees(q[1]):.1f} deg needs [{load[0]:.1f} N, "
+                f"{load[1]:.1f} N m] with the {params.object_mass} kg object)")
+
+
+def allocator(s: Scenario, name: str | None = None) -> Allocator:
+    """The allocation step ``name`` (default: ``controller.allocator``), limited to
+    ``plant.effort_limit``."""
     limit = None if s.plant.effort_limit is None else np.asarray(s.plant.effort_limit, float)
-    return make_allocator(s.controller.allocator, limit, s.controller.qp_solver)
+    return make_allocator(name or s.controller.allocator, limit, s.controller.qp_solver)

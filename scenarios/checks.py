@@ -14,7 +14,7 @@ import numpy as np
 from l1.checks import DesignReport, design_report
 from robots.linearize import linearize
 from scenarios import build
-from scenarios.config import Scenario
+from scenarios.config import Scenario, split_controller_spec
 
 
 def controller_reports(s: Scenario, controllers: list[str] | None = None
@@ -23,14 +23,19 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None
     plant = linearize(build.plant_robot(s), build.initial_configuration(s))
     k_pd = np.asarray(s.controller.kpd, float)
     design = build.l1_design(s)
+    by_name: dict[str, DesignReport] = {}
     out = {}
-    for name in controllers or s.controllers:
-        if name == "pd":
-            out[name] = design_report(None, k_pd, None, plant, tuple(s.controller.l1.omega_range),
-                                      control_period=s.controller.control_period)
-        else:
-            out[name] = design_report(design, k_pd, build.DRIVE_OF[name], plant,
-                                      tuple(s.controller.l1.omega_range))
+    for spec in controllers or s.controllers:
+        name = split_controller_spec(spec)[0]
+        if name not in by_name:
+            if name == "pd":
+                by_name[name] = design_report(None, k_pd, None, plant,
+                                              tuple(s.controller.l1.omega_range),
+                                              control_period=s.controller.control_period)
+            else:
+                by_name[name] = design_report(design, k_pd, build.DRIVE_OF[name], plant,
+                                              tuple(s.controller.l1.omega_range))
+        out[spec] = by_name[name]
     return out
 
 

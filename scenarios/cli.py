@@ -15,7 +15,7 @@ from pathlib import Path
 from l1.errors import L1DesignError
 from scenarios import report
 from scenarios.checks import design_report_text
-from scenarios.config import builtin_names, load_scenario, read_raw
+from scenarios.config import builtin_names, check_controller_spec, load_scenario, read_raw
 from scenarios.schema import ScenarioError
 from wbc.registry import AllocatorSpecError
 
@@ -31,7 +31,8 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run one scenario for one or more controllers")
     run.add_argument("scenario", help="built-in scenario name or path to a TOML file")
     run.add_argument("--controller", action="append", metavar="NAME",
-                     help="pd, l1, l1pd or l1pd_ff (repeatable; default: the file's list)")
+                     help="pd, l1, l1pd or l1pd_ff, optionally NAME@ALLOCATOR (repeatable; "
+                          "default: the file's list)")
     run.add_argument("--out", type=Path, help="output folder (default: results/<name>)")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario value by dotted key, value parsed as TOML")
@@ -91,9 +92,8 @@ def _list() -> int:
 def _run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.set)
     controllers = args.controller or scenario.controllers
-    for i, name in enumerate(controllers):
-        if name not in ("pd", "l1", "l1pd", "l1pd_ff"):
-            raise ScenarioError(f"--controller[{i}]", name, "must be one of pd, l1, l1pd, l1pd_ff")
+    for i, spec in enumerate(controllers):
+        check_controller_spec(f"--controller[{i}]", spec)
     out = args.out or Path("results") / scenario.name
     result = report.run_scenario(scenario, controllers, out)
     print(report.metrics_table({scenario.name: result.metrics}))

@@ -18,6 +18,8 @@ from typing import Any
 from scenarios.schema import ScenarioError, from_dict, to_dict
 
 CONTROLLERS = ("pd", "l1", "l1pd", "l1pd_ff")
+"""Task-space controller names. A run spec ``NAME@ALLOCATOR`` (e.g. ``l1pd@qp_force``)
+runs controller NAME with that allocator instead of ``controller.allocator``."""
 FILTERS = ("integrator", "second_order")
 MAX_ARM_ANGLE_DEG = 80.0
 """Commands must keep |theta| below this: the arm is singular when vertical (90 deg)."""
@@ -243,6 +245,9 @@ def load_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()
         apply_override(raw, *parse_override(assignment))
     scenario = from_dict(Scenario, raw)
     validate(scenario)
+    from scenarios.build import check_effort_limits  # needs Pinocchio; build imports us
+
+    check_effort_limits(scenario)
     return scenario
 
 
@@ -285,9 +290,8 @@ def validate(s: Scenario) -> None:
                             f"is longer than duration = {s.duration}")
     if not s.controllers:
         raise ScenarioError("controllers", s.controllers, "must name at least one controller")
-    for i, name in enumerate(s.controllers):
-        if name not in CONTROLLERS:
-            raise ScenarioError(f"controllers[{i}]", name, f"must be one of {CONTROLLERS}")
+    for i, spec in enumerate(s.controllers):
+        check_controller_spec(f"controllers[{i}]", spec)
     if len(ctl.kpd) != 2 or any(len(row) != 4 for row in ctl.kpd):
         raise ScenarioError("controller.kpd", ctl.kpd, "must be a 2 x 4 matrix")
     l1 = ctl.l1
@@ -322,6 +326,22 @@ def validate(s: Scenario) -> None:
         raise ScenarioError("command.t_end", c.t_end,
                             f"must satisfy 0 <= t_start ({c.t_start}) <= t_end")
     _check_reach(s)
+
+
+def split_controller_spec(spec: str) -> tuple[str, str | None]:
+    """``"l1pd@qp_force"`` -> (``"l1pd"``, ``"qp_force"``); no ``@`` -> (spec, None)."""
+    name, sep, allocator = spec.partition("@")
+    return name, (allocator if sep else None)
+
+
+def check_controller_spec(key: str, spec: str) -> None:
+    """Reject a run spec whose controller name is unknown or whose allocator is empty."""
+    name, allocator = split_controller_spec(spec)
+    if name not in CONTROLLERS:
+        raise ScenarioError(key, spec, f"controller must be one of {CONTROLLERS} "
+                            "(optionally NAME@ALLOCATOR)")
+    if allocator is not None and not allocator:
+        raise ScenarioError(key, spec, "names no allocator after '@'")
 
 
 def _check_reach(s: Scenario) -> None:

@@ -25,7 +25,8 @@ def tracking_figure(logs: list[RunLog], title: str, path: str | Path) -> Path:
         ax.plot(t, r[:, 0], color="C0", ls="--", lw=1.0, label="$r_x$")
         ax.plot(t, ee[:, 2], color="C3", label="$z_e$")
         ax.plot(t, r[:, 1], color="C3", ls="--", lw=1.0, label="$r_z$")
-        name = TITLES.get(log.controller, log.controller)
+        base, _, allocator = log.controller.partition("@")
+        name = TITLES.get(base, base) + (f" ({allocator})" if allocator else "")
         if log.status != "ok":
             name += f" ({log.status})"
         ax.set_title(name)

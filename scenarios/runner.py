@@ -19,7 +19,7 @@ import numpy as np
 
 from robots.plant import Plant
 from scenarios import build
-from scenarios.config import Scenario
+from scenarios.config import Scenario, split_controller_spec
 from scenarios.log import RunLog
 
 DIVERGENCE_ERROR_M = 1.0
@@ -29,13 +29,14 @@ DIVERGENCE_SPEED = 100.0
 
 
 def simulate(s: Scenario, controller_name: str) -> RunLog:
-    """Run ``controller_name`` on scenario ``s`` and return its :class:`RunLog`."""
+    """Run ``controller_name`` (``NAME`` or ``NAME@ALLOCATOR``) on ``s``; return its log."""
     plant_robot = build.plant_robot(s)
     ctrl_robot = build.controller_robot(s)
     plant = Plant(plant_robot, build.initial_configuration(s), integrator=s.plant.integrator,
                   substeps=s.plant.substeps, push=build.push(s))
-    controller = build.task_controller(controller_name, s)
-    allocator = build.allocator(s)
+    name, allocator_name = split_controller_spec(controller_name)
+    controller = build.task_controller(name, s)
+    allocator = build.allocator(s, allocator_name)
     allocator.reset(ctrl_robot)
     rng = np.random.default_rng(s.noise.seed)
     dropout_rng = np.random.default_rng(s.faults.seed)

@@ -111,3 +111,17 @@ def test_check_prints_eq26_and_the_closed_loop_verdict():
     assert "eq26_l1_norm" in result.stdout and "241.2" in result.stdout
     assert "only a sufficient condition" in result.stdout
     assert "stable up to 20 ms" in result.stdout  # L1+PD delay margin (linear analysis)
+
+
+def test_unknown_qp_solver_lists_the_available_ones(tmp_path):
+    result = _cli("run", "paper-limits", "--controller", "l1pd@qp_force", "--set",
+                  "controller.qp_solver=qpsolvers:nosuch", "--out", str(tmp_path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "qpsolvers:nosuch" in result.stderr and "proxsuite" in result.stderr
+
+
+def test_dotted_allocator_that_does_not_import_is_one_error(tmp_path):
+    result = _cli("run", "paper-fig4", "--controller", "l1pd@nosuchpkg.mod:Alloc",
+                  "--out", str(tmp_path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "nosuchpkg.mod" in result.stderr
