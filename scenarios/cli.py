@@ -50,6 +50,9 @@ def _parser() -> argparse.ArgumentParser:
 
     paper = sub.add_parser("paper", help="run the paper's five figure scenarios")
     paper.add_argument("--out", type=Path, default=Path("results/paper"))
+    paper.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a value in every paper scenario (e.g. "
+                            "controller.allocator=qp_force)")
     paper.add_argument("--html", type=Path, metavar="DIR",
                        help="also write one HTML replay per scenario into DIR")
 
@@ -140,7 +143,7 @@ def _paper(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     summary, failed = {}, False
     for name in PAPER_SCENARIOS:
-        scenario = load_scenario(name)
+        scenario = load_scenario(name, args.set)
         print(f"running {name}: {scenario.description}", flush=True)
         result = report.run_scenario(scenario, scenario.controllers, out / name)
         summary[name] = result.metrics
