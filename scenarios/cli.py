@@ -17,6 +17,7 @@ from scenarios import report
 from scenarios.checks import design_report_text
 from scenarios.config import builtin_names, check_controller_spec, load_scenario, read_raw
 from scenarios.schema import ScenarioError
+from scenarios.sweep import cli as sweep_cli
 from wbc.registry import AllocatorSpecError
 
 PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7")
@@ -61,6 +62,7 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
     sub.add_parser("list", help="list the built-in scenarios")
+    sweep_cli.add_parsers(sub)
     return parser
 
 
@@ -76,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "run":
             return _run(args)
+        if args.command in ("sweep", "sweep-plot"):
+            return sweep_cli.run(args)
         return _paper(args)
     except BAD_INPUT as exc:
         print(f"l1wbc: error: {exc}", file=sys.stderr)

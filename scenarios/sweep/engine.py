@@ -1,0 +1,225 @@
+"""Running a sweep's rows: local processes (default) or an existing Dask cluster.
+
+Both engines hand each (case, controller) to :func:`scenarios.sweep.worker.run_row` and
+write every completed row at once (:class:`scenarios.sweep.store.PartWriter`), so an
+interruption loses only what is in flight. Locally, a worker process that dies takes its
+in-flight rows with it: the pool is rebuilt and those rows are retried once, then recorded
+as ``"error"``. On Dask, the scheduler reschedules work of a lost worker itself and a row
+it gives up on (``KilledWorker``) is recorded as ``"error"``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import sys
+import time
+from collections import Counter, deque
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from scenarios.config import Scenario
+from scenarios.schema import ScenarioError
+from scenarios.sweep import store
+from scenarios.sweep.spec import Sweep
+from scenarios.sweep.worker import column_value, run_row
+
+ENGINES = ("local", "dask")
+CONNECT_TIMEOUT_S = 5.0
+"""How long to wait for a Dask scheduler before giving up [s]."""
+MAX_WORKER_DEATHS = 2
+"""A row in flight when this many worker processes died is recorded as an error."""
+PRELOAD = ["scenarios.sweep.worker", "scenarios.runner", "scenarios.metrics"]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One row to compute. timeout_s: its wall-clock limit [s]."""
+
+    case_id: str
+    params: dict[str, Any]
+    scenario: Scenario
+    controller: str
+    timeout_s: float
+
+    def run(self) -> dict[str, Any]:
+        return run_row(self.case_id, self.params, self.scenario, self.controller,
+                       self.timeout_s)
+
+    def error_row(self, message: str) -> dict[str, Any]:
+        params = {k: column_value(v) for k, v in self.params.items()}
+        return {"case_id": self.case_id, "controller": self.controller, **params,
+                "status": "error", "error": message, "wall_time_s": float("nan")}
+
+
+@dataclass
+class Summary:
+    """What a run did: rows computed now, skipped (already done), counts by status, wall [s]."""
+
+    computed: int = 0
+    skipped: int = 0
+    statuses: Counter = field(default_factory=Counter)
+    wall_s: float = 0.0
+
+    @property
+    def rows_per_s(self) -> float:
+        return self.computed / self.wall_s if self.wall_s > 0 else 0.0
+
+
+def pending_tasks(sweep: Sweep, done: set[tuple[str, str]]) -> list[Task]:
+    """The rows of ``sweep`` not in ``done``, in case order."""
+    return [Task(c.case_id, c.params, c.scenario, name, sweep.timeout_s)
+            for c in sweep.cases for name in sweep.controllers
+            if (c.case_id, name) not in done]
+
+
+def run_sweep(sweep: Sweep, out: Path, *, engine: str = "local", workers: int | None = None,
+              scheduler: str | None = None, resume: bool = False,
+              progress: bool | None = None) -> Summary:
+    """Run the rows of ``sweep`` missing from ``out`` and compact the results."""
+    if engine not in ENGINES:
+        raise ScenarioError("--engine", engine, f"must be one of {ENGINES}")
+    if workers is not None and workers < 1:
+        raise ScenarioError("--workers", workers, "must be at least 1")
+    client = _connect(scheduler) if engine == "dask" else None
+    done = store.prepare(Path(out), sweep, resume)
+    tasks = pending_tasks(sweep, done)
+    summary = Summary(skipped=len(done))
+    writer = store.PartWriter(Path(out))
+    bar = tqdm(total=len(tasks) + len(done), initial=len(done), unit="run", desc=sweep.name,
+               disable=not (sys.stderr.isatty() if progress is None else progress),
+               dynamic_ncols=True, smoothing=0.1)
+    start = time.perf_counter()
+
+    def record(rows: list[dict[str, Any]]) -> None:
+        writer.write(rows)
+        for row in rows:
+            summary.statuses[row["status"]] += 1
+        summary.computed += len(rows)
+        bar.update(len(rows))
+        bar.set_postfix({k: v for k, v in sorted(summary.statuses.items())}, refresh=False)
+
+    try:
+        if client is None:
+            _run_local(tasks, workers or os.cpu_count() or 1, record)
+        else:
+            _run_dask(client, tasks, record)
+    finally:
+        bar.close()
+        summary.wall_s = time.perf_counter() - start
+        if client is not None:
+            client.close()
+    store.compact(Path(out))
+    return summary
+
+
+# --- local processes -------------------------------------------------------------------
+
+
+def _worker_init() -> None:
+    """Leave Ctrl-C to the parent; die with the parent (Linux) instead of lingering."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    context = mp.get_context("forkserver") if "forkserver" in mp.get_all_start_methods() \
+        else mp.get_context("spawn")
+    if context.get_start_method() == "forkserver":
+        context.set_forkserver_preload(PRELOAD)
+    return ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init)
+
+
+def _run_local(tasks: list[Task], workers: int, record) -> None:
+    pending = deque(tasks)
+    deaths: Counter = Counter()
+    pool = _pool(workers)
+    in_flight: dict[Future, Task] = {}
+    try:
+        while pending or in_flight:
+            while pending and len(in_flight) < workers + 1:
+                task = pending.popleft()
+                in_flight[pool.submit(task.run)] = task
+            finished, _ = wait(in_flight, timeout=1.0, return_when=FIRST_COMPLETED)
+            rows, lost = [], []
+            for future in finished:
+                task = in_flight.pop(future)
+                try:
+                    rows.append(future.result())
+                except BrokenProcessPool:
+                    lost.append(task)
+                except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
+                    rows.append(task.error_row(f"{type(exc).__name__}: {exc}"))
+            if lost:  # a worker died: every row in flight is gone with the pool
+                lost.extend(in_flight.values())
+                in_flight.clear()
+                _stop(pool)
+                pool = _pool(workers)
+                for task in reversed(lost):
+                    key = (task.case_id, task.controller)
+                    deaths[key] += 1
+                    if deaths[key] >= MAX_WORKER_DEATHS:
+                        rows.append(task.error_row(f"worker process died {deaths[key]} "
+                                                   "times while running this case"))
+                    else:
+                        pending.appendleft(task)
+            record(rows)
+    finally:
+        _stop(pool)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Shut ``pool`` down now, terminating workers that still run a case."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=5.0)
+
+
+# --- Dask ------------------------------------------------------------------------------
+
+
+def _connect(address: str | None):
+    """A ``dask.distributed.Client`` for ``address``, or one clear ScenarioError."""
+    if not address:
+        raise ScenarioError("--scheduler", address, "is required with --engine dask "
+                            "(e.g. tcp://host:8786)")
+    try:
+        from dask.distributed import Client
+    except ImportError as exc:
+        raise ScenarioError("--engine", "dask", f"needs dask[distributed] ({exc})") from None
+    try:
+        return Client(address, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False)
+    except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ValueError by address
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ScenarioError("--scheduler", address, f"cannot be reached within "
+                            f"{CONNECT_TIMEOUT_S:g} s ({reason})") from None
+
+
+def _run_dask(client, tasks: list[Task], record) -> None:
+    from dask.distributed import as_completed
+
+    futures = {client.submit(Task.run, task, key=f"l1wbc-{task.case_id}-{task.controller}-"
+                             f"{os.getpid()}-{time.time_ns()}"): task for task in tasks}
+    try:
+        for future in as_completed(futures, loop=client.loop):
+            task = futures[future]
+            try:
+                row = future.result()
+            except Exception as exc:  # noqa: BLE001 - KilledWorker, lost data, ...
+                row = task.error_row(f"{type(exc).__name__}: {exc}")
+            record([row])
+    finally:
+        client.cancel(list(futures))
