@@ -1,7 +1,8 @@
 """``l1wbc sweep-plot``: heatmaps (two axes) or curves (one axis) of any metric, per controller.
 
 The metric of a cell / point is the median over the rows whose status is ``"ok"``
-(other axes, if any, are folded into that median and named in the title). Rows that
+(other axes, if any, are folded into that median and named in the title). Heatmaps share
+one colour scale across controllers; curve panels each scale their own y axis. Rows that
 diverged, timed out or failed are never averaged in: a heatmap cell where every row
 failed is left blank and crossed, one where some failed is marked with a dot and their
 count, and a curve marks the failed x values with a red cross at the top of its panel.
@@ -145,14 +146,13 @@ def _curves(panels, rows: dict[str, pd.DataFrame], metric: str, x: str, group: s
                 marked = True
         ax.set_xscale("log" if log_x else "linear")
         ax.set_yscale("log" if log_y else "linear")
+        if not log_y:
+            ax.ticklabel_format(axis="y", useOffset=False)
         ax.set_xlabel(x)
         ax.set_ylabel(metric)
         ax.set_title(name, fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    ylims = [ax.get_ylim() for ax in panels]
-    for ax in panels:
-        ax.set_ylim(min(lo for lo, _ in ylims), max(hi for _, hi in ylims))
 
 
 def _norm(values: np.ndarray) -> Normalize:
