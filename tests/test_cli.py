@@ -125,3 +125,11 @@ def test_dotted_allocator_that_does_not_import_is_one_error(tmp_path):
                   "--out", str(tmp_path))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert "nosuchpkg.mod" in result.stderr
+
+
+def test_class_that_is_not_an_allocator_is_one_error(tmp_path):
+    # OrderedDict(effort_limit=..., solver=...) constructs, but has no allocate().
+    result = _cli("run", "paper-fig4", "--controller", "l1pd@collections:OrderedDict",
+                  "--out", str(tmp_path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "does not satisfy the Allocator protocol" in result.stderr

@@ -101,3 +101,19 @@ def test_viewer_failure_keeps_the_results(tmp_path):
     assert "visualization failed" in result.stderr and "Traceback" not in result.stderr
     assert str(port) in result.stderr
     assert (tmp_path / "pd.npz").exists() and (tmp_path / "metrics.json").exists()
+
+
+@needs_browser
+def test_a_browser_that_disconnects_does_not_stop_the_replay(tmp_path):
+    from robots.viz import replay, start_server
+    from robots.viz.demo import demo_logs
+
+    logs = demo_logs(duration=2.0)
+    with start_server(port=None, zmq_port=None, log_path=tmp_path / "s.log") as server:
+        for _ in range(3):  # several disconnects: the stock server's pipe would fill up
+            with browser.page(server.web_url) as tab:
+                tab.wait_for_function("typeof viewer !== 'undefined'", timeout=15000)
+        started = time.monotonic()
+        replay(logs, viewer=server, realtime=False)  # completes, nobody watching
+        assert time.monotonic() - started < 30
+        assert server.alive()
