@@ -31,7 +31,12 @@ _EFOLDS = 32.0  # e-folds kept by the impulse-response horizon (e^-32 ~ 1e-14)
 _STEPS_PER_RADIAN = 20.0  # grid points per radian of the fastest live mode
 
 
-def l1_norm(sys: control.StateSpace) -> float:
+MAX_L1_NORM_STEPS = 400_000
+"""Step budget of :func:`l1_norm` (about 2 s); a lightly damped fast system gets a coarser
+grid instead of an unbounded run time."""
+
+
+def l1_norm(sys: control.StateSpace, max_steps: int = MAX_L1_NORM_STEPS) -> float:
     """L1 norm of a stable continuous LTI system: max_i sum_j ||h_ij||_1 (+ |D_ij|).
 
     The impulse response h(t) = C e^{At} B is stepped exactly (matrix exponential) on a
@@ -45,6 +50,10 @@ def l1_norm(sys: control.StateSpace) -> float:
     tail is below 1e-14 relative. Relative accuracy: about 1e-8 for a zeta = 0.05
     second-order system (hundreds of sign changes), 1e-10 or better for well damped
     ones (tested against closed forms); worse only near tangent zero crossings.
+
+    When that grid would need more than ``max_steps`` steps in all (a fast, very lightly
+    damped mode: many oscillations before it decays), every segment's step is coarsened
+    by the same factor to fit; the sign-change error then grows as that factor^4.
 
     Returns inf for a system with a pole in the closed right half-plane (after
     removing uncontrollable/unobservable modes).
@@ -75,12 +84,17 @@ def l1_norm(sys: control.StateSpace) -> float:
     x = b.copy()
     h = c @ x
     t = 0.0
+    segments = []
     for t_end in sorted(set(np.append(decay_time[decay_time < horizon], horizon))):
         if t_end <= t:
             continue
         alive = np.abs(eig[decay_time >= min(t_end, float(np.max(decay_time)))])
         dt = 1.0 / (_STEPS_PER_RADIAN * float(np.max(alive)))
-        steps = max(int(np.ceil((t_end - t) / dt)), 1)
+        segments.append((t, t_end, max(int(np.ceil((t_end - t) / dt)), 1)))
+        t = t_end
+    factor = max(1.0, sum(steps for _, _, steps in segments) / max_steps)
+    for t, t_end, steps in segments:
+        steps = max(int(np.ceil(steps / factor)), 1)
         dt = (t_end - t) / steps
         block = np.zeros((n + q, n + q))
         block[:n, :n] = a
@@ -98,7 +112,6 @@ def l1_norm(sys: control.StateSpace) -> float:
                     h[crossing], h_next[crossing], integral[crossing] / dt) * dt
             total += absolute
             h = h_next
-        t = t_end
     return float(np.max((total + feedthrough).sum(axis=1)))
 
 

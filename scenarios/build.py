@@ -100,13 +100,19 @@ def push(s: Scenario):
     return force
 
 
+def filter_bandwidth(s: Scenario) -> float:
+    """w_f of the second-order filter [rad/s]: the file's value, or 2 k (Butterworth C(s))."""
+    cfg = s.controller.l1
+    return cfg.filter_bandwidth if cfg.filter_bandwidth is not None else 2.0 * cfg.k
+
+
 def l1_design(s: Scenario) -> L1Design:
     """The L1 design of the scenario (paper structure, gains from the file)."""
     cfg = s.controller.l1
     if cfg.filter == "integrator":
         d = integrator_filter()
     else:
-        d = second_order_filter(cfg.filter_bandwidth)
+        d = second_order_filter(filter_bandwidth(s))
     block = np.asarray(cfg.a_m_block, float)
     return paper_design(
         s.controller.expected_mass, a_m=np.kron(np.eye(2), block), k=cfg.k * np.eye(2), d=d,

@@ -8,7 +8,6 @@ succeeded and was written, but the visualization failed.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -113,7 +112,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.html:
         viz_ok &= _visualize(lambda viz: print(f"wrote {viz.export_html(logs, args.html)}"))
     if args.viz:
-        viz_ok &= _visualize(lambda viz: _live(viz, logs, args))
+        viz_ok &= _visualize(lambda viz: _live(viz, logs, args, out))
     if result.messages:
         return 1
     return 0 if viz_ok else 3
@@ -132,10 +131,9 @@ def _visualize(action) -> bool:
         return False
 
 
-def _live(viz, logs, args: argparse.Namespace) -> None:
+def _live(viz, logs, args: argparse.Namespace, out: Path) -> None:
     with viz.start_server(host=args.viz_host, port=args.viz_port,
-                          log_path=Path(args.out or "results") / "meshcat-server.log"
-                          ) as server:
+                          log_path=out / "meshcat-server.log") as server:
         print(f"meshcat viewer: {server.web_url} (log: {server.log_path})", flush=True)
         viz.replay(logs, server, realtime=args.realtime)
         if sys.stdin.isatty():
@@ -158,13 +156,13 @@ def _paper(args: argparse.Namespace) -> int:
         for message in result.messages:
             failed = True
             print(f"l1wbc: {message}", file=sys.stderr)
-    noise = report.noise_study(out / "paper-noise")
+    noise = report.noise_study(out / "paper-noise", args.set)
     table = report.metrics_table(summary)
     noise_table = report.noise_table(noise)
     print(table)
     print()
     print(noise_table)
-    (out / "summary.json").write_text(json.dumps({"paper": summary, "noise": noise}, indent=2))
+    (out / "summary.json").write_text(report.to_json({"paper": summary, "noise": noise}))
     (out / "summary.md").write_text(report.metrics_markdown(summary) + "\n\n"
                                     + report.noise_markdown(noise) + "\n")
     print(f"wrote {out}/ (summary.json, summary.md, one folder per scenario with figure)")

@@ -8,6 +8,7 @@ Units are SI throughout; angles in scenario files are in degrees (``*_deg``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -122,8 +123,8 @@ class L1Config:
         k: filter gain K = k I [1/s].
         adaptation_period: T_s [s].
         filter: ``"integrator"`` (D = 1/s) or ``"second_order"`` (D = w_f / (s (s + w_f))).
-        filter_bandwidth: w_f of the second-order filter [rad/s]; the default 2 k makes
-            C(s) = k w_f / (s^2 + w_f s + k w_f) a Butterworth low-pass.
+        filter_bandwidth: w_f of the second-order filter [rad/s]; absent means 2 k, which
+            makes C(s) = k w_f / (s^2 + w_f s + k w_f) a Butterworth low-pass.
         eta2m: include eta2m = H_m^-1 H_um sigma2 in the control law.
         omega_range: [low, high] of the input gain omega the checks must cover [-].
     """
@@ -132,7 +133,7 @@ class L1Config:
     k: float = 50.0
     adaptation_period: float = 0.01
     filter: str = "integrator"
-    filter_bandwidth: float = 100.0
+    filter_bandwidth: float | None = None
     eta2m: bool = True
     omega_range: list[float] = field(default_factory=lambda: [0.5, 2.0])
 
@@ -264,8 +265,27 @@ def _non_negative(key: str, value: float) -> None:
         raise ScenarioError(key, value, "must be zero or positive")
 
 
+MAX_STEPS = 10_000_000
+"""At most this many control steps per run (duration / control_period)."""
+MAX_OMEGA = 1e3
+"""Upper end allowed for ``controller.l1.omega_range``."""
+
+
+def _finite_numbers(node: Any, prefix: str = "") -> None:
+    """Every number anywhere in the scenario must be finite."""
+    if dataclasses.is_dataclass(node):
+        for f in dataclasses.fields(node):
+            _finite_numbers(getattr(node, f.name), f"{prefix}.{f.name}" if prefix else f.name)
+    elif isinstance(node, list):
+        for i, item in enumerate(node):
+            _finite_numbers(item, f"{prefix}[{i}]")
+    elif isinstance(node, float) and not math.isfinite(node):
+        raise ScenarioError(prefix, node, "must be a finite number")
+
+
 def validate(s: Scenario) -> None:
     """Range and consistency checks beyond types; raises :class:`ScenarioError`."""
+    _finite_numbers(s)
     p, c, ctl = s.plant, s.command, s.controller
     for name in ("base_mass", "arm_mass", "arm_length", "object_mass", "gravity"):
         _positive(f"plant.{name}", getattr(p, name))
@@ -288,6 +308,13 @@ def validate(s: Scenario) -> None:
     if ctl.control_period > s.duration:
         raise ScenarioError("controller.control_period", ctl.control_period,
                             f"is longer than duration = {s.duration}")
+    steps = s.duration / ctl.control_period
+    if steps > MAX_STEPS:
+        raise ScenarioError("duration", s.duration, f"needs {steps:.3g} control steps; at most "
+                            f"{MAX_STEPS:.0e} per run")
+    for key, seed in (("noise.seed", s.noise.seed), ("faults.seed", s.faults.seed)):
+        if seed < 0:
+            raise ScenarioError(key, seed, "must be zero or positive")
     if not s.controllers:
         raise ScenarioError("controllers", s.controllers, "must name at least one controller")
     for i, spec in enumerate(s.controllers):
@@ -301,10 +328,12 @@ def validate(s: Scenario) -> None:
     _positive("controller.l1.adaptation_period", l1.adaptation_period)
     if l1.filter not in FILTERS:
         raise ScenarioError("controller.l1.filter", l1.filter, f"must be one of {FILTERS}")
-    _positive("controller.l1.filter_bandwidth", l1.filter_bandwidth)
-    if len(l1.omega_range) != 2 or not 0.0 < l1.omega_range[0] <= l1.omega_range[1]:
+    if l1.filter_bandwidth is not None:
+        _positive("controller.l1.filter_bandwidth", l1.filter_bandwidth)
+    if len(l1.omega_range) != 2 or not 0.0 < l1.omega_range[0] <= l1.omega_range[1] \
+            or l1.omega_range[1] > MAX_OMEGA:
         raise ScenarioError("controller.l1.omega_range", l1.omega_range,
-                            "must be [low, high] with 0 < low <= high")
+                            f"must be [low, high] with 0 < low <= high <= {MAX_OMEGA:g}")
     _non_negative("disturbance.amplitude", s.disturbance.amplitude)
     _non_negative("disturbance.frequency", s.disturbance.frequency)
     _non_negative("noise.position_std", s.noise.position_std)
@@ -312,8 +341,9 @@ def validate(s: Scenario) -> None:
     _non_negative("disturbance.step_time", s.disturbance.step_time)
     f = s.faults
     for name in ("sensor_delay_steps", "actuator_delay_steps"):
-        if getattr(f, name) < 0:
-            raise ScenarioError(f"faults.{name}", getattr(f, name), "must be zero or positive")
+        if not 0 <= getattr(f, name) <= steps:
+            raise ScenarioError(f"faults.{name}", getattr(f, name),
+                                f"must lie in [0, {int(steps)}] (the run's control steps)")
     if not 0.0 <= f.dropout_probability < 1.0:
         raise ScenarioError("faults.dropout_probability", f.dropout_probability,
                             "must lie in [0, 1)")

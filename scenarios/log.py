@@ -10,7 +10,7 @@ plant integration). Arrays, with units (world frame, task axes as in the scenari
     r          (N, k)     commanded EE position [m]
     r_pd       (N, 2k)    commanded [r_1, rdot_1, ...] [m, m/s]
     u          (N, k)     commanded task force [N]
-    u_applied  (N, k)     task force the applied efforts realize [N]
+    u_applied  (N, k)     task force that the efforts reaching the plant realize [N]
     tau        (N, nv)    joint efforts applied to the plant (after any actuator delay) [N, N m]
     sigma      (N, ns)    adaptive estimates [sigma1; sigma2] (ns = 0 without L1)
     push       (N, 3)     external force on the base [N]

@@ -3,7 +3,8 @@
 All errors are end-effector position errors P_e - r in the world frame:
 
 * ``rms_error_mm`` / ``max_error_mm``: RMS / max of the Euclidean error over the run;
-* ``ss_error_mm``: mean |error| per task axis (x, z) over the last ``STEADY_WINDOW_S``;
+* ``ss_error_mm``: mean |error| per task axis (x, z) over the last ``STEADY_WINDOW_S``
+  (NaN, written as null, when the run stopped before that window);
 * ``peak_effort``: max |effort| per actuator over the run [N, N m];
 * ``settle_time_s``: time after the ramp ends (``command.t_end``) from which the
   Euclidean error stays below ``SETTLE_BAND_M``; null if it never does;
@@ -30,8 +31,8 @@ def compute_metrics(log: RunLog) -> dict:
     norm = np.linalg.norm(error, axis=1)
     duration = log.scenario["duration"]
     steady = t >= duration - STEADY_WINDOW_S
-    if not steady.any():
-        steady = np.ones_like(t, dtype=bool)
+    if len(t) and t[-1] < duration - STEADY_WINDOW_S:
+        steady = np.zeros_like(t, dtype=bool)  # stopped early: no steady window
     t_end = log.scenario["command"]["t_end"]
     tau_steady = log.tau[steady]
     out = {
@@ -39,10 +40,12 @@ def compute_metrics(log: RunLog) -> dict:
         "message": log.message,
         "rms_error_mm": 1e3 * float(np.sqrt(np.mean(norm**2))),
         "max_error_mm": 1e3 * float(np.max(norm)),
-        "ss_error_mm": [1e3 * float(x) for x in np.mean(np.abs(error[steady]), axis=0)],
+        "ss_error_mm": [1e3 * float(x) for x in np.mean(np.abs(error[steady]), axis=0)]
+        if steady.any() else [float("nan")] * error.shape[1],
         "peak_effort": [float(x) for x in np.max(np.abs(log.tau), axis=0)],
         "settle_time_s": _settle_time(t, norm, t_end),
-        "effort_std": [float(x) for x in np.std(tau_steady, axis=0)],
+        "effort_std": [float(x) for x in np.std(tau_steady, axis=0)]
+        if steady.any() else [float("nan")] * log.tau.shape[1],
         "final_time_s": float(t[-1]) if len(t) else 0.0,
     }
     if log.qp_info:

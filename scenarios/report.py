@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,7 +47,7 @@ def run_scenario(s: Scenario, controllers: list[str], out: Path) -> ScenarioResu
         metrics[name] = compute_metrics(log)
         if log.status != "ok":
             messages.append(log.message)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    (out / "metrics.json").write_text(to_json(metrics))
     (out / "scenario.json").write_text(json.dumps(s.to_dict(), indent=2))
     checks = {name: rep.to_dict() for name, rep in controller_reports(s, controllers).items()}
     (out / "checks.json").write_text(json.dumps(checks, indent=2))
@@ -55,33 +56,52 @@ def run_scenario(s: Scenario, controllers: list[str], out: Path) -> ScenarioResu
     return ScenarioResult(metrics=metrics, logs=logs, figure=figure, messages=messages)
 
 
-def noise_study(out: Path) -> dict[str, dict]:
-    """L1+PD under 0.1 mm position noise with D(s) = 1/s and with relative degree 2."""
+def to_json(data: object) -> str:
+    """Strict JSON: NaN and infinities (undefined metrics) become null."""
+
+    def clean(x: object) -> object:
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [clean(v) for v in x]
+        return x
+
+    return json.dumps(clean(data), indent=2, allow_nan=False)
+
+
+def noise_study(out: Path, overrides: list[str] | tuple[str, ...] = ()) -> dict[str, dict]:
+    """L1+PD under 0.1 mm position noise with D(s) = 1/s and with relative degree 2
+    (``overrides`` apply first, as ``l1wbc paper --set`` does for the figures)."""
     variants = {
         "pd": ("pd", []),
         "l1pd, D = 1/s": ("l1pd", ["controller.l1.filter=integrator"]),
         "l1pd, D = w_f/(s(s+w_f))": ("l1pd", ["controller.l1.filter=second_order"]),
     }
     result = {}
-    for label, (controller, overrides) in variants.items():
-        s = load_scenario("paper-noise", overrides)
+    for label, (controller, variant) in variants.items():
+        s = load_scenario("paper-noise", [*overrides, *variant])
         log = simulate(s, controller)
         folder = Path(out)
         folder.mkdir(parents=True, exist_ok=True)
         log.save(folder / f"{controller}_{s.controller.l1.filter}.npz")
         result[label] = compute_metrics(log) | {"filter": s.controller.l1.filter,
-                                                 "filter_bandwidth":
-                                                 s.controller.l1.filter_bandwidth}
+                                                 "filter_bandwidth": build.filter_bandwidth(s)}
     return result
 
 
 # --- tables ------------------------------------------------------------------------------
 
+def _num(x: float | None, digits: int) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
 _COLUMNS = (
     ("rms [mm]", lambda m: f"{m['rms_error_mm']:.2f}"),
     ("max [mm]", lambda m: f"{m['max_error_mm']:.2f}"),
-    ("ss x [mm]", lambda m: f"{m['ss_error_mm'][0]:.2f}"),
-    ("ss z [mm]", lambda m: f"{m['ss_error_mm'][1]:.2f}"),
+    ("ss x [mm]", lambda m: _num(m["ss_error_mm"][0], 2)),
+    ("ss z [mm]", lambda m: _num(m["ss_error_mm"][1], 2)),
     ("peak F_b [N]", lambda m: f"{m['peak_effort'][0]:.1f}"),
     ("peak tau [Nm]", lambda m: f"{m['peak_effort'][1]:.1f}"),
     ("settle [s]", lambda m: "-" if m["settle_time_s"] is None else f"{m['settle_time_s']:.2f}"),

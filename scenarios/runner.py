@@ -43,6 +43,7 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     noise_std = np.tile([s.noise.position_std, s.noise.velocity_std], 2)
     faults = s.faults
 
+    nv, k = plant_robot.model.nv, ctrl_robot.task_dim
     dt = s.controller.control_period
     steps = int(round(s.duration / dt))
     kin = ctrl_robot.kinematics(plant.state.q, plant.state.v)
@@ -51,10 +52,11 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     controller.reset(kin.state)
     sensor_line = deque([kin.state] * (faults.sensor_delay_steps + 1),
                         maxlen=faults.sensor_delay_steps + 1)
-    actuator_line = deque([np.zeros(plant_robot.model.nv)] * faults.actuator_delay_steps)
+    # (efforts, the task force they realize) on their way to the plant
+    actuator_line = deque([(np.zeros(nv), np.zeros(ctrl_robot.task_dim))]
+                          * faults.actuator_delay_steps)
     held = kin.state
 
-    nv, k = plant_robot.model.nv, ctrl_robot.task_dim
     n_sigma = getattr(getattr(controller, "design", None), "n", 0)
     arrays = {
         "t": np.zeros(steps), "q": np.zeros((steps, plant_robot.model.nq)),
@@ -91,9 +93,9 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
         arrays["q"][i], arrays["v"][i] = q, v
         arrays["X"][i], arrays["X_measured"][i] = x_true, x_meas
         arrays["r"][i], arrays["r_pd"][i] = ref.position, ref.pd
-        arrays["u"][i], arrays["u_applied"][i] = cmd.force, result.applied_force
-        actuator_line.append(result.tau)
-        tau = actuator_line.popleft()
+        actuator_line.append((result.tau, result.applied_force))
+        tau, applied = actuator_line.popleft()
+        arrays["u"][i], arrays["u_applied"][i] = cmd.force, applied
         arrays["tau"][i] = tau
         arrays["sigma"][i] = cmd.sigma
         if push is not None:

@@ -69,6 +69,14 @@ def test_list_names_every_builtin():
         (["run", "no/such/file.toml"], "no/such/file.toml"),
         (["run", "paper-fig4", "--controller", "lqr"], "lqr"),
         (["check", "paper-fig4", "--set", "controller.expected_mass=0"], "expected_mass"),
+        (["run", "paper-fig4", "--set", "noise.seed=-1"], "noise.seed = -1"),
+        (["check", "paper-fig4", "--set", "initial.theta_deg=nan"], "must be a finite number"),
+        (["run", "paper-fig4", "--set", "command.delta=[nan, 0.0]"], "command.delta[0]"),
+        (["run", "paper-fig4", "--set", "controller.l1.omega_range=[0.5, 1e308]"],
+         "omega_range"),
+        (["run", "paper-fig4", "--set", "faults.sensor_delay_steps=1000000000"],
+         "faults.sensor_delay_steps"),
+        (["run", "paper-fig4", "--set", "duration=1e9"], "control steps"),
     ],
 )
 def test_bad_input_is_one_clear_message_and_exit_2(args, needle, tmp_path):
@@ -103,6 +111,7 @@ def test_diverging_run_stops_says_when_and_keeps_its_data(tmp_path):
     log = RunLog.load(out / "pd.npz")
     assert 10 < len(log.t) < 10_000
     assert log.t[-1] == pytest.approx(metrics["final_time_s"])
+    assert metrics["ss_error_mm"] == [None, None]  # no steady window: null, not a guess
 
 
 def test_check_prints_eq26_and_the_closed_loop_verdict():

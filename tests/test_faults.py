@@ -33,6 +33,13 @@ def test_actuator_delay_margin_of_the_check_holds_in_simulation():
     assert _run("l1pd", f"faults.actuator_delay_steps={steps + 2}").status == "diverged"
 
 
+def test_applied_force_travels_with_the_delayed_efforts():
+    log = _run("pd", "faults.actuator_delay_steps=5", "plant.effort_limit=[30.0, 40.0]")
+    jac = np.array([[1.0, -0.15], [0.0, 0.3 * np.cos(np.pi / 6)]])  # J at the start
+    np.testing.assert_allclose(log.u_applied[:5], 0.0)
+    np.testing.assert_allclose(jac.T @ log.u_applied[5], log.tau[5], atol=1e-9)
+
+
 def test_sensor_delay_feeds_old_samples():
     log = _run("pd", "faults.sensor_delay_steps=7", "noise.position_std=1e-3")
     np.testing.assert_allclose(log.X_measured[:7], np.tile(log.X[0], (7, 1)), atol=5e-3)
