@@ -14,10 +14,12 @@ import psutil
 import pyarrow.parquet as pq
 import pytest
 
+from scenarios.cli import main
 from scenarios.sweep.engine import run_sweep
 from scenarios.sweep.plot import plot_sweep
 from scenarios.sweep.spec import parse_sweep
 from scenarios.sweep.store import read_manifest, read_results
+from wbc.allocation import JacobianTranspose
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = {
@@ -47,18 +49,54 @@ def test_dask_cluster_rows_equal_local_rows(tmp_path):
                                   rtol=1e-12)
 
 
-def test_failing_and_overrunning_cases_are_recorded_and_the_sweep_goes_on(tmp_path):
-    raw = {"base": "paper-fig4", "controllers": ["pd"], "set": {"duration": 0.5},
-           "axis": [{"key": "controller.allocator", "values": ["jt", "no_such_mod:Alloc"]}]}
-    run_sweep(parse_sweep(raw), tmp_path / "err", workers=2, progress=False)
-    rows = read_results(tmp_path / "err").set_index("controller.allocator")
-    assert rows.loc["jt", "status"] == "ok" and rows.loc["jt", "error"] == ""
-    assert rows.loc["no_such_mod:Alloc", "status"] == "error"
-    assert "no_such_mod" in rows.loc["no_such_mod:Alloc", "error"]
+class RaisingAllocator(JacobianTranspose):
+    """Constructs fine (the sweep's checks pass), then fails when a worker runs it."""
 
-    slow = {"base": "paper-fig4", "controllers": ["pd"], "timeout_s": 0.2,
-            "axis": [{"key": "duration", "values": [0.05, 30.0]}]}
-    run_sweep(parse_sweep(slow), tmp_path / "slow", workers=1, progress=False)
+    def __init__(self, effort_limit=None, solver=None) -> None:
+        super().__init__(effort_limit)
+
+    def reset(self, robot) -> None:
+        raise RuntimeError("allocator broke at run time")
+
+
+HERE = "tests.test_sweep_engines"
+
+
+def test_bad_allocator_exits_2_before_any_case_runs(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('base = "paper-fig4"\ncontrollers = ["pd"]\n[set]\nduration = 0.5\n'
+                    '[[axis]]\nkey = "controller.allocator"\nvalues = ["jt", "no_such_mod:A"]\n')
+    out = tmp_path / "out"
+    result = subprocess.run([sys.executable, "-m", "scenarios", "sweep", str(path), "--out",
+                             str(out)], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert result.stderr.startswith("l1wbc: error: controller.allocator = 'no_such_mod:A': ")
+    assert "in the sweep case {'controller.allocator': 'no_such_mod:A'}" in result.stderr
+    assert not out.exists() and result.stdout == ""  # not even the "sweep ..." header
+
+
+def test_failing_and_overrunning_cases_are_recorded_and_the_sweep_goes_on(tmp_path, capsys):
+    path = tmp_path / "err.toml"
+    path.write_text(f'base = "paper-fig4"\ncontrollers = ["pd", "pd@{HERE}:RaisingAllocator"]\n'
+                    '[set]\nduration = 0.5\n'
+                    '[[axis]]\nkey = "plant.object_mass"\nvalues = [2.5, 5.0]\n')
+    code = main(["sweep", str(path), "--out", str(tmp_path / "err"), "--workers", "2",
+                 "--no-progress"])
+    assert code == 1 and "2 runs failed ({'error': 2})" in capsys.readouterr().err
+    rows = read_results(tmp_path / "err")
+    assert len(rows) == 4
+    good, bad = rows[rows["controller"] == "pd"], rows[rows["controller"] != "pd"]
+    assert set(good["status"]) == {"ok"} and set(good["error"]) == {""}
+    assert set(bad["status"]) == {"error"}
+    assert all("allocator broke at run time" in e for e in bad["error"])
+
+    slow = tmp_path / "slow.toml"
+    slow.write_text('base = "paper-fig4"\ncontrollers = ["pd"]\ntimeout_s = 0.2\n'
+                    '[[axis]]\nkey = "duration"\nvalues = [0.05, 30.0]\n')
+    code = main(["sweep", str(slow), "--out", str(tmp_path / "slow"), "--workers", "1",
+                 "--no-progress"])
+    assert code == 1 and "({'timeout': 1})" in capsys.readouterr().err
     rows = read_results(tmp_path / "slow").set_index("duration")
     assert rows.loc[0.05, "status"] == "ok"
     assert rows.loc[30.0, "status"] == "timeout" and "0.2 s" in rows.loc[30.0, "error"]

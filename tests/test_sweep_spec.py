@@ -93,6 +93,15 @@ def test_sampling_is_reproducible_and_within_bounds(method):
         ({"axis": [{"key": "plant.object_mass", "low": 1.0, "high": 2.0}]}, "sampling",
          "is required"),
         ({"controllers": ["pid"]}, "controllers[0]", "must be one of"),
+        # What only building the run finds out, still before any case runs:
+        ({"controllers": ["pd", "l1pd@bogus"]}, "controllers[1]", "unknown allocator"),
+        ({"axis": [{"key": "controller.allocator", "values": ["jt", "no_such_mod:Alloc"]}]},
+         "controller.allocator", "'no_such_mod' does not import"),
+        ({"set": {"duration": 1.0, "plant.effort_limit": [100.0, 10.0]}},  # 5 kg needs 13
+         "plant.effort_limit", "below the gravity load at rest at the start"),
+        ({"controllers": ["l1pd"], "set": {"duration": 1.0,
+                                           "controller.l1.a_m_block": [[0.0, 1.0], [1.0, 0.0]]}},
+         "controller.l1 (a_m)", "must be Hurwitz"),
         ({"axes": []}, "axes", "did you mean 'axis'"),
     ])
 def test_bad_sweeps_raise_one_clear_error(change, key, needle):
@@ -102,9 +111,18 @@ def test_bad_sweeps_raise_one_clear_error(change, key, needle):
     assert needle in info.value.reason
 
 
-def _write(tmp_path: Path, text: str) -> Path:
+def test_every_case_is_checked_not_only_the_base():
+    # 2.5 kg holds with a 10 N m arm torque, 5 kg does not: the second case is the culprit.
+    with pytest.raises(ScenarioError) as info:
+        parse_sweep(_sweep(set={"duration": 1.0, "plant.effort_limit": [100.0, 10.0]}))
+    assert "in the sweep case {'plant.object_mass': 5.0}" in info.value.reason
+    assert parse_sweep(_sweep(set={"duration": 1.0, "plant.effort_limit": [100.0, 20.0]}))
+
+
+def _write(tmp_path: Path, text: str, controllers: str = '["pd"]') -> Path:
     path = tmp_path / "s.toml"
-    path.write_text('base = "paper-fig4"\ncontrollers = ["pd"]\n[set]\nduration = 0.5\n' + text)
+    path.write_text(f'base = "paper-fig4"\ncontrollers = {controllers}\n[set]\nduration = 0.5\n'
+                    + text)
     return path
 
 
@@ -126,6 +144,19 @@ def test_cli_bad_input_exits_2_with_one_message(tmp_path, capsys, text, extra, n
     assert code == 2
     assert err.count("\n") == 0 and needle in err and err.startswith("l1wbc: error: ")
     assert not (out / "results.parquet").exists() and not (out / "parts").exists()
+
+
+def test_cli_unknown_allocator_exits_2_before_any_case_runs(tmp_path, capsys):
+    path = _write(tmp_path, '[[axis]]\nkey = "plant.object_mass"\nvalues = [2.5, 5.0]\n',
+                  controllers='["pd", "l1pd@bogus"]')
+    out = tmp_path / "out"
+    code = main(["sweep", str(path), "--out", str(out), "--no-progress"])
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert code == 2 and err.count("\n") == 0 and "sweep " not in captured.out
+    assert err.startswith("l1wbc: error: controllers[1] = 'l1pd@bogus': ")
+    assert "unknown allocator" in err
+    assert not out.exists()  # nothing prepared, nothing ran
 
 
 def test_cli_bad_input_has_no_traceback(tmp_path):

@@ -1,7 +1,8 @@
 """The ``l1wbc sweep`` and ``l1wbc sweep-plot`` subcommands (registered by scenarios.cli).
 
 Bad input raises :class:`scenarios.schema.ScenarioError` before any case runs; the main
-CLI turns it into one message and exit code 2.
+CLI turns it into one message and exit code 2. ``sweep`` exits 1 when a run is missing or
+ended as ``error`` or ``timeout`` (a ``diverged`` run is a result, not a failure).
 """
 
 from __future__ import annotations
@@ -12,10 +13,18 @@ from pathlib import Path
 
 from scenarios.sweep.spec import builtin_sweeps, load_sweep
 
+FAILED = ("error", "timeout")
+"""Row statuses that make ``l1wbc sweep`` exit 1."""
+
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Add ``sweep`` and ``sweep-plot`` to the subparsers ``sub``."""
-    sweep = sub.add_parser("sweep", help="run a parameter sweep in parallel, results to Parquet")
+    sweep = sub.add_parser(
+        "sweep", help="run a parameter sweep in parallel, results to Parquet",
+        epilog="exit codes: 0 every run finished (ok or diverged: divergence is a result); "
+               "1 a run ended as error or timeout, or is missing (see the status and error "
+               "columns; --resume runs only missing rows); 2 bad input (one message, "
+               "before any case runs)")
     sweep.add_argument("sweep", help="sweep TOML file or built-in name "
                        f"({', '.join(builtin_sweeps())})")
     sweep.add_argument("--workers", type=int, metavar="N",
@@ -60,8 +69,14 @@ def run(args: argparse.Namespace) -> int:
           f"({summary.rows_per_s:.2f} runs/s), {summary.skipped} already done; "
           f"status of all {len(frame)}: {counts}")
     print(f"wrote {out}/results.parquet")
+    code = 0
+    failed = {status: counts[status] for status in FAILED if counts.get(status)}
+    if failed:  # the error column says why; a diverged run is a result, not a failure
+        print(f"l1wbc: {sum(failed.values())} runs failed ({failed}); see the status and "
+              f"error columns of {out}/results.parquet", file=sys.stderr)
+        code = 1
     missing = n_rows - len(frame)
     if missing:
         print(f"l1wbc: {missing} runs are missing; run again with --resume", file=sys.stderr)
-        return 1
-    return 0
+        code = 1
+    return code

@@ -33,7 +33,9 @@ A sweep is a TOML file (built-in ones live in ``scenarios/sweeps``)::
 
 Cases are the Cartesian product of the grid/range axes (in file order) crossed with the
 ``n`` sample points of the sampled axes (drawn jointly). Every case is type-checked and
-validated as a full scenario before anything runs. A case's id is a hash of its
+validated as a full scenario before anything runs, as ``l1wbc run`` checks one: ranges,
+effort limits against the gravity load, the L1 design, and every controller's allocator
+and QP solver (each distinct one constructed once). A case's id is a hash of its
 parameters, so ids and parameters depend only on the file (and its seed).
 """
 
@@ -48,12 +50,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from l1.errors import L1DesignError
 from scenarios.config import (
     Scenario,
     apply_override,
     builtin_names,
     check_controller_spec,
     read_raw,
+    split_controller_spec,
     validate,
 )
 from scenarios.schema import ScenarioError, from_dict
@@ -66,6 +70,7 @@ from scenarios.sweep.axes import (
     schema_leaf,
     typed,
 )
+from wbc.registry import AllocatorSpecError
 
 TOP_KEYS = ("name", "description", "base", "controllers", "timeout_s", "set", "axis",
             "sampling")
@@ -183,10 +188,11 @@ def parse_sweep(raw: dict, source: str = "<dict>", folder: Path | None = None) -
 
 def expand(axes: tuple[Axis, ...], sampling: tuple[str, int, int] | None, base_raw: dict,
            controllers: tuple[str, ...]) -> tuple[Case, ...]:
-    """All cases, each validated as a complete scenario."""
+    """All cases, each validated as a complete scenario that every controller can run."""
     grid_axes = [a for a in axes if a.values is not None]
     points = sample_points(axes, *sampling) if sampling else [{}]
     cases, seen = [], set()
+    built: set[tuple] = set()  # allocators already constructed once (see _check_runnable)
     for combo in itertools.product(*(a.values for a in grid_axes)):
         for point in points:
             given = dict(zip((a.key for a in grid_axes), combo, strict=True)) | point
@@ -195,12 +201,18 @@ def expand(axes: tuple[Axis, ...], sampling: tuple[str, int, int] | None, base_r
             if case_id in seen:  # e.g. two LHS points rounded to the same integer
                 continue
             seen.add(case_id)
-            cases.append(Case(case_id, params, _scenario(base_raw, params, controllers)))
+            cases.append(Case(case_id, params, _scenario(base_raw, params, controllers,
+                                                         built)))
     return tuple(cases)
 
 
-def _scenario(base_raw: dict, params: dict[str, Any], controllers: tuple[str, ...]
-              ) -> Scenario:
+def _scenario(base_raw: dict, params: dict[str, Any], controllers: tuple[str, ...],
+              built: set[tuple] | None = None) -> Scenario:
+    """The case's scenario, checked as thoroughly as ``l1wbc run`` checks one before it runs.
+
+    Bad input must be one message before the first case runs, not an ``error`` row per
+    case, so beyond the schema this runs what a worker would only find out at run time.
+    """
     raw = json.loads(json.dumps(base_raw))
     for key, value in params.items():
         apply_override(raw, key, value)
@@ -208,10 +220,47 @@ def _scenario(base_raw: dict, params: dict[str, Any], controllers: tuple[str, ..
     try:
         scenario = from_dict(Scenario, raw)
         validate(scenario)
-    except ScenarioError as exc:
-        raise ScenarioError(exc.key, exc.value, f"{exc.reason} (in the sweep case "
+        _check_runnable(scenario, controllers, set() if built is None else built)
+    except (ScenarioError, AllocatorSpecError, L1DesignError) as exc:
+        key, value, reason = _parts(exc)
+        raise ScenarioError(key, value, f"{reason} (in the sweep case "
                             f"{_jsonable(params)})") from None
     return scenario
+
+
+def _check_runnable(s: Scenario, controllers: tuple[str, ...], built: set[tuple]) -> None:
+    """Effort limits, L1 design and every controller's allocator and QP solver of ``s``.
+
+    ``built`` holds the (allocator, effort limit, solver) triples already constructed: they
+    are all that :func:`scenarios.build.allocator` depends on, so each is built once.
+    """
+    from scenarios import build  # needs Pinocchio; build imports scenarios.config
+
+    build.check_effort_limits(s)
+    names = [split_controller_spec(spec) for spec in controllers]
+    if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
+        build.l1_design(s)
+    limit = None if s.plant.effort_limit is None else tuple(s.plant.effort_limit)
+    for i, (spec, (_, allocator)) in enumerate(zip(controllers, names, strict=True)):
+        triple = (allocator or s.controller.allocator, limit, s.controller.qp_solver)
+        if triple in built:
+            continue
+        try:
+            build.allocator(s, allocator)
+        except AllocatorSpecError as exc:
+            if allocator is None:  # the scenario's controller.allocator: key says so
+                raise
+            raise ScenarioError(f"controllers[{i}]", spec, f"{exc.field} = {exc.value!r}: "
+                                f"{exc.reason}") from None
+        built.add(triple)
+
+
+def _parts(exc: ScenarioError | AllocatorSpecError | L1DesignError) -> tuple[str, Any, str]:
+    if isinstance(exc, ScenarioError):
+        return exc.key, exc.value, exc.reason
+    if isinstance(exc, L1DesignError):  # field names an L1 design parameter
+        return f"controller.l1 ({exc.field})", exc.value, exc.reason
+    return exc.field, exc.value, exc.reason
 
 # --- small helpers ---------------------------------------------------------------------
 
