@@ -1,4 +1,4 @@
-"""Sweep engines: local vs Dask rows, failing cases, kill + --resume, and the plot."""
+"""Sweep engines: local vs Dask rows, failing cases, dying workers, kill + --resume, plots."""
 
 from __future__ import annotations
 
@@ -59,6 +59,20 @@ class RaisingAllocator(JacobianTranspose):
         raise RuntimeError("allocator broke at run time")
 
 
+class ExitingAllocator(RaisingAllocator):
+    """Kills the worker process that runs it, as a crashing C extension would."""
+
+    def reset(self, robot) -> None:
+        os._exit(1)
+
+
+class SlowAllocator(RaisingAllocator):
+    """The paper's J^T, after a pause: keeps its row in flight while the killer dies."""
+
+    def reset(self, robot) -> None:
+        time.sleep(2.0)
+
+
 HERE = "tests.test_sweep_engines"
 
 
@@ -101,6 +115,22 @@ def test_failing_and_overrunning_cases_are_recorded_and_the_sweep_goes_on(tmp_pa
     assert rows.loc[0.05, "status"] == "ok"
     assert rows.loc[30.0, "status"] == "timeout" and "0.2 s" in rows.loc[30.0, "error"]
     assert rows.loc[30.0, "wall_time_s"] < 5.0
+
+
+def test_a_row_that_kills_its_worker_is_the_only_one_blamed(tmp_path):
+    # 5 rows on 2 workers (3 in flight). The killer goes first and dies at once, while the
+    # next two rows are surely in flight (they pause 2 s): they are lost with the pool, but
+    # must not be blamed.
+    killer = f"pd@{HERE}:ExitingAllocator"
+    slow = [f"{name}@{HERE}:SlowAllocator" for name in ("pd", "l1pd", "l1", "l1pd_ff")]
+    raw = {"base": "paper-fig4", "controllers": [killer, *slow], "set": {"duration": 0.5}}
+    summary = run_sweep(parse_sweep(raw), tmp_path, workers=2, progress=False)
+    rows = read_results(tmp_path).set_index("controller")
+    assert len(rows) == 5 and summary.computed == 5
+    assert rows.loc[killer, "status"] == "error"
+    assert "worker process died 2 times" in rows.loc[killer, "error"]
+    innocent = rows.drop(index=killer)
+    assert set(innocent["status"]) == {"ok"} and innocent["rms_error_mm"].notna().all()
 
 
 def _parts(out: Path) -> int:

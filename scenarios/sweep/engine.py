@@ -3,8 +3,9 @@
 Both engines hand each (case, controller) to :func:`scenarios.sweep.worker.run_row` and
 write every completed row at once (:class:`scenarios.sweep.store.PartWriter`), so an
 interruption loses only what is in flight. Locally, a worker process that dies takes its
-in-flight rows with it: the pool is rebuilt and those rows are retried once, then recorded
-as ``"error"``. On Dask, the scheduler reschedules work of a lost worker itself and a row
+in-flight rows with it: the pool is rebuilt and those rows are rerun one at a time, so the
+row that kills its worker is found without blaming the others; it is retried once, then
+recorded as ``"error"``. On Dask, the scheduler reschedules work of a lost worker itself and a row
 it gives up on (``KilledWorker``) is recorded as ``"error"``.
 """
 
@@ -34,7 +35,7 @@ ENGINES = ("local", "dask")
 CONNECT_TIMEOUT_S = 5.0
 """How long to wait for a Dask scheduler before giving up [s]."""
 MAX_WORKER_DEATHS = 2
-"""A row in flight when this many worker processes died is recorded as an error."""
+"""A row that killed this many worker processes (alone in flight) is recorded as an error."""
 PRELOAD = ["scenarios.sweep.worker", "scenarios.runner", "scenarios.metrics"]
 
 
@@ -140,15 +141,30 @@ def _pool(workers: int) -> ProcessPoolExecutor:
 
 
 def _run_local(tasks: list[Task], workers: int, record) -> None:
+    """Run ``tasks`` on ``workers`` processes, at most ``workers + 1`` in flight.
+
+    A worker that dies breaks the whole pool and every row in flight is lost with it,
+    but only one of them killed it. So no death is charged then: the lost rows become
+    suspects, run one at a time on a fresh pool until each has finished or one dies alone
+    in flight, which is the culprit and the only row charged a death. A culprit charged
+    MAX_WORKER_DEATHS deaths becomes an ``"error"`` row and the remaining suspects return
+    to the parallel queue (any of them may still be a culprit: it is isolated again).
+    """
     pending = deque(tasks)
+    suspects: deque[Task] = deque()  # lost with a broken pool; run alone
     deaths: Counter = Counter()
     pool = _pool(workers)
     in_flight: dict[Future, Task] = {}
     try:
-        while pending or in_flight:
-            while pending and len(in_flight) < workers + 1:
-                task = pending.popleft()
-                in_flight[pool.submit(task.run)] = task
+        while pending or suspects or in_flight:
+            if suspects:
+                if not in_flight:
+                    task = suspects.popleft()
+                    in_flight[pool.submit(task.run)] = task
+            else:
+                while pending and len(in_flight) < workers + 1:
+                    task = pending.popleft()
+                    in_flight[pool.submit(task.run)] = task
             finished, _ = wait(in_flight, timeout=1.0, return_when=FIRST_COMPLETED)
             rows, lost = [], []
             for future in finished:
@@ -164,14 +180,19 @@ def _run_local(tasks: list[Task], workers: int, record) -> None:
                 in_flight.clear()
                 _stop(pool)
                 pool = _pool(workers)
-                for task in reversed(lost):
+                if len(lost) > 1:  # any of them may have killed it: isolate, charge none
+                    suspects.extend(lost)
+                else:  # alone in flight: this row killed the worker
+                    task = lost[0]
                     key = (task.case_id, task.controller)
                     deaths[key] += 1
                     if deaths[key] >= MAX_WORKER_DEATHS:
                         rows.append(task.error_row(f"worker process died {deaths[key]} "
                                                    "times while running this case"))
+                        pending.extendleft(reversed(suspects))  # their turn, in order
+                        suspects.clear()
                     else:
-                        pending.appendleft(task)
+                        suspects.appendleft(task)  # retry it alone, straight away
             record(rows)
     finally:
         _stop(pool)
