@@ -1,8 +1,9 @@
 """The ``l1wbc`` command line (also ``python -m scenarios``).
 
-Exit codes: 0 success; 1 a run diverged (its partial results are still written);
-2 bad input (one message naming the key and the value, no traceback); 3 the run
-succeeded and was written, but the visualization failed.
+Exit codes: 0 success; 1 a run diverged (its partial results are still written) or,
+for ``sweep``, some cases ended in error or timeout; 2 bad input (one message naming the
+key and the value, no traceback); 3 the run succeeded and was written, but the
+visualization failed.
 """
 
 from __future__ import annotations
