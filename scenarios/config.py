@@ -16,6 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from robots.planar_arm import PlanarArmParams
 from scenarios.schema import ScenarioError, from_dict, to_dict
 
 CONTROLLERS = ("pd", "l1", "l1pd", "l1pd_ff")
@@ -24,6 +25,10 @@ runs controller NAME with that allocator instead of ``controller.allocator``."""
 FILTERS = ("integrator", "second_order")
 MAX_ARM_ANGLE_DEG = 80.0
 """Commands must keep |theta| below this: the arm is singular when vertical (90 deg)."""
+
+
+_PAPER_ROBOT = PlanarArmParams()
+"""The physical defaults live in one place: the robot's own parameter dataclass."""
 
 
 @dataclass(frozen=True)
@@ -39,12 +44,12 @@ class PlantConfig:
         effort_limit: per-actuator |effort| limit [N, N m], or absent for none.
     """
 
-    base_mass: float = 0.85
-    arm_mass: float = 0.4
-    arm_length: float = 0.3
-    arm_com_ratio: float = 0.5
-    object_mass: float = 5.0
-    gravity: float = 9.81
+    base_mass: float = _PAPER_ROBOT.base_mass
+    arm_mass: float = _PAPER_ROBOT.arm_mass
+    arm_length: float = _PAPER_ROBOT.arm_length
+    arm_com_ratio: float = _PAPER_ROBOT.arm_com_ratio
+    object_mass: float = _PAPER_ROBOT.object_mass
+    gravity: float = _PAPER_ROBOT.gravity
     integrator: str = "rk4"
     substeps: int = 2
     effort_limit: list[float] | None = None
