@@ -15,10 +15,10 @@ from l1.design import L1Design, paper_design
 from l1.filters import integrator_filter, second_order_filter
 from robots.planar_arm import PlanarArmParams, configuration, planar_arm
 from robots.robot import Robot
-from scenarios.config import Scenario
+from scenarios.config import Scenario, split_controller_spec
 from scenarios.schema import ScenarioError
 from wbc.allocation import Allocator
-from wbc.registry import make_allocator
+from wbc.registry import AllocatorSpecError, make_allocator
 from wbc.task_space import CartesianPD, L1Cartesian, Reference, TaskSpaceController
 
 DRIVE_OF = {"l1": "kg", "l1pd": "pd", "l1pd_ff": "pd+kg"}
@@ -158,3 +158,32 @@ def allocator(s: Scenario, name: str | None = None) -> Allocator:
     ``plant.effort_limit``."""
     limit = None if s.plant.effort_limit is None else np.asarray(s.plant.effort_limit, float)
     return make_allocator(name or s.controller.allocator, limit, s.controller.qp_solver)
+
+
+def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
+                   built: set[tuple] | None = None) -> None:
+    """Everything a run of ``controllers`` on ``s`` would only find out once running:
+    effort limits, the L1 design, and every controller's allocator and QP solver.
+
+    Called before the first run (``l1wbc run``, every sweep case). ``built`` holds the
+    (allocator, effort limit, solver) triples already constructed: they are all that
+    :func:`allocator` depends on, so across sweep cases each is built once.
+    """
+    built = set() if built is None else built
+    check_effort_limits(s)
+    names = [split_controller_spec(spec) for spec in controllers]
+    if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
+        l1_design(s)
+    limit = None if s.plant.effort_limit is None else tuple(s.plant.effort_limit)
+    for i, (spec, (_, spec_allocator)) in enumerate(zip(controllers, names, strict=True)):
+        triple = (spec_allocator or s.controller.allocator, limit, s.controller.qp_solver)
+        if triple in built:
+            continue
+        try:
+            allocator(s, spec_allocator)
+        except AllocatorSpecError as exc:
+            if spec_allocator is None:  # the scenario's controller.allocator: key says so
+                raise
+            raise ScenarioError(f"controllers[{i}]", spec, f"{exc.field} = {exc.value!r}: "
+                                f"{exc.reason}") from None
+        built.add(triple)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from scenarios import build
 from scenarios.checks import controller_reports
-from scenarios.config import Scenario, load_scenario, split_controller_spec
+from scenarios.config import Scenario, load_scenario
 from scenarios.log import RunLog
 from scenarios.metrics import compute_metrics
 from scenarios.plots import tracking_figure
@@ -35,8 +35,7 @@ class ScenarioResult:
 
 def run_scenario(s: Scenario, controllers: list[str], out: Path) -> ScenarioResult:
     """Simulate every controller, then write npz files, metrics.json and the figure."""
-    for spec in controllers:  # unknown allocators or solvers fail before any run
-        build.allocator(s, split_controller_spec(spec)[1])
+    build.check_runnable(s, controllers)  # bad input fails before any run
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     logs, metrics, messages = {}, {}, []

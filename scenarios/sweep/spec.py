@@ -57,7 +57,6 @@ from scenarios.config import (
     builtin_names,
     check_controller_spec,
     read_raw,
-    split_controller_spec,
     validate,
 )
 from scenarios.schema import ScenarioError, from_dict
@@ -192,7 +191,7 @@ def expand(axes: tuple[Axis, ...], sampling: tuple[str, int, int] | None, base_r
     grid_axes = [a for a in axes if a.values is not None]
     points = sample_points(axes, *sampling) if sampling else [{}]
     cases, seen = [], set()
-    built: set[tuple] = set()  # allocators already constructed once (see _check_runnable)
+    built: set[tuple] = set()  # allocators already built once (see build.check_runnable)
     for combo in itertools.product(*(a.values for a in grid_axes)):
         for point in points:
             given = dict(zip((a.key for a in grid_axes), combo, strict=True)) | point
@@ -220,39 +219,14 @@ def _scenario(base_raw: dict, params: dict[str, Any], controllers: tuple[str, ..
     try:
         scenario = from_dict(Scenario, raw)
         validate(scenario)
-        _check_runnable(scenario, controllers, set() if built is None else built)
+        from scenarios import build  # needs Pinocchio; build imports scenarios.config
+
+        build.check_runnable(scenario, controllers, set() if built is None else built)
     except (ScenarioError, AllocatorSpecError, L1DesignError) as exc:
         key, value, reason = _parts(exc)
         raise ScenarioError(key, value, f"{reason} (in the sweep case "
                             f"{_jsonable(params)})") from None
     return scenario
-
-
-def _check_runnable(s: Scenario, controllers: tuple[str, ...], built: set[tuple]) -> None:
-    """Effort limits, L1 design and every controller's allocator and QP solver of ``s``.
-
-    ``built`` holds the (allocator, effort limit, solver) triples already constructed: they
-    are all that :func:`scenarios.build.allocator` depends on, so each is built once.
-    """
-    from scenarios import build  # needs Pinocchio; build imports scenarios.config
-
-    build.check_effort_limits(s)
-    names = [split_controller_spec(spec) for spec in controllers]
-    if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
-        build.l1_design(s)
-    limit = None if s.plant.effort_limit is None else tuple(s.plant.effort_limit)
-    for i, (spec, (_, allocator)) in enumerate(zip(controllers, names, strict=True)):
-        triple = (allocator or s.controller.allocator, limit, s.controller.qp_solver)
-        if triple in built:
-            continue
-        try:
-            build.allocator(s, allocator)
-        except AllocatorSpecError as exc:
-            if allocator is None:  # the scenario's controller.allocator: key says so
-                raise
-            raise ScenarioError(f"controllers[{i}]", spec, f"{exc.field} = {exc.value!r}: "
-                                f"{exc.reason}") from None
-        built.add(triple)
 
 
 def _parts(exc: ScenarioError | AllocatorSpecError | L1DesignError) -> tuple[str, Any, str]:
