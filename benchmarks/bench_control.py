@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from scenarios import build
-from scenarios.config import load_scenario
+from scenarios.build import load_scenario
 from scenarios.runner import simulate
 
 
@@ -31,15 +31,15 @@ def control_step_us(controller: str, steps: int = 10_000) -> float:
     ctrl = build.task_controller(controller, s)
     alloc = build.allocator(s)
     alloc.reset(robot)
-    reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).position)
+    reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
     ctrl.reset(log.X[0])
     times = np.empty(steps)
     for i in range(steps):
         q, v, t = log.q[i], log.v[i], log.t[i]
         start = time.perf_counter()
         kin = robot.kinematics(q, v)
-        cmd = ctrl.command(kin.state, reference(t))
-        result = alloc.allocate(cmd.force, kin, q, v)
+        cmd = ctrl.command(kin.task.state, reference(t))
+        result = alloc.allocate(cmd.force, kin)
         ctrl.observe_applied(result.applied_force)
         times[i] = time.perf_counter() - start
     return float(np.median(times) * 1e6)

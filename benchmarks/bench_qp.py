@@ -36,7 +36,7 @@ def record(ticks: int, dt: float = 1e-3) -> list[tuple[np.ndarray, np.ndarray, n
                   configuration(0.0, np.deg2rad(30.0)))
     model = planar_arm()
     pd = CartesianPD(K_PD)
-    start = model.kinematics(plant.state.q, plant.state.v).position
+    start = model.kinematics(plant.state.q, plant.state.v).task.position
     delta = np.array([0.20, 0.05])
     out = []
     for i in range(ticks):
@@ -45,9 +45,9 @@ def record(ticks: int, dt: float = 1e-3) -> list[tuple[np.ndarray, np.ndarray, n
         ref = Reference(start + s * delta, delta / 2.0 if 0.0 < s < 1.0 else np.zeros(2))
         q, v = plant.state.q.copy(), plant.state.v.copy()
         kin = model.kinematics(q, v)
-        force = pd.command(kin.state, ref).force
+        force = pd.command(kin.task.state, ref).force
         out.append((q, v, force))
-        plant.step(kin.jacobian.T @ force, dt)
+        plant.step(kin.task.jacobian.T @ force, dt)
     return out
 
 
@@ -59,9 +59,9 @@ def bench(name: str, solver: str, limit: np.ndarray | None, ticks, repeats: int)
     saturated = fallbacks = 0
     for _ in range(repeats):
         allocator.reset(robot)
-        for (q, v, force), kin in zip(ticks, kins, strict=True):
+        for (_q, _v, force), kin in zip(ticks, kins, strict=True):
             start = time.perf_counter()
-            result = allocator.allocate(force, kin, q, v)
+            result = allocator.allocate(force, kin)
             wall.append(time.perf_counter() - start)
             backend.append(result.info["solve_time_s"])
             iters.append(result.info["iterations"])
@@ -81,7 +81,7 @@ def main() -> None:
     args = parser.parse_args()
     warnings.filterwarnings("ignore")  # qpsolvers/osqp deprecation chatter
     ticks = record(args.ticks)
-    peak = np.max([np.abs(planar_arm().kinematics(q, v).jacobian.T @ f) for q, v, f in ticks],
+    peak = np.max([np.abs(planar_arm().kinematics(q, v).task.jacobian.T @ f) for q, v, f in ticks],
                   axis=0)
     limit = 0.85 * peak
     print(f"{args.ticks} ticks x {args.repeats}; effort limit (85% of peak) = "

@@ -28,6 +28,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from robots.kinematics import Kinematics
 from robots.robot import Robot
 from wbc.allocation import AllocationResult
 from wbc.qp import QPAllocator, QPFormulation, TickContext, VariableLayout
@@ -85,11 +86,11 @@ class SmoothEffortAllocator(QPAllocator):
     def prepare(self, ctx: TickContext) -> None:
         """tau_prev: last tick's efforts, or J^T F on the first tick (no rate cost)."""
         if self._tau_prev is None:
-            self._tau_prev = self.selection @ (ctx.kin.jacobian.T @ ctx.force)
+            self._tau_prev = self.selection @ (ctx.task.jacobian.T @ ctx.force)
         ctx.extras["tau_prev"] = self._tau_prev
 
-    def allocate(self, force, kin, q, v) -> AllocationResult:  # noqa: ANN001 - protocol
+    def allocate(self, force: np.ndarray, kin: Kinematics) -> AllocationResult:
         """Solve, then remember the efforts actually returned."""
-        result = super().allocate(force, kin, q, v)
-        self._tau_prev = self.selection @ result.tau
+        result = super().allocate(force, kin)
+        self._tau_prev = result.tau
         return result

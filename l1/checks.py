@@ -182,6 +182,8 @@ class DesignReport:
     """All checks of one controller configuration."""
 
     checks: list[CheckResult] = field(default_factory=list)
+    not_applicable: dict[str, str] = field(default_factory=dict)
+    """Checks that do not apply to this robot or controller, with the reason."""
 
     @property
     def passed(self) -> bool:
@@ -216,13 +218,16 @@ class DesignReport:
         widths = [max(len(r[i]) for r in [header, *rows]) for i in range(3)]
         lines = ["  ".join(x.ljust(w) for x, w in zip(r[:3], widths, strict=True)) + "  " + r[3]
                  for r in [header, *rows]]
+        lines += [f"{name.ljust(widths[0])}  {'n/a'.ljust(widths[1])}  {''.ljust(widths[2])}  "
+                  f"{reason}" for name, reason in self.not_applicable.items()]
         return "\n".join([*lines, "", "verdict: " + self.verdict()])
 
     def to_dict(self) -> dict:
         """JSON-serializable form (numbers as floats, arrays as lists)."""
         return {"passed": self.passed, "verdict": self.verdict(),
                 "checks": [{"name": c.name, "passed": bool(c.passed), "value": _jsonable(c.value),
-                            "detail": c.detail} for c in self.checks]}
+                            "detail": c.detail} for c in self.checks],
+                "not_applicable": dict(self.not_applicable)}
 
 
 def _short(value: object) -> str:

@@ -153,21 +153,41 @@ class L1Design:
         return control.c2d(law, self.control_period, method="zoh")
 
 
+def cartesian_design(expected_mass: float = 5.0, axes: int = 2,
+                     a_m_block: np.ndarray | None = None, k: float | np.ndarray = 50.0,
+                     **overrides) -> L1Design:
+    """The paper's structure (eqs. 27-31) on ``axes`` Cartesian axes of a point mass.
+
+    Per axis i, the state is (p_i, pdot_i) and the input the force on that axis [N]:
+    A_m = blockdiag(A1, ..., A1) with A1 = ``a_m_block`` (default [[0, 1], [-1, -1.4]]);
+    B_m = 1/m_hat on the velocity rows; B_um = the position rows (e1, e3, ...);
+    C selects the positions; K = k I [1/s] (or the matrix ``k``). ``overrides`` go to
+    :class:`L1Design` (d, adaptation_period, control_period, use_eta2m, ...).
+    """
+    if not expected_mass > 0.0:
+        raise L1DesignError("expected_mass", expected_mass, "must be positive (kg)")
+    if axes < 1:
+        raise L1DesignError("axes", axes, "must be at least 1")
+    a1 = np.array([[0.0, 1.0], [-1.0, -1.4]]) if a_m_block is None else np.asarray(
+        a_m_block, float)
+    n = 2 * axes
+    b_m = np.zeros((n, axes))
+    b_um = np.zeros((n, axes))
+    c = np.zeros((axes, n))
+    for i in range(axes):
+        b_m[2 * i + 1, i] = 1.0 / expected_mass
+        b_um[2 * i, i] = 1.0
+        c[i, 2 * i] = 1.0
+    gain = k * np.eye(axes) if np.ndim(k) == 0 else np.asarray(k, float)
+    params = dict(a_m=np.kron(np.eye(axes), a1), b_m=b_m, b_um=b_um, c=c, k=gain)
+    params.update(overrides)
+    return L1Design(**params)
+
+
 def paper_design(expected_mass: float = 5.0, **overrides) -> L1Design:
     """The paper's constants (eqs. 27-31) for an expected object mass [kg].
 
     A_m = blockdiag(A1, A1), A1 = [[0, 1], [-1, -1.4]]; B_m = 1/m_hat on the velocity
     rows; B_um = [e1, e3]; C selects (x_e, z_e); K = 50 I; D(s) = 1/s; T_s = 10 ms.
     """
-    if not expected_mass > 0.0:
-        raise L1DesignError("expected_mass", expected_mass, "must be positive (kg)")
-    a1 = np.array([[0.0, 1.0], [-1.0, -1.4]])
-    b_m = np.zeros((4, 2))
-    b_m[1, 0] = b_m[3, 1] = 1.0 / expected_mass
-    b_um = np.zeros((4, 2))
-    b_um[0, 0] = b_um[2, 1] = 1.0
-    c = np.zeros((2, 4))
-    c[0, 0] = c[1, 2] = 1.0
-    params = dict(a_m=np.kron(np.eye(2), a1), b_m=b_m, b_um=b_um, c=c, k=50.0 * np.eye(2))
-    params.update(overrides)
-    return L1Design(**params)
+    return cartesian_design(expected_mass, axes=2, **overrides)

@@ -82,7 +82,7 @@ class LinearPlant:
 
 
 def _jt_times(robot: Robot, q: np.ndarray, force: np.ndarray) -> np.ndarray:
-    kin = robot.kinematics(q, np.zeros(robot.model.nv))
+    kin = robot.task_kinematics(q, np.zeros(robot.model.nv))
     return kin.jacobian.T @ force
 
 
@@ -102,7 +102,7 @@ def linearize(
     if q0.shape != (model.nq,):
         raise ValueError(f"q0 must have shape ({model.nq},), got {q0.shape}")
     zero = np.zeros(nv)
-    kin = robot.kinematics(q0, zero)
+    kin = robot.task_kinematics(q0, zero)
     jac = kin.jacobian
     g = robot.gravity(q0)
     u_eq = np.linalg.lstsq(jac.T, g, rcond=None)[0]

@@ -1,9 +1,15 @@
-"""The simulated plant: Pinocchio forward dynamics (ABA) with external pushes.
+"""The simulated plant without contacts: Pinocchio forward dynamics (ABA) with pushes.
 
-The control loop holds the joint efforts constant over one control period (zero-order
-hold); the plant integrates the rigid-body dynamics over that period with ``substeps``
-steps of the chosen integrator. External forces are functions of time, evaluated at
-every integrator stage, so a sinusoidal push is not sampled at the control rate.
+For fixed and rail-mounted robots (no ground contacts; a floating-base robot standing on
+its feet uses :mod:`robots.contact_plant`). The control loop holds the efforts constant
+over one control period (zero-order hold); the plant integrates the rigid-body dynamics
+over that period with ``substeps`` steps of the chosen integrator. External forces are
+functions of time, evaluated at every integrator stage, so a sinusoidal push is not
+sampled at the control rate.
+
+Effort limits belong to the plant: a real actuator saturates whatever the controller
+asks, so :meth:`Plant.step` clips the actuated efforts to ``effort_limit`` and reports
+what it applied (:attr:`Plant.applied_effort`).
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ class PlantState:
 
 
 class Plant:
-    """Integrates M(q) a + h(q, v) = tau + J_base^T f_push with Pinocchio's ABA.
+    """Integrates M(q) a + h(q, v) = S^T tau + J_base^T f_push with Pinocchio's ABA.
 
     Args:
         robot: the plant's model (its masses are the true ones).
@@ -40,6 +46,8 @@ class Plant:
         integrator: ``"rk4"`` (default) or ``"semi_implicit_euler"``.
         substeps: integrator steps per call of :meth:`step`.
         push: world-frame force on the base joint as a function of time, or None.
+        effort_limit: |effort| per actuated joint [N or N m] (na,); None uses
+            ``robot.effort_limit`` (the URDF's, inf where unlimited).
     """
 
     def __init__(
@@ -50,6 +58,7 @@ class Plant:
         integrator: str = "rk4",
         substeps: int = 2,
         push: PushForce | None = None,
+        effort_limit: np.ndarray | None = None,
     ) -> None:
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
@@ -62,6 +71,14 @@ class Plant:
         nv = robot.model.nv
         self.state = PlantState(np.asarray(q0, float).copy(),
                                 np.zeros(nv) if v0 is None else np.asarray(v0, float).copy())
+        limit = robot.effort_limit if effort_limit is None else np.asarray(effort_limit, float)
+        if limit.shape != (robot.na,):
+            raise ValueError(f"effort_limit needs {robot.na} entries, got {limit.shape}")
+        self.effort_limit = limit
+        self._limited = bool(np.isfinite(limit).any())
+        self._full = robot.na == nv
+        self.applied_effort = np.zeros(robot.na)
+        """The actuated efforts of the latest step, after the actuator limits [N, N m]."""
         self._fext = pin.StdVec_Force()
         for _ in range(robot.model.njoints):
             self._fext.append(pin.Force.Zero())
@@ -77,8 +94,21 @@ class Plant:
         self._fext[jid] = pin.Force(rot.T @ self.push(t), np.zeros(3))
         return pin.aba(model, data, q, v, tau, self._fext)
 
+    def actuate(self, tau: np.ndarray) -> np.ndarray:
+        """Generalized efforts S^T clip(tau) (nv,) for actuated efforts ``tau`` (na,)."""
+        if self._limited:
+            tau = np.clip(tau, -self.effort_limit, self.effort_limit)
+        self.applied_effort = tau
+        if self._full:
+            return tau
+        generalized = np.zeros(self.robot.model.nv)
+        generalized[self.robot.actuated] = tau
+        return generalized
+
     def step(self, tau: np.ndarray, dt: float) -> PlantState:
-        """Advance by ``dt`` [s] with efforts ``tau`` held constant; returns the new state."""
+        """Advance by ``dt`` [s] with actuated efforts ``tau`` (na,) held constant (clipped
+        to the actuator limits); returns the new state."""
+        tau = self.actuate(np.asarray(tau, float))
         h = dt / self.substeps
         q, v, t = self.state.q, self.state.v, self.state.t
         model = self.robot.model

@@ -1,8 +1,14 @@
-"""A Pinocchio model plus the task-space conventions the controllers rely on.
+"""A Pinocchio model plus the conventions the controllers, allocators and plants share.
 
-The task is the world-frame position of one frame (the end effector) along chosen
-world axes. The task state is interleaved per axis, as in the paper:
-``X = [p_1, pdot_1, p_2, pdot_2, ...]`` (m, m/s), world frame.
+* The **task** is the world-frame position of one frame (the tool point, ``ee_frame``)
+  along chosen world axes (``task_axes``: 0 = x, 1 = y, 2 = z). The task state is
+  interleaved per axis, as in the paper: ``X = [p_1, pdot_1, p_2, pdot_2, ...]`` (m, m/s).
+* **Actuation**: every joint is actuated except a free-flyer root (the trunk of a legged
+  robot). ``actuated`` lists the actuated entries of v; the efforts ``tau`` (na,) enter the
+  dynamics as ``S^T tau`` with the selection matrix S (na, nv).
+* **Contacts**: ``contact_frames`` names the frames that touch the ground (the feet of a
+  legged robot; empty for fixed and rail-mounted robots).
+* **Pushes** act on ``base_joint``.
 """
 
 from __future__ import annotations
@@ -12,67 +18,70 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from robots.errors import ConfigError, close_matches
+from robots.kinematics import Kinematics, TaskKinematics, interleave
 
-@dataclass(frozen=True)
-class TaskKinematics:
-    """End-effector kinematics at one (q, v).
+AXIS_NAMES = ("x", "y", "z")
 
-    Attributes:
-        position: EE position along the task axes, world frame [m], shape (k,).
-        velocity: EE velocity along the task axes, world frame [m/s], shape (k,).
-        jacobian: d position / d v, shape (k, nv) [m per unit of v].
-        bias_acceleration: Jdot v, the EE acceleration at zero joint acceleration
-            (without gravity), shape (k,) [m/s^2].
-    """
-
-    position: np.ndarray
-    velocity: np.ndarray
-    jacobian: np.ndarray
-    bias_acceleration: np.ndarray
-
-    @property
-    def state(self) -> np.ndarray:
-        """Interleaved task state X = [p_1, v_1, p_2, v_2, ...]."""
-        return interleave(self.position, self.velocity)
-
-
-def interleave(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-    """[p_1, v_1, p_2, v_2, ...] from positions and velocities."""
-    x = np.empty(2 * len(position))
-    x[0::2] = position
-    x[1::2] = velocity
-    return x
+__all__ = ["AXIS_NAMES", "Kinematics", "Robot", "TaskKinematics", "interleave"]
 
 
 @dataclass
 class Robot:
-    """A Pinocchio model, its end-effector frame, and the tracked world axes.
+    """A Pinocchio model, its task frame and axes, its actuation and contacts.
 
     Each instance owns its ``pin.Data``; a plant and a controller built from the same
     description must each have their own ``Robot`` (they may also differ in masses).
 
     Attributes:
-        model: the Pinocchio model (all joints actuated unless ``actuation`` says otherwise).
-        ee_frame: name of the end-effector frame.
+        model: the Pinocchio model.
+        ee_frame: name of the task (tool) frame.
         task_axes: world axes tracked (0 = x, 1 = y, 2 = z).
         base_joint: name of the joint that external pushes act on.
+        contact_frames: frames in contact with the ground (point contacts).
+        name: a label for messages and logs.
+        effort_limit_override: |effort| limits per actuated joint [N or N m] replacing
+            the model's ``effortLimit`` (None keeps the model's).
     """
 
     model: pin.Model
     ee_frame: str
     task_axes: tuple[int, ...]
     base_joint: str
+    contact_frames: tuple[str, ...] = ()
+    name: str = ""
+    effort_limit_override: np.ndarray | None = None
     data: pin.Data = field(init=False, repr=False)
     ee_frame_id: int = field(init=False)
     base_joint_id: int = field(init=False)
 
     def __post_init__(self) -> None:
-        if not self.model.existFrame(self.ee_frame):
-            raise ValueError(f"frame {self.ee_frame!r} is not in model {self.model.name!r}")
+        self.name = self.name or self.model.name
         self.data = self.model.createData()
-        self.ee_frame_id = self.model.getFrameId(self.ee_frame)
+        self.dynamics_data = self.model.createData()
+        self.ee_frame_id = self.frame_id(self.ee_frame)
+        if not self.model.existJointName(self.base_joint):
+            raise ConfigError("robot.base_joint", self.base_joint, "is not a joint of "
+                              f"{self.name!r}" + close_matches(self.base_joint,
+                                                              list(self.model.names)))
         self.base_joint_id = self.model.getJointId(self.base_joint)
-        self._axes = list(self.task_axes)
+        self.contact_frame_ids = tuple(self.frame_id(f) for f in self.contact_frames)
+        self.axes_index = list(self.task_axes)
+        self.zero_v = np.zeros(self.model.nv)
+        first = self.model.joints[1] if self.model.njoints > 1 else None
+        self.floating_base = bool(first is not None and first.shortname() == "JointModelFreeFlyer")
+        start = 6 if self.floating_base else 0
+        self.actuated = np.arange(start, self.model.nv)
+        self.selection = np.eye(self.model.nv)[self.actuated]
+        if self.effort_limit_override is not None:
+            limit = np.asarray(self.effort_limit_override, float)
+            if limit.shape != (self.na,):
+                raise ConfigError("plant.effort_limit", limit.tolist(),
+                                  f"needs {self.na} entries (one per actuated joint of "
+                                  f"{self.name!r})")
+            self.effort_limit_override = limit
+
+    # --- sizes and names -------------------------------------------------------------
 
     @property
     def task_dim(self) -> int:
@@ -80,35 +89,77 @@ class Robot:
         return len(self.task_axes)
 
     @property
-    def effort_limit(self) -> np.ndarray:
-        """Per-joint effort limits from the model [N or N m]; inf where unlimited."""
-        return np.asarray(self.model.effortLimit, dtype=float)
+    def na(self) -> int:
+        """Number of actuated joints (efforts)."""
+        return len(self.actuated)
 
-    def kinematics(self, q: np.ndarray, v: np.ndarray) -> TaskKinematics:
-        """End-effector position, velocity, Jacobian and Jdot v, all from Pinocchio."""
-        model, data = self.model, self.data
-        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-        pin.updateFramePlacement(model, data, self.ee_frame_id)
-        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        jac = pin.computeFrameJacobian(model, data, q, self.ee_frame_id, frame)[self._axes]
-        vel = pin.getFrameVelocity(model, data, self.ee_frame_id, frame).linear[self._axes]
-        acc = pin.getFrameClassicalAcceleration(model, data, self.ee_frame_id, frame)
-        return TaskKinematics(
-            position=data.oMf[self.ee_frame_id].translation[self._axes].copy(),
-            velocity=vel.copy(),
-            jacobian=jac.copy(),
-            bias_acceleration=acc.linear[self._axes].copy(),
-        )
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        """Names of the task axes, e.g. ``("x", "z")``."""
+        return tuple(AXIS_NAMES[a] for a in self.task_axes)
+
+    @property
+    def actuated_joint_names(self) -> tuple[str, ...]:
+        """Joint names in the order of the efforts tau (one per actuated DOF)."""
+        names = []
+        for jid in range(1, self.model.njoints):
+            joint = self.model.joints[jid]
+            if self.floating_base and jid == 1:
+                continue
+            names += [self.model.names[jid]] * joint.nv
+        return tuple(names)
+
+    def frame_id(self, frame: str | int) -> int:
+        """Index of frame ``frame`` (a name or an index); unknown names list close ones.
+
+        A name shared by several frames (URDF links and their fixed joints) resolves to
+        the BODY frame.
+        """
+        if isinstance(frame, int | np.integer):
+            return int(frame)
+        model = self.model
+        if model.existFrame(frame, pin.FrameType.BODY):
+            return model.getFrameId(frame, pin.FrameType.BODY)
+        if model.existFrame(frame):
+            return model.getFrameId(frame)
+        names = sorted({f.name for f in model.frames})
+        raise ConfigError("frame", frame, f"is not a frame of {self.name!r}"
+                          + close_matches(frame, names))
+
+    # --- limits ----------------------------------------------------------------------
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """|effort| limit per actuated joint [N or N m] (na,); inf where unlimited."""
+        if self.effort_limit_override is not None:
+            return self.effort_limit_override.copy()
+        limit = np.asarray(self.model.effortLimit, dtype=float)[self.actuated]
+        return np.where(limit > 0.0, limit, np.inf)
+
+    # --- kinematics and dynamics -----------------------------------------------------
+
+    def kinematics(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> Kinematics:
+        """One kinematics pass at (q, v) measured at time t [s] (see
+        :class:`robots.kinematics.Kinematics`)."""
+        return Kinematics(self, q, v, t)
+
+    def task_kinematics(self, q: np.ndarray, v: np.ndarray) -> TaskKinematics:
+        """The task point's kinematics at (q, v) (one pass; shorthand for ``.task``)."""
+        return Kinematics(self, q, v).task
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia M(q) (symmetric, nv x nv)."""
-        m = pin.crba(self.model, self.data, q)
+        m = pin.crba(self.model, self.dynamics_data, q)
         return np.triu(m) + np.triu(m, 1).T
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """h(q, v) = C(q, v) v + g(q) so that M a + h = tau."""
-        return pin.nonLinearEffects(self.model, self.data, q, v).copy()
+        """h(q, v) = C(q, v) v + g(q) so that M a + h = S^T tau (+ contact forces)."""
+        return pin.nonLinearEffects(self.model, self.dynamics_data, q, v).copy()
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
-        """Generalized gravity g(q)."""
-        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+        """Generalized gravity g(q) (nv,)."""
+        return pin.computeGeneralizedGravity(self.model, self.dynamics_data, q).copy()
+
+    def total_mass(self) -> float:
+        """Sum of all body masses [kg]."""
+        return float(sum(inertia.mass for inertia in self.model.inertias))

@@ -1,32 +1,53 @@
 """From a :class:`~scenarios.config.Scenario` to the objects a run needs.
 
-One place turns configuration into robots, the command, the push, the L1 design, the
-task-space controllers and the allocator, so the runner and the design checks agree.
+One place turns configuration into robots, the plant, the command, the push, the L1
+design, the task-space controllers and the allocator, so the runner, the design checks
+and the sweeps agree. :func:`load_scenario` is the public entry point: it reads a file
+(or a built-in name), applies overrides and runs every check that needs the robot model.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
-from l1.design import L1Design, paper_design
+from l1.design import L1Design, cartesian_design
+from l1.errors import L1DesignError
 from l1.filters import integrator_filter, second_order_filter
+from robots.errors import ConfigError
+from robots.library import PRESETS
 from robots.planar_arm import PlanarArmParams, configuration, planar_arm
-from robots.robot import Robot
-from scenarios.config import Scenario, split_controller_spec
+from robots.robot import AXIS_NAMES, Robot
+from robots.urdf import UrdfRobotSpec, build_urdf_robot
+from scenarios.config import Scenario, read_scenario, split_controller_spec
+from scenarios.reach import check_reach
 from scenarios.schema import ScenarioError
 from wbc.allocation import Allocator
-from wbc.registry import AllocatorSpecError, make_allocator
+from wbc.errors import AllocatorSpecError
+from wbc.registry import make_allocator
 from wbc.task_space import CartesianPD, L1Cartesian, Reference, TaskSpaceController
 
 DRIVE_OF = {"l1": "kg", "l1pd": "pd", "l1pd_ff": "pd+kg"}
 """Drive term of each L1 controller name (``pd`` has no L1 part)."""
+PAPER_KP, PAPER_KD = 1000.0, 100.0
+"""The paper's per-axis Cartesian PD gains [N/m, N s/m] (the default of every axis)."""
+
+
+def load_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Read, override, type-check and validate a scenario, its robot included."""
+    s = read_scenario(name_or_file, overrides)
+    check_robot(s)
+    return s
+
+
+# --- robots ----------------------------------------------------------------------------
 
 
 def plant_params(s: Scenario) -> PlanarArmParams:
-    """The true robot's parameters."""
+    """The true planar robot's parameters."""
     p = s.plant
     return PlanarArmParams(base_mass=p.base_mass, arm_mass=p.arm_mass, arm_length=p.arm_length,
                            arm_com_ratio=p.arm_com_ratio, object_mass=p.object_mass,
@@ -34,8 +55,8 @@ def plant_params(s: Scenario) -> PlanarArmParams:
 
 
 def controller_params(s: Scenario) -> PlanarArmParams:
-    """The controllers' model: the plant's kinematics with the expected object mass and
-    the configured base/arm mass and gravity errors."""
+    """The controllers' planar model: the plant's kinematics with the expected object mass
+    and the configured base/arm mass and gravity errors."""
     p, c = plant_params(s), s.controller
     scale = 1.0 + c.model_mass_error
     return PlanarArmParams(base_mass=p.base_mass * scale, arm_mass=p.arm_mass * scale,
@@ -44,19 +65,95 @@ def controller_params(s: Scenario) -> PlanarArmParams:
                            gravity=p.gravity * (1.0 + c.model_gravity_error))
 
 
+def robot_spec(s: Scenario) -> UrdfRobotSpec:
+    """The URDF description: the preset (if any) with every key the file gives replaced."""
+    r = s.robot
+    base = PRESETS[r.preset] if r.preset is not None else UrdfRobotSpec(
+        name=r.urdf or "urdf", urdf=r.urdf or "")
+    changes = {}
+    for key in ("urdf", "srdf", "keyframe", "root_joint", "tool_frame"):
+        if getattr(r, key) is not None:
+            changes[key] = getattr(r, key)
+    for key in ("tool_offset", "contact_frames", "locked_joints"):
+        if getattr(r, key) is not None:
+            changes[key] = tuple(getattr(r, key))
+    if r.task_axes is not None:
+        changes["task_axes"] = tuple(AXIS_NAMES.index(a) for a in r.task_axes)
+    return replace(base, **changes)
+
+
+@lru_cache(maxsize=16)
+def _urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float, gravity: float,
+                effort_limit: tuple[float, ...] | None) -> tuple[Robot, np.ndarray]:
+    limit = None if effort_limit is None else np.asarray(effort_limit, float)
+    return build_urdf_robot(spec, object_mass, mass_scale, gravity, limit)
+
+
+def _fresh(robot: Robot) -> Robot:
+    """A copy of a cached robot with its own pin.Data (runs never share buffers)."""
+    return Robot(model=robot.model, ee_frame=robot.ee_frame, task_axes=robot.task_axes,
+                 base_joint=robot.base_joint, contact_frames=robot.contact_frames,
+                 name=robot.name, effort_limit_override=robot.effort_limit_override)
+
+
+def _limit_tuple(s: Scenario) -> tuple[float, ...] | None:
+    return None if s.plant.effort_limit is None else tuple(s.plant.effort_limit)
+
+
 def plant_robot(s: Scenario) -> Robot:
-    """The true robot (Pinocchio model with the true object mass)."""
-    return planar_arm(plant_params(s))
+    """The true robot (its object mass is ``plant.object_mass``)."""
+    if s.robot.kind == "planar_arm":
+        robot = planar_arm(plant_params(s))
+        if s.plant.effort_limit is not None:
+            robot = replace_limits(robot, s.plant.effort_limit)
+        return robot
+    robot, _ = _urdf_robot(robot_spec(s), s.plant.object_mass, 1.0, s.plant.gravity,
+                           _limit_tuple(s))
+    return _fresh(robot)
 
 
 def controller_robot(s: Scenario) -> Robot:
-    """The controllers' own robot model (its own pin.Data)."""
-    return planar_arm(controller_params(s))
+    """The controllers' own model: ``controller.expected_mass`` at the tool, the body
+    masses and gravity off by ``controller.model_mass_error`` / ``model_gravity_error``."""
+    if s.robot.kind == "planar_arm":
+        return planar_arm(controller_params(s))
+    c = s.controller
+    robot, _ = _urdf_robot(robot_spec(s), c.expected_mass, 1.0 + c.model_mass_error,
+                           s.plant.gravity * (1.0 + c.model_gravity_error), _limit_tuple(s))
+    return _fresh(robot)
+
+
+def replace_limits(robot: Robot, limit: list[float]) -> Robot:
+    """``robot`` with actuator limits ``limit`` (one per actuated joint) [N, N m]."""
+    return Robot(model=robot.model, ee_frame=robot.ee_frame, task_axes=robot.task_axes,
+                 base_joint=robot.base_joint, contact_frames=robot.contact_frames,
+                 name=robot.name, effort_limit_override=np.asarray(limit, float))
 
 
 def initial_configuration(s: Scenario) -> np.ndarray:
-    """q0 = [x_b, theta] [m, rad]."""
-    return configuration(s.initial.base_x, math.radians(s.initial.theta_deg))
+    """q0: [x_b, theta] [m, rad] for the planar robot; the (settled) keyframe otherwise."""
+    if s.robot.kind == "planar_arm":
+        return configuration(s.initial.base_x, math.radians(s.initial.theta_deg))
+    _, q0 = _urdf_robot(robot_spec(s), s.plant.object_mass, 1.0, s.plant.gravity,
+                        _limit_tuple(s))
+    return q0.copy()
+
+
+def kpd(s: Scenario, task_dim: int) -> np.ndarray:
+    """K_PD (k, 2k): the file's matrix, or the paper's [1000, 100] on every axis."""
+    if s.controller.kpd is not None:
+        return np.asarray(s.controller.kpd, float)
+    return np.kron(np.eye(task_dim), [[PAPER_KP, PAPER_KD]])
+
+
+def task_dim(s: Scenario) -> int:
+    """Number of task axes k of the scenario's robot."""
+    if s.robot.kind == "planar_arm":
+        return 2
+    return len(robot_spec(s).task_axes)
+
+
+# --- command and disturbances ----------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -80,7 +177,7 @@ class RampCommand:
 
 
 def command(s: Scenario, start: np.ndarray) -> RampCommand:
-    """The scenario's command, starting at the initial EE position ``start``."""
+    """The scenario's command, starting at the initial tool position ``start``."""
     c = s.command
     return RampCommand(np.asarray(start, float), np.asarray(c.delta, float), c.t_start, c.t_end)
 
@@ -92,12 +189,16 @@ def push(s: Scenario):
     step, t_step = d.step_amplitude, d.step_time
     if amp == 0.0 and step == 0.0:
         return None
+    direction = np.asarray(d.direction, float) / np.linalg.norm(d.direction)
 
     def force(t: float) -> np.ndarray:
         f = amp * math.sin(omega * t) + (step if t >= t_step else 0.0)
-        return np.array([f, 0.0, 0.0])
+        return f * direction
 
     return force
+
+
+# --- controllers and allocators --------------------------------------------------------
 
 
 def filter_bandwidth(s: Scenario) -> float:
@@ -107,35 +208,118 @@ def filter_bandwidth(s: Scenario) -> float:
 
 
 def l1_design(s: Scenario) -> L1Design:
-    """The L1 design of the scenario (paper structure, gains from the file)."""
+    """The L1 design of the scenario: the paper's structure on every task axis."""
     cfg = s.controller.l1
-    if cfg.filter == "integrator":
-        d = integrator_filter()
-    else:
-        d = second_order_filter(filter_bandwidth(s))
-    block = np.asarray(cfg.a_m_block, float)
-    return paper_design(
-        s.controller.expected_mass, a_m=np.kron(np.eye(2), block), k=cfg.k * np.eye(2), d=d,
-        adaptation_period=cfg.adaptation_period, control_period=s.controller.control_period,
-        use_eta2m=cfg.eta2m)
+    d = integrator_filter() if cfg.filter == "integrator" else second_order_filter(
+        filter_bandwidth(s))
+    try:
+        return cartesian_design(
+            s.controller.expected_mass, axes=task_dim(s),
+            a_m_block=np.asarray(cfg.a_m_block, float), k=cfg.k, d=d,
+            adaptation_period=cfg.adaptation_period,
+            control_period=s.controller.control_period, use_eta2m=cfg.eta2m)
+    except L1DesignError as exc:  # name the key the user set, not the internal matrix
+        key = _DESIGN_KEYS.get(exc.key)
+        if key is None:
+            raise
+        raise ScenarioError(key, _value_of(s, key), exc.reason.replace(
+            "all eigenvalues", "every eigenvalue of A_m = blockdiag(a_m_block, ...)")) from None
+
+
+_DESIGN_KEYS = {"a_m": "controller.l1.a_m_block", "expected_mass": "controller.expected_mass",
+                "adaptation_period": "controller.l1.adaptation_period",
+                "control_period": "controller.control_period"}
+
+
+def _value_of(s: Scenario, key: str) -> object:
+    node: object = s
+    for part in key.split("."):
+        node = getattr(node, part)
+    return node
 
 
 def task_controller(name: str, s: Scenario, design: L1Design | None = None
                     ) -> TaskSpaceController:
     """The task-space controller called ``name`` (pd, l1, l1pd, l1pd_ff)."""
-    k_pd = np.asarray(s.controller.kpd, float)
+    k_pd = kpd(s, task_dim(s))
     if name == "pd":
         return CartesianPD(k_pd)
     return L1Cartesian(design or l1_design(s), k_pd, DRIVE_OF[name])
 
 
+def allocator(s: Scenario, name: str | None = None) -> Allocator:
+    """The allocation step ``name`` (default: ``controller.allocator``), limited to the
+    actuators' limits (``plant.effort_limit``, or the URDF's)."""
+    name = name or s.controller.allocator
+    if s.robot.kind == "planar_arm":
+        limit = None if s.plant.effort_limit is None else np.asarray(s.plant.effort_limit, float)
+    else:
+        limit = controller_robot(s).effort_limit
+    options = {}
+    if name == "qp_wbc":
+        from wbc.qp.wholebody import TrunkSway, WholeBodyGains
+
+        options = {"gains": WholeBodyGains(**asdict(s.controller.wbc)),
+                   "trunk": TrunkSway(**asdict(s.trunk))}
+    return make_allocator(name, limit, s.controller.qp_solver, **options)
+
+
+# --- checks that need the robot ---------------------------------------------------------
+
+
+def check_robot(s: Scenario) -> None:
+    """Shapes per task axis and actuator, effort limits, reach; raises ScenarioError."""
+    try:
+        robot = plant_robot(s)
+        q0 = initial_configuration(s)
+    except ScenarioError:
+        raise
+    except ConfigError as exc:  # a robot-layer error: name the scenario key
+        key = exc.key if exc.key.startswith(("robot.", "plant.")) else f"robot.{exc.key}"
+        raise ScenarioError(key, exc.value, exc.reason) from None
+    k, na = robot.task_dim, robot.na
+    c = s.controller
+    if len(s.command.delta) != k:
+        raise ScenarioError("command.delta", s.command.delta, f"needs {k} entries, one per "
+                            f"task axis {robot.axis_names} [m]")
+    if c.kpd is not None and (len(c.kpd) != k or any(len(row) != 2 * k for row in c.kpd)):
+        raise ScenarioError("controller.kpd", c.kpd, f"must be a {k} x {2 * k} matrix on the "
+                            f"interleaved error of axes {robot.axis_names}")
+    if s.plant.effort_limit is not None:
+        if len(s.plant.effort_limit) != na:
+            names = ", ".join(robot.actuated_joint_names)
+            raise ScenarioError("plant.effort_limit", s.plant.effort_limit,
+                                f"needs {na} entries, one per actuated joint ({names})")
+        if s.robot.kind == "urdf":
+            urdf = _urdf_robot(robot_spec(s), s.plant.object_mass, 1.0, s.plant.gravity,
+                               None)[0].effort_limit
+            above = np.nonzero(np.asarray(s.plant.effort_limit) > urdf + 1e-9)[0]
+            if above.size:
+                i = int(above[0])
+                raise ScenarioError(f"plant.effort_limit[{i}]", s.plant.effort_limit[i],
+                                    f"exceeds the URDF's limit {urdf[i]:g} of "
+                                    f"{robot.actuated_joint_names[i]} (it may only lower it)")
+    if robot.floating_base:
+        for i, spec in enumerate(s.controllers):
+            alloc = split_controller_spec(spec)[1] or c.allocator
+            if alloc in ("jt", "qp_force", "qp_dynamics"):
+                raise ScenarioError(f"controllers[{i}]" if split_controller_spec(spec)[1]
+                                    else "controller.allocator", alloc,
+                                    f"cannot balance the floating-base robot {robot.name!r} on "
+                                    "its feet; use 'qp_wbc' (the whole-body QP with contacts)")
+    if s.robot.kind == "planar_arm":
+        check_effort_limits(s)
+    else:
+        check_reach(robot, q0, np.asarray(s.command.delta, float))
+
+
 def check_effort_limits(s: Scenario) -> None:
-    """Reject ``plant.effort_limit`` below the true gravity load of a hold.
+    """Reject ``plant.effort_limit`` below the true gravity load of a hold (planar robot).
 
     The holds at the start and at the end of the command must be feasible: the limit
     must exceed |g(q)| of the TRUE plant (its object mass) at both configurations.
     """
-    if s.plant.effort_limit is None:
+    if s.plant.effort_limit is None or s.robot.kind != "planar_arm":
         return
     params = plant_params(s)
     robot = planar_arm(params)
@@ -153,30 +337,24 @@ def check_effort_limits(s: Scenario) -> None:
                 f"{load[1]:.1f} N m] with the {params.object_mass} kg object)")
 
 
-def allocator(s: Scenario, name: str | None = None) -> Allocator:
-    """The allocation step ``name`` (default: ``controller.allocator``), limited to
-    ``plant.effort_limit``."""
-    limit = None if s.plant.effort_limit is None else np.asarray(s.plant.effort_limit, float)
-    return make_allocator(name or s.controller.allocator, limit, s.controller.qp_solver)
-
-
 def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
                    built: set[tuple] | None = None) -> None:
     """Everything a run of ``controllers`` on ``s`` would only find out once running:
-    effort limits, the L1 design, and every controller's allocator and QP solver.
+    the robot checks, the L1 design, and every controller's allocator and QP solver.
 
     Called before the first run (``l1wbc run``, every sweep case). ``built`` holds the
     (allocator, effort limit, solver) triples already constructed: they are all that
     :func:`allocator` depends on, so across sweep cases each is built once.
     """
     built = set() if built is None else built
-    check_effort_limits(s)
+    check_robot(s)
     names = [split_controller_spec(spec) for spec in controllers]
     if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
         l1_design(s)
-    limit = None if s.plant.effort_limit is None else tuple(s.plant.effort_limit)
+    limit = _limit_tuple(s)
     for i, (spec, (_, spec_allocator)) in enumerate(zip(controllers, names, strict=True)):
-        triple = (spec_allocator or s.controller.allocator, limit, s.controller.qp_solver)
+        triple = (spec_allocator or s.controller.allocator, limit, s.controller.qp_solver,
+                  repr(s.robot))
         if triple in built:
             continue
         try:
@@ -187,3 +365,15 @@ def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
             raise ScenarioError(f"controllers[{i}]", spec, f"{exc.field} = {exc.value!r}: "
                                 f"{exc.reason}") from None
         built.add(triple)
+
+
+def mujoco_options(s: Scenario) -> dict:
+    """What the MuJoCo contact plant needs beyond the Pinocchio model: the URDF it loads
+    and the angles [rad] of the joints locked in the Pinocchio model."""
+    from robots.urdf import keyframe, load_model, resolve
+
+    spec = robot_spec(s)
+    full = load_model(spec)
+    q = keyframe(full, spec)
+    locked = {name: float(q[full.idx_qs[full.getJointId(name)]]) for name in spec.locked_joints}
+    return {"urdf": resolve(spec.urdf, "robot.urdf"), "locked_joints": locked}

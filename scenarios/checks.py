@@ -5,11 +5,15 @@ K_g, eq. (26)) depend only on the design; the closed-loop eigenvalues and the in
 delay margin are computed for the scenario's TRUE plant (its object mass), linearized
 at the initial configuration, in closed loop with the sampled controller exactly as it
 runs (see :mod:`l1.closed_loop`).
+
+The closed-loop checks model the plant under the paper's allocation tau = J^T F on a
+robot whose actuators reach every joint. They are reported as not applicable (never as
+a number that means something else) for robots from URDF: a redundant arm under J^T F
+has an uncontrolled null space, a legged robot's trunk is not actuated, and the
+whole-body QP that runs them instead is not the paper's map.
 """
 
 from __future__ import annotations
-
-import numpy as np
 
 from l1.checks import DesignReport, design_report
 from robots.linearize import linearize
@@ -20,9 +24,14 @@ from scenarios.config import Scenario, split_controller_spec
 def controller_reports(s: Scenario, controllers: list[str] | None = None
                        ) -> dict[str, DesignReport]:
     """One :class:`DesignReport` per controller of ``s``."""
-    plant = linearize(build.plant_robot(s), build.initial_configuration(s))
-    k_pd = np.asarray(s.controller.kpd, float)
+    planar = s.robot.kind == "planar_arm"
+    plant = linearize(build.plant_robot(s), build.initial_configuration(s)) if planar else None
+    k_pd = build.kpd(s, build.task_dim(s))
     design = build.l1_design(s)
+    skipped = {} if planar else {
+        name: ("the closed loop is linearized for tau = J^T F on a fully actuated, "
+               "non-redundant robot; on a URDF robot the whole-body QP runs instead")
+        for name in ("closed_loop_eigenvalues", "delay_margin")}
     by_name: dict[str, DesignReport] = {}
     out = {}
     for spec in controllers or s.controllers:
@@ -35,15 +44,17 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None
             else:
                 by_name[name] = design_report(design, k_pd, build.DRIVE_OF[name], plant,
                                               tuple(s.controller.l1.omega_range))
+            by_name[name].not_applicable.update(skipped)
         out[spec] = by_name[name]
     return out
 
 
 def design_report_text(s: Scenario, controllers: list[str] | None = None) -> str:
     """The reports as printable text, one block per controller."""
+    where = (f"linearized at theta = {s.initial.theta_deg} deg" if s.robot.kind == "planar_arm"
+             else f"robot {build.robot_spec(s).name}")
     header = (f"design checks for {s.name} (plant object mass {s.plant.object_mass} kg, "
-              f"controllers assume {s.controller.expected_mass} kg, linearized at "
-              f"theta = {s.initial.theta_deg} deg)")
+              f"controllers assume {s.controller.expected_mass} kg, {where})")
     blocks = [header]
     for name, rep in controller_reports(s, controllers).items():
         blocks.append(f"\n[{name}]\n{rep.format()}")

@@ -12,16 +12,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from l1.errors import L1DesignError
+from robots.errors import ConfigError
 from scenarios import report
+from scenarios.build import load_scenario
 from scenarios.checks import design_report_text
-from scenarios.config import builtin_names, check_controller_spec, load_scenario, read_raw
-from scenarios.schema import ScenarioError
+from scenarios.config import builtin_names, check_controller_spec, read_raw
 from scenarios.sweep import cli as sweep_cli
-from wbc.registry import AllocatorSpecError
 
 PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7")
-BAD_INPUT = (ScenarioError, L1DesignError, AllocatorSpecError)
+BAD_INPUT = (ConfigError,)
+"""Every configuration error (scenario keys, L1 design, allocators) derives from this."""
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -19,6 +19,8 @@ from typing import Any
 from robots.planar_arm import PlanarArmParams
 from scenarios.schema import ScenarioError, from_dict, to_dict
 
+ROBOT_KINDS = ("planar_arm", "urdf")
+CONTACT_PLANTS = ("pinocchio", "mujoco")
 CONTROLLERS = ("pd", "l1", "l1pd", "l1pd_ff")
 """Task-space controller names. A run spec ``NAME@ALLOCATOR`` (e.g. ``l1pd@qp_force``)
 runs controller NAME with that allocator instead of ``controller.allocator``."""
@@ -32,16 +34,57 @@ _PAPER_ROBOT = PlanarArmParams()
 
 
 @dataclass(frozen=True)
+class RobotConfig:
+    """Which robot: the paper's planar base + arm, or a robot from URDF.
+
+    ``kind = "planar_arm"`` is the paper's robot (its physical constants are the
+    ``plant.*_mass`` keys). ``kind = "urdf"`` loads a URDF; ``preset`` names a built-in
+    description (``z1-rail``, ``b1z1``; see :mod:`robots.library`) whose fields any key
+    given here replaces.
+
+    Attributes:
+        kind: ``"planar_arm"`` or ``"urdf"``.
+        preset: built-in URDF robot, or absent.
+        urdf, srdf: files (relative paths are looked up in example-robot-data first).
+        keyframe: SRDF group_state to start from.
+        root_joint: ``fixed``, ``prismatic_x`` (a rail along x), ``planar``, ``free_flyer``.
+        tool_frame: frame the tool point (and the object) is attached to.
+        tool_offset: tool point in that frame [m].
+        contact_frames: frames standing on the ground (point contacts).
+        locked_joints: joints held rigid at the keyframe.
+        task_axes: tracked world axes, e.g. ``["x", "y", "z"]``.
+    """
+
+    kind: str = "planar_arm"
+    preset: str | None = None
+    urdf: str | None = None
+    srdf: str | None = None
+    keyframe: str | None = None
+    root_joint: str | None = None
+    tool_frame: str | None = None
+    tool_offset: list[float] | None = None
+    contact_frames: list[str] | None = None
+    locked_joints: list[str] | None = None
+    task_axes: list[str] | None = None
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     """The simulated (true) robot.
 
     Attributes:
         base_mass: m_b [kg]. arm_mass: m_a [kg]. arm_length: l [m].
-        arm_com_ratio: l_a, rod COM at l_a * l [-]. object_mass: true m_o [kg].
+        arm_com_ratio: l_a, rod COM at l_a * l [-]. (These four: planar robot only.)
+        object_mass: true mass of the object at the tool point [kg].
         gravity: [m/s^2] along -z.
-        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
-        substeps: integrator steps per control period.
-        effort_limit: per-actuator |effort| limit [N, N m], or absent for none.
+        integrator: ``"rk4"`` or ``"semi_implicit_euler"`` (robots without contacts).
+        substeps: integrator steps per control period (robots without contacts).
+        effort_limit: per-actuator |effort| limit [N, N m] enforced by the plant, in the
+            order of the actuated joints; absent: the URDF's limits (none for the planar
+            robot). It may only lower a URDF limit.
+        contact_model: contact simulator of floating-base robots, ``"pinocchio"``
+            (default) or ``"mujoco"`` (the independent check).
+        friction: Coulomb friction coefficient of the ground [-].
     """
 
     base_mass: float = _PAPER_ROBOT.base_mass
@@ -53,11 +96,15 @@ class PlantConfig:
     integrator: str = "rk4"
     substeps: int = 2
     effort_limit: list[float] | None = None
+    contact_model: str = "pinocchio"
+    friction: float = 0.7
 
 
 @dataclass(frozen=True)
 class InitialConfig:
-    """Initial state, at rest. base_x [m]; theta_deg: arm angle from +x towards +z [deg]."""
+    """Initial state, at rest. base_x [m]; theta_deg: arm angle from +x towards +z [deg].
+
+    Planar robot only; a URDF robot starts at rest in ``robot.keyframe``."""
 
     base_x: float = 0.0
     theta_deg: float = 30.0
@@ -68,7 +115,8 @@ class CommandConfig:
     """Piecewise-linear EE command: hold, ramp by ``delta`` over [t_start, t_end], hold.
 
     Attributes:
-        delta: (dx, dz) displacement of the command from the start point [m].
+        delta: displacement of the command from the start point, one entry per task
+            axis ((dx, dz) for the planar robot, (dx, dy, dz) in 3-D) [m], world frame.
         t_start, t_end: ramp start and end [s].
     """
 
@@ -79,17 +127,19 @@ class CommandConfig:
 
 @dataclass(frozen=True)
 class DisturbanceConfig:
-    """Horizontal pushes on the base [N], world x.
+    """Pushes on the base (the rail carriage, or a legged robot's trunk) [N].
 
     Attributes:
         amplitude, frequency: sinusoid amplitude * sin(2 pi frequency t) [N, Hz].
         step_amplitude, step_time: a constant push of step_amplitude from step_time on [N, s].
+        direction: world-frame direction of the push (normalized) [-].
     """
 
     amplitude: float = 0.0
     frequency: float = 0.0
     step_amplitude: float = 0.0
     step_time: float = 0.0
+    direction: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -144,13 +194,40 @@ class L1Config:
 
 
 @dataclass(frozen=True)
+class WholeBodyConfig:
+    """Weights and gains of the whole-body QP (``qp_wbc``; see :mod:`wbc.qp.wholebody`).
+
+    Attributes:
+        tool_weight, trunk_weight, posture_weight: task weights [-].
+        force_weight, effort_weight: regularization weights [1/N^2, 1/(N m)^2].
+        trunk_kp, trunk_kd: trunk pose PD [1/s^2, 1/s]. posture_kp, posture_kd: joint PD.
+        friction: friction coefficient the QP assumes (its pyramid is inscribed) [-].
+        min_normal_force, max_normal_force: per stance foot [N].
+    """
+
+    tool_weight: float = 1.0
+    trunk_weight: float = 1.0
+    posture_weight: float = 1e-2
+    force_weight: float = 1e-5
+    effort_weight: float = 1e-6
+    trunk_kp: float = 400.0
+    trunk_kd: float = 40.0
+    posture_kp: float = 100.0
+    posture_kd: float = 20.0
+    friction: float = 0.6
+    min_normal_force: float = 10.0
+    max_normal_force: float = 1500.0
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     """What the controllers know and how they run.
 
     Attributes:
         expected_mass: m_hat, the object mass the controllers assume [kg].
         control_period: dt of the control loop [s].
-        kpd: K_PD, (k, 2k) on the interleaved error [N/m, N s/m].
+        kpd: K_PD, (k, 2k) on the interleaved error [N/m, N s/m]; absent: the paper's
+            [1000, 100] on every task axis.
         allocator: ``"jt"``, ``"qp_force"``, ``"qp_dynamics"`` or ``"pkg.module:Class"``.
         qp_solver: ``"proxsuite"`` or ``"qpsolvers:<name>"``.
         model_mass_error: relative error of the base and arm masses in the controllers'
@@ -161,13 +238,31 @@ class ControllerConfig:
 
     expected_mass: float = 5.0
     control_period: float = 0.001
-    kpd: list[list[float]] = field(
-        default_factory=lambda: [[1000.0, 100.0, 0.0, 0.0], [0.0, 0.0, 1000.0, 100.0]])
+    kpd: list[list[float]] | None = None
     allocator: str = "jt"
     qp_solver: str = "proxsuite"
     model_mass_error: float = 0.0
     model_gravity_error: float = 0.0
     l1: L1Config = field(default_factory=L1Config)
+    wbc: WholeBodyConfig = field(default_factory=lambda: WholeBodyConfig())
+
+
+@dataclass(frozen=True)
+class TrunkConfig:
+    """The trunk reference of a floating-base robot, relative to its start pose.
+
+    A sway as in a trot: height z0 + height_amplitude sin(2 pi f t) and roll
+    roll_amplitude_deg sin(2 pi f t), from t = 0 (zero: the trunk holds its start pose).
+
+    Attributes:
+        height_amplitude: [m]. roll_amplitude_deg: [deg]. pitch_amplitude_deg: [deg].
+        frequency: f [Hz].
+    """
+
+    height_amplitude: float = 0.0
+    roll_amplitude_deg: float = 0.0
+    pitch_amplitude_deg: float = 0.0
+    frequency: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -185,6 +280,8 @@ class Scenario:
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     faults: FaultsConfig = field(default_factory=FaultsConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    trunk: TrunkConfig = field(default_factory=TrunkConfig)
 
     def to_dict(self) -> dict:
         """Plain-dict form (what ``metrics.json`` and the npz files store)."""
@@ -244,16 +341,17 @@ def apply_override(raw: dict, key: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def load_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Read, override, type-check and validate a scenario."""
+def read_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Read, override, type-check and validate a scenario without building its robot.
+
+    :func:`scenarios.build.load_scenario` adds the checks that need the robot model
+    (shapes per task axis and actuator, reach, effort limits): use that one.
+    """
     raw, _ = read_raw(name_or_file)
     for assignment in overrides:
         apply_override(raw, *parse_override(assignment))
     scenario = from_dict(Scenario, raw)
     validate(scenario)
-    from scenarios.build import check_effort_limits  # needs Pinocchio; build imports us
-
-    check_effort_limits(scenario)
     return scenario
 
 
@@ -302,11 +400,16 @@ def validate(s: Scenario) -> None:
     if p.substeps < 1:
         raise ScenarioError("plant.substeps", p.substeps, "must be at least 1")
     if p.effort_limit is not None:
-        if len(p.effort_limit) != 2:
-            raise ScenarioError("plant.effort_limit", p.effort_limit,
-                                "needs one limit per actuator: [base force N, arm torque N m]")
         for i, lim in enumerate(p.effort_limit):
             _positive(f"plant.effort_limit[{i}]", lim)
+    if p.contact_model not in CONTACT_PLANTS:
+        raise ScenarioError("plant.contact_model", p.contact_model,
+                            f"must be one of {CONTACT_PLANTS}")
+    _positive("plant.friction", p.friction)
+    _validate_robot_table(s.robot)
+    direction = s.disturbance.direction
+    if len(direction) != 3 or math.hypot(*direction) == 0.0:
+        raise ScenarioError("disturbance.direction", direction, "must be a nonzero 3-vector")
     _positive("duration", s.duration)
     _positive("controller.expected_mass", ctl.expected_mass)
     _positive("controller.control_period", ctl.control_period)
@@ -324,8 +427,25 @@ def validate(s: Scenario) -> None:
         raise ScenarioError("controllers", s.controllers, "must name at least one controller")
     for i, spec in enumerate(s.controllers):
         check_controller_spec(f"controllers[{i}]", spec)
-    if len(ctl.kpd) != 2 or any(len(row) != 4 for row in ctl.kpd):
-        raise ScenarioError("controller.kpd", ctl.kpd, "must be a 2 x 4 matrix")
+    wbc = ctl.wbc
+    for name in ("tool_weight", "trunk_weight", "posture_weight", "force_weight",
+                 "effort_weight", "trunk_kp", "trunk_kd", "posture_kp", "posture_kd",
+                 "min_normal_force"):
+        _non_negative(f"controller.wbc.{name}", getattr(wbc, name))
+    _positive("controller.wbc.friction", wbc.friction)
+    if not wbc.max_normal_force > wbc.min_normal_force:
+        raise ScenarioError("controller.wbc.max_normal_force", wbc.max_normal_force,
+                            f"must exceed min_normal_force = {wbc.min_normal_force}")
+    tr = s.trunk
+    for name in ("height_amplitude", "roll_amplitude_deg", "pitch_amplitude_deg",
+                 "frequency"):
+        _non_negative(f"trunk.{name}", getattr(tr, name))
+    if tr.height_amplitude > 0.1:
+        raise ScenarioError("trunk.height_amplitude", tr.height_amplitude,
+                            "must be at most 0.1 m (the legs' range about the stance)")
+    for name in ("roll_amplitude_deg", "pitch_amplitude_deg"):
+        if getattr(tr, name) > 20.0:
+            raise ScenarioError(f"trunk.{name}", getattr(tr, name), "must be at most 20 deg")
     l1 = ctl.l1
     if len(l1.a_m_block) != 2 or any(len(row) != 2 for row in l1.a_m_block):
         raise ScenarioError("controller.l1.a_m_block", l1.a_m_block, "must be a 2 x 2 matrix")
@@ -355,12 +475,42 @@ def validate(s: Scenario) -> None:
     for name in ("model_mass_error", "model_gravity_error"):
         if not getattr(ctl, name) > -1.0:
             raise ScenarioError(f"controller.{name}", getattr(ctl, name), "must exceed -1")
-    if len(c.delta) != 2:
-        raise ScenarioError("command.delta", c.delta, "must be [dx, dz] in m")
     if not 0.0 <= c.t_start <= c.t_end:
         raise ScenarioError("command.t_end", c.t_end,
                             f"must satisfy 0 <= t_start ({c.t_start}) <= t_end")
-    _check_reach(s)
+    if s.robot.kind == "planar_arm":
+        if len(c.delta) != 2:
+            raise ScenarioError("command.delta", c.delta, "must be [dx, dz] in m")
+        _check_reach(s)
+
+
+AXES = ("x", "y", "z")
+
+
+def _validate_robot_table(r: RobotConfig) -> None:
+    if r.kind not in ROBOT_KINDS:
+        raise ScenarioError("robot.kind", r.kind, f"must be one of {ROBOT_KINDS}")
+    urdf_keys = [f.name for f in dataclasses.fields(r) if f.name != "kind"]
+    if r.kind == "planar_arm":
+        given = [k for k in urdf_keys if getattr(r, k) is not None]
+        if given:
+            raise ScenarioError(f"robot.{given[0]}", getattr(r, given[0]),
+                                "applies to kind = 'urdf' only")
+        return
+    from robots.library import PRESETS
+
+    if r.preset is not None and r.preset not in PRESETS:
+        raise ScenarioError("robot.preset", r.preset, f"must be one of {tuple(PRESETS)}")
+    if r.preset is None and (r.urdf is None or r.tool_frame is None):
+        raise ScenarioError("robot.urdf", r.urdf, "kind = 'urdf' needs robot.preset, or "
+                            "robot.urdf and robot.tool_frame")
+    if r.task_axes is not None:
+        if not r.task_axes or len(set(r.task_axes)) != len(r.task_axes) or any(
+                a not in AXES for a in r.task_axes):
+            raise ScenarioError("robot.task_axes", r.task_axes,
+                                "must be distinct names among 'x', 'y', 'z'")
+    if r.tool_offset is not None and len(r.tool_offset) != 3:
+        raise ScenarioError("robot.tool_offset", r.tool_offset, "must be [x, y, z] in m")
 
 
 def split_controller_spec(spec: str) -> tuple[str, str | None]:

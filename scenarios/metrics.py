@@ -27,7 +27,7 @@ SETTLE_BAND_M = 0.005
 def compute_metrics(log: RunLog) -> dict:
     """Metrics of ``log`` as a JSON-friendly dict (see the module docstring)."""
     t = log.t
-    error = log.ee[:, _task_axes(log)] - log.r
+    error = log.ee[:, log.axes_index] - log.r
     norm = np.linalg.norm(error, axis=1)
     duration = log.scenario["duration"]
     steady = t >= duration - STEADY_WINDOW_S
@@ -51,10 +51,6 @@ def compute_metrics(log: RunLog) -> dict:
     if log.qp_info:
         out.update(_qp_metrics(log.qp_info))
     return out
-
-
-def _task_axes(log: RunLog) -> list[int]:
-    return [0, 2] if log.r.shape[1] == 2 else list(range(log.r.shape[1]))
 
 
 def _settle_time(t: np.ndarray, norm: np.ndarray, t_end: float) -> float | None:

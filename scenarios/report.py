@@ -8,8 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from scenarios import build
+from scenarios.build import load_scenario
 from scenarios.checks import controller_reports
-from scenarios.config import Scenario, load_scenario
+from scenarios.config import Scenario
 from scenarios.log import RunLog
 from scenarios.metrics import compute_metrics
 from scenarios.plots import tracking_figure

@@ -14,19 +14,12 @@ import types
 import typing
 from typing import Any
 
+from robots.errors import ConfigError
 
-class ScenarioError(ValueError):
-    """A scenario value is missing, unknown, of the wrong type or out of range.
 
-    Attributes:
-        key: dotted key, e.g. ``"plant.object_mass"``.
-        value: the offending value.
-        reason: what is wrong.
-    """
-
-    def __init__(self, key: str, value: object, reason: str) -> None:
-        self.key, self.value, self.reason = key, value, reason
-        super().__init__(f"{key} = {value!r}: {reason}")
+class ScenarioError(ConfigError):
+    """A scenario value is missing, unknown, of the wrong type or out of range
+    (``key`` is the dotted key, e.g. ``"plant.object_mass"``)."""
 
 
 _MISSING = object()

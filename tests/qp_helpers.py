@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from robots.kinematics import Kinematics
 from robots.planar_arm import configuration
-from robots.robot import Robot, TaskKinematics
+from robots.robot import Robot
 
 
 def state(robot: Robot, theta_deg: float, x_b: float = 0.0, v: tuple[float, float] = (0.0, 0.0)
-          ) -> tuple[np.ndarray, np.ndarray, TaskKinematics]:
+          ) -> tuple[np.ndarray, np.ndarray, Kinematics]:
     """(q, v, kinematics) of the planar arm at the given joint state."""
     q = configuration(x_b, np.deg2rad(theta_deg))
     v_arr = np.asarray(v, float)

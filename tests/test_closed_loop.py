@@ -37,13 +37,13 @@ def test_linearization_matches_finite_differences_of_the_nonlinear_plant() -> No
     push = np.zeros(3)
     plant = Plant(robot, Q0, push=lambda t: push)
     zero = np.zeros(2)
-    tau_eq = robot.kinematics(Q0, zero).jacobian.T @ lp.u_eq
+    tau_eq = robot.kinematics(Q0, zero).task.jacobian.T @ lp.u_eq
     np.testing.assert_allclose(plant.acceleration(Q0, zero, tau_eq, 0.0), 0.0, atol=1e-9)
     np.testing.assert_allclose(lp.u_eq, [0.0, (0.4 * 0.5 + 5.0) * 9.81], atol=1e-9)
 
     def accel(q, v, u, f):
         push[:] = f
-        tau = robot.kinematics(q, v).jacobian.T @ u
+        tau = robot.kinematics(q, v).task.jacobian.T @ u
         return plant.acceleration(q, v, tau, 0.0)
 
     h = 1e-6
@@ -72,7 +72,7 @@ def test_linearization_matches_finite_differences_of_the_nonlinear_plant() -> No
     x = np.array([1e-4, -2e-4, 3e-4, 5e-4])
     q = pin.integrate(robot.model, Q0, x[:2])
     kin = robot.kinematics(q, x[2:])
-    np.testing.assert_allclose(kin.state - lp.x_task0, lp.c @ x, atol=1e-7)
+    np.testing.assert_allclose(kin.task.state - lp.x_task0, lp.c @ x, atol=1e-7)
 
 
 def test_step_matrices_reproduce_the_controller_code(plants) -> None:
@@ -138,24 +138,24 @@ def _hold(controller, delay: int, steps: int, pd_offset: bool) -> np.ndarray:
     plant = Plant(robot, Q0)
     alloc = JacobianTranspose()
     kin = model.kinematics(Q0, np.zeros(2))
-    rest = kin.position.copy()
+    rest = kin.task.position.copy()
     target = rest.copy()
     if pd_offset:
         lp = linearize(model, Q0)
         target = target + np.linalg.solve(K_PD[:, 0::2], lp.u_eq)
     ref = Reference(target, np.zeros(2))
-    controller.reset(kin.state)
+    controller.reset(kin.task.state)
     pipe = deque([np.zeros(2)] * delay)
     err = np.full(steps, np.inf)
     for k in range(steps):
         s = plant.state
         kin = model.kinematics(s.q, s.v)
-        cmd = controller.command(kin.state, ref)
-        res = alloc.allocate(cmd.force, kin, s.q, s.v)
+        cmd = controller.command(kin.task.state, ref)
+        res = alloc.allocate(cmd.force, kin)
         controller.observe_applied(res.applied_force)  # the command: no delay known
         pipe.append(res.tau)
         plant.step(pipe.popleft(), DT)
-        err[k] = np.linalg.norm(kin.position - rest)
+        err[k] = np.linalg.norm(kin.task.position - rest)
         if not np.isfinite(err[k]) or err[k] > 0.5:
             break
     return err

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from scenarios import build
+from scenarios.build import load_scenario
 from scenarios.checks import controller_reports
-from scenarios.config import load_scenario
 from scenarios.runner import simulate
 
 

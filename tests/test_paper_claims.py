@@ -7,7 +7,7 @@ import functools
 import numpy as np
 import pytest
 
-from scenarios.config import load_scenario
+from scenarios.build import load_scenario
 from scenarios.metrics import compute_metrics
 from scenarios.runner import simulate
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from scenarios import build
-from scenarios.config import load_scenario
+from scenarios.build import load_scenario
 from scenarios.metrics import compute_metrics
 from scenarios.runner import simulate
 from scenarios.schema import ScenarioError
@@ -58,7 +58,7 @@ def test_feeding_the_command_instead_of_the_applied_force_winds_up(monkeypatch):
             super().observe_applied(self._commanded)
 
     def factory(name, s, design=None):
-        return CommandFed(build.l1_design(s), np.asarray(s.controller.kpd), "pd")
+        return CommandFed(build.l1_design(s), build.kpd(s, 2), "pd")
 
     monkeypatch.setattr(build, "task_controller", factory)
     m = compute_metrics(simulate(load_scenario("paper-limits"), "l1pd"))

@@ -24,8 +24,7 @@ def _closed_loop(integrator: str, substeps: int, seconds: float = 1.5) -> np.nda
     out = []
     for _ in range(int(seconds / DT)):
         kin = ctrl_robot.kinematics(plant.state.q, plant.state.v)
-        tau = alloc.allocate(pd.command(kin.state, target).force, kin, plant.state.q,
-                             plant.state.v).tau
+        tau = alloc.allocate(pd.command(kin.task.state, target).force, kin).tau
         plant.step(tau, DT)
         out.append(np.concatenate([plant.state.q, plant.state.v]))
     return np.array(out)

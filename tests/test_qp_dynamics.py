@@ -41,19 +41,19 @@ def test_identity_with_the_plants_model(theta, vx, vth, fx, fz) -> None:
     """
     q, v, kin = state(CONTROLLER, theta, 0.1, (vx, vth))
     force = np.array([fx, fz])
-    jt = kin.jacobian.T @ force
+    jt = kin.task.jacobian.T @ force
     scale = 1.0 + np.abs(jt).max()
-    default = ALLOCATOR.allocate(force, kin, q, v)
+    default = ALLOCATOR.allocate(force, kin)
     assert not default.info["fallback"] and not default.saturated
     np.testing.assert_allclose(default.tau, jt, atol=1e-4 * scale)
-    result = TIGHT.allocate(force, kin, q, v)
+    result = TIGHT.allocate(force, kin)
     assert not result.info["fallback"]
     np.testing.assert_allclose(result.tau, jt, atol=1e-7 * scale)
     a_plant = Plant(PLANT, q, v).acceleration(q, v, result.tau, 0.0)
     a_qp = TIGHT.blocks(TIGHT.last_solution.x)["a"]
     np.testing.assert_allclose(a_qp, a_plant, atol=1e-7 * (1.0 + np.abs(a_plant).max()))
     a_des = TIGHT.context.extras["ee_acceleration_target"]
-    ee_acc = kin.jacobian @ a_plant + kin.bias_acceleration
+    ee_acc = kin.task.jacobian @ a_plant + kin.task.bias_acceleration
     np.testing.assert_allclose(ee_acc, a_des, atol=1e-7 * (1.0 + np.abs(a_des).max()))
 
 
@@ -61,16 +61,16 @@ def test_nominal_model_cancels_without_active_bounds() -> None:
     """Controller expects 5 kg, plant carries 10 kg: qp_dynamics still returns J^T F."""
     wrong = planar_arm(PlanarArmParams(object_mass=10.0))
     allocator = make(wrong)
-    for q, v, kin, force in random_states(CONTROLLER, 30, seed=5):
-        result = allocator.allocate(force, kin, q, v)
-        np.testing.assert_allclose(result.tau, kin.jacobian.T @ force, atol=1e-4)
+    for _q, _v, kin, force in random_states(CONTROLLER, 30, seed=5):
+        result = allocator.allocate(force, kin)
+        np.testing.assert_allclose(result.tau, kin.task.jacobian.T @ force, atol=1e-4)
 
 
 def test_equality_residual_with_active_bounds() -> None:
     allocator = make(limit=LIMIT)
     saturated = 0
     for q, v, kin, force in random_states(CONTROLLER, 100, seed=7):
-        result = allocator.allocate(force, kin, q, v)
+        result = allocator.allocate(force, kin)
         assert not result.info["fallback"]
         x = allocator.blocks(allocator.last_solution.x)
         residual = (CONTROLLER.mass_matrix(q) @ x["a"] + CONTROLLER.nonlinear_effects(q, v)
@@ -88,14 +88,14 @@ def test_joint_position_limits_become_acceleration_bounds() -> None:
     limited = Robot(model=model, ee_frame="ee", task_axes=(0, 2), base_joint="base_x")
     q, v, kin = state(limited, 33.0, 0.0, (0.0, 1.0))  # arm rising towards its 35 deg stop
     force = np.array([0.0, 150.0])
-    result = make(limited, joint_limit_horizon=0.05).allocate(force, kin, q, v)
+    result = make(limited, joint_limit_horizon=0.05).allocate(force, kin)
     horizon = 0.05
     a_max = 2.0 * (model.upperPositionLimit[1] - q[1] - v[1] * horizon) / horizon**2
     assert not result.info["fallback"]
     a = Plant(limited, q, v).acceleration(q, v, result.tau, 0.0)
     assert a[1] <= a_max + 1e-4
     # without the limits the same command would accelerate through the stop
-    tau_free = make(CONTROLLER).allocate(force, kin, q, v).tau
+    tau_free = make(CONTROLLER).allocate(force, kin).tau
     a_free = Plant(CONTROLLER, q, v).acceleration(q, v, tau_free, 0.0)
     assert a_free[1] > a_max + 1.0
 
@@ -103,7 +103,7 @@ def test_joint_position_limits_become_acceleration_bounds() -> None:
 @pytest.mark.parametrize("solver", ["qpsolvers:daqp", "qpsolvers:quadprog"])
 def test_dynamics_backends_agree_with_proxsuite(solver) -> None:
     reference, other = make(limit=LIMIT), make(limit=LIMIT, solver=solver)
-    for q, v, kin, force in random_states(CONTROLLER, 40, seed=11):
-        a = reference.allocate(force, kin, q, v)
-        b = other.allocate(force, kin, q, v)
+    for _q, _v, kin, force in random_states(CONTROLLER, 40, seed=11):
+        a = reference.allocate(force, kin)
+        b = other.allocate(force, kin)
         np.testing.assert_allclose(a.tau, b.tau, atol=1e-4)

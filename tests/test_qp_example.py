@@ -19,9 +19,9 @@ def test_dotted_path_loads_and_satisfies_the_protocol() -> None:
     robot = planar_arm()
     allocator.reset(robot)
     q, v, kin = state(robot, 30.0)
-    result = allocator.allocate(np.array([5.0, 30.0]), kin, q, v)
+    result = allocator.allocate(np.array([5.0, 30.0]), kin)
     assert isinstance(result, AllocationResult) and not result.info["fallback"]
-    np.testing.assert_allclose(result.tau, kin.jacobian.T @ [5.0, 30.0], atol=1e-5)
+    np.testing.assert_allclose(result.tau, kin.task.jacobian.T @ [5.0, 30.0], atol=1e-5)
 
 
 def test_the_rate_task_filters_a_step() -> None:
@@ -31,18 +31,19 @@ def test_the_rate_task_filters_a_step() -> None:
     robot = planar_arm()
     allocator.reset(robot)
     q, v, kin = state(robot, 30.0)
-    allocator.allocate(np.zeros(2), kin, q, v)
-    target = kin.jacobian.T @ np.array([0.0, 50.0])
+    allocator.allocate(np.zeros(2), kin)
+    target = kin.task.jacobian.T @ np.array([0.0, 50.0])
     gaps = []
     for _ in range(200):
-        result = allocator.allocate(np.array([0.0, 50.0]), kin, q, v)
+        result = allocator.allocate(np.array([0.0, 50.0]), kin)
         gaps.append(np.linalg.norm(result.tau - target))
     assert all(b < a for a, b in zip(gaps, gaps[1:], strict=False) if a > 1e-4)
     assert gaps[0] > 0.3 * np.linalg.norm(target) and gaps[-1] < 1e-3
 
 
 def test_runs_from_a_scenario_file(tmp_path) -> None:
-    from scenarios.config import load_scenario, read_raw
+    from scenarios.build import load_scenario
+    from scenarios.config import read_raw
     from scenarios.runner import simulate
 
     _, source = read_raw("paper-fig4")

@@ -34,8 +34,8 @@ ALLOCATOR = make()
 def test_no_bound_active_gives_exactly_jt(theta, x_b, fx, fz) -> None:
     q, v, kin = state(ROBOT, theta, x_b)
     force = np.array([fx, fz])
-    result = ALLOCATOR.allocate(force, kin, q, v)
-    jt = kin.jacobian.T @ force
+    result = ALLOCATOR.allocate(force, kin)
+    jt = kin.task.jacobian.T @ force
     assert not result.info["fallback"] and not result.saturated
     np.testing.assert_allclose(result.tau, jt, atol=1e-5 * (1.0 + np.abs(jt).max()))
     np.testing.assert_allclose(result.applied_force, force, atol=1e-5 * (1.0 + abs(force).max()))
@@ -43,8 +43,8 @@ def test_no_bound_active_gives_exactly_jt(theta, x_b, fx, fz) -> None:
 
 def brute_force(kin, force, limit, reg):
     """Enumerate the 3^n active sets of the box QP written out independently."""
-    p_map = np.linalg.inv(kin.jacobian.T)
-    jt = kin.jacobian.T @ force
+    p_map = np.linalg.inv(kin.task.jacobian.T)
+    jt = kin.task.jacobian.T @ force
     hess = 2.0 * (p_map.T @ p_map + reg * np.eye(2))
     grad = -2.0 * (p_map.T @ force + reg * jt)
     best, best_cost = None, np.inf
@@ -66,8 +66,8 @@ def brute_force(kin, force, limit, reg):
 def test_active_bounds_are_optimal_kkt_and_brute_force() -> None:
     allocator = make(LIMIT)
     saturated = 0
-    for q, v, kin, force in random_states(ROBOT, 200, seed=3):
-        result = allocator.allocate(force, kin, q, v)
+    for _q, _v, kin, force in random_states(ROBOT, 200, seed=3):
+        result = allocator.allocate(force, kin)
         assert not result.info["fallback"]
         tau = result.tau
         assert (np.abs(tau) <= LIMIT).all()  # clipped to the limit exactly
@@ -85,10 +85,10 @@ def test_active_bounds_are_optimal_kkt_and_brute_force() -> None:
                 assert abs(gradient[i]) <= scale
         saturated += result.saturated
         # the QP realizes at least as much of the command as clipping J^T F does
-        clipped = np.clip(kin.jacobian.T @ force, -LIMIT, LIMIT)
-        clip_error = np.linalg.norm(force_from_efforts(kin.jacobian, clipped) - force)
+        clipped = np.clip(kin.task.jacobian.T @ force, -LIMIT, LIMIT)
+        clip_error = np.linalg.norm(force_from_efforts(kin.task.jacobian, clipped) - force)
         assert np.linalg.norm(result.applied_force - force) <= clip_error + 1e-3
-        np.testing.assert_allclose(result.applied_force, force_from_efforts(kin.jacobian, tau))
+        np.testing.assert_allclose(result.applied_force, force_from_efforts(kin.task.jacobian, tau))
     assert saturated > 50  # the check above really exercised active bounds
 
 
@@ -96,9 +96,9 @@ def test_saturating_command_the_documented_example() -> None:
     """theta = 30 deg, F straight up, arm limited to 8 N m (numbers quoted in the docstring)."""
     q, v, kin = state(ROBOT, 30.0)
     force = np.array([0.0, 100.0])
-    result = make(LIMIT).allocate(force, kin, q, v)
-    clipped = np.clip(kin.jacobian.T @ force, -LIMIT, LIMIT)
-    clip_force = force_from_efforts(kin.jacobian, clipped)
+    result = make(LIMIT).allocate(force, kin)
+    clipped = np.clip(kin.task.jacobian.T @ force, -LIMIT, LIMIT)
+    clip_force = force_from_efforts(kin.task.jacobian, clipped)
     assert result.saturated and result.tau[1] == pytest.approx(8.0)
     np.testing.assert_allclose(clip_force, [0.0, 30.79], atol=0.01)
     np.testing.assert_allclose(result.applied_force, [29.97, 48.09], atol=0.01)
@@ -107,14 +107,14 @@ def test_saturating_command_the_documented_example() -> None:
     # weighting x heavily keeps the direction instead (and so recovers clipping here)
     heavy_x = QPForceAllocator(effort_limit=LIMIT, force_weight=np.array([1e4, 1.0]))
     heavy_x.reset(ROBOT)
-    np.testing.assert_allclose(heavy_x.allocate(force, kin, q, v).applied_force, clip_force,
+    np.testing.assert_allclose(heavy_x.allocate(force, kin).applied_force, clip_force,
                                atol=0.05)
 
 
 @pytest.mark.parametrize("limit", [None, LIMIT])
 def test_info_keys_always_present(limit) -> None:
     q, v, kin = state(ROBOT, 10.0)
-    info = make(limit).allocate(np.array([5.0, 50.0]), kin, q, v).info
+    info = make(limit).allocate(np.array([5.0, 50.0]), kin).info
     assert {"status", "iterations", "solve_time_s", "objective", "fallback"} <= info.keys()
     assert isinstance(info["status"], str) and isinstance(info["iterations"], int)
     assert info["solve_time_s"] > 0.0 and np.isfinite(info["objective"])

@@ -22,8 +22,8 @@ class ConstantTask:
 
 def context() -> TickContext:
     robot = planar_arm()
-    q, v, kin = state(robot, 30.0)
-    return TickContext(robot=robot, q=q, v=v, kin=kin, force=np.zeros(2),
+    _, _, kin = state(robot, 30.0)
+    return TickContext(robot=robot, kin=kin, force=np.zeros(2),
                        extras={"target": np.array([1.0, -2.0, 0.5])})
 
 

@@ -7,6 +7,7 @@ import logging
 import numpy as np
 import pytest
 
+from robots.kinematics import TaskKinematics
 from robots.planar_arm import configuration, planar_arm
 from tests.qp_helpers import random_states, state
 from wbc.qp import ProxsuiteSolver, QPForceAllocator, available_solvers, make_qp_allocator
@@ -26,8 +27,8 @@ def test_backends_agree_with_proxsuite(name, solver) -> None:
     other = make_qp_allocator(name, effort_limit=LIMIT, solver=solver)
     reference.reset(ROBOT)
     other.reset(ROBOT)
-    for q, v, kin, force in random_states(ROBOT, 25, seed=2):
-        a, b = reference.allocate(force, kin, q, v), other.allocate(force, kin, q, v)
+    for _q, _v, kin, force in random_states(ROBOT, 25, seed=2):
+        a, b = reference.allocate(force, kin), other.allocate(force, kin)
         assert not a.info["fallback"] and not b.info["fallback"]
         np.testing.assert_allclose(a.tau, b.tau, atol=2e-4)
         assert a.info["objective"] == pytest.approx(b.info["objective"], rel=1e-4, abs=1e-4)
@@ -52,9 +53,9 @@ def test_persistent_warm_start_matches_cold_solves(name) -> None:
     cold.reset(ROBOT)
     cold.solver = ProxsuiteSolver(warm_start=False)
     saturated = 0
-    for q, v, kin, force in trajectory():
+    for _q, _v, kin, force in trajectory():
         cold.solver.reset()  # a fresh init every tick
-        a, b = warm.allocate(force, kin, q, v), cold.allocate(force, kin, q, v)
+        a, b = warm.allocate(force, kin), cold.allocate(force, kin)
         assert not a.info["fallback"] and not b.info["fallback"]
         # eps_abs = 1e-6: warm starts may stop a few 1e-6 off an active bound
         np.testing.assert_allclose(a.tau, b.tau, atol=5e-5)
@@ -68,11 +69,11 @@ def test_nan_command_falls_back_to_a_finite_command(caplog) -> None:
     allocator.reset(ROBOT)
     q, v, kin = state(ROBOT, 30.0)
     with caplog.at_level(logging.WARNING, logger="wbc.qp.allocators"):
-        result = allocator.allocate(np.array([np.nan, 10.0]), kin, q, v)
+        result = allocator.allocate(np.array([np.nan, 10.0]), kin)
     assert result.info["fallback"] and result.info["status"] == "non-finite input"
     np.testing.assert_array_equal(result.tau, np.zeros(2))
     assert allocator.failures == 1 and "QP failed" in caplog.text
-    good = allocator.allocate(np.array([0.0, 10.0]), kin, q, v)
+    good = allocator.allocate(np.array([0.0, 10.0]), kin)
     assert not good.info["fallback"]
 
 
@@ -83,22 +84,24 @@ def test_solver_failure_falls_back_to_clipped_jt_and_recovers(caplog) -> None:
     q, v, kin = state(ROBOT, 30.0)
     force = np.array([0.0, 100.0])
     with caplog.at_level(logging.WARNING, logger="wbc.qp.allocators"):
-        result = allocator.allocate(force, kin, q, v)
+        result = allocator.allocate(force, kin)
     info = result.info
     assert info["fallback"] and info["status"] == "PROXQP_MAX_ITER_REACHED"
     assert set(info) >= {"status", "iterations", "solve_time_s", "objective", "fallback"}
-    np.testing.assert_allclose(result.tau, np.clip(kin.jacobian.T @ force, -LIMIT, LIMIT))
+    np.testing.assert_allclose(result.tau, np.clip(kin.task.jacobian.T @ force, -LIMIT, LIMIT))
     assert result.saturated and "PROXQP_MAX_ITER_REACHED" in caplog.text
     allocator.solver = ProxsuiteSolver()
-    assert not allocator.allocate(force, kin, q, v).info["fallback"]
+    assert not allocator.allocate(force, kin).info["fallback"]
 
 
 def test_exception_in_a_term_falls_back() -> None:
     allocator = make_qp_allocator("qp_force", effort_limit=LIMIT)
     allocator.reset(ROBOT)
     q, v, kin = state(ROBOT, 89.99999)  # J^T nearly singular is fine; make J J^T singular:
-    singular = type(kin)(kin.position, kin.velocity, np.zeros((2, 2)), kin.bias_acceleration)
-    result = allocator.allocate(np.array([1.0, 1.0]), singular, q, v)
+    task = kin.task
+    kin._task = TaskKinematics(task.position, task.velocity, np.zeros((2, 2)),
+                               task.bias_acceleration)  # a task Jacobian J with J J^T = 0
+    result = allocator.allocate(np.array([1.0, 1.0]), kin)
     assert result.info["fallback"] and result.info["status"].startswith("exception")
     np.testing.assert_array_equal(result.tau, np.zeros(2))
 
@@ -116,7 +119,7 @@ def test_infeasible_qp_falls_back() -> None:
         allocator = make_qp_allocator("qp_dynamics", effort_limit=[50.0, 5.0], solver=solver)
         allocator.reset(limited)
         q, v, kin = state(limited, 30.0, 0.0, (0.0, 3.0))
-        result = allocator.allocate(np.array([0.0, 10.0]), kin, q, v)
+        result = allocator.allocate(np.array([0.0, 10.0]), kin)
         assert result.info["fallback"], solver
         assert (np.abs(result.tau) <= [50.0, 5.0]).all()
 

@@ -39,16 +39,17 @@ def test_kinematics_and_jacobian_against_finite_differences(params):
     q, v = np.array([0.1, 0.4]), np.array([0.3, -0.7])
     kin = robot.kinematics(q, v)
     length, th = params.arm_length, q[1]
-    np.testing.assert_allclose(kin.position, [q[0] + length * np.cos(th), length * np.sin(th)],
+    np.testing.assert_allclose(kin.task.position, [q[0] + length * np.cos(th), length * np.sin(th)],
                                atol=1e-14)
     eps = 1e-7
     jac_fd = np.column_stack([
-        (robot.kinematics(q + eps * e, v).position - robot.kinematics(q - eps * e, v).position)
+        (robot.task_kinematics(q + eps * e, v).position
+         - robot.task_kinematics(q - eps * e, v).position)
         / (2 * eps) for e in np.eye(2)])
-    np.testing.assert_allclose(kin.jacobian, jac_fd, atol=1e-8)
-    np.testing.assert_allclose(kin.velocity, kin.jacobian @ v, atol=1e-14)
+    np.testing.assert_allclose(kin.task.jacobian, jac_fd, atol=1e-8)
+    np.testing.assert_allclose(kin.task.velocity, kin.task.jacobian @ v, atol=1e-14)
     # Jdot v for x_e = x_b + l cos(theta), z_e = l sin(theta).
-    np.testing.assert_allclose(kin.bias_acceleration,
+    np.testing.assert_allclose(kin.task.bias_acceleration,
                                [-length * np.cos(th) * v[1] ** 2, -length * np.sin(th) * v[1] ** 2],
                                atol=1e-12)
 
@@ -65,7 +66,7 @@ def test_push_on_base_equals_generalized_base_force(params):
 def test_inverse_kinematics_round_trip(params):
     q = inverse_kinematics(params, 0.45, 0.2)
     kin = planar_arm(params).kinematics(q, np.zeros(2))
-    np.testing.assert_allclose(kin.position, [0.45, 0.2], atol=1e-12)
+    np.testing.assert_allclose(kin.task.position, [0.45, 0.2], atol=1e-12)
 
 
 def test_non_positive_mass_is_rejected():

@@ -101,7 +101,7 @@ def test_sampling_is_reproducible_and_within_bounds(method):
          "plant.effort_limit", "below the gravity load at rest at the start"),
         ({"controllers": ["l1pd"], "set": {"duration": 1.0,
                                            "controller.l1.a_m_block": [[0.0, 1.0], [1.0, 0.0]]}},
-         "controller.l1 (a_m)", "must be Hurwitz"),
+         "controller.l1.a_m_block", "must be Hurwitz"),
         ({"axes": []}, "axes", "did you mean 'axis'"),
     ])
 def test_bad_sweeps_raise_one_clear_error(change, key, needle):

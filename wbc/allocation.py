@@ -16,7 +16,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from robots.robot import Robot, TaskKinematics
+from robots.kinematics import Kinematics
+from robots.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -24,7 +25,8 @@ class AllocationResult:
     """Output of one allocation step.
 
     Attributes:
-        tau: joint efforts to apply, shape (nv,) [N for prismatic, N m for revolute].
+        tau: efforts of the actuated joints, shape (na,) in ``robot.actuated`` order
+            [N for prismatic, N m for revolute] (na = nv on a fixed or rail base).
         applied_force: task-space force these efforts realize, world frame [N].
         saturated: True when an effort limit changed the result.
         info: solver diagnostics (status, iterations, solve time [s], objective, ...).
@@ -40,19 +42,19 @@ class AllocationResult:
 class Allocator(Protocol):
     """Maps a commanded task-space force to joint efforts.
 
-    ``allocate`` is called once per control step with the controller's own kinematics
-    at the measured (q, v). Implementations may keep state (warm starts, solver
-    objects) between calls; ``reset`` is called once before a run.
+    ``allocate`` is called once per control step with the tick's
+    :class:`~robots.kinematics.Kinematics` of the controller's own model at the measured
+    (q, v) (``kin.q``, ``kin.v``, ``kin.task``, frame lookups, M and h on demand).
+    Implementations may keep state (warm starts, solver objects) between calls;
+    ``reset`` is called once before a run.
     """
 
     def reset(self, robot: Robot) -> None:
         """Prepare for a run on ``robot`` (the controller's model)."""
         ...
 
-    def allocate(
-        self, force: np.ndarray, kin: TaskKinematics, q: np.ndarray, v: np.ndarray
-    ) -> AllocationResult:
-        """Joint efforts for task-space force ``force`` [N, world frame]."""
+    def allocate(self, force: np.ndarray, kin: Kinematics) -> AllocationResult:
+        """Actuated efforts for task-space force ``force`` [N, world frame]."""
         ...
 
 
@@ -64,6 +66,10 @@ def force_from_efforts(jacobian: np.ndarray, tau: np.ndarray) -> np.ndarray:
 class JacobianTranspose:
     """The paper's static mapping tau = J^T F (eq. 7), clipped to effort limits.
 
+    On a floating base only the actuated rows of J^T F are applied: a legged robot's
+    trunk cannot be pushed by its own joints, so this is not a whole-body controller
+    there (use ``qp_wbc``).
+
     Args:
         effort_limit: per-joint |tau| limit [N or N m]; None or inf for none. With a
             limit, efforts are clipped elementwise and ``applied_force`` is the force
@@ -74,19 +80,31 @@ class JacobianTranspose:
 
     def __init__(self, effort_limit: np.ndarray | None = None) -> None:
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, float)
+        self._selection: np.ndarray | None = None
 
     def reset(self, robot: Robot) -> None:
-        """Nothing to prepare: the mapping is stateless."""
+        """Remember which joints are actuated (all of them on a fixed or rail base)."""
+        self._selection = None if robot.na == robot.model.nv else robot.actuated
 
-    def allocate(
-        self, force: np.ndarray, kin: TaskKinematics, q: np.ndarray, v: np.ndarray
-    ) -> AllocationResult:
-        """tau = J^T F, then clipped to the limits."""
-        tau = kin.jacobian.T @ force
+    def _generalized(self, tau: np.ndarray, nv: int) -> np.ndarray:
+        if self._selection is None:
+            return tau
+        out = np.zeros(nv)
+        out[self._selection] = tau
+        return out
+
+    def allocate(self, force: np.ndarray, kin: Kinematics) -> AllocationResult:
+        """tau = S J^T F, then clipped to the limits."""
+        jacobian = kin.task.jacobian
+        tau = jacobian.T @ force
+        if self._selection is not None:
+            tau = tau[self._selection]
         if self.effort_limit is None:
+            clipped = tau
+        else:
+            clipped = np.clip(tau, -self.effort_limit, self.effort_limit)
+        saturated = clipped is not tau and not np.array_equal(clipped, tau)
+        if not saturated and self._selection is None:
             return AllocationResult(tau=tau, applied_force=force)
-        clipped = np.clip(tau, -self.effort_limit, self.effort_limit)
-        if np.array_equal(clipped, tau):
-            return AllocationResult(tau=tau, applied_force=force)
-        applied = force_from_efforts(kin.jacobian, clipped)
-        return AllocationResult(tau=clipped, applied_force=applied, saturated=True)
+        applied = force_from_efforts(jacobian, self._generalized(clipped, jacobian.shape[1]))
+        return AllocationResult(tau=clipped, applied_force=applied, saturated=saturated)

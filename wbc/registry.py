@@ -4,6 +4,7 @@ A scenario file selects the allocation step with ``controller.allocator``:
 
 * ``"jt"`` -- the paper's tau = J^T F (clipped to ``plant.effort_limit`` if given);
 * ``"qp_force"`` / ``"qp_dynamics"`` -- the QP allocators (solver ``controller.qp_solver``);
+* ``"qp_wbc"`` -- the whole-body QP with contacts (:mod:`wbc.qp.wholebody`);
 * ``"package.module:ClassName"`` -- any class whose instances satisfy
   :class:`wbc.allocation.Allocator`, constructed with keyword arguments
   ``effort_limit`` and ``solver``.
@@ -15,36 +16,32 @@ import importlib
 
 import numpy as np
 
+from robots.errors import close_matches
 from wbc.allocation import Allocator, JacobianTranspose
+from wbc.errors import AllocatorSpecError
 
-BUILTIN_ALLOCATORS = ("jt", "qp_force", "qp_dynamics")
-
-
-class AllocatorSpecError(ValueError):
-    """``controller.allocator`` or ``controller.qp_solver`` names nothing usable."""
-
-    def __init__(self, field: str, value: object, reason: str) -> None:
-        self.field, self.value, self.reason = field, value, reason
-        super().__init__(f"{field} = {value!r}: {reason}")
+BUILTIN_ALLOCATORS = ("jt", "qp_force", "qp_dynamics", "qp_wbc")
 
 
-def make_allocator(name: str, effort_limit: np.ndarray | None, solver: str = "proxsuite"
-                   ) -> Allocator:
-    """Build the allocator called ``name`` (see module docstring)."""
+def make_allocator(name: str, effort_limit: np.ndarray | None, solver: str = "proxsuite",
+                   **options: object) -> Allocator:
+    """Build the allocator called ``name`` (see module docstring); ``options`` go to a
+    built-in QP allocator's constructor (e.g. ``gains=`` and ``trunk=`` of ``qp_wbc``)."""
     if name == "jt":
         return JacobianTranspose(effort_limit)
-    if name in ("qp_force", "qp_dynamics"):
+    if name in ("qp_force", "qp_dynamics", "qp_wbc"):
         try:
             from wbc import qp
         except ImportError as exc:  # pragma: no cover - depends on installation
             raise AllocatorSpecError("controller.allocator", name,
                                      f"needs the QP extras (pip install 'l1wbc[qp]'): {exc}"
                                      ) from exc
-        return qp.make_qp_allocator(name, effort_limit=effort_limit, solver=solver)
+        return qp.make_qp_allocator(name, effort_limit=effort_limit, solver=solver, **options)
     if ":" not in name:
         raise AllocatorSpecError("controller.allocator", name,
                                  f"unknown allocator; use one of {BUILTIN_ALLOCATORS} or "
-                                 "'package.module:ClassName'")
+                                 "'package.module:ClassName'" + close_matches(
+                                     name, BUILTIN_ALLOCATORS))
     module_name, _, class_name = name.partition(":")
     try:
         module = importlib.import_module(module_name)

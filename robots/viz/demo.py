@@ -36,7 +36,7 @@ def demo_log(controller: str = "pd", object_mass: float = 10.0, duration: float 
     params = PlanarArmParams(object_mass=object_mass)
     robot = planar_arm(params)
     q0 = np.array([0.0, np.deg2rad(30.0)])
-    start = robot.kinematics(q0, np.zeros(2)).position
+    start = robot.task_kinematics(q0, np.zeros(2)).position
 
     def push(t: float) -> np.ndarray:
         return np.array([push_amplitude * np.sin(2 * np.pi * push_frequency * t), 0.0, 0.0])
@@ -51,12 +51,12 @@ def demo_log(controller: str = "pd", object_mass: float = 10.0, duration: float 
         q, v = plant.state.q, plant.state.v
         kin = ctrl_robot.kinematics(q, v)
         r, rdot = command(t, start)
-        u = KP * (r - kin.position) + KD * (rdot - kin.velocity)
-        tau = kin.jacobian.T @ u
+        u = KP * (r - kin.task.position) + KD * (rdot - kin.task.velocity)
+        tau = kin.task.jacobian.T @ u
         if controller == "pd_gcomp":
             tau = tau + ctrl_robot.gravity(q)
         ee = ctrl_robot.data.oMf[ctrl_robot.ee_frame_id].translation.copy()
-        for key, value in (("t", t), ("q", q), ("v", v), ("X", kin.state), ("r", r),
+        for key, value in (("t", t), ("q", q), ("v", v), ("X", kin.task.state), ("r", r),
                            ("r_pd", np.ravel(np.column_stack([r, rdot]))), ("u", u),
                            ("tau", tau), ("push", push(t)), ("ee", ee)):
             rows[key].append(np.array(value, dtype=float))

@@ -2,8 +2,8 @@
 
 Both implement :class:`wbc.allocation.Allocator`. Efforts are those of the actuated
 joints, ``tau`` (na,), entering the dynamics as ``S^T tau`` with a selection matrix S
-(na, nv); S = I (every joint actuated, the paper's robot) unless ``selection`` is
-given. ``AllocationResult.tau`` is always the generalized effort ``S^T tau`` (nv,).
+(na, nv); S is the robot's (``Robot.selection``: I on a fixed or rail base) unless
+``selection`` is given. ``AllocationResult.tau`` is the actuated efforts (na,).
 
 Every tick fills ``AllocationResult.info`` with ``status`` (str), ``iterations`` (int),
 ``solve_time_s`` (float, [s]), ``objective`` (float), ``fallback`` (bool) and ``solver``.
@@ -28,8 +28,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from robots.robot import Robot, TaskKinematics
+from robots.kinematics import Kinematics, TaskKinematics
+from robots.robot import Robot
 from wbc.allocation import AllocationResult, force_from_efforts
+from wbc.errors import AllocatorSpecError
 from wbc.qp.problem import QPFormulation, TickContext, VariableLayout
 from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
 from wbc.qp.terms import (
@@ -43,7 +45,7 @@ from wbc.qp.terms import (
 
 logger = logging.getLogger(__name__)
 
-QP_ALLOCATORS = ("qp_force", "qp_dynamics")
+QP_ALLOCATORS = ("qp_force", "qp_dynamics", "qp_wbc")
 
 
 class QPAllocator:
@@ -112,13 +114,14 @@ class QPAllocator:
     def reset(self, robot: Robot) -> None:
         """Resolve S and the limits for ``robot``, build the formulation, reset the solver."""
         nv = robot.model.nv
-        sel = np.eye(nv) if self._selection_arg is None else np.asarray(self._selection_arg, float)
+        sel = (robot.selection if self._selection_arg is None
+               else np.asarray(self._selection_arg, float))
         if sel.shape[1] != nv:
             raise ValueError(f"selection must have {nv} columns, got shape {sel.shape}")
         self.selection = sel
         na = sel.shape[0]
         if self.effort_limit is None:
-            limit = sel @ robot.effort_limit if na != nv else robot.effort_limit.copy()
+            limit = robot.effort_limit if self._selection_arg is None else np.full(na, np.inf)
         else:
             limit = self.effort_limit
         if limit.shape != (na,):
@@ -127,24 +130,24 @@ class QPAllocator:
         self.limit = np.where(np.isfinite(limit), limit, np.inf)
         self.robot = robot
         self._form = self.formulation(robot)
-        self._ctx = TickContext(robot=robot, q=np.zeros(robot.model.nq), v=np.zeros(nv),
-                                kin=None, force=np.zeros(robot.task_dim))  # type: ignore[arg-type]
+        self._ctx = TickContext(robot=robot, kin=None,  # type: ignore[arg-type]
+                                force=np.zeros(robot.task_dim))
         self.solver.reset()
         self.failures = 0
 
-    def allocate(self, force: np.ndarray, kin: TaskKinematics, q: np.ndarray,
-                 v: np.ndarray) -> AllocationResult:
-        """Solve this tick's QP; fall back to the clipped J^T F on any failure."""
+    def allocate(self, force: np.ndarray, kin: Kinematics) -> AllocationResult:
+        """Solve this tick's QP; fall back to the safe command on any failure."""
         if self._form is None:
             raise RuntimeError(f"{type(self).__name__}.reset(robot) must be called first")
         ctx = self._ctx
-        ctx.q, ctx.v, ctx.kin, ctx.force = q, v, kin, np.asarray(force, float)
+        ctx.kin, ctx.force = kin, np.asarray(force, float)
+        q, v = kin.q, kin.v
         result: SolveResult | None = None
         self.last_solution = None
         reason = ""
         try:
             if not (np.isfinite(ctx.force).all() and np.isfinite(q).all()
-                    and np.isfinite(v).all() and np.isfinite(kin.jacobian).all()):
+                    and np.isfinite(v).all() and np.isfinite(kin.task.jacobian).all()):
                 reason = "non-finite input"
             else:
                 self.prepare(ctx)
@@ -164,7 +167,7 @@ class QPAllocator:
             return self._fallback(ctx, reason, result)
         assert result is not None
         tau = np.clip(self.efforts(result.x), -self.limit, self.limit)
-        return self._result(kin, tau, result, fallback=False)
+        return self._result(kin.task, tau, result, fallback=False)
 
     # -- internals ----------------------------------------------------------------------
 
@@ -184,19 +187,18 @@ class QPAllocator:
         }
         applied = (force_from_efforts(kin.jacobian, generalized)
                    if np.isfinite(kin.jacobian).all() else np.zeros(kin.jacobian.shape[0]))
-        return AllocationResult(tau=generalized, applied_force=applied, saturated=saturated,
-                                info=info)
+        return AllocationResult(tau=tau, applied_force=applied, saturated=saturated, info=info)
 
     def _fallback(self, ctx: TickContext, reason: str,
                   result: SolveResult | None) -> AllocationResult:
         self.failures += 1
         logger.warning("%s (%s): QP failed (%s); applying clipped J^T F", self.name,
                        self.solver.name, reason)
-        command = self.selection @ (ctx.kin.jacobian.T @ ctx.force)
+        command = self.selection @ (ctx.task.jacobian.T @ ctx.force)
         if not np.isfinite(command).all():
             command = np.zeros(self.selection.shape[0])
         tau = np.clip(command, -self.limit, self.limit)
-        return self._result(ctx.kin, tau, result, fallback=True, status=reason)
+        return self._result(ctx.task, tau, result, fallback=True, status=reason)
 
 
 class QPForceAllocator(QPAllocator):
@@ -243,7 +245,7 @@ class QPForceAllocator(QPAllocator):
 
     def prepare(self, ctx: TickContext) -> None:
         """tau_jt = S J^T F, the paper's efforts."""
-        ctx.extras["tau_jt"] = self.selection @ (ctx.kin.jacobian.T @ ctx.force)
+        ctx.extras["tau_jt"] = self.selection @ (ctx.task.jacobian.T @ ctx.force)
 
 
 class QPDynamicsAllocator(QPAllocator):
@@ -308,26 +310,28 @@ class QPDynamicsAllocator(QPAllocator):
 
     def prepare(self, ctx: TickContext) -> None:
         """M, h of the controller's model; tau_jt, a_jt and a_des (see class docstring)."""
-        robot = ctx.robot
-        ctx.mass_matrix = robot.mass_matrix(ctx.q)
-        ctx.nonlinear_effects = robot.nonlinear_effects(ctx.q, ctx.v)
-        tau_jt = self.selection @ (ctx.kin.jacobian.T @ ctx.force)
+        ctx.mass_matrix = ctx.kin.mass_matrix()
+        ctx.nonlinear_effects = ctx.kin.nonlinear_effects()
+        tau_jt = self.selection @ (ctx.task.jacobian.T @ ctx.force)
         a_jt = np.linalg.solve(ctx.mass_matrix, self.selection.T @ tau_jt
                                - ctx.nonlinear_effects)
         ctx.extras["tau_jt"] = tau_jt
         ctx.extras["a_jt"] = a_jt
-        ctx.extras["ee_acceleration_target"] = (ctx.kin.jacobian @ a_jt
-                                                + ctx.kin.bias_acceleration)
+        ctx.extras["ee_acceleration_target"] = (ctx.task.jacobian @ a_jt
+                                                + ctx.task.bias_acceleration)
 
 
 def make_qp_allocator(name: str, effort_limit: Sequence[float] | np.ndarray | None = None,
-                      solver: str = DEFAULT_SOLVER, **options: float) -> QPAllocator:
-    """Build ``"qp_force"`` or ``"qp_dynamics"`` (extra keyword options go to the class)."""
+                      solver: str = DEFAULT_SOLVER, **options: object) -> QPAllocator:
+    """Build ``"qp_force"``, ``"qp_dynamics"`` or ``"qp_wbc"`` (options go to the class)."""
     if name == "qp_force":
         return QPForceAllocator(effort_limit, solver, **options)  # type: ignore[arg-type]
     if name == "qp_dynamics":
         return QPDynamicsAllocator(effort_limit, solver, **options)  # type: ignore[arg-type]
-    from wbc.registry import AllocatorSpecError
 
+    if name == "qp_wbc":
+        from wbc.qp.wholebody import WholeBodyAllocator
+
+        return WholeBodyAllocator(effort_limit, solver, **options)  # type: ignore[arg-type]
     raise AllocatorSpecError("controller.allocator", name,
                              f"unknown QP allocator; use one of {QP_ALLOCATORS}")

@@ -33,7 +33,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from robots.robot import Robot, TaskKinematics
+from robots.kinematics import Kinematics, TaskKinematics
+from robots.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -79,9 +80,8 @@ class TickContext:
 
     Attributes:
         robot: the controller's model (nominal masses; not the plant's).
-        q: measured generalized position (Pinocchio ordering).
-        v: measured generalized velocity [m/s, rad/s].
-        kin: end-effector kinematics at (q, v): position [m], Jacobian, Jdot v [m/s^2].
+        kin: the tick's kinematics of that model at the measured (q, v): frame poses,
+            Jacobians and Jdot v by frame name; M and h on demand.
         force: commanded task-space force F [N], world frame.
         mass_matrix: M(q) of the controller's model, (nv, nv), or None if not needed.
         nonlinear_effects: h(q, v) = C v + g of the controller's model, (nv,), or None.
@@ -89,13 +89,26 @@ class TickContext:
     """
 
     robot: Robot
-    q: np.ndarray
-    v: np.ndarray
-    kin: TaskKinematics
+    kin: Kinematics
     force: np.ndarray
     mass_matrix: np.ndarray | None = None
     nonlinear_effects: np.ndarray | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def q(self) -> np.ndarray:
+        """Measured generalized position (Pinocchio ordering)."""
+        return self.kin.q
+
+    @property
+    def v(self) -> np.ndarray:
+        """Measured generalized velocity [m/s, rad/s]."""
+        return self.kin.v
+
+    @property
+    def task(self) -> TaskKinematics:
+        """The task point's position [m], velocity, Jacobian and Jdot v [m/s^2]."""
+        return self.kin.task
 
 
 @runtime_checkable

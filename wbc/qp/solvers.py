@@ -30,6 +30,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from wbc.errors import AllocatorSpecError
 from wbc.qp.problem import DenseQP
 
 DEFAULT_SOLVER = "proxsuite"
@@ -98,7 +99,6 @@ def available_solvers() -> list[str]:
 
 def make_solver(name: str) -> QPSolver:
     """The backend called ``name``; raises ``AllocatorSpecError`` listing the valid names."""
-    from wbc.registry import AllocatorSpecError
 
     available = available_solvers()
     if not isinstance(name, str) or name not in available:

@@ -65,7 +65,7 @@ class RealizedForceTask:
 
     def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
         """A = P S^T on the effort block, b = P J^T F."""
-        jac = ctx.kin.jacobian
+        jac = ctx.task.jacobian
         p_map = np.linalg.solve(jac @ jac.T, jac)
         self._a[:, self._block] = p_map @ self.selection.T
         return self._a, p_map @ (jac.T @ ctx.force)
@@ -88,9 +88,9 @@ class EndEffectorAccelerationTask:
 
     def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
         """A = J on the acceleration block, b = a_des - Jdot v."""
-        self._a[:, self._block] = ctx.kin.jacobian
+        self._a[:, self._block] = ctx.task.jacobian
         target = np.asarray(ctx.extras[self.key], float)
-        return self._a, target - ctx.kin.bias_acceleration
+        return self._a, target - ctx.task.bias_acceleration
 
 
 class DynamicsEquality:

@@ -1,0 +1,396 @@
+"""Floating-base plant with unilateral frictional point contacts on the ground z = 0.
+
+The default contact plant, built on Pinocchio 4.1's own frictional constraint machinery
+(``PointContactConstraintModel``, ``ConstraintCholeskyDecomposition``, the ADMM or PGS
+conic solvers). :mod:`robots.mujoco_plant` is the independent check on MuJoCo; both
+satisfy :class:`ContactPlantProtocol` and report contacts as a :class:`ContactReport`.
+
+Contact point. Each foot of the B1 carries a collision sphere of radius 0.04 m centred on
+the foot frame origin (``<collision><sphere radius="0.04"/>`` of link ``FL_foot`` ...).
+The contact point is the lowest point of that sphere: ``p_c = p_foot - r e_z`` (world
+frame), attached to the foot body. It is re-anchored every time step, so the foot rolls
+on the ground like a sphere (no rolling resistance) and slips only when the Coulomb cone
+binds. MuJoCo does exactly this with a sphere geom of the same radius. ``foot_radius=0``
+makes the foot frame origin the contact point (a point foot) in both plants.
+
+Time stepping (per internal step h, efforts held constant): velocity-level, impulse based
+(Moreau-Jean / Anitescu-like), solving the nonlinear complementarity problem with the
+De Saxce correction on the Coulomb cone (``settings.solve_ncp = True``):
+
+    v_free = v + h ABA(q, v, tau, f_push)                 (semi-implicit Euler)
+    sigma  = G lambda + g,   g = J v_free + gap term,     G = J M^-1 J^T (Delassus)
+    lambda in K_mu,  sigma + mu |sigma_t| e_z in K_mu^*,  lambda . (...) = 0
+    v+ = v_free + M^-1 J^T lambda,   q+ = integrate(q, h v+)
+
+J maps v to the world-frame velocity of the four contact points (3 rows each; normal
+last). All four contacts are always in the problem: the gap term, +z/h for a point above
+the ground (it may approach by at most its distance in one step, so contacts are
+predictive and inelastic) and +beta z/h for a penetrating one (Baumgarte-like, beta =
+0.2), makes a contact that is not needed carry exactly zero force, i.e. the foot lifts.
+Only the feet touch the ground: trunk, knees and arm do not collide with anything.
+
+Solvers: ``ADMMConstraintSolver`` on the ``DelassusOperatorCholeskyExpression`` of a
+``ConstraintCholeskyDecomposition`` (default), warm-started with the previous impulses;
+or ``PGSConstraintSolver`` on a ``DelassusOperatorDense``: in pin 4.1.0 PGS on the
+Cholesky expression reports convergence with wrong impulses (about half the weight and
+penetrating velocities on a standing robot), so the dense matrix is formed for it.
+
+Units: SI (m, s, kg, N, N m). Pinocchio's free-flyer convention throughout:
+q = [x, y, z, qx, qy, qz, qw, joints...], v = [linear, angular] of the root joint in
+its LOCAL frame, then joint rates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import pinocchio as pin
+
+from robots.plant import PlantState
+
+PushForce = Callable[[float], np.ndarray]
+"""World-frame force [N] (3,) on the trunk (root joint origin) at time t [s]."""
+
+FOOT_FRAMES: tuple[str, ...] = ("FL_foot", "FR_foot", "RL_foot", "RR_foot")
+FOOT_RADIUS = 0.04
+"""Radius [m] of the B1's foot collision spheres (URDF)."""
+CONTACT_FORCE_THRESHOLD = 1e-3
+"""Normal force [N] above which a contact counts as established."""
+
+
+def b1z1_paths() -> tuple[Path, Path]:
+    """URDF and SRDF of the Unitree B1 + Z1 from example-robot-data (data-only wheel)."""
+    for root in map(Path, pin.__path__):
+        for parent in root.parents:
+            base = parent / "share" / "example-robot-data" / "robots" / "b1_description"
+            if base.is_dir():
+                return base / "urdf" / "b1-z1.urdf", base / "srdf" / "b1-z1.srdf"
+    raise FileNotFoundError("example-robot-data's b1_description was not found")
+
+
+@dataclass(frozen=True)
+class LeggedRobot:
+    """A reduced free-flyer model standing on the ground, with what the plants need.
+
+    Attributes:
+        model: Pinocchio model (free flyer, locked joints removed).
+        q0: configuration with the contact points on z = 0 [m, rad].
+        contact_frames: foot frame names.
+        effort_limit: (na,) limits [N m] of the actuated joints.
+        actuated: (na,) indices into v of the actuated joints.
+        urdf: the URDF the model came from.
+        locked_joints: joints held rigid, name -> angle [rad].
+        foot_radius: contact sphere radius [m].
+    """
+
+    model: pin.Model
+    q0: np.ndarray
+    contact_frames: tuple[str, ...]
+    effort_limit: np.ndarray
+    actuated: np.ndarray
+    urdf: Path
+    locked_joints: Mapping[str, float]
+    foot_radius: float
+
+
+def contact_points(model: pin.Model, data: pin.Data, frame_ids: Sequence[int],
+                   radius: float) -> np.ndarray:
+    """World positions (n, 3) [m] of the lowest sphere points; needs data.oMf updated."""
+    return np.array([data.oMf[f].translation for f in frame_ids]) - [0.0, 0.0, radius]
+
+
+def settle_on_ground(model: pin.Model, q: np.ndarray, frames: Sequence[str],
+                     radius: float = FOOT_RADIUS) -> np.ndarray:
+    """Shift the trunk height so that the lowest contact point touches z = 0."""
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    z = contact_points(model, data, [model.getFrameId(f) for f in frames], radius)[:, 2]
+    q = np.array(q, float)
+    q[2] -= z.min()
+    return q
+
+
+def load_b1z1(keyframe: str = "standing_with_arm_up",
+              foot_radius: float = FOOT_RADIUS) -> LeggedRobot:
+    """B1 + Z1 with the gripper locked at the SRDF value, settled onto the ground."""
+    urdf, srdf = b1z1_paths()
+    full = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    pin.loadReferenceConfigurations(full, str(srdf))
+    q_ref = full.referenceConfigurations[keyframe].copy()
+    gid = full.getJointId("jointGripper")
+    locked = {"jointGripper": float(q_ref[full.joints[gid].idx_q])}
+    model = pin.buildReducedModel(full, [gid], q_ref)
+    q0 = settle_on_ground(model, model.referenceConfigurations[keyframe], FOOT_FRAMES,
+                          foot_radius)
+    actuated = np.arange(6, model.nv)
+    return LeggedRobot(model, q0, FOOT_FRAMES, model.effortLimit[actuated].copy(), actuated,
+                       urdf, locked, foot_radius)
+
+
+@dataclass(frozen=True)
+class ContactReport:
+    """Per-contact state after the last internal time step (n = number of contacts).
+
+    Attributes:
+        t: time [s].
+        names: contact frame names (n,).
+        position: contact point positions (n, 3) [m], world frame, at the start of the
+            last internal step.
+        force: contact forces (n, 3) [N] on the robot, world frame (z normal).
+        normal_force: (n,) [N], >= 0 (unilateral).
+        tangential_force: (n, 2) [N], world x and y.
+        in_contact: (n,) normal force above ``CONTACT_FORCE_THRESHOLD``.
+        slip: (n,) cumulative tangential motion [m] of the contact material point while
+            in contact (integral of |v_t| dt).
+        lift_off: (n,) contact had been established and is lost now.
+        lift_off_count: (n,) number of contact losses so far.
+    """
+
+    t: float
+    names: tuple[str, ...]
+    position: np.ndarray
+    force: np.ndarray
+    normal_force: np.ndarray
+    tangential_force: np.ndarray
+    in_contact: np.ndarray
+    slip: np.ndarray
+    lift_off: np.ndarray
+    lift_off_count: np.ndarray
+
+
+class ContactPlantProtocol(Protocol):
+    """What a contact plant offers a control loop (Pinocchio state conventions)."""
+
+    state: PlantState
+    contact_frames: tuple[str, ...]
+    last_applied_effort: np.ndarray
+
+    def step(self, tau: np.ndarray, dt: float) -> PlantState:
+        """Advance by dt [s] with actuated efforts tau (na,) [N m] held (and clipped)."""
+        ...
+
+    def contact_report(self) -> ContactReport:
+        """Contact forces and events after the last step."""
+        ...
+
+
+@dataclass
+class _ContactLog:
+    n: int
+    force: np.ndarray = field(init=False)
+    position: np.ndarray = field(init=False)
+    in_contact: np.ndarray = field(init=False)
+    established: np.ndarray = field(init=False)
+    slip: np.ndarray = field(init=False)
+    lift_off_count: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.force = np.zeros((self.n, 3))
+        self.position = np.zeros((self.n, 3))
+        self.in_contact = np.zeros(self.n, bool)
+        self.established = np.zeros(self.n, bool)
+        self.slip = np.zeros(self.n)
+        self.lift_off_count = np.zeros(self.n, int)
+
+    def update(self, force: np.ndarray, position: np.ndarray, v_tangent: np.ndarray,
+               h: float) -> None:
+        """Record one internal step: forces (n, 3) [N], points (n, 3) [m], v_t (n, 2)."""
+        contact = force[:, 2] > CONTACT_FORCE_THRESHOLD
+        self.lift_off_count += self.in_contact & ~contact
+        self.established |= contact
+        self.slip += np.where(contact, h * np.linalg.norm(v_tangent, axis=1), 0.0)
+        self.in_contact = contact
+        self.force = np.array(force, float)
+        self.force[:, 2] = np.maximum(self.force[:, 2], 0.0)
+        self.position = np.array(position, float)
+
+
+class ContactPlantBase:
+    """Shared parts of both contact plants: arguments, effort clipping, contact log."""
+
+    def __init__(self, model: pin.Model, contact_frames: Sequence[str], q0: np.ndarray,
+                 v0: np.ndarray | None, mu: float, effort_limit: np.ndarray | None,
+                 actuated: np.ndarray | None, push: PushForce | None, timestep: float,
+                 foot_radius: float) -> None:
+        if not mu >= 0.0:
+            raise ValueError(f"mu must be >= 0, got {mu!r}")
+        if not timestep > 0.0:
+            raise ValueError(f"timestep must be > 0, got {timestep!r}")
+        self.model = model
+        self.contact_frames = tuple(contact_frames)
+        self.frame_ids = [model.getFrameId(f) for f in self.contact_frames]
+        for name, fid in zip(self.contact_frames, self.frame_ids, strict=True):
+            if fid >= model.nframes:
+                raise ValueError(f"contact frame {name!r} is not in the model")
+        self.mu = float(mu)
+        self.actuated = np.arange(6, model.nv) if actuated is None else np.asarray(actuated)
+        limit = model.effortLimit[self.actuated] if effort_limit is None else effort_limit
+        self.effort_limit = np.asarray(limit, float).copy()
+        if self.effort_limit.shape != self.actuated.shape:
+            raise ValueError(f"effort_limit has shape {self.effort_limit.shape}, "
+                             f"expected {self.actuated.shape}")
+        self.push = push
+        self.timestep = float(timestep)
+        self.foot_radius = float(foot_radius)
+        v0 = np.zeros(model.nv) if v0 is None else np.asarray(v0, float).copy()
+        self.state = PlantState(np.asarray(q0, float).copy(), v0, 0.0)
+        self.last_applied_effort = np.zeros(self.actuated.size)
+        self._log = _ContactLog(len(self.contact_frames))
+        self.mass = float(sum(i.mass for i in model.inertias))
+
+    def _substeps(self, dt: float) -> int:
+        n = int(round(dt / self.timestep))
+        if n < 1 or abs(n * self.timestep - dt) > 1e-9 * max(dt, 1e-12):
+            raise ValueError(f"dt={dt!r} s is not a multiple of timestep={self.timestep!r} s")
+        return n
+
+    def _clip(self, tau: np.ndarray) -> np.ndarray:
+        tau = np.asarray(tau, float)
+        if tau.shape != self.effort_limit.shape:
+            raise ValueError(f"tau has shape {tau.shape}, expected {self.effort_limit.shape}")
+        self.last_applied_effort = np.clip(tau, -self.effort_limit, self.effort_limit)
+        return self.last_applied_effort
+
+    def contact_report(self) -> ContactReport:
+        """Contact forces, positions and events after the last internal step."""
+        log = self._log
+        return ContactReport(
+            t=self.state.t, names=self.contact_frames, position=log.position.copy(),
+            force=log.force.copy(), normal_force=log.force[:, 2].copy(),
+            tangential_force=log.force[:, :2].copy(), in_contact=log.in_contact.copy(),
+            slip=log.slip.copy(), lift_off=log.established & ~log.in_contact,
+            lift_off_count=log.lift_off_count.copy())
+
+
+class ContactPlant(ContactPlantBase):
+    """Pinocchio 4.1 frictional contact plant (ADMM by default, or PGS).
+
+    Args:
+        model: reduced free-flyer model (its masses are the true ones).
+        contact_frames: frames at the foot sphere centres.
+        q0, v0: initial state (Pinocchio conventions; v0 None = rest).
+        mu: Coulomb friction coefficient.
+        effort_limit: (na,) [N m]; default the model's limits of the actuated joints.
+        actuated: (na,) indices into v; default all after the free flyer.
+        push: world-frame force [N] at the root joint origin as a function of t [s].
+        timestep: internal step h [s]. Against a 0.1 ms run, after 0.5 s of swaying or of
+            sliding under a push: 0.5 ms is within 0.04 / 0.13 mm (trunk position),
+            1 ms within 0.08 / 0.3 mm at half the cost.
+        foot_radius: contact sphere radius [m] (0: the frame origin is the contact point).
+        solver: ``"admm"`` (default) or ``"pgs"``.
+        tolerance: solver feasibility/complementarity tolerance [m/s, N s].
+        baumgarte: fraction of a penetration corrected per step.
+    """
+
+    def __init__(self, model: pin.Model, contact_frames: Sequence[str], q0: np.ndarray,
+                 v0: np.ndarray | None = None, mu: float = 0.7,
+                 effort_limit: np.ndarray | None = None, actuated: np.ndarray | None = None,
+                 push: PushForce | None = None, timestep: float = 5e-4,
+                 foot_radius: float = FOOT_RADIUS, solver: str = "admm",
+                 tolerance: float = 1e-9, baumgarte: float = 0.2) -> None:
+        super().__init__(model, contact_frames, q0, v0, mu, effort_limit, actuated, push,
+                         timestep, foot_radius)
+        if solver not in ("admm", "pgs"):
+            raise ValueError(f"solver must be 'admm' or 'pgs', got {solver!r}")
+        self.data = model.createData()
+        self.baumgarte = float(baumgarte)
+        self._joints = [model.frames[f].parentJoint for f in self.frame_ids]
+        self._offsets = [model.frames[f].placement.translation.copy() for f in self.frame_ids]
+        self._cmodels = pin.StdVec_ConstraintModel()
+        for j in self._joints:
+            # joint1 = universe (the ground), joint2 = the foot's joint: the constraint
+            # velocity is the world-frame velocity of the point on the foot.
+            pcm = pin.PointContactConstraintModel(model, 0, pin.SE3.Identity(), j,
+                                                  pin.SE3.Identity())
+            pcm.setFriction(self.mu)
+            self._cmodels.append(pin.ConstraintModel(pcm))
+        self._points = [cm.extract() for cm in self._cmodels]  # references, not copies
+        self._cdatas = pin.StdVec_ConstraintData()
+        for cm in self._cmodels:
+            self._cdatas.append(cm.createData())
+        self._chol = pin.ConstraintCholeskyDecomposition(model, self.data, self._cmodels,
+                                                         self._cdatas)
+        size = 3 * len(self._joints)
+        self.solver_name = solver
+        if solver == "admm":
+            self._solver = pin.ADMMConstraintSolver(size)
+            self._settings = pin.ADMMSolverSettings()
+            self._result = pin.ADMMSolverResult()
+        else:
+            self._solver = pin.PGSConstraintSolver(size)
+            self._settings = pin.PGSSolverSettings()
+            self._result = pin.PGSSolverResult()
+        s = self._settings
+        s.absolute_feasibility_tol = s.relative_feasibility_tol = tolerance
+        s.absolute_complementarity_tol = s.relative_complementarity_tol = tolerance
+        s.solve_ncp = True
+        self._impulse = np.zeros(size)
+        self.solver_failures = 0
+        self.solver_iterations = 0
+        self._fext = pin.StdVec_Force()
+        for _ in range(model.njoints):
+            self._fext.append(pin.Force.Zero())
+        self._tau = np.zeros(model.nv)
+
+    def step(self, tau: np.ndarray, dt: float) -> PlantState:
+        """Advance by dt [s] with actuated efforts tau (na,) [N m], clipped to the limits."""
+        n = self._substeps(dt)
+        self._tau[self.actuated] = self._clip(tau)
+        q, v, t = self.state.q, self.state.v, self.state.t
+        for _ in range(n):
+            q, v = self._substep(q, v, t)
+            t += self.timestep
+        self.state = PlantState(q, v, t)
+        return self.state
+
+    def _substep(self, q: np.ndarray, v: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        model, data, h = self.model, self.data, self.timestep
+        fext = None
+        if self.push is not None:
+            rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+            self._fext[1] = pin.Force(rot.T @ np.asarray(self.push(t), float), np.zeros(3))
+            fext = self._fext
+        pin.crba(model, data, q, pin.Convention.WORLD)  # M(q) and data.oMi
+        points = np.empty((len(self._joints), 3))
+        for i, (j, off, pcm) in enumerate(zip(self._joints, self._offsets, self._points,
+                                              strict=True)):
+            oMj = data.oMi[j]
+            rot, pos = oMj.rotation, oMj.translation
+            local = off - self.foot_radius * rot[2]  # rot^T (-r e_z) = -r (row 2 of rot)
+            pcm.joint2_placement.translation = local
+            points[i] = pos + rot @ local
+        for cm, cd in zip(self._cmodels, self._cdatas, strict=True):
+            cm.calc(model, data, cd)
+        self._chol.compute(model, data, self._cmodels, self._cdatas, 1e-12)
+        jac = pin.getConstraintsJacobian(model, data, self._cmodels, self._cdatas)
+        args = (model, data, q, v, self._tau) + ((fext,) if fext is not None else ())
+        v_free = v + h * pin.aba(*args)
+        g = jac @ v_free
+        gap = points[:, 2]
+        g[2::3] += np.where(gap > 0.0, gap, self.baumgarte * gap) / h
+        if self.solver_name == "admm":
+            delassus = self._chol.getDelassusOperatorCholeskyExpression()
+        else:  # PGS needs the dense Delassus matrix (it is wrong on the Cholesky expression)
+            delassus = pin.DelassusOperatorDense(
+                self._chol.getDelassusOperatorCholeskyExpression().matrix())
+        self._result.setConstraintImpulseGuess(self._impulse)
+        ok = self._solver.solve(delassus, g, self._cmodels, self._cdatas, self._settings,
+                                self._result)
+        self.solver_failures += not ok
+        self.solver_iterations = self._result.iterations
+        impulse = self._result.retrieveConstraintImpulses()
+        if not np.all(np.isfinite(impulse)):
+            raise FloatingPointError(f"contact solver returned non-finite impulses at t={t}")
+        self._impulse = impulse
+        tau_c = self._tau + jac.T @ (impulse / h)
+        args = (model, data, q, v, tau_c) + ((fext,) if fext is not None else ())
+        v_next = v + h * pin.aba(*args)
+        q_next = pin.integrate(model, q, h * v_next)
+        sigma = jac @ v_next
+        force = impulse.reshape(-1, 3) / h
+        self._log.update(force, points, sigma.reshape(-1, 3)[:, :2], h)
+        return q_next, v_next

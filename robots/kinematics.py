@@ -1,0 +1,168 @@
+"""One kinematics pass per control tick, shared by the controller, the allocator and the logs.
+
+:class:`Kinematics` is built once per tick from a robot and its measured (q, v). Its
+constructor runs ONE forward-kinematics pass (placements, spatial velocities and the
+zero-acceleration spatial accelerations) and the joint Jacobians; every frame quantity
+after that is a lookup by frame name, cached for the tick:
+
+* :meth:`Kinematics.position` -- frame origin, world frame [m];
+* :meth:`Kinematics.rotation` -- frame orientation, world frame;
+* :meth:`Kinematics.jacobian` -- d(origin velocity)/dv, LOCAL_WORLD_ALIGNED (3, nv);
+* :meth:`Kinematics.velocity` -- origin velocity, world axes [m/s];
+* :meth:`Kinematics.bias_acceleration` -- Jdot v of the origin, world axes [m/s^2]
+  (classical acceleration at zero joint acceleration, no gravity);
+* :meth:`Kinematics.task` -- the robot's task point along its task axes
+  (:class:`TaskKinematics`: what the Cartesian controllers track).
+
+Joint-space dynamics of the same (q, v), M(q) and h(q, v), are computed on demand on a
+second ``pin.Data`` (Pinocchio's dynamics algorithms overwrite the kinematic buffers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+if TYPE_CHECKING:
+    from robots.robot import Robot
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_WORLD = pin.ReferenceFrame.WORLD
+
+
+@dataclass(frozen=True)
+class TaskKinematics:
+    """The task point's kinematics along the task axes at one (q, v).
+
+    Attributes:
+        position: task-point position along the task axes, world frame [m], shape (k,).
+        velocity: its velocity along the task axes, world frame [m/s], shape (k,).
+        jacobian: d position / d v, shape (k, nv) [m per unit of v].
+        bias_acceleration: Jdot v, the acceleration at zero joint acceleration (without
+            gravity), shape (k,) [m/s^2].
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    jacobian: np.ndarray
+    bias_acceleration: np.ndarray
+
+    @property
+    def state(self) -> np.ndarray:
+        """Interleaved task state X = [p_1, v_1, p_2, v_2, ...] [m, m/s]."""
+        return interleave(self.position, self.velocity)
+
+
+def interleave(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """[p_1, v_1, p_2, v_2, ...] from positions and velocities."""
+    x = np.empty(2 * len(position))
+    x[0::2] = position
+    x[1::2] = velocity
+    return x
+
+
+class Kinematics:
+    """A robot's kinematics at one measured (q, v): one pass, then lookups by frame name.
+
+    Args:
+        robot: the model whose ``data`` this pass writes (each tick's object is valid
+            until the next :class:`Kinematics` of the same robot is built).
+        q: generalized position (nq,) in Pinocchio's ordering [m, rad, quaternion].
+        v: generalized velocity (nv,) [m/s, rad/s] (free-flyer twist in the base frame).
+        t: time of the measurement [s] (for references that depend on time).
+    """
+
+    def __init__(self, robot: Robot, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> None:
+        self.robot, self.q, self.v, self.t = robot, q, v, t
+        model, data = robot.model, robot.data
+        pin.forwardKinematics(model, data, q, v, robot.zero_v)
+        pin.computeJointJacobians(model, data)
+        self._frames: dict[int, bool] = {}
+        self._task: TaskKinematics | None = None
+        self._mass: np.ndarray | None = None
+        self._nle: np.ndarray | None = None
+
+    # --- frames --------------------------------------------------------------------
+
+    def _placement(self, frame_id: int) -> pin.SE3:
+        if frame_id not in self._frames:
+            pin.updateFramePlacement(self.robot.model, self.robot.data, frame_id)
+            self._frames[frame_id] = True
+        return self.robot.data.oMf[frame_id]
+
+    def position(self, frame: str | int) -> np.ndarray:
+        """Origin of ``frame`` in the world frame [m], shape (3,)."""
+        return self._placement(self.robot.frame_id(frame)).translation.copy()
+
+    def rotation(self, frame: str | int) -> np.ndarray:
+        """Orientation of ``frame`` (world_R_frame), shape (3, 3)."""
+        return self._placement(self.robot.frame_id(frame)).rotation.copy()
+
+    def jacobian(self, frame: str | int) -> np.ndarray:
+        """Linear Jacobian of the origin of ``frame``, world axes, shape (3, nv)."""
+        fid = self.robot.frame_id(frame)
+        self._placement(fid)
+        return pin.getFrameJacobian(self.robot.model, self.robot.data, fid, _LWA)[:3]
+
+    def spatial_jacobian(self, frame: str | int) -> np.ndarray:
+        """6 x nv Jacobian [linear; angular] of ``frame``, LOCAL_WORLD_ALIGNED."""
+        fid = self.robot.frame_id(frame)
+        self._placement(fid)
+        return pin.getFrameJacobian(self.robot.model, self.robot.data, fid, _LWA)
+
+    def velocity(self, frame: str | int) -> np.ndarray:
+        """Velocity of the origin of ``frame``, world axes [m/s], shape (3,)."""
+        fid = self.robot.frame_id(frame)
+        return pin.getFrameVelocity(self.robot.model, self.robot.data, fid, _LWA).linear.copy()
+
+    def angular_velocity(self, frame: str | int) -> np.ndarray:
+        """Angular velocity of ``frame``, world axes [rad/s], shape (3,)."""
+        fid = self.robot.frame_id(frame)
+        return pin.getFrameVelocity(self.robot.model, self.robot.data, fid, _LWA).angular.copy()
+
+    def bias_acceleration(self, frame: str | int) -> np.ndarray:
+        """Jdot v of the origin of ``frame`` (classical, no gravity), world axes [m/s^2]."""
+        fid = self.robot.frame_id(frame)
+        acc = pin.getFrameClassicalAcceleration(self.robot.model, self.robot.data, fid, _LWA)
+        return acc.linear.copy()
+
+    def spatial_bias_acceleration(self, frame: str | int) -> np.ndarray:
+        """[linear (classical); angular] Jdot v of ``frame``, world axes, shape (6,)."""
+        fid = self.robot.frame_id(frame)
+        acc = pin.getFrameClassicalAcceleration(self.robot.model, self.robot.data, fid, _LWA)
+        return np.concatenate([acc.linear, acc.angular])
+
+    # --- the task point ------------------------------------------------------------
+
+    @property
+    def task(self) -> TaskKinematics:
+        """The robot's task point (``robot.ee_frame``) along ``robot.task_axes``."""
+        if self._task is None:
+            robot = self.robot
+            fid, axes = robot.ee_frame_id, robot.axes_index
+            data = robot.data
+            self._placement(fid)
+            jac = pin.getFrameJacobian(robot.model, data, fid, _LWA)[axes]
+            vel = pin.getFrameVelocity(robot.model, data, fid, _LWA).linear[axes]
+            acc = pin.getFrameClassicalAcceleration(robot.model, data, fid, _LWA).linear[axes]
+            self._task = TaskKinematics(position=data.oMf[fid].translation[axes].copy(),
+                                        velocity=vel.copy(), jacobian=jac.copy(),
+                                        bias_acceleration=acc.copy())
+        return self._task
+
+    # --- dynamics (second pin.Data) ------------------------------------------------
+
+    def mass_matrix(self) -> np.ndarray:
+        """M(q) of this robot model, symmetric (nv, nv)."""
+        if self._mass is None:
+            self._mass = self.robot.mass_matrix(self.q)
+        return self._mass
+
+    def nonlinear_effects(self) -> np.ndarray:
+        """h(q, v) = C(q, v) v + g(q), so that M a + h = S^T tau + J_c^T f."""
+        if self._nle is None:
+            self._nle = self.robot.nonlinear_effects(self.q, self.v)
+        return self._nle

@@ -1,0 +1,28 @@
+"""The built-in robots from URDF (example-robot-data), by name.
+
+* ``z1-rail``: Unitree's Z1 arm (6 revolute joints, gripper locked) on a prismatic rail
+  along world x: the paper's moving base + arm with a market 6-DOF arm. The tool point
+  is 0.12 m ahead of the gripper stator, between the jaws. Task: 3-D tool position.
+* ``b1z1``: Unitree's B1 quadruped with the Z1 on its back, free-flyer trunk, the four
+  feet ``FL_foot``, ``FR_foot``, ``RL_foot``, ``RR_foot`` as point contacts, the SRDF's
+  ``standing_with_arm_home`` settled onto flat ground. Task: 3-D tool position.
+"""
+
+from __future__ import annotations
+
+from robots.urdf import UrdfRobotSpec
+
+FEET = ("FL_foot", "FR_foot", "RL_foot", "RR_foot")
+
+PRESETS: dict[str, UrdfRobotSpec] = {
+    "z1-rail": UrdfRobotSpec(
+        name="z1-rail", urdf="z1_description/urdf/z1.urdf", srdf="z1_description/srdf/z1.srdf",
+        keyframe="arm_up", root_joint="prismatic_x", tool_frame="gripperStator",
+        tool_offset=(0.12, 0.0, 0.0), locked_joints=("jointGripper",)),
+    "b1z1": UrdfRobotSpec(
+        name="b1z1", urdf="b1_description/urdf/b1-z1.urdf",
+        srdf="b1_description/srdf/b1-z1.srdf", keyframe="standing_with_arm_home",
+        root_joint="free_flyer", tool_frame="gripperStator", tool_offset=(0.12, 0.0, 0.0),
+        contact_frames=FEET, locked_joints=("jointGripper",)),
+}
+"""Built-in robot descriptions by name."""

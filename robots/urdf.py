@@ -1,0 +1,241 @@
+"""Robots from URDF: a root joint, locked joints, a tool point carrying an object, a keyframe.
+
+:class:`UrdfRobotSpec` describes the robot; :func:`build_urdf_robot` turns it into a
+:class:`~robots.robot.Robot` and its start configuration. Everything kinematic and
+dynamic then comes from the Pinocchio model built here:
+
+* the URDF (a path, or a path inside example-robot-data's ``robots/`` folder);
+* a root joint: ``fixed`` (bolted to the world), ``prismatic_x`` (a rail along world x
+  carrying a carriage of ``rail_mass``), ``planar`` or ``free_flyer`` (a legged trunk);
+* ``locked_joints`` held rigid at the keyframe (``pin.buildReducedModel``), e.g. the Z1's
+  gripper, which no scenario actuates;
+* a point-mass object of ``object_mass`` at the tool point (``tool_offset`` in the
+  ``tool_frame`` body frame), added as an ``OP_FRAME`` named ``tool``; the plant and
+  the controllers build their own robot with their own object mass;
+* the SRDF keyframe as the start; for a free flyer, the trunk is lowered (or raised) so
+  the lowest contact frame touches the ground z = 0 ("settled").
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from robots.errors import ConfigError, close_matches
+from robots.robot import Robot
+
+ROOT_JOINTS = ("fixed", "prismatic_x", "planar", "free_flyer")
+TOOL_FRAME = "tool"
+"""Name of the frame added at the tool point (where the object sits)."""
+ROOT_JOINT_NAME = "root_joint"
+
+
+@dataclass(frozen=True)
+class UrdfRobotSpec:
+    """What to load and how to mount it (lengths in m, masses in kg).
+
+    Attributes:
+        name: label of the robot.
+        urdf: URDF path; a relative path is looked up inside example-robot-data's
+            ``robots/`` folder first, then in the working directory.
+        srdf: SRDF with the keyframes (same lookup), or None.
+        keyframe: SRDF ``group_state`` to start from (None: the neutral configuration).
+        root_joint: one of :data:`ROOT_JOINTS`.
+        tool_frame: body (or any) frame the tool point is attached to.
+        tool_offset: tool point in ``tool_frame`` coordinates [m].
+        contact_frames: frames touching the ground (the feet).
+        locked_joints: joints held rigid at the keyframe.
+        task_axes: world axes of the task (0 = x, 1 = y, 2 = z).
+        rail_mass: mass of the carriage on a ``prismatic_x`` rail [kg].
+        rail_effort_limit: |force| limit of the rail actuator [N].
+        rail_travel: the rail's position limit +-travel [m].
+    """
+
+    name: str
+    urdf: str
+    srdf: str | None = None
+    keyframe: str | None = None
+    root_joint: str = "fixed"
+    tool_frame: str = ""
+    tool_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    contact_frames: tuple[str, ...] = ()
+    locked_joints: tuple[str, ...] = ()
+    task_axes: tuple[int, ...] = (0, 1, 2)
+    rail_mass: float = 5.0
+    rail_effort_limit: float = 200.0
+    rail_travel: float = 1.0
+
+
+def example_robot_data_dir() -> Path | None:
+    """``.../share/example-robot-data/robots`` of the installed example-robot-data."""
+    for entry in sys.path:
+        candidate = Path(entry) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if candidate.is_dir():
+            return candidate
+    return None
+
+
+def resolve(path: str, key: str) -> Path:
+    """An existing file for ``path`` (see :attr:`UrdfRobotSpec.urdf`), or a ConfigError."""
+    data = example_robot_data_dir()
+    candidates = ([data / path] if data is not None else []) + [Path(path)]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    where = f" (example-robot-data: {data})" if data else " (example-robot-data is not installed)"
+    raise ConfigError(key, path, f"no such file{where}")
+
+
+def _root(kind: str) -> pin.JointModel | None:
+    return {"fixed": None, "prismatic_x": pin.JointModelPX(), "planar": pin.JointModelPlanar(),
+            "free_flyer": pin.JointModelFreeFlyer()}[kind]
+
+
+def load_model(spec: UrdfRobotSpec) -> pin.Model:
+    """The URDF's Pinocchio model with its root joint (nothing locked, no object)."""
+    if spec.root_joint not in ROOT_JOINTS:
+        raise ConfigError("robot.root_joint", spec.root_joint, f"must be one of {ROOT_JOINTS}")
+    urdf = resolve(spec.urdf, "robot.urdf")
+    root = _root(spec.root_joint)
+    try:
+        if root is None:
+            model = pin.buildModelFromUrdf(str(urdf))
+        else:
+            model = pin.buildModelFromUrdf(str(urdf), root, ROOT_JOINT_NAME)
+    except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare RuntimeErrors
+        raise ConfigError("robot.urdf", spec.urdf, f"is not a loadable URDF: {exc}") from None
+    return model
+
+
+def keyframe(model: pin.Model, spec: UrdfRobotSpec) -> np.ndarray:
+    """The SRDF keyframe ``spec.keyframe`` of ``model`` (neutral if None)."""
+    q = pin.neutral(model)
+    if spec.keyframe is None:
+        return q
+    if spec.srdf is None:
+        raise ConfigError("robot.keyframe", spec.keyframe, "needs robot.srdf")
+    srdf = resolve(spec.srdf, "robot.srdf")
+    pin.loadReferenceConfigurations(model, str(srdf), False)
+    names = [entry.key() for entry in model.referenceConfigurations]
+    if spec.keyframe not in names:
+        raise ConfigError("robot.keyframe", spec.keyframe, f"is not in {srdf.name} "
+                          f"(has: {', '.join(names)})" + close_matches(spec.keyframe, names))
+    q = np.array(model.referenceConfigurations[spec.keyframe], float)
+    if spec.root_joint == "free_flyer" and np.allclose(q[3:7], 0.0):
+        q[3:7] = [0.0, 0.0, 0.0, 1.0]
+    return q
+
+
+def _joint_q(model: pin.Model, q: np.ndarray, joint: str) -> np.ndarray:
+    jid = model.getJointId(joint)
+    return q[model.idx_qs[jid]:model.idx_qs[jid] + model.nqs[jid]]
+
+
+def _scale_masses(model: pin.Model, scale: float) -> None:
+    for i in range(1, model.njoints):
+        inertia = model.inertias[i]
+        model.inertias[i] = pin.Inertia(inertia.mass * scale, inertia.lever,
+                                        inertia.inertia * scale)
+
+
+def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float = 1.0,
+                     gravity: float = 9.81, effort_limit: np.ndarray | None = None,
+                     ) -> tuple[Robot, np.ndarray]:
+    """The robot of ``spec`` carrying ``object_mass`` at its tool point, and its start q.
+
+    Args:
+        spec: what to load.
+        object_mass: point mass at the tool point [kg] (>= 0).
+        mass_scale: every body's mass and inertia times this (a model error) [-].
+        gravity: magnitude of gravity along -z [m/s^2].
+        effort_limit: |effort| per actuated joint replacing the URDF's [N, N m], or None.
+    """
+    model = load_model(spec)
+    q_full = keyframe(model, spec)
+    if spec.locked_joints:
+        ids = []
+        for joint in spec.locked_joints:
+            if not model.existJointName(joint):
+                raise ConfigError("robot.locked_joints", joint, "is not a joint of the URDF"
+                                  + close_matches(joint, list(model.names)))
+            ids.append(model.getJointId(joint))
+        reduced = pin.buildReducedModel(model, ids, q_full)
+        q0 = np.concatenate([_joint_q(model, q_full, name) for name in reduced.names[1:]])
+        model = reduced
+    else:
+        q0 = q_full
+    model.name = spec.name
+    if mass_scale != 1.0:
+        _scale_masses(model, mass_scale)
+    model.gravity.linear = np.array([0.0, 0.0, -gravity])
+    if spec.root_joint == "prismatic_x":
+        _mount_rail(model, spec)
+    _attach_tool(model, spec, object_mass)
+    robot = Robot(model=model, ee_frame=TOOL_FRAME, task_axes=tuple(spec.task_axes),
+                  base_joint=model.names[1], contact_frames=tuple(spec.contact_frames),
+                  name=spec.name, effort_limit_override=effort_limit)
+    if robot.floating_base and robot.contact_frames:
+        q0 = settle(robot, q0)
+    return robot, q0
+
+
+def _mount_rail(model: pin.Model, spec: UrdfRobotSpec) -> None:
+    """The carriage mass, the rail force limit and travel on the root prismatic joint."""
+    jid = model.getJointId(ROOT_JOINT_NAME)
+    model.appendBodyToJoint(jid, pin.Inertia(spec.rail_mass, np.zeros(3), np.eye(3) * 1e-2),
+                            pin.SE3.Identity())
+    iv, iq = model.idx_vs[jid], model.idx_qs[jid]
+    effort = np.array(model.effortLimit)
+    effort[iv] = spec.rail_effort_limit
+    model.effortLimit = effort
+    lower, upper = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+    lower[iq], upper[iq] = -spec.rail_travel, spec.rail_travel
+    model.lowerPositionLimit, model.upperPositionLimit = lower, upper
+
+
+def _attach_tool(model: pin.Model, spec: UrdfRobotSpec, object_mass: float) -> None:
+    if not spec.tool_frame:
+        raise ConfigError("robot.tool_frame", spec.tool_frame, "must name a frame")
+    if model.existFrame(spec.tool_frame, pin.FrameType.BODY):
+        parent = model.getFrameId(spec.tool_frame, pin.FrameType.BODY)
+    elif model.existFrame(spec.tool_frame):
+        parent = model.getFrameId(spec.tool_frame)
+    else:
+        names = sorted({f.name for f in model.frames})
+        raise ConfigError("robot.tool_frame", spec.tool_frame, "is not a frame of the URDF"
+                          + close_matches(spec.tool_frame, names))
+    frame = model.frames[parent]
+    placement = frame.placement * pin.SE3(np.eye(3), np.asarray(spec.tool_offset, float))
+    if object_mass > 0.0:
+        model.appendBodyToJoint(frame.parentJoint,
+                                pin.Inertia(object_mass, placement.translation, np.zeros((3, 3))),
+                                pin.SE3.Identity())
+    model.addFrame(pin.Frame(TOOL_FRAME, frame.parentJoint, parent, placement,
+                             pin.FrameType.OP_FRAME))
+
+
+GROUND_TOLERANCE = 0.005
+"""After settling, every contact frame must lie within this of the ground [m]."""
+
+
+def settle(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """``q`` with the trunk height shifted so the lowest contact frame is at z = 0.
+
+    Raises ConfigError (key ``robot.keyframe``) when another contact frame then stays
+    more than :data:`GROUND_TOLERANCE` above the ground: that keyframe does not stand.
+    """
+    q = np.asarray(q, float).copy()
+    kin = robot.kinematics(q, robot.zero_v)
+    heights = np.array([kin.position(f)[2] for f in robot.contact_frames])
+    q[2] -= heights.min()
+    lifted = heights - heights.min()
+    if lifted.max() > GROUND_TOLERANCE:
+        worst = robot.contact_frames[int(lifted.argmax())]
+        raise ConfigError("robot.keyframe", robot.name, f"does not stand: contact frame "
+                          f"{worst!r} is {1e3 * lifted.max():.1f} mm above the ground when "
+                          "the lowest one touches it")
+    return q
