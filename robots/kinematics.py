@@ -77,6 +77,8 @@ class Kinematics:
 
     def __init__(self, robot: Robot, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> None:
         self.robot, self.q, self.v, self.t = robot, q, v, t
+        robot.kinematics_pass += 1
+        self._pass = robot.kinematics_pass
         model, data = robot.model, robot.data
         pin.forwardKinematics(model, data, q, v, robot.zero_v)
         pin.computeJointJacobians(model, data)
@@ -88,6 +90,9 @@ class Kinematics:
     # --- frames --------------------------------------------------------------------
 
     def _placement(self, frame_id: int) -> pin.SE3:
+        if self._pass != self.robot.kinematics_pass:
+            raise RuntimeError("this Kinematics is stale: a newer pass of the same robot has "
+                               "overwritten its buffers (build one per tick and use it)")
         if frame_id not in self._frames:
             pin.updateFramePlacement(self.robot.model, self.robot.data, frame_id)
             self._frames[frame_id] = True
@@ -116,22 +121,26 @@ class Kinematics:
     def velocity(self, frame: str | int) -> np.ndarray:
         """Velocity of the origin of ``frame``, world axes [m/s], shape (3,)."""
         fid = self.robot.frame_id(frame)
+        self._placement(fid)
         return pin.getFrameVelocity(self.robot.model, self.robot.data, fid, _LWA).linear.copy()
 
     def angular_velocity(self, frame: str | int) -> np.ndarray:
         """Angular velocity of ``frame``, world axes [rad/s], shape (3,)."""
         fid = self.robot.frame_id(frame)
+        self._placement(fid)
         return pin.getFrameVelocity(self.robot.model, self.robot.data, fid, _LWA).angular.copy()
 
     def bias_acceleration(self, frame: str | int) -> np.ndarray:
         """Jdot v of the origin of ``frame`` (classical, no gravity), world axes [m/s^2]."""
         fid = self.robot.frame_id(frame)
+        self._placement(fid)
         acc = pin.getFrameClassicalAcceleration(self.robot.model, self.robot.data, fid, _LWA)
         return acc.linear.copy()
 
     def spatial_bias_acceleration(self, frame: str | int) -> np.ndarray:
         """[linear (classical); angular] Jdot v of ``frame``, world axes, shape (6,)."""
         fid = self.robot.frame_id(frame)
+        self._placement(fid)
         acc = pin.getFrameClassicalAcceleration(self.robot.model, self.robot.data, fid, _LWA)
         return np.concatenate([acc.linear, acc.angular])
 

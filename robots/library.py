@@ -5,7 +5,7 @@
   is 0.12 m ahead of the gripper stator, between the jaws. Task: 3-D tool position.
 * ``b1z1``: Unitree's B1 quadruped with the Z1 on its back, free-flyer trunk, the four
   feet ``FL_foot``, ``FR_foot``, ``RL_foot``, ``RR_foot`` as point contacts, the SRDF's
-  ``standing_with_arm_home`` settled onto flat ground. Task: 3-D tool position.
+  ``standing_with_arm_up`` settled onto flat ground. Task: 3-D tool position.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ PRESETS: dict[str, UrdfRobotSpec] = {
         tool_offset=(0.12, 0.0, 0.0), locked_joints=("jointGripper",)),
     "b1z1": UrdfRobotSpec(
         name="b1z1", urdf="b1_description/urdf/b1-z1.urdf",
-        srdf="b1_description/srdf/b1-z1.srdf", keyframe="standing_with_arm_home",
+        srdf="b1_description/srdf/b1-z1.srdf", keyframe="standing_with_arm_up",
         root_joint="free_flyer", tool_frame="gripperStator", tool_offset=(0.12, 0.0, 0.0),
         contact_frames=FEET, locked_joints=("jointGripper",)),
 }

@@ -67,8 +67,14 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
                        foot_radius: float, timestep: float,
                        locked_joints: Mapping[str, float],
                        noslip_iterations: int = 10,
-                       solref: tuple[float, float] = (0.005, 1.0)) -> mujoco.MjModel:
+                       solref: tuple[float, float] = (0.005, 1.0),
+                       point_masses: Mapping[str, tuple[Sequence[float], float]] | None = None,
+                       ) -> mujoco.MjModel:
     """Compile the URDF into a MuJoCo model standing on a plane (see module docstring).
+
+    ``point_masses`` adds, per link name, a point mass [kg] at a position in that link's
+    frame [m] (the object a robot carries at its tool; 1e-8 kg m^2 of rotational inertia,
+    which MuJoCo requires of a massive body).
 
     ``solref`` = (time constant [s], damping ratio) of the foot-ground contacts; 5 ms
     (MuJoCo's default is 20 ms) keeps the load-bearing sinkage near 0.3 mm.
@@ -92,6 +98,13 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
         mujoco.mju_mulQuat(quat, np.asarray(body.quat, float), rot)
         body.quat = quat
         spec.delete(joint)
+    for link, (position, mass) in (point_masses or {}).items():
+        parent = spec.body(link)
+        if parent is None:
+            raise ValueError(f"point-mass link {link!r} is not a link of {urdf}")
+        if mass > 0.0:
+            parent.add_body(name=f"{link}_point_mass", pos=list(position), mass=float(mass),
+                            inertia=[1e-8, 1e-8, 1e-8])
     radius = max(foot_radius, _MIN_RADIUS)
     feet = set(contact_frames)
     for geom in spec.geoms:
@@ -120,6 +133,7 @@ class MujocoContactPlant(ContactPlantBase):
         urdf: the URDF the Pinocchio model was built from.
         locked_joints: joints of the URDF absent from ``model``, name -> angle [rad].
         noslip_iterations: MuJoCo's post-solve no-slip iterations (0 = pure soft model).
+        point_masses: link name -> (position in the link frame [m], mass [kg]) to add.
     Default timestep 0.5 ms.
     """
 
@@ -129,12 +143,15 @@ class MujocoContactPlant(ContactPlantBase):
                  push: PushForce | None = None, timestep: float = 5e-4,
                  foot_radius: float = FOOT_RADIUS, *, urdf: Path,
                  locked_joints: Mapping[str, float] | None = None,
-                 noslip_iterations: int = 10) -> None:
+                 noslip_iterations: int = 10,
+                 point_masses: Mapping[str, tuple[Sequence[float], float]] | None = None,
+                 ) -> None:
         super().__init__(model, contact_frames, q0, v0, mu, effort_limit, actuated, push,
                          timestep, foot_radius)
         self.mj_model = build_mujoco_model(Path(urdf), self.contact_frames, self.mu,
                                            self.foot_radius, self.timestep,
-                                           locked_joints or {}, noslip_iterations)
+                                           locked_joints or {}, noslip_iterations,
+                                           point_masses=point_masses)
         self.mj_data = mujoco.MjData(self.mj_model)
         mj = self.mj_model
         if mj.nv != model.nv:

@@ -59,6 +59,9 @@ class Robot:
         self.name = self.name or self.model.name
         self.data = self.model.createData()
         self.dynamics_data = self.model.createData()
+        self.kinematics_pass = 0
+        """Counts kinematics passes on ``data`` (a :class:`Kinematics` of an older pass is
+        stale and refuses lookups)."""
         self.ee_frame_id = self.frame_id(self.ee_frame)
         if not self.model.existJointName(self.base_joint):
             raise ConfigError("robot.base_joint", self.base_joint, "is not a joint of "

@@ -376,4 +376,5 @@ def mujoco_options(s: Scenario) -> dict:
     full = load_model(spec)
     q = keyframe(full, spec)
     locked = {name: float(q[full.idx_qs[full.getJointId(name)]]) for name in spec.locked_joints}
-    return {"urdf": resolve(spec.urdf, "robot.urdf"), "locked_joints": locked}
+    return {"urdf": resolve(spec.urdf, "robot.urdf"), "locked_joints": locked,
+            "point_masses": {spec.tool_frame: (spec.tool_offset, s.plant.object_mass)}}

@@ -20,6 +20,10 @@ from scenarios.config import builtin_names, check_controller_spec, read_raw
 from scenarios.sweep import cli as sweep_cli
 
 PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7")
+ROBOT_SCENARIOS = ("z1-rail-reach", "z1-rail-mass", "z1-rail-push", "b1z1-reach", "b1z1-mass",
+                   "b1z1-sway", "b1z1-push")
+CROSSCHECK_SCENARIOS = ("b1z1-reach", "b1z1-mass")
+"""Rerun on the other contact plant (MuJoCo) by ``l1wbc robots``."""
 BAD_INPUT = (ConfigError,)
 """Every configuration error (scenario keys, L1 design, allocators) derives from this."""
 
@@ -57,6 +61,16 @@ def _parser() -> argparse.ArgumentParser:
     paper.add_argument("--html", type=Path, metavar="DIR",
                        help="also write one HTML replay per scenario into DIR")
 
+    robots = sub.add_parser("robots", help="run the real-robot scenarios (Z1 rail, B1 + Z1) "
+                            "and the contact-plant cross-check")
+    robots.add_argument("--out", type=Path, default=Path("results/robots"))
+    robots.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a value in every real-robot scenario")
+    robots.add_argument("--only", action="append", metavar="NAME",
+                        help="run only these scenarios (repeatable)")
+    robots.add_argument("--no-crosscheck", action="store_true",
+                        help="skip the MuJoCo rerun of b1z1-reach and b1z1-mass")
+
     check = sub.add_parser("check", help="print the design checks without simulating")
     check.add_argument("scenario")
     check.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -80,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         if args.command in ("sweep", "sweep-plot"):
             return sweep_cli.run(args)
+        if args.command == "robots":
+            return _robots(args)
         return _paper(args)
     except BAD_INPUT as exc:
         print(f"l1wbc: error: {exc}", file=sys.stderr)
@@ -166,6 +182,39 @@ def _paper(args: argparse.Namespace) -> int:
     (out / "summary.json").write_text(report.to_json({"paper": summary, "noise": noise}))
     (out / "summary.md").write_text(report.metrics_markdown(summary) + "\n\n"
                                     + report.noise_markdown(noise) + "\n")
+    print(f"wrote {out}/ (summary.json, summary.md, one folder per scenario with figure)")
+    return 1 if failed else 0
+
+
+def _robots(args: argparse.Namespace) -> int:
+    out: Path = args.out
+    names = args.only or list(ROBOT_SCENARIOS)
+    for name in names:
+        if name not in ROBOT_SCENARIOS:
+            raise ConfigError("--only", name, f"must be one of {ROBOT_SCENARIOS}")
+    summary, crosscheck, failed = {}, {}, False
+    for name in names:
+        scenario = load_scenario(name, args.set)
+        print(f"running {name}: {scenario.description}", flush=True)
+        result = report.run_scenario(scenario, scenario.controllers, out / name)
+        summary[name] = result.metrics
+        for message in result.messages:
+            failed = True
+            print(f"l1wbc: {message}", file=sys.stderr)
+        if name in CROSSCHECK_SCENARIOS and not args.no_crosscheck:
+            other = load_scenario(name, [*args.set, "plant.contact_model=mujoco"])
+            print(f"running {name} on the MuJoCo contact plant", flush=True)
+            checked = report.run_scenario(other, other.controllers, out / f"{name}-mujoco")
+            crosscheck[name] = {"pinocchio": result.metrics, "mujoco": checked.metrics}
+    print(report.metrics_table(summary))
+    if crosscheck:
+        print()
+        print(report.crosscheck_table(crosscheck))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(report.to_json({"robots": summary,
+                                                       "crosscheck": crosscheck}))
+    (out / "summary.md").write_text(report.metrics_markdown(summary) + "\n\n"
+                                    + report.crosscheck_markdown(crosscheck) + "\n")
     print(f"wrote {out}/ (summary.json, summary.md, one folder per scenario with figure)")
     return 1 if failed else 0
 

@@ -11,7 +11,17 @@ All errors are end-effector position errors P_e - r in the world frame:
 * ``effort_std``: standard deviation of each effort over the steady window [N, N m]
   (with a constant command and no push, this is the effort noise that measurement
   noise causes);
-* QP runs add ``qp_failures``, ``qp_solve_us`` (median, p99) and ``qp_iterations``.
+* QP runs add ``qp_failures``, ``qp_solve_us`` (median, p99) and ``qp_iterations``;
+* every run adds ``axes`` (task axis names), ``ss_error_norm_mm`` (mean Euclidean error
+  over the steady window) and ``peak_effort_ratio`` (the largest max |effort| / limit over
+  the actuators; 0 when no actuator has a limit);
+* robots with ground contacts add ``min_normal_force_n`` (smallest normal force of a
+  stance foot, over the run), ``friction_violations`` (control ticks on which some stance
+  foot's tangential force exceeded mu times its normal force by more than 1 %),
+  ``max_slip_mm`` (largest cumulative slip of a foot), ``lift_offs`` (feet that lost
+  contact), and the trunk's RMS errors against its reference (the start pose plus the
+  scenario's sway), ``trunk_height_rms_mm`` and ``trunk_orientation_rms_deg`` (roll and
+  pitch, Euclidean).
 """
 
 from __future__ import annotations
@@ -50,7 +60,42 @@ def compute_metrics(log: RunLog) -> dict:
     }
     if log.qp_info:
         out.update(_qp_metrics(log.qp_info))
+    out["axes"] = log.axes
+    out["ss_error_norm_mm"] = (1e3 * float(np.mean(norm[steady])) if steady.any()
+                               else float("nan"))
+    limit = np.asarray(log.meta.get("effort_limit", [np.inf] * log.tau.shape[1]), float)
+    finite = np.isfinite(limit)
+    out["peak_effort_ratio"] = (float(np.max(np.abs(log.tau[:, finite]) / limit[finite]))
+                                if finite.any() and len(t) else 0.0)
+    if "contact_force" in log.arrays:
+        out.update(_contact_metrics(log))
     return out
+
+
+def _contact_metrics(log: RunLog) -> dict:
+    force, stance = log.contact_force, log.in_contact
+    mu = float(log.scenario["plant"]["friction"])
+    normal = force[:, :, 2]
+    tangential = np.linalg.norm(force[:, :, :2], axis=2)
+    violated = stance & (tangential > 1.01 * mu * normal + 1e-6)
+    trunk, t = log.trunk, log.t
+    sway = log.scenario.get("trunk", {})
+    w = 2.0 * np.pi * sway.get("frequency", 0.0)
+    height_ref = trunk[0, 2] + sway.get("height_amplitude", 0.0) * np.sin(w * t)
+    roll_ref = trunk[0, 3] + np.radians(sway.get("roll_amplitude_deg", 0.0)) * np.sin(w * t)
+    pitch_ref = trunk[0, 4] + np.radians(sway.get("pitch_amplitude_deg", 0.0)) * np.sin(w * t)
+    tilt = np.hypot(trunk[:, 3] - roll_ref, trunk[:, 4] - pitch_ref)
+    ever = stance.any(axis=0)
+    lost = ever & ~stance[-1] if len(t) else np.zeros(stance.shape[1], bool)
+    return {
+        "min_normal_force_n": float(np.min(np.where(stance, normal, np.inf))) if stance.any()
+        else 0.0,
+        "friction_violations": int(violated.any(axis=1).sum()),
+        "max_slip_mm": 1e3 * float(np.max(log.slip[-1])) if len(t) else 0.0,
+        "lift_offs": int(lost.sum()),
+        "trunk_height_rms_mm": 1e3 * float(np.sqrt(np.mean((trunk[:, 2] - height_ref) ** 2))),
+        "trunk_orientation_rms_deg": float(np.degrees(np.sqrt(np.mean(tilt**2)))),
+    }
 
 
 def _settle_time(t: np.ndarray, norm: np.ndarray, t_end: float) -> float | None:

@@ -1,4 +1,5 @@
-"""Figures in the paper's style: EE x and z against the command, one panel per controller."""
+"""Figures in the paper's style: the tool position per task axis against the command, one
+panel per controller."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from scenarios.log import RunLog  # noqa: E402
 
+AXIS_COLORS = {"x": "C0", "y": "C2", "z": "C3"}
 TITLES = {"pd": "Cartesian PD", "l1": "L1 adaptive", "l1pd": "L1 + Cartesian PD",
           "l1pd_ff": "L1 + PD + K_g r"}
 
@@ -21,10 +23,10 @@ def tracking_figure(logs: list[RunLog], title: str, path: str | Path) -> Path:
                              squeeze=False)
     for ax, log in zip(axes[0], logs, strict=True):
         t, ee, r = log.t, log.ee, log.r
-        ax.plot(t, ee[:, 0], color="C0", label="$x_e$")
-        ax.plot(t, r[:, 0], color="C0", ls="--", lw=1.0, label="$r_x$")
-        ax.plot(t, ee[:, 2], color="C3", label="$z_e$")
-        ax.plot(t, r[:, 1], color="C3", ls="--", lw=1.0, label="$r_z$")
+        for i, (axis, world) in enumerate(zip(log.axes, log.axes_index, strict=True)):
+            color = AXIS_COLORS[axis]
+            ax.plot(t, ee[:, world], color=color, label=f"${axis}_e$")
+            ax.plot(t, r[:, i], color=color, ls="--", lw=1.0, label=f"$r_{axis}$")
         base, _, allocator = log.controller.partition("@")
         name = TITLES.get(base, base) + (f" ({allocator})" if allocator else "")
         if log.status != "ok":

@@ -109,14 +109,41 @@ _COLUMNS = (
 )
 
 
+def _opt(m: dict, key: str, digits: int) -> str:
+    value = m.get(key)
+    return "-" if value is None else _num(float(value), digits)
+
+
+_COLUMNS_3D = (
+    ("rms [mm]", lambda m: f"{m['rms_error_mm']:.2f}"),
+    ("max [mm]", lambda m: f"{m['max_error_mm']:.2f}"),
+    ("ss [mm]", lambda m: _opt(m, "ss_error_norm_mm", 2)),
+    ("peak effort [% limit]", lambda m: f"{100 * m['peak_effort_ratio']:.0f}"),
+    ("trunk tilt rms [deg]", lambda m: _opt(m, "trunk_orientation_rms_deg", 2)),
+    ("min f_n [N]", lambda m: _opt(m, "min_normal_force_n", 1)),
+    ("cone viol.", lambda m: str(m.get("friction_violations", "-"))),
+    ("slip [mm]", lambda m: _opt(m, "max_slip_mm", 2)),
+    ("QP fail", lambda m: str(m.get("qp_failures", "-"))),
+    ("status", lambda m: m["status"]),
+)
+"""Columns for robots from URDF (3-D task, named actuators, contacts)."""
+
+
+def _columns(summary: dict[str, dict[str, dict]]) -> tuple:
+    planar = all(m.get("axes", ["x", "z"]) == ["x", "z"] for per in summary.values()
+                 for m in per.values())
+    return _COLUMNS if planar else _COLUMNS_3D
+
+
 def _rows(summary: dict[str, dict[str, dict]]) -> list[list[str]]:
-    return [[scenario, controller] + [fmt(m) for _, fmt in _COLUMNS]
+    columns = _columns(summary)
+    return [[scenario, controller] + [fmt(m) for _, fmt in columns]
             for scenario, per in summary.items() for controller, m in per.items()]
 
 
 def metrics_table(summary: dict[str, dict[str, dict]]) -> str:
     """Aligned plain-text table: scenario x controller x metrics."""
-    header = ["scenario", "controller"] + [name for name, _ in _COLUMNS]
+    header = ["scenario", "controller"] + [name for name, _ in _columns(summary)]
     rows = [header] + _rows(summary)
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     lines = ["  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w)
@@ -127,7 +154,7 @@ def metrics_table(summary: dict[str, dict[str, dict]]) -> str:
 
 def metrics_markdown(summary: dict[str, dict[str, dict]]) -> str:
     """The same table in Markdown (for the README)."""
-    header = ["scenario", "controller"] + [name for name, _ in _COLUMNS]
+    header = ["scenario", "controller"] + [name for name, _ in _columns(summary)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(r) + " |" for r in _rows(summary)]
     return "\n".join(lines)
@@ -156,4 +183,42 @@ def noise_markdown(noise: dict[str, dict]) -> str:
     """The noise study in Markdown."""
     lines = ["| " + " | ".join(_NOISE_HEADER) + " |", "|" + "---|" * len(_NOISE_HEADER)]
     lines += ["| " + " | ".join(r) + " |" for r in _noise_rows(noise)]
+    return "\n".join(lines)
+
+
+# --- the contact-plant cross-check ---------------------------------------------------------
+
+_CROSS_HEADER = ["scenario", "controller", "plant", "rms [mm]", "max [mm]", "ss [mm]",
+                 "trunk tilt rms [deg]", "min f_n [N]", "slip [mm]"]
+
+
+def _cross_rows(crosscheck: dict[str, dict[str, dict[str, dict]]]) -> list[list[str]]:
+    rows = []
+    for scenario, plants in crosscheck.items():
+        controllers = next(iter(plants.values())).keys()
+        for controller in controllers:
+            for plant, per in plants.items():
+                m = per[controller]
+                rows.append([scenario, controller, plant, f"{m['rms_error_mm']:.2f}",
+                             f"{m['max_error_mm']:.2f}", _opt(m, "ss_error_norm_mm", 2),
+                             _opt(m, "trunk_orientation_rms_deg", 2),
+                             _opt(m, "min_normal_force_n", 1), _opt(m, "max_slip_mm", 2)])
+    return rows
+
+
+def crosscheck_table(crosscheck: dict[str, dict[str, dict[str, dict]]]) -> str:
+    """The same scenarios on both contact plants, side by side (plain text)."""
+    rows = [_CROSS_HEADER] + _cross_rows(crosscheck)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(_CROSS_HEADER))]
+    return "\n".join("  ".join(c.ljust(w) if i < 3 else c.rjust(w)
+                               for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+                     for r in rows)
+
+
+def crosscheck_markdown(crosscheck: dict[str, dict[str, dict[str, dict]]]) -> str:
+    """The cross-check table in Markdown."""
+    if not crosscheck:
+        return ""
+    lines = ["| " + " | ".join(_CROSS_HEADER) + " |", "|" + "---|" * len(_CROSS_HEADER)]
+    lines += ["| " + " | ".join(r) + " |" for r in _cross_rows(crosscheck)]
     return "\n".join(lines)

@@ -12,8 +12,8 @@ give zero). The plant saturates the efforts at its actuator limits.
 
 A run that leaves the plausible envelope (non-finite state, tool error above
 ``DIVERGENCE_ERROR_M``, a joint speed above ``DIVERGENCE_SPEED``, or a legged robot that
-falls) stops there; the log keeps everything computed up to that step and says when and
-why.
+falls or whose foot slips beyond ``SLIP_LIMIT_M``: status ``"fell"``) stops there; the
+log keeps everything computed up to that step and says when and why.
 """
 
 from __future__ import annotations
@@ -35,6 +35,8 @@ FALL_HEIGHT_RATIO = 0.6
 """A trunk below this fraction of its start height has fallen."""
 FALL_TILT_DEG = 45.0
 """A trunk tilted more than this from upright has fallen [deg]."""
+SLIP_LIMIT_M = 0.05
+"""A foot that has slipped more than this [m] has lost its footing: the run stops."""
 
 
 def make_plant(s: Scenario, robot, q0: np.ndarray):
@@ -101,6 +103,7 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
                    "slip": np.zeros((steps, nc)), "trunk": np.zeros((steps, 6))}
     qp_info: list[dict] = []
     status, message, done = "ok", "", steps
+    first_failure: float | None = None
     axes = ctrl_robot.axes_index
     tool = ctrl_robot.ee_frame_id
     for i in range(steps):
@@ -122,6 +125,8 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
         controller.observe_applied(result.applied_force)
         if result.info:
             qp_info.append(result.info)
+            if first_failure is None and result.info.get("fallback"):
+                first_failure = t
 
         arrays["t"][i] = t
         arrays["q"][i], arrays["v"][i] = q, v
@@ -146,6 +151,9 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
             arrays["slip"][i] = report.slip
             trunk = arrays["trunk"][i] = _trunk(kin)
             fell = _fall(trunk, trunk0)
+            if not fell and report.slip.max() > SLIP_LIMIT_M:
+                foot = ctrl_robot.contact_frames[int(report.slip.argmax())]
+                fell = f"{foot} slipped {1e3 * report.slip.max():.0f} mm: footing lost"
 
         error = np.linalg.norm(task.position - ref.position)
         if not (np.all(np.isfinite(x_true)) and np.all(np.isfinite(tau))) \
@@ -153,6 +161,8 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
             status = "fell" if fell else "diverged"
             why = fell or (f"tool error {error:.3g} m, max joint speed "
                            f"{np.max(np.abs(v)):.3g}")
+            if first_failure is not None:
+                why += f"; the QP first failed at t = {first_failure:.3f} s"
             message = f"{controller_name} {status} at t = {t:.3f} s ({why}); stopped"
             done = i + 1
             break

@@ -22,7 +22,9 @@ the tool: rail + arm, or the arm on a legged trunk) with the rest of the robot h
 (M_mm, h_m, J_m: the manipulator's rows and columns). On a fixed or rail base this is
 exactly J M^-1 (J^T F - h) + Jdot v. The trunk and posture targets are made consistent
 with it: a PD reference a_post (trunk pose, joint posture) is projected onto
-{a : J_c a = -Jdot_c v, J a = a_des - Jdot v} (a_ref = a_post + A^+ (b - A a_post)), and the
+{a : J_c a = -Jdot_c v, J a = a_des - Jdot v} in the metric of the task weights
+(a_ref = a_post + W^-1 A^T (A W^-1 A^T)^-1 (b - A a_post), W = trunk_weight on the
+free-flyer rows and posture_weight elsewhere, so the arm rather than the trunk reaches), and the
 force and effort references are the least-norm forces that carry a_ref. So
 x_ref = (a_ref, tau_ref, f_ref) zeroes every task and meets every equality: with no bound
 active it IS the QP's solution, and the tool acceleration equals a_des exactly (a test).
@@ -212,6 +214,11 @@ class WholeBodyAllocator(QPAllocator):
         if joint_limits.active:
             bounds.append(joint_limits)
         self._manipulator = manipulator_columns(robot)
+        # the projection onto the tool and contact constraints is weighted like the tasks,
+        # so the trunk keeps its reference and the arm does the reaching
+        weight = np.ones(nv)
+        weight[base] = g.trunk_weight / max(g.posture_weight, 1e-12)
+        self._projection_inverse_weight = 1.0 / weight
         self._q_nominal: np.ndarray | None = None
         self._trunk0: pin.SE3 | None = None
         self._last_tau: np.ndarray | None = None
@@ -244,7 +251,8 @@ class WholeBodyAllocator(QPAllocator):
         rows = [kin.jacobian(c.frame) for c in active] + [task.jacobian]
         rhs = [-kin.bias_acceleration(c.frame) for c in active] + [a_des - task.bias_acceleration]
         a_mat, b_vec = np.vstack(rows), np.concatenate(rhs)
-        a_ref = a_post + a_mat.T @ np.linalg.solve(a_mat @ a_mat.T, b_vec - a_mat @ a_post)
+        winv_at = self._projection_inverse_weight[:, None] * a_mat.T
+        a_ref = a_post + winv_at @ np.linalg.solve(a_mat @ winv_at, b_vec - a_mat @ a_post)
         ctx.extras["a_ref"] = a_ref
         wrench = m @ a_ref + h
         f_ref = np.zeros(3 * len(self.contacts))
