@@ -83,6 +83,8 @@ class Kinematics:
         pin.forwardKinematics(model, data, q, v, robot.zero_v)
         pin.computeJointJacobians(model, data)
         self._frames: dict[int, bool] = {}
+        self._jacobians: dict[int, np.ndarray] = {}
+        self._biases: dict[int, np.ndarray] = {}
         self._task: TaskKinematics | None = None
         self._mass: np.ndarray | None = None
         self._nle: np.ndarray | None = None
@@ -107,10 +109,17 @@ class Kinematics:
         return self._placement(self.robot.frame_id(frame)).rotation.copy()
 
     def jacobian(self, frame: str | int) -> np.ndarray:
-        """Linear Jacobian of the origin of ``frame``, world axes, shape (3, nv)."""
+        """Linear Jacobian of the origin of ``frame``, world axes, shape (3, nv).
+
+        Cached for the tick and read-only (copy it to modify it)."""
         fid = self.robot.frame_id(frame)
-        self._placement(fid)
-        return pin.getFrameJacobian(self.robot.model, self.robot.data, fid, _LWA)[:3]
+        cached = self._jacobians.get(fid)
+        if cached is None:
+            self._placement(fid)
+            cached = pin.getFrameJacobian(self.robot.model, self.robot.data, fid, _LWA)[:3]
+            cached.setflags(write=False)
+            self._jacobians[fid] = cached
+        return cached
 
     def spatial_jacobian(self, frame: str | int) -> np.ndarray:
         """6 x nv Jacobian [linear; angular] of ``frame``, LOCAL_WORLD_ALIGNED."""
@@ -131,11 +140,19 @@ class Kinematics:
         return pin.getFrameVelocity(self.robot.model, self.robot.data, fid, _LWA).angular.copy()
 
     def bias_acceleration(self, frame: str | int) -> np.ndarray:
-        """Jdot v of the origin of ``frame`` (classical, no gravity), world axes [m/s^2]."""
+        """Jdot v of the origin of ``frame`` (classical, no gravity), world axes [m/s^2].
+
+        Cached for the tick and read-only."""
         fid = self.robot.frame_id(frame)
-        self._placement(fid)
-        acc = pin.getFrameClassicalAcceleration(self.robot.model, self.robot.data, fid, _LWA)
-        return acc.linear.copy()
+        cached = self._biases.get(fid)
+        if cached is None:
+            self._placement(fid)
+            acc = pin.getFrameClassicalAcceleration(self.robot.model, self.robot.data, fid,
+                                                    _LWA)
+            cached = acc.linear.copy()
+            cached.setflags(write=False)
+            self._biases[fid] = cached
+        return cached
 
     def spatial_bias_acceleration(self, frame: str | int) -> np.ndarray:
         """[linear (classical); angular] Jdot v of ``frame``, world axes, shape (6,)."""

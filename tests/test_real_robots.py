@@ -50,7 +50,7 @@ def test_frame_jacobians_and_bias_accelerations_match_finite_differences(name: s
         if frame == "tool":
             np.testing.assert_allclose(task_jacobian, jac, atol=0)
     with pytest.raises(RuntimeError, match="stale"):
-        kin.jacobian("tool")  # an older pass refuses to read buffers a newer one wrote
+        kin.position("tool")  # an older pass refuses to read buffers a newer one wrote
 
 
 def _allocate(name: str, force: np.ndarray):
@@ -94,7 +94,11 @@ def test_qp_wbc_gives_the_tool_exactly_the_papers_mapping(name: str) -> None:
             assert force_c[2] >= alloc.gains.min_normal_force - 1e-6
             pyramid = alloc.gains.friction / np.sqrt(2) * force_c[2]
             assert np.abs(force_c[:2]).max() <= pyramid + 1e-6
-        assert abs(f[:, 2].sum() - r.total_mass() * 9.81) < 0.1 * r.total_mass() * 9.81
+        # Newton: the feet carry the weight plus the momentum rate of the whole robot
+        data = r.model.createData()
+        pin.centerOfMass(r.model, data, kin.q, kin.v, blocks["a"])
+        weight = r.total_mass() * (np.array([0.0, 0.0, 9.81]) + data.acom[0])
+        np.testing.assert_allclose(f.sum(axis=0), weight, atol=1e-6 * np.abs(weight).max())
 
 
 def test_qp_wbc_clips_to_limits_and_reports_the_force_it_realizes() -> None:

@@ -6,7 +6,9 @@ joints, ``tau`` (na,), entering the dynamics as ``S^T tau`` with a selection mat
 ``selection`` is given. ``AllocationResult.tau`` is the actuated efforts (na,).
 
 Every tick fills ``AllocationResult.info`` with ``status`` (str), ``iterations`` (int),
-``solve_time_s`` (float, [s]), ``objective`` (float), ``fallback`` (bool) and ``solver``.
+``solve_time_s`` (float, [s]), ``objective`` (float), ``fallback`` (bool), ``solver``, and
+the wall times [s] of the tick's ``prepare_time_s`` (per-tick quantities) and
+``build_time_s`` (QP assembly).
 
 Failure handling (the safe command). A tick fails when the inputs or the assembled QP
 are not finite, a term raises, the backend does not report an optimal solution, or its
@@ -24,6 +26,7 @@ force of the returned efforts, :func:`wbc.allocation.force_from_efforts`.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -141,6 +144,7 @@ class QPAllocator:
             raise RuntimeError(f"{type(self).__name__}.reset(robot) must be called first")
         ctx = self._ctx
         ctx.kin, ctx.force = kin, np.asarray(force, float)
+        self._phase = (0.0, 0.0)
         q, v = kin.q, kin.v
         result: SolveResult | None = None
         self.last_solution = None
@@ -150,8 +154,11 @@ class QPAllocator:
                     and np.isfinite(v).all() and np.isfinite(kin.task.jacobian).all()):
                 reason = "non-finite input"
             else:
+                start = time.perf_counter()
                 self.prepare(ctx)
+                prepared = time.perf_counter()
                 qp = self._form.build(ctx)
+                self._phase = (prepared - start, time.perf_counter() - prepared)
                 if not qp.is_finite():
                     reason = "non-finite QP data"
                 else:
@@ -184,10 +191,19 @@ class QPAllocator:
             "objective": result.objective if result and not fallback else float("nan"),
             "fallback": fallback,
             "solver": self.solver.name,
+            "prepare_time_s": self._phase[0],
+            "build_time_s": self._phase[1],
         }
-        applied = (force_from_efforts(kin.jacobian, generalized)
-                   if np.isfinite(kin.jacobian).all() else np.zeros(kin.jacobian.shape[0]))
+        applied = self.applied_force(kin, generalized, result, fallback)
         return AllocationResult(tau=tau, applied_force=applied, saturated=saturated, info=info)
+
+    def applied_force(self, kin: TaskKinematics, generalized: np.ndarray,
+                      result: SolveResult | None, fallback: bool) -> np.ndarray:
+        """The task force [N] the returned efforts realize (told to the L1 layer): the
+        least-squares F with J^T F = S^T tau (subclasses may define it otherwise)."""
+        if not np.isfinite(kin.jacobian).all():
+            return np.zeros(kin.jacobian.shape[0])
+        return force_from_efforts(kin.jacobian, generalized)
 
     def _fallback(self, ctx: TickContext, reason: str,
                   result: SolveResult | None) -> AllocationResult:

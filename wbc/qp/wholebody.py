@@ -295,22 +295,17 @@ class WholeBodyAllocator(QPAllocator):
 
     # -- results ----------------------------------------------------------------------
 
-    def _result(self, kin: TaskKinematics, tau: np.ndarray, result: SolveResult | None,
-                fallback: bool, status: str | None = None) -> AllocationResult:
-        out = super()._result(kin, tau, result, fallback, status)
-        ctx = self._ctx
+    def applied_force(self, kin: TaskKinematics, generalized: np.ndarray,
+                      result: SolveResult | None, fallback: bool) -> np.ndarray:
+        """The F whose paper mapping gives the tool acceleration the solution commits to."""
         if fallback or result is None:
-            a = ctx.extras.get("a_ref")
+            a = self._ctx.extras.get("a_ref")
         else:
             a = result.x[self._form.layout.slice("a")] if self._form else None
-        applied = np.zeros(kin.jacobian.shape[0])
-        if a is not None and np.isfinite(a).all() and hasattr(self, "_inv_lambda"):
-            tool_acc = kin.jacobian @ a  # J a + Jdot v - Jdot v
-            applied = np.linalg.solve(self._inv_lambda, tool_acc + self._drift)
-        if not fallback:
-            self._last_tau = tau.copy()
-        return AllocationResult(tau=out.tau, applied_force=applied, saturated=out.saturated,
-                                info=out.info)
+            self._last_tau = self.efforts(result.x).copy()
+        if a is None or not np.isfinite(a).all() or not hasattr(self, "_inv_lambda"):
+            return np.zeros(kin.jacobian.shape[0])
+        return np.linalg.solve(self._inv_lambda, kin.jacobian @ a + self._drift)
 
     def _fallback(self, ctx: TickContext, reason: str,
                   result: SolveResult | None) -> AllocationResult:

@@ -1,0 +1,86 @@
+"""One whole control tick of the B1 + Z1 (and the Z1 rail), split into phases.
+
+    python benchmarks/bench_wbc.py [--ticks 3000] [--repeats 3]
+
+A tick is what runs at 1 kHz on the robot: state in -> one Pinocchio kinematics pass
+(:class:`robots.kinematics.Kinematics`) -> the L1 + PD task controller -> the ``qp_wbc``
+allocator (per-tick quantities: M, h, the paper-mapping target and the consistent
+references; QP assembly; the ProxSuite solve) -> efforts out. States are replayed from a
+real closed-loop run of ``b1z1-reach`` (and ``z1-rail-reach``) through the ramp, so the
+warm starts and active sets are those of a run. Times are per tick [us]; the table gives
+the median and the 99th percentile of each phase over ``--ticks`` ticks, the median over
+``--repeats`` repeats, and each phase's share of the median tick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+
+import numpy as np
+
+from scenarios import build
+from scenarios.build import load_scenario
+from scenarios.runner import simulate
+
+PHASES = ("kinematics", "controller", "prepare", "assembly", "solve", "rest", "tick")
+
+
+def tick_phases(scenario: str, ticks: int) -> dict[str, np.ndarray]:
+    """Per-tick phase times [us] replaying ``ticks`` states of a closed-loop run."""
+    s = load_scenario(scenario, [f"duration={ticks / 1000 + 1.0}"])
+    log = simulate(s, "l1pd")
+    robot = build.controller_robot(s)
+    ctrl = build.task_controller("l1pd", s)
+    alloc = build.allocator(s)
+    alloc.reset(robot)
+    reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
+    ctrl.reset(log.X[0])
+    out = {name: np.empty(ticks) for name in PHASES}
+    offset = 1000  # start at t = 1 s: the ramp
+    for i in range(ticks):
+        k = offset + i
+        q, v, t = log.q[k], log.v[k], log.t[k]
+        start = time.perf_counter()
+        kin = robot.kinematics(q, v, t)
+        task = kin.task
+        after_kin = time.perf_counter()
+        cmd = ctrl.command(task.state, reference(t))
+        after_ctrl = time.perf_counter()
+        result = alloc.allocate(cmd.force, kin)
+        ctrl.observe_applied(result.applied_force)
+        end = time.perf_counter()
+        info = result.info
+        out["kinematics"][i] = after_kin - start
+        out["controller"][i] = after_ctrl - after_kin
+        out["prepare"][i] = info["prepare_time_s"]
+        out["assembly"][i] = info["build_time_s"]
+        out["solve"][i] = info["solve_time_s"]
+        out["tick"][i] = end - start
+        out["rest"][i] = (end - after_ctrl) - info["prepare_time_s"] - info["build_time_s"] \
+            - info["solve_time_s"]
+    return {name: 1e6 * values for name, values in out.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=int, default=3000)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    print(f"python {platform.python_version()}, {platform.machine()}, {args.ticks} ticks, "
+          f"median of {args.repeats} repeats; times per tick [us]")
+    for scenario in ("b1z1-reach", "z1-rail-reach"):
+        runs = [tick_phases(scenario, args.ticks) for _ in range(args.repeats)]
+        print(f"\n{scenario}")
+        print(f"{'phase':12s} {'median':>8s} {'p99':>8s} {'share':>7s}")
+        tick = statistics.median(float(np.median(r["tick"])) for r in runs)
+        for name in PHASES:
+            median = statistics.median(float(np.median(r[name])) for r in runs)
+            p99 = statistics.median(float(np.percentile(r[name], 99)) for r in runs)
+            print(f"{name:12s} {median:8.1f} {p99:8.1f} {100 * median / tick:6.0f}%")
+
+
+if __name__ == "__main__":
+    main()
