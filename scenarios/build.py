@@ -299,6 +299,7 @@ def check_robot(s: Scenario) -> None:
                 raise ScenarioError(f"plant.effort_limit[{i}]", s.plant.effort_limit[i],
                                     f"exceeds the URDF's limit {urdf[i]:g} of "
                                     f"{robot.actuated_joint_names[i]} (it may only lower it)")
+    check_log_size(s, robot)
     if robot.floating_base:
         for i, spec in enumerate(s.controllers):
             alloc = split_controller_spec(spec)[1] or c.allocator
@@ -311,6 +312,25 @@ def check_robot(s: Scenario) -> None:
         check_effort_limits(s)
     else:
         check_reach(robot, q0, np.asarray(s.command.delta, float))
+
+
+MAX_LOG_BYTES = 2 << 30
+"""A run whose logs would exceed this [bytes] (per controller) is refused before it starts."""
+
+
+def check_log_size(s: Scenario, robot: Robot) -> None:
+    """Refuse a run whose per-step logs cannot fit in memory (see :data:`MAX_LOG_BYTES`)."""
+    k, nc = robot.task_dim, len(robot.contact_frames)
+    floats = 1 + robot.model.nq + robot.model.nv + 11 * k + robot.na + 6
+    if nc:
+        floats += 5 * nc + 6
+    steps = s.duration / s.controller.control_period
+    size = steps * floats * 8
+    if size > MAX_LOG_BYTES:
+        raise ScenarioError("duration", s.duration, f"would log {size / 2**30:.1f} GiB per "
+                            f"controller ({steps:.3g} steps of {robot.name!r}); at most "
+                            f"{MAX_LOG_BYTES / 2**30:.0f} GiB: shorten the run or lengthen "
+                            "controller.control_period")
 
 
 def check_effort_limits(s: Scenario) -> None:
@@ -338,13 +358,14 @@ def check_effort_limits(s: Scenario) -> None:
 
 
 def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
-                   built: set[tuple] | None = None) -> None:
+                   built: set[tuple] | None = None, key: str = "controllers") -> None:
     """Everything a run of ``controllers`` on ``s`` would only find out once running:
     the robot checks, the L1 design, and every controller's allocator and QP solver.
 
     Called before the first run (``l1wbc run``, every sweep case). ``built`` holds the
     (allocator, effort limit, solver) triples already constructed: they are all that
-    :func:`allocator` depends on, so across sweep cases each is built once.
+    :func:`allocator` depends on, so across sweep cases each is built once. ``key`` names
+    where the controller specs came from in messages (``"--controller"`` on the CLI).
     """
     built = set() if built is None else built
     check_robot(s)
@@ -362,8 +383,8 @@ def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
         except AllocatorSpecError as exc:
             if spec_allocator is None:  # the scenario's controller.allocator: key says so
                 raise
-            raise ScenarioError(f"controllers[{i}]", spec, f"{exc.field} = {exc.value!r}: "
-                                f"{exc.reason}") from None
+            raise ScenarioError(f"{key}[{i}]" if key == "controllers" else key, spec,
+                                f"{exc.field} = {exc.value!r}: {exc.reason}") from None
         built.add(triple)
 
 

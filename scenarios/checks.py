@@ -15,7 +15,10 @@ whole-body QP that runs them instead is not the paper's map.
 
 from __future__ import annotations
 
-from l1.checks import DesignReport, design_report
+import numpy as np
+
+from l1.checks import CheckResult, DesignReport, design_report
+from robots.errors import ConfigError
 from robots.linearize import linearize
 from scenarios import build
 from scenarios.config import Scenario, split_controller_spec
@@ -37,16 +40,26 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None
     for spec in controllers or s.controllers:
         name = split_controller_spec(spec)[0]
         if name not in by_name:
-            if name == "pd":
-                by_name[name] = design_report(None, k_pd, None, plant,
-                                              tuple(s.controller.l1.omega_range),
-                                              control_period=s.controller.control_period)
-            else:
-                by_name[name] = design_report(design, k_pd, build.DRIVE_OF[name], plant,
-                                              tuple(s.controller.l1.omega_range))
+            try:
+                by_name[name] = _report(name, s, design, k_pd, plant)
+            except ConfigError:
+                raise
+            except (np.linalg.LinAlgError, ArithmeticError, ValueError) as exc:
+                by_name[name] = DesignReport([CheckResult(
+                    "design_checks", False, None,
+                    f"the checks failed numerically ({type(exc).__name__}: {exc}); the "
+                    "gains are likely far outside any stable design")])
             by_name[name].not_applicable.update(skipped)
         out[spec] = by_name[name]
     return out
+
+
+def _report(name: str, s: Scenario, design, k_pd, plant) -> DesignReport:
+    if name == "pd":
+        return design_report(None, k_pd, None, plant, tuple(s.controller.l1.omega_range),
+                             control_period=s.controller.control_period)
+    return design_report(design, k_pd, build.DRIVE_OF[name], plant,
+                         tuple(s.controller.l1.omega_range))
 
 
 def design_report_text(s: Scenario, controllers: list[str] | None = None) -> str:

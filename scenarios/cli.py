@@ -1,22 +1,27 @@
 """The ``l1wbc`` command line (also ``python -m scenarios``).
 
-Exit codes: 0 success; 1 a run diverged (its partial results are still written) or,
-for ``sweep``, some cases ended in error or timeout; 2 bad input (one message naming the
-key and the value, no traceback); 3 the run succeeded and was written, but the
-visualization failed.
+Exit codes: 0 success; 1 a run diverged or fell (its partial results are still written)
+or, for ``sweep``, some cases ended in error or timeout; 2 bad input (one message naming
+the key and the value, no traceback, nothing run); 3 the run succeeded and was written,
+but the visualization failed; 4 an internal error (a bug: one line, the traceback with
+``L1WBC_DEBUG=1``); 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import threading
+import traceback
 from pathlib import Path
 
 from robots.errors import ConfigError
-from scenarios import report
+from scenarios import build, figures, report
 from scenarios.build import load_scenario
 from scenarios.checks import design_report_text
 from scenarios.config import builtin_names, check_controller_spec, read_raw
+from scenarios.output import OutputFolder, safe_stem
 from scenarios.sweep import cli as sweep_cli
 
 PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7")
@@ -24,6 +29,9 @@ ROBOT_SCENARIOS = ("z1-rail-reach", "z1-rail-mass", "z1-rail-push", "b1z1-reach"
                    "b1z1-sway", "b1z1-push")
 CROSSCHECK_SCENARIOS = ("b1z1-reach", "b1z1-mass")
 """Rerun on the other contact plant (MuJoCo) by ``l1wbc robots``."""
+EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VIEWER, EXIT_INTERNAL = 0, 1, 2, 3, 4
+"""Exit codes: ok; a run diverged or fell (results written); bad input (nothing run);
+the viewer failed (results written); an internal error (a bug). 130: interrupted."""
 BAD_INPUT = (ConfigError,)
 """Every configuration error (scenario keys, L1 design, allocators) derives from this."""
 
@@ -48,10 +56,14 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--viz-host", default="127.0.0.1", metavar="HOST",
                      help="address the viewer's web port binds to (give 0.0.0.0 explicitly "
                           "to expose it)")
-    run.add_argument("--viz-port", type=int, default=7000, metavar="PORT")
+    run.add_argument("--viz-port", type=_port, default=7000, metavar="PORT",
+                     help="web port of the viewer (1024-65535; default 7000)")
     run.add_argument("--realtime", action="store_true",
                      help="with --viz: play at wall-clock speed (default: as fast as the "
                           "viewer takes 30 frames per simulated second)")
+    run.add_argument("--viz-once", action="store_true",
+                     help="with --viz: replay once and exit (default: replay in a loop "
+                          "until Ctrl-C, or Enter on a terminal, so a late browser sees it)")
 
     paper = sub.add_parser("paper", help="run the paper's five figure scenarios")
     paper.add_argument("--out", type=Path, default=Path("results/paper"))
@@ -77,7 +89,19 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("list", help="list the built-in scenarios")
     sweep_cli.add_parsers(sub)
+    figures.add_parser(sub)
     return parser
+
+
+def _port(text: str) -> int:
+    """A TCP port number a user may bind (argparse reports anything else, exit 2)."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 1024 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} is outside 1024..65535")
+    return port
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -96,13 +120,21 @@ def main(argv: list[str] | None = None) -> int:
             return sweep_cli.run(args)
         if args.command == "robots":
             return _robots(args)
+        if args.command == "plot":
+            return figures.run(args)
         return _paper(args)
     except BAD_INPUT as exc:
         print(f"l1wbc: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("l1wbc: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - a bug: one line, its own exit code
+        if os.environ.get("L1WBC_DEBUG"):
+            traceback.print_exc()
+        print(f"l1wbc: internal error: {type(exc).__name__}: {exc} (this is a bug in l1wbc; "
+              "rerun with L1WBC_DEBUG=1 for the traceback and report it)", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 def _list() -> int:
@@ -114,16 +146,28 @@ def _list() -> int:
 
 def _run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.set)
+    if args.viz:  # a viewer address that cannot work is bad input, found before any run
+        from robots.viz.errors import ViewerAddressError
+        from robots.viz.server import check_address
+
+        try:
+            check_address(args.viz_host, args.viz_port)
+        except ViewerAddressError as exc:
+            raise ConfigError("--viz-host/--viz-port", f"{args.viz_host}:{args.viz_port}",
+                              str(exc)) from None
     controllers = args.controller or scenario.controllers
     for i, spec in enumerate(controllers):
         check_controller_spec(f"--controller[{i}]", spec)
     out = args.out or Path("results") / scenario.name
-    result = report.run_scenario(scenario, controllers, out)
+    result = report.run_scenario(scenario, controllers, out,
+                                 key="--controller" if args.controller else "controllers")
     print(report.metrics_table({scenario.name: result.metrics}))
     for message in result.messages:
         print(f"l1wbc: {message}", file=sys.stderr)
-    print(f"wrote {out}/ (metrics.json, {', '.join(c + '.npz' for c in controllers)}, "
-          f"{result.figure.name})")
+    for warning in result.warnings:
+        print(f"l1wbc: warning: {warning}", file=sys.stderr)
+    print(f"wrote {out}/ (run.json, metrics.json, "
+          f"{', '.join(safe_stem(c) + '.npz' for c in controllers)}, {result.figure.name})")
     logs = list(result.logs.values())
     viz_ok = True
     if args.html:
@@ -148,40 +192,62 @@ def _visualize(action) -> bool:
         return False
 
 
+LOOP_PAUSE_S = 1.0
+"""Pause between two loops of the live replay [s]."""
+
+
 def _live(viz, logs, args: argparse.Namespace, out: Path) -> None:
+    """Replay in the live viewer: once (``--viz-once``), or in a loop until the user stops
+    it (Ctrl-C anywhere, or Enter on a terminal), so a browser opened late sees the run."""
     with viz.start_server(host=args.viz_host, port=args.viz_port,
                           log_path=out / "meshcat-server.log") as server:
-        print(f"meshcat viewer: {server.web_url} (log: {server.log_path})", flush=True)
-        viz.replay(logs, server, realtime=args.realtime)
-        if sys.stdin.isatty():
-            input("replay done; press Enter to stop the viewer ")
+        how = "once" if args.viz_once else (
+            "in a loop until you press Enter or Ctrl-C" if sys.stdin.isatty()
+            else "in a loop until you press Ctrl-C (or send SIGINT)")
+        print(f"meshcat viewer: {server.web_url} (log: {server.log_path}); replaying {how}",
+              flush=True)
+        stop = threading.Event()
+        if sys.stdin.isatty() and not args.viz_once:
+            threading.Thread(target=lambda: (sys.stdin.readline(), stop.set()),
+                             daemon=True).start()
+        try:
+            while True:
+                viz.replay(logs, server, realtime=args.realtime, stop=stop)
+                if args.viz_once or stop.wait(LOOP_PAUSE_S):
+                    break
+        except KeyboardInterrupt:
+            print("l1wbc: viewer stopped", file=sys.stderr)
 
 
 def _paper(args: argparse.Namespace) -> int:
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    scenarios = [load_scenario(name, args.set) for name in PAPER_SCENARIOS]  # bad input first
+    for scenario in scenarios:
+        build.check_runnable(scenario, scenario.controllers)
     summary, failed = {}, False
-    for name in PAPER_SCENARIOS:
-        scenario = load_scenario(name, args.set)
-        print(f"running {name}: {scenario.description}", flush=True)
-        result = report.run_scenario(scenario, scenario.controllers, out / name)
-        summary[name] = result.metrics
-        if args.html:
-            args.html.mkdir(parents=True, exist_ok=True)
-            _visualize(lambda viz, r=result, n=name: viz.export_html(
-                list(r.logs.values()), args.html / f"{n}.html"))
-        for message in result.messages:
-            failed = True
-            print(f"l1wbc: {message}", file=sys.stderr)
-    noise = report.noise_study(out / "paper-noise", args.set)
-    table = report.metrics_table(summary)
-    noise_table = report.noise_table(noise)
-    print(table)
-    print()
-    print(noise_table)
-    (out / "summary.json").write_text(report.to_json({"paper": summary, "noise": noise}))
-    (out / "summary.md").write_text(report.metrics_markdown(summary) + "\n\n"
-                                    + report.noise_markdown(noise) + "\n")
+    with OutputFolder(out, {"command": "paper", "scenarios": list(PAPER_SCENARIOS)}) as folder:
+        for scenario in scenarios:
+            name = scenario.name
+            print(f"running {name}: {scenario.description}", flush=True)
+            result = report.run_scenario(scenario, scenario.controllers, folder / name,
+                                         publish=False)
+            summary[name] = result.metrics
+            if args.html:
+                args.html.mkdir(parents=True, exist_ok=True)
+                _visualize(lambda viz, r=result, n=name: viz.export_html(
+                    list(r.logs.values()), args.html / f"{n}.html"))
+            for message in result.messages:
+                failed = True
+                print(f"l1wbc: {message}", file=sys.stderr)
+        noise = report.noise_study(folder / "paper-noise", args.set)
+        table = report.metrics_table(summary)
+        noise_table = report.noise_table(noise)
+        print(table)
+        print()
+        print(noise_table)
+        (folder / "summary.json").write_text(report.to_json({"paper": summary, "noise": noise}))
+        (folder / "summary.md").write_text(report.metrics_markdown(summary) + "\n\n"
+                                           + report.noise_markdown(noise) + "\n")
     print(f"wrote {out}/ (summary.json, summary.md, one folder per scenario with figure)")
     return 1 if failed else 0
 
@@ -192,29 +258,33 @@ def _robots(args: argparse.Namespace) -> int:
     for name in names:
         if name not in ROBOT_SCENARIOS:
             raise ConfigError("--only", name, f"must be one of {ROBOT_SCENARIOS}")
+    scenarios = {name: load_scenario(name, args.set) for name in names}  # bad input first
+    for scenario in scenarios.values():
+        build.check_runnable(scenario, scenario.controllers)
     summary, crosscheck, failed = {}, {}, False
-    for name in names:
-        scenario = load_scenario(name, args.set)
-        print(f"running {name}: {scenario.description}", flush=True)
-        result = report.run_scenario(scenario, scenario.controllers, out / name)
-        summary[name] = result.metrics
-        for message in result.messages:
-            failed = True
-            print(f"l1wbc: {message}", file=sys.stderr)
-        if name in CROSSCHECK_SCENARIOS and not args.no_crosscheck:
-            other = load_scenario(name, [*args.set, "plant.contact_model=mujoco"])
-            print(f"running {name} on the MuJoCo contact plant", flush=True)
-            checked = report.run_scenario(other, other.controllers, out / f"{name}-mujoco")
-            crosscheck[name] = {"pinocchio": result.metrics, "mujoco": checked.metrics}
-    print(report.metrics_table(summary))
-    if crosscheck:
-        print()
-        print(report.crosscheck_table(crosscheck))
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(report.to_json({"robots": summary,
-                                                       "crosscheck": crosscheck}))
-    (out / "summary.md").write_text(report.metrics_markdown(summary) + "\n\n"
-                                    + report.crosscheck_markdown(crosscheck) + "\n")
+    with OutputFolder(out, {"command": "robots", "scenarios": names}) as folder:
+        for name, scenario in scenarios.items():
+            print(f"running {name}: {scenario.description}", flush=True)
+            result = report.run_scenario(scenario, scenario.controllers, folder / name,
+                                         publish=False)
+            summary[name] = result.metrics
+            for message in result.messages:
+                failed = True
+                print(f"l1wbc: {message}", file=sys.stderr)
+            if name in CROSSCHECK_SCENARIOS and not args.no_crosscheck:
+                other = load_scenario(name, [*args.set, "plant.contact_model=mujoco"])
+                print(f"running {name} on the MuJoCo contact plant", flush=True)
+                checked = report.run_scenario(other, other.controllers,
+                                              folder / f"{name}-mujoco", publish=False)
+                crosscheck[name] = {"pinocchio": result.metrics, "mujoco": checked.metrics}
+        print(report.metrics_table(summary))
+        if crosscheck:
+            print()
+            print(report.crosscheck_table(crosscheck))
+        (folder / "summary.json").write_text(report.to_json({"robots": summary,
+                                                              "crosscheck": crosscheck}))
+        (folder / "summary.md").write_text(report.metrics_markdown(summary) + "\n\n"
+                                           + report.crosscheck_markdown(crosscheck) + "\n")
     print(f"wrote {out}/ (summary.json, summary.md, one folder per scenario with figure)")
     return 1 if failed else 0
 

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from robots.errors import close_matches
 from robots.planar_arm import PlanarArmParams
 from scenarios.schema import ScenarioError, from_dict, to_dict
 
@@ -300,18 +302,32 @@ def builtin_names() -> list[str]:
 def read_raw(name_or_file: str) -> tuple[dict, str]:
     """The TOML table of a built-in name or a file path, and where it came from."""
     path = Path(name_or_file)
-    if name_or_file in builtin_names():
-        source = resources.files("scenarios") / "data" / f"{name_or_file}.toml"
-        text = source.read_text()
-    elif path.is_file():
-        source, text = path, path.read_text()
-    else:
-        raise ScenarioError("scenario", name_or_file, "is neither a file nor a built-in "
-                            f"scenario (built-in: {', '.join(builtin_names())})")
     try:
-        return tomllib.loads(text), str(source)
+        if name_or_file in builtin_names():
+            source = resources.files("scenarios") / "data" / f"{name_or_file}.toml"
+            text = source.read_text(encoding="utf-8")
+        elif path.is_file():
+            if path.stat().st_size > MAX_FILE_BYTES:
+                raise ScenarioError("scenario", name_or_file, f"is larger than "
+                                    f"{MAX_FILE_BYTES // 1024} KiB: not a scenario file")
+            source, text = path, path.read_text(encoding="utf-8")
+        else:
+            names = builtin_names()
+            raise ScenarioError("scenario", name_or_file, "is neither a file nor a built-in "
+                                f"scenario (built-in: {', '.join(names)})"
+                                + close_matches(name_or_file, names))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError("scenario", name_or_file, f"is not UTF-8 text ({exc.reason} at "
+                            f"byte {exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError("scenario", name_or_file, f"cannot be read: {exc.strerror}") from None
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("scenario", str(source), f"is not valid TOML: {exc}") from exc
+        raise ScenarioError("scenario", str(source), f"is not valid TOML: {exc}") from None
+    if "name" not in raw and isinstance(source, Path):  # the output folder is named after it
+        raw["name"] = source.stem
+    return raw, str(source)
 
 
 def parse_override(assignment: str) -> tuple[str, Any]:
@@ -347,12 +363,36 @@ def read_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()
     :func:`scenarios.build.load_scenario` adds the checks that need the robot model
     (shapes per task axis and actuator, reach, effort limits): use that one.
     """
-    raw, _ = read_raw(name_or_file)
+    raw, source = read_raw(name_or_file)
+    if Path(source).is_file():
+        resolve_plugin_paths(raw, Path(source).resolve().parent)
     for assignment in overrides:
         apply_override(raw, *parse_override(assignment))
     scenario = from_dict(Scenario, raw)
     validate(scenario)
     return scenario
+
+
+def _resolved(spec: str, folder: Path) -> str:
+    """``file.py:Class`` with a relative file made absolute against ``folder``."""
+    module, sep, cls = spec.rpartition(":")
+    if not sep or not module.endswith(".py") or Path(module).is_absolute():
+        return spec
+    return f"{folder / module}:{cls}"
+
+
+def resolve_plugin_paths(raw: dict, folder: Path) -> None:
+    """Make relative ``file.py:Class`` plug-in paths of a scenario file absolute against
+    the file's folder (``controller.allocator`` and ``NAME@ALLOCATOR`` run specs)."""
+    controller = raw.get("controller")
+    if isinstance(controller, dict) and isinstance(controller.get("allocator"), str):
+        controller["allocator"] = _resolved(controller["allocator"], folder)
+    specs = raw.get("controllers")
+    if isinstance(specs, list):
+        for i, spec in enumerate(specs):
+            if isinstance(spec, str) and "@" in spec:
+                name, _, allocator = spec.partition("@")
+                specs[i] = f"{name}@{_resolved(allocator, folder)}"
 
 
 # --- semantic checks -------------------------------------------------------------------
@@ -370,6 +410,40 @@ def _non_negative(key: str, value: float) -> None:
 
 MAX_STEPS = 10_000_000
 """At most this many control steps per run (duration / control_period)."""
+MAX_FILE_BYTES = 1 << 20
+"""A scenario file larger than this is refused before it is parsed."""
+MAX_SUBSTEPS = 100
+"""At most this many plant integration steps per control period."""
+MAX_SEED = 2**63 - 1
+"""Seeds must fit a signed 64-bit integer (what the sweep row writer stores)."""
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+"""A scenario ``name`` becomes a folder and file name: no path, no leading dot."""
+BOUNDS: dict[str, tuple[float, float]] = {
+    "duration": (0.0, 1e5),
+    "initial.base_x": (-100.0, 100.0),
+    "plant.object_mass": (0.0, 1e4),
+    "plant.base_mass": (0.0, 1e4),
+    "plant.arm_mass": (0.0, 1e4),
+    "plant.arm_length": (0.0, 100.0),
+    "plant.gravity": (0.0, 1e3),
+    "plant.friction": (0.0, 10.0),
+    "controller.expected_mass": (0.0, 1e4),
+    "controller.control_period": (1e-6, 1.0),
+    "controller.l1.k": (0.0, 1e6),
+    "controller.l1.adaptation_period": (1e-6, 10.0),
+    "disturbance.amplitude": (0.0, 1e6),
+    "disturbance.frequency": (0.0, 1e4),
+    "disturbance.step_amplitude": (-1e6, 1e6),
+    "disturbance.step_time": (0.0, 1e5),
+    "noise.position_std": (0.0, 1.0),
+    "noise.velocity_std": (0.0, 100.0),
+    "command.t_start": (0.0, 1e5),
+    "command.t_end": (0.0, 1e5),
+}
+"""Closed ranges of numeric keys (units as in the key's docstring): beyond them a double
+cannot resolve the task, or the value is not physical for these robots."""
+MAX_DELTA_M = 10.0
+"""|command.delta| entries above this [m] are refused (no robot here reaches that far)."""
 MAX_OMEGA = 1e3
 """Upper end allowed for ``controller.l1.omega_range``."""
 
@@ -397,8 +471,8 @@ def validate(s: Scenario) -> None:
     if p.integrator not in ("rk4", "semi_implicit_euler"):
         raise ScenarioError("plant.integrator", p.integrator, "must be 'rk4' or "
                             "'semi_implicit_euler'")
-    if p.substeps < 1:
-        raise ScenarioError("plant.substeps", p.substeps, "must be at least 1")
+    if not 1 <= p.substeps <= MAX_SUBSTEPS:
+        raise ScenarioError("plant.substeps", p.substeps, f"must lie in [1, {MAX_SUBSTEPS}]")
     if p.effort_limit is not None:
         for i, lim in enumerate(p.effort_limit):
             _positive(f"plant.effort_limit[{i}]", lim)
@@ -421,8 +495,22 @@ def validate(s: Scenario) -> None:
         raise ScenarioError("duration", s.duration, f"needs {steps:.3g} control steps; at most "
                             f"{MAX_STEPS:.0e} per run")
     for key, seed in (("noise.seed", s.noise.seed), ("faults.seed", s.faults.seed)):
-        if seed < 0:
-            raise ScenarioError(key, seed, "must be zero or positive")
+        if not 0 <= seed <= MAX_SEED:
+            raise ScenarioError(key, seed, "must lie in [0, 2**63 - 1]")
+    if not NAME_PATTERN.fullmatch(s.name):
+        raise ScenarioError("name", s.name, "must be a plain file name (letters, digits, '.', "
+                            "'_', '-'; at most 100 characters; no path, no leading dot): it "
+                            "names the output folder and files")
+    for key, (low, high) in BOUNDS.items():
+        node: Any = s
+        for part in key.split("."):
+            node = getattr(node, part)
+        if not low <= node <= high:
+            raise ScenarioError(key, node, f"must lie in [{low:g}, {high:g}]")
+    for i, d in enumerate(s.command.delta):
+        if abs(d) > MAX_DELTA_M:
+            raise ScenarioError(f"command.delta[{i}]", d, f"must satisfy |delta| <= "
+                                f"{MAX_DELTA_M:g} m")
     if not s.controllers:
         raise ScenarioError("controllers", s.controllers, "must name at least one controller")
     for i, spec in enumerate(s.controllers):
@@ -524,7 +612,7 @@ def check_controller_spec(key: str, spec: str) -> None:
     name, allocator = split_controller_spec(spec)
     if name not in CONTROLLERS:
         raise ScenarioError(key, spec, f"controller must be one of {CONTROLLERS} "
-                            "(optionally NAME@ALLOCATOR)")
+                            "(optionally NAME@ALLOCATOR)" + close_matches(name, CONTROLLERS))
     if allocator is not None and not allocator:
         raise ScenarioError(key, spec, "names no allocator after '@'")
 

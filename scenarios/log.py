@@ -19,6 +19,9 @@ plant integration). Arrays, with units (world frame; the k task axes are named i
     push       (N, 3)     external force on the base [N]
     ee         (N, 3)     tool position in 3-D [m]
 
+Runs with a QP allocator add, per tick: ``qp_solve_us`` (N,) [us], ``qp_iterations`` (N,)
+and ``qp_fallback`` (N,) (True where the QP failed and the safe command was applied).
+
 Robots with ground contacts (nc contact frames, named in ``meta["contacts"]``) add:
 
     contact_force (N, nc, 3)  contact force on each foot, world frame [N]

@@ -3,11 +3,16 @@
 All errors are end-effector position errors P_e - r in the world frame:
 
 * ``rms_error_mm`` / ``max_error_mm``: RMS / max of the Euclidean error over the run;
-* ``ss_error_mm``: mean |error| per task axis (x, z) over the last ``STEADY_WINDOW_S``
-  (NaN, written as null, when the run stopped before that window);
+* ``ss_error_mm``: "steady-state" error, the mean |error| per task axis over the last
+  ``STEADY_WINDOW_S`` of the run, i.e. over [duration - 2 s, duration]. Null (NaN) when
+  that window is not steady: the run stopped before it, or it starts before the command
+  ends (``command.t_end``); a warning then says so;
 * ``peak_effort``: max |effort| per actuator over the run [N, N m];
-* ``settle_time_s``: time after the ramp ends (``command.t_end``) from which the
-  Euclidean error stays below ``SETTLE_BAND_M``; null if it never does;
+* ``settle_time_s``: settle time AFTER THE RAMP ENDS: the time from ``command.t_end``
+  (not from t = 0) until the Euclidean error enters ``SETTLE_BAND_M`` for good. Null when
+  it never does, or when it does with less than ``SETTLE_HOLD_S`` of the run left to
+  show that it stays (a warning then says so);
+* ``warnings``: why a metric above is null although the run finished;
 * ``effort_std``: standard deviation of each effort over the steady window [N, N m]
   (with a constant command and no push, this is the effort noise that measurement
   noise causes);
@@ -31,7 +36,11 @@ import numpy as np
 from scenarios.log import RunLog
 
 STEADY_WINDOW_S = 2.0
+"""Length of the steady-state window at the end of a run [s]."""
 SETTLE_BAND_M = 0.005
+"""Settling band of the Euclidean tool error [m]."""
+SETTLE_HOLD_S = 1.0
+"""A settle time counts only if the error then stays in the band this long [s]."""
 
 
 def compute_metrics(log: RunLog) -> dict:
@@ -41,9 +50,19 @@ def compute_metrics(log: RunLog) -> dict:
     norm = np.linalg.norm(error, axis=1)
     duration = log.scenario["duration"]
     steady = t >= duration - STEADY_WINDOW_S
+    t_end = log.scenario["command"]["t_end"]
+    warnings = []
     if len(t) and t[-1] < duration - STEADY_WINDOW_S:
         steady = np.zeros_like(t, dtype=bool)  # stopped early: no steady window
-    t_end = log.scenario["command"]["t_end"]
+    elif duration - STEADY_WINDOW_S < t_end:
+        steady = np.zeros_like(t, dtype=bool)
+        warnings.append(f"no steady-state error: the {STEADY_WINDOW_S:g} s window "
+                        f"[{duration - STEADY_WINDOW_S:g}, {duration:g}] s starts before "
+                        f"the command ends at {t_end:g} s (run at least "
+                        f"{t_end + STEADY_WINDOW_S:g} s)")
+    settle, settle_note = _settle_time(t, norm, t_end, duration)
+    if settle_note and log.status == "ok":
+        warnings.append(settle_note)
     tau_steady = log.tau[steady]
     out = {
         "status": log.status,
@@ -53,10 +72,11 @@ def compute_metrics(log: RunLog) -> dict:
         "ss_error_mm": [1e3 * float(x) for x in np.mean(np.abs(error[steady]), axis=0)]
         if steady.any() else [float("nan")] * error.shape[1],
         "peak_effort": [float(x) for x in np.max(np.abs(log.tau), axis=0)],
-        "settle_time_s": _settle_time(t, norm, t_end),
+        "settle_time_s": settle,
         "effort_std": [float(x) for x in np.std(tau_steady, axis=0)]
         if steady.any() else [float("nan")] * log.tau.shape[1],
         "final_time_s": float(t[-1]) if len(t) else 0.0,
+        "warnings": warnings,
     }
     if log.qp_info:
         out.update(_qp_metrics(log.qp_info))
@@ -98,17 +118,23 @@ def _contact_metrics(log: RunLog) -> dict:
     }
 
 
-def _settle_time(t: np.ndarray, norm: np.ndarray, t_end: float) -> float | None:
-    outside = np.nonzero((norm > SETTLE_BAND_M) & (t >= t_end))[0]
+def _settle_time(t: np.ndarray, norm: np.ndarray, t_end: float, duration: float
+                 ) -> tuple[float | None, str]:
+    """(settle time after ``t_end`` [s] or None, a note when it cannot be trusted)."""
     after = t >= t_end
     if not after.any():
-        return None
+        return None, ""
+    outside = np.nonzero((norm > SETTLE_BAND_M) & after)[0]
     if len(outside) == 0:
-        return 0.0
+        return 0.0, ""
     last = outside[-1]
     if last == len(t) - 1:
-        return None
-    return float(t[last + 1] - t_end)
+        return None, ""
+    entered = float(t[last + 1])
+    if duration - entered < SETTLE_HOLD_S:
+        return None, (f"no settle time: the error entered the {1e3 * SETTLE_BAND_M:g} mm band "
+                      f"at t = {entered:.2f} s, less than {SETTLE_HOLD_S:g} s before the end")
+    return entered - t_end, ""
 
 
 def _qp_metrics(info: list[dict]) -> dict:

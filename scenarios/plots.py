@@ -1,26 +1,141 @@
 """Figures in the paper's style: the tool position per task axis against the command, one
-panel per controller."""
+panel per controller; and the naming and data helpers every run figure shares.
+
+Importing this module does not import matplotlib: the figure functions import it when they
+draw, and draw on a :class:`matplotlib.figure.Figure` of their own (the Agg canvas, no
+pyplot state, no backend switch in the caller's process).
+"""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from scenarios.log import RunLog
 
-from scenarios.log import RunLog  # noqa: E402
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 AXIS_COLORS = {"x": "C0", "y": "C2", "z": "C3"}
+LEG_PREFIXES = ("FL_", "FR_", "RL_", "RR_")
+"""Actuator-name prefixes of a quadruped's legs."""
+QP_ARRAYS = ("qp_solve_us", "qp_iterations", "qp_fallback")
+"""Per-tick allocator diagnostics a saved log may carry (see :func:`qp_arrays`)."""
 TITLES = {"pd": "Cartesian PD", "l1": "L1 adaptive", "l1pd": "L1 + Cartesian PD",
           "l1pd_ff": "L1 + PD + K_g r"}
 
 
+def new_figure(**kwargs: object) -> Figure:
+    """A Figure on the Agg canvas (``kwargs`` as for :class:`~matplotlib.figure.Figure`)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def allocator_of(log: RunLog) -> str:
+    """The allocator a run used: ``ALLOCATOR`` of a ``NAME@ALLOCATOR`` controller spec,
+    else the scenario's ``controller.allocator`` (``"?"`` when neither says)."""
+    allocator = log.controller.partition("@")[2] or str(
+        (log.scenario.get("controller") or {}).get("allocator", "?"))
+    module, colon, cls = allocator.rpartition(":")  # a plug-in: "dir/my.py:Cls" -> "my.py:Cls"
+    return f"{Path(module).name}:{cls}" if colon and "/" in module else allocator
+
+
+def controller_label(log: RunLog) -> str:
+    """``"NAME @ ALLOCATOR"``, the allocator always spelled out, plus a stopped run's status."""
+    base = log.controller.partition("@")[0]
+    label = f"{base} @ {allocator_of(log)}"
+    return label if log.status == "ok" else f"{label} ({log.status})"
+
+
+def effort_limits(log: RunLog) -> np.ndarray:
+    """Per-actuator limits [N, N m] the plant enforced: ``plant.effort_limit`` of the
+    scenario when set (the log's meta gives the controller model's, infinite for the paper
+    robot), else ``meta["effort_limit"]``; infinite where unknown."""
+    na = log.tau.shape[1]
+    for limit in ((log.scenario.get("plant") or {}).get("effort_limit"),
+                  log.meta.get("effort_limit")):
+        if limit is not None and len(limit) == na:
+            return np.array([np.inf if x is None else x for x in limit], float)
+    return np.full(na, np.inf)
+
+
+def actuator_names(log: RunLog) -> list[str]:
+    """``meta["actuators"]``, or ``tau[i]`` when the log does not name them."""
+    names = list(log.meta.get("actuators") or [])
+    return names if len(names) == log.tau.shape[1] else [f"tau[{i}]"
+                                                        for i in range(log.tau.shape[1])]
+
+
+def actuator_groups(names: list[str]) -> dict[str, list[int]]:
+    """Joint groups by name: ``legs`` (FL_/FR_/RL_/RR_), ``rail`` (the Z1 rail's root
+    joint or a name with "rail"), ``arm`` (the rest); empty groups dropped, the others in
+    the order of their first actuator."""
+    groups: dict[str, list[int]] = {"legs": [], "arm": [], "rail": []}
+    for i, name in enumerate(names):
+        if name.startswith(LEG_PREFIXES):
+            groups["legs"].append(i)
+        elif name == "root_joint" or "rail" in name:
+            groups["rail"].append(i)
+        else:
+            groups["arm"].append(i)
+    return dict(sorted(((g, idx) for g, idx in groups.items() if idx), key=lambda p: p[1][0]))
+
+
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of every run of consecutive True in ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True))
+
+
+def qp_arrays(qp_info: list[dict]) -> dict[str, np.ndarray]:
+    """Per-tick allocator diagnostics as arrays for :meth:`RunLog.save`: ``qp_solve_us``
+    (solve time [us], NaN if unknown), ``qp_iterations`` (NaN if unknown), ``qp_fallback``
+    (bool: the QP failed and the fallback mapping was used)."""
+    def number(info: dict, key: str, scale: float = 1.0) -> float:
+        value = info.get(key)
+        return float(value) * scale if isinstance(value, int | float) else np.nan
+
+    return {"qp_solve_us": np.array([number(i, "solve_time_s", 1e6) for i in qp_info], float),
+            "qp_iterations": np.array([number(i, "iterations") for i in qp_info], float),
+            "qp_fallback": np.array([bool(i.get("fallback", False)) for i in qp_info], bool)}
+
+
+def qp_series(log: RunLog) -> dict[str, np.ndarray] | None:
+    """The run's per-tick QP diagnostics (``log.qp_info`` in memory first, else the arrays a
+    saved log carries), cut to the log's ticks; None when the allocator reports none."""
+    if log.qp_info:
+        series = qp_arrays(log.qp_info)
+    elif all(name in log.arrays for name in QP_ARRAYS):
+        series = {name: np.asarray(log.arrays[name]) for name in QP_ARRAYS}
+    else:
+        return None
+    n = min(len(log.t), *(len(a) for a in series.values()))
+    return {name: a[:n] for name, a in series.items()} if n else None
+
+
+def running_median(x: np.ndarray, window: int) -> np.ndarray:
+    """Centered running median of ``x`` over ``window`` (odd) samples; NaN-aware, same
+    length as ``x``."""
+    if len(x) < window:
+        return x
+    padded = np.pad(x, window // 2, mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(padded, window)
+    with warnings.catch_warnings():  # an all-NaN window (no timing) stays NaN, silently
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(windows, axis=1)
+
+
 def tracking_figure(logs: list[RunLog], title: str, path: str | Path) -> Path:
     """Write a PNG with x_e(t), z_e(t) and their commands for each controller."""
-    fig, axes = plt.subplots(1, len(logs), figsize=(4.6 * len(logs), 3.6), sharey=True,
-                             squeeze=False)
+    fig = new_figure(figsize=(4.6 * len(logs), 3.6))
+    axes = fig.subplots(1, len(logs), sharey=True, squeeze=False)
     for ax, log in zip(axes[0], logs, strict=True):
         t, ee, r = log.t, log.ee, log.r
         for i, (axis, world) in enumerate(zip(log.axes, log.axes_index, strict=True)):
@@ -40,5 +155,4 @@ def tracking_figure(logs: list[RunLog], title: str, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

@@ -4,17 +4,21 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from scenarios import build
 from scenarios.build import load_scenario
 from scenarios.checks import controller_reports
-from scenarios.config import Scenario
+from scenarios.config import Scenario, resolve_plugin_paths
+from scenarios.figures import run_figures
 from scenarios.log import RunLog
 from scenarios.metrics import compute_metrics
+from scenarios.output import OutputFolder, safe_stem
 from scenarios.plots import tracking_figure
 from scenarios.runner import simulate
+from scenarios.schema import from_dict
+from scenarios.toml_out import scenario_to_toml
 
 
 @dataclass(frozen=True)
@@ -25,35 +29,64 @@ class ScenarioResult:
         metrics: controller name -> metrics dict (as in ``metrics.json``).
         logs: controller name -> its log.
         figure: path of the PNG.
-        messages: one line per run that stopped early (divergence).
+        messages: one line per run that stopped early (diverged or fell).
+        warnings: metrics left empty because they would mislead (not a failure).
     """
 
     metrics: dict[str, dict]
     logs: dict[str, RunLog]
     figure: Path
     messages: list[str]
+    warnings: list[str] = field(default_factory=list)
 
 
-def run_scenario(s: Scenario, controllers: list[str], out: Path) -> ScenarioResult:
-    """Simulate every controller, then write npz files, metrics.json and the figure."""
-    build.check_runnable(s, controllers)  # bad input fails before any run
-    out = Path(out)
+def run_scenario(s: Scenario, controllers: list[str], out: Path, key: str = "controllers",
+                 publish: bool = True) -> ScenarioResult:
+    """Simulate every controller, then write npz files, metrics.json and the figure.
+
+    With ``publish`` (the default) everything appears in ``out`` at once
+    (:class:`scenarios.output.OutputFolder`); without it the files go straight into
+    ``out``, which must then be inside a folder being published (``l1wbc paper``).
+    ``key`` names where ``controllers`` came from in error messages.
+    """
+    build.check_runnable(s, controllers, key=key)  # bad input fails before any run
+    if not publish:
+        return _write_run(s, controllers, Path(out))
+    with OutputFolder(out, {"scenario": s.name, "controllers": list(controllers)}) as folder:
+        result = _write_run(s, controllers, folder)
+    final = Path(out)
+    return replace(result, figure=final / result.figure.name)
+
+
+RESOLVED_COMMENT = ("The resolved scenario of this run (every key), written by l1wbc.\n"
+                    "Rerun it with: l1wbc run scenario.toml --out <new folder>")
+
+
+def _write_run(s: Scenario, controllers: list[str], out: Path) -> ScenarioResult:
     out.mkdir(parents=True, exist_ok=True)
-    logs, metrics, messages = {}, {}, []
+    logs, metrics, messages, warnings = {}, {}, [], []
     for name in controllers:
         log = simulate(s, name)
-        log.save(out / f"{name}.npz")
+        log.save(out / f"{safe_stem(name)}.npz")
         logs[name] = log
         metrics[name] = compute_metrics(log)
         if log.status != "ok":
             messages.append(log.message)
+        warnings += [f"{name}: {w}" for w in metrics[name].get("warnings", [])]
     (out / "metrics.json").write_text(to_json(metrics))
-    (out / "scenario.json").write_text(json.dumps(s.to_dict(), indent=2))
+    ran = replace(s, controllers=list(controllers))
+    raw = ran.to_dict()
+    resolve_plugin_paths(raw, Path.cwd())  # a file plug-in given on the command line
+    ran = from_dict(Scenario, raw)
+    (out / "scenario.json").write_text(json.dumps(raw, indent=2))
+    (out / "scenario.toml").write_text(scenario_to_toml(ran, comment=RESOLVED_COMMENT))
     checks = {name: rep.to_dict() for name, rep in controller_reports(s, controllers).items()}
-    (out / "checks.json").write_text(json.dumps(checks, indent=2))
+    (out / "checks.json").write_text(to_json(checks))
     figure = tracking_figure(list(logs.values()), f"{s.name}: {s.description}",
                              out / f"{s.name}.png")
-    return ScenarioResult(metrics=metrics, logs=logs, figure=figure, messages=messages)
+    run_figures(list(logs.values()), out, f"{s.name}: {s.description}")
+    return ScenarioResult(metrics=metrics, logs=logs, figure=figure, messages=messages,
+                          warnings=warnings)
 
 
 def to_json(data: object) -> str:
@@ -73,13 +106,16 @@ def to_json(data: object) -> str:
 
 def noise_study(out: Path, overrides: list[str] | tuple[str, ...] = ()) -> dict[str, dict]:
     """L1+PD under 0.1 mm position noise with D(s) = 1/s and with relative degree 2
-    (``overrides`` apply first, as ``l1wbc paper --set`` does for the figures)."""
+    (``overrides`` apply first, as ``l1wbc paper --set`` does for the figures).
+
+    Writes, like every scenario, one npz per variant, ``metrics.json`` and a figure into
+    ``out`` (which must be inside a folder being published)."""
     variants = {
         "pd": ("pd", []),
         "l1pd, D = 1/s": ("l1pd", ["controller.l1.filter=integrator"]),
         "l1pd, D = w_f/(s(s+w_f))": ("l1pd", ["controller.l1.filter=second_order"]),
     }
-    result = {}
+    result, logs = {}, []
     for label, (controller, variant) in variants.items():
         s = load_scenario("paper-noise", [*overrides, *variant])
         log = simulate(s, controller)
@@ -88,6 +124,11 @@ def noise_study(out: Path, overrides: list[str] | tuple[str, ...] = ()) -> dict[
         log.save(folder / f"{controller}_{s.controller.l1.filter}.npz")
         result[label] = compute_metrics(log) | {"filter": s.controller.l1.filter,
                                                  "filter_bandwidth": build.filter_bandwidth(s)}
+        logs.append(replace(log, controller=label))
+    (Path(out) / "metrics.json").write_text(to_json(result))
+    tracking_figure(logs, "paper-noise: 0.1 mm position noise; pd, l1pd with D = 1/s, "
+                    "l1pd with D = w_f/(s(s+w_f))", Path(out) / "paper-noise.png")
+    run_figures(logs, Path(out), "paper-noise: 0.1 mm position noise")
     return result
 
 
@@ -104,7 +145,8 @@ _COLUMNS = (
     ("ss z [mm]", lambda m: _num(m["ss_error_mm"][1], 2)),
     ("peak F_b [N]", lambda m: f"{m['peak_effort'][0]:.1f}"),
     ("peak tau [Nm]", lambda m: f"{m['peak_effort'][1]:.1f}"),
-    ("settle [s]", lambda m: "-" if m["settle_time_s"] is None else f"{m['settle_time_s']:.2f}"),
+    ("settle after ramp [s]",
+     lambda m: "-" if m["settle_time_s"] is None else f"{m['settle_time_s']:.2f}"),
     ("status", lambda m: m["status"]),
 )
 
@@ -118,6 +160,8 @@ _COLUMNS_3D = (
     ("rms [mm]", lambda m: f"{m['rms_error_mm']:.2f}"),
     ("max [mm]", lambda m: f"{m['max_error_mm']:.2f}"),
     ("ss [mm]", lambda m: _opt(m, "ss_error_norm_mm", 2)),
+    ("settle after ramp [s]",
+     lambda m: "-" if m["settle_time_s"] is None else f"{m['settle_time_s']:.2f}"),
     ("peak effort [% limit]", lambda m: f"{100 * m['peak_effort_ratio']:.0f}"),
     ("trunk tilt rms [deg]", lambda m: _opt(m, "trunk_orientation_rms_deg", 2)),
     ("min f_n [N]", lambda m: _opt(m, "min_normal_force_n", 1)),
@@ -141,15 +185,23 @@ def _rows(summary: dict[str, dict[str, dict]]) -> list[list[str]]:
             for scenario, per in summary.items() for controller, m in per.items()]
 
 
+TABLE_LEGEND = (
+    "rms/max: Euclidean tool error over the run; ss: steady-state error, mean |error| over "
+    "the last 2 s of the run (empty if that window starts before the command ends); settle "
+    "after ramp: time from the END of the command ramp until the error stays within 5 mm "
+    "('-': never, or less than 1 s before the run ends)")
+"""What the columns mean; printed under every table."""
+
+
 def metrics_table(summary: dict[str, dict[str, dict]]) -> str:
-    """Aligned plain-text table: scenario x controller x metrics."""
+    """Aligned plain-text table: scenario x controller x metrics (the legend follows it)."""
     header = ["scenario", "controller"] + [name for name, _ in _columns(summary)]
     rows = [header] + _rows(summary)
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     lines = ["  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w)
                        in enumerate(zip(r, widths, strict=True))) for r in rows]
     lines.insert(1, "-" * len(lines[0]))
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n" + TABLE_LEGEND
 
 
 def metrics_markdown(summary: dict[str, dict[str, dict]]) -> str:

@@ -26,6 +26,7 @@ from robots.plant import Plant
 from scenarios import build
 from scenarios.config import Scenario, split_controller_spec
 from scenarios.log import RunLog
+from scenarios.plots import qp_arrays
 
 DIVERGENCE_ERROR_M = 1.0
 """A tool error above this [m] stops the run as diverged."""
@@ -170,9 +171,11 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
 
     if done < steps:
         arrays = {name: a[:done] for name, a in arrays.items()}
+    if qp_info:
+        arrays |= qp_arrays(qp_info)
     meta = {"axes": list(ctrl_robot.axis_names), "robot": ctrl_robot.name,
             "actuators": list(ctrl_robot.actuated_joint_names),
-            "effort_limit": [float(x) for x in ctrl_robot.effort_limit],
+            "effort_limit": [float(x) for x in plant_robot.effort_limit],
             "contacts": list(ctrl_robot.contact_frames)}
     return RunLog(controller=controller_name, scenario=s.to_dict(), arrays=arrays,
                   status=status, message=message, qp_info=qp_info, meta=meta)

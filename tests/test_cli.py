@@ -41,7 +41,7 @@ def test_run_writes_metrics_series_and_figure(tmp_path):
 
 def test_set_overrides_reach_the_simulation(tmp_path):
     main(["run", "paper-fig4", "--controller", "pd", "--out", str(tmp_path), "--set",
-          "plant.object_mass=10.0", "--set", "duration=4.0", "--set", "command.delta=[0.1, 0.0]"])
+          "plant.object_mass=10.0", "--set", "duration=5.0", "--set", "command.delta=[0.1, 0.0]"])
     m = json.loads((tmp_path / "metrics.json").read_text())["pd"]
     assert m["ss_error_mm"][1] == pytest.approx((0.2 + 10.0) * 9.81, rel=0.05)
     log = RunLog.load(tmp_path / "pd.npz")
@@ -76,7 +76,8 @@ def test_list_names_every_builtin():
          "omega_range"),
         (["run", "paper-fig4", "--set", "faults.sensor_delay_steps=1000000000"],
          "faults.sensor_delay_steps"),
-        (["run", "paper-fig4", "--set", "duration=1e9"], "control steps"),
+        (["run", "paper-fig4", "--set", "duration=1e9"], "duration = 1000000000.0"),
+        (["run", "paper-fig4", "--set", "duration=9e4"], "control steps"),
     ],
 )
 def test_bad_input_is_one_clear_message_and_exit_2(args, needle, tmp_path):

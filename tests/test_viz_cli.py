@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import subprocess
 import sys
@@ -71,7 +72,10 @@ def test_live_viz_streams_a_moving_robot_on_loopback(tmp_path):
         assert json.loads((out / "metrics.json").read_text())["pd"]["status"] == "ok"
         with browser.page(url) as tab:
             tab.wait_for_function("typeof viewer !== 'undefined'", timeout=15000)
-            deadline = time.monotonic() + 20
+            deadline = time.monotonic() + 30
+            while (_base_x(tab, "pd") or 0.0) > 0.01:  # wait for (the next loop's) start
+                assert time.monotonic() < deadline, "the replay never (re)started"
+                time.sleep(0.05)
             while (_base_x(tab, "pd") or 0.0) < 0.02:  # the ramp starts at t = 1 s
                 assert time.monotonic() < deadline, "the robot never moved"
                 time.sleep(0.05)
@@ -82,6 +86,8 @@ def test_live_viz_streams_a_moving_robot_on_loopback(tmp_path):
             second = tab.screenshot()
         moved = np.logical_xor(browser.color_mask(first, "C0"), browser.color_mask(second, "C0"))
         assert moved.sum() > 300
+        assert proc.poll() is None  # the viewer stays up until the user stops it
+        proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=60) == 0
     finally:
         proc.kill()

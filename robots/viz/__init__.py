@@ -8,6 +8,9 @@ meshcat raises :class:`MeshcatNotInstalledError`).
     with start_server() as server:          # 127.0.0.1 only; server.web_url to open
         replay(logs, server, realtime=True)
     export_html(logs, "run.html")
+
+Robots from URDF (``robot.kind = "urdf"`` scenarios) are drawn with decimated visual
+meshes (:mod:`robots.viz.meshes`, cached under ``~/.cache/l1wbc/meshes``).
 """
 
 from robots.viz.api import DEFAULT_FPS, animation_of, export_html, replay, show
@@ -27,6 +30,7 @@ from robots.viz.errors import (
 )
 from robots.viz.scene import COLORS, FORCE_SCALE, PUSH_SCALE, Scene
 from robots.viz.server import MeshcatServer, connect, start_server
+from robots.viz.urdf_drawable import UrdfDrawable
 
 __all__ = [
     "COLORS",
@@ -42,6 +46,7 @@ __all__ = [
     "ServerGoneError",
     "ServerStartTimeout",
     "Shape",
+    "UrdfDrawable",
     "VizError",
     "animation_of",
     "connect",

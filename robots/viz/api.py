@@ -27,6 +27,10 @@ from robots.viz.server import connect, start_server
 
 DEFAULT_FPS = 30.0
 """Frames per simulated second of replays and exported animations [1/s]."""
+KEY_TOLERANCE = 1e-5
+"""Animation keys whose value stays within this of the last kept key (and whose successor
+does too) are dropped: linear interpolation between kept keys redraws them within it
+[m for positions, unit quaternion components, scale factors]."""
 
 
 def _viewer(viewer):
@@ -48,8 +52,9 @@ def show(robot, q, viewer=None, color: str | int = "C0", name: str = "robot"):
     """Draw one configuration ``q`` of ``robot`` and return the Visualizer.
 
     Args:
-        robot: PlanarArmParams, a planar-arm ``Robot``, a scenario dict or a Drawable.
-        q: generalized position (planar arm: [x_b, theta] in m, rad).
+        robot: PlanarArmParams, a planar-arm ``Robot``, a scenario dict (a URDF robot's
+            too) or a Drawable (e.g. a :class:`~robots.viz.UrdfDrawable`).
+        q: generalized position (planar arm: [x_b, theta] in m, rad; URDF: the model's q).
         viewer: a Visualizer, a MeshcatServer, a zmq URL, or None (reuse/start a server).
         color: ``"C0"``.. ``"C9"``, ``"#rrggbb"`` or 0xRRGGBB.
         name: scene-tree name under ``l1wbc/``.
@@ -94,7 +99,8 @@ def replay(logs, viewer=None, realtime: bool = False, fps: float = DEFAULT_FPS,
     logs = logs if isinstance(logs, list | tuple) else [logs]
     scene = Scene(logs, fps=fps, layout=layout)
     vis = _viewer(viewer)
-    reveals = sorted(scene.trace_reveals(), key=lambda item: item[1])
+    reveals = sorted([(path, j, True) for path, j in scene.trace_reveals()]
+                     + [t for t in scene.toggles() if t[1] > 0], key=lambda item: item[1])
     try:
         scene.setup(vis)
         start, shown = time.monotonic(), 0
@@ -108,7 +114,8 @@ def replay(logs, viewer=None, realtime: bool = False, fps: float = DEFAULT_FPS,
             for path, pose in scene.poses(j).items():
                 vis[path].set_transform(pose)
             while shown < len(reveals) and reveals[shown][1] <= j:
-                vis[reveals[shown][0]].set_property("visible", True)
+                path, _, visible = reveals[shown]
+                vis[path].set_property("visible", visible)
                 shown += 1
     except _zmq_again() as err:
         raise ServerGoneError("the meshcat server stopped answering during the replay; the "
@@ -141,7 +148,29 @@ def animation_of(scene: Scene):
         node = anim.at_frame(root, 0)[path]
         node.set_property("visible", "boolean", False)
         anim.at_frame(root, first)[path].set_property("visible", "boolean", True)
+    for path, j, visible in scene.toggles():
+        anim.at_frame(root, j)[path].set_property("visible", "boolean", visible)
+    for clip in anim.clips.values():
+        for track in clip.tracks.values():
+            if track.jstype in ("vector3", "quaternion"):
+                _thin(track, KEY_TOLERANCE)
     return anim
+
+
+def _thin(track, tol: float) -> None:
+    """Drop the keys of ``track`` that interpolation between its neighbours redraws."""
+    values = np.asarray(track.values, dtype=float)
+    if len(values) < 3:
+        return
+    keep, last = [0], values[0]
+    for j in range(1, len(values) - 1):
+        if (np.max(np.abs(values[j] - last)) > tol
+                or np.max(np.abs(values[j + 1] - last)) > tol):
+            keep.append(j)
+            last = values[j]
+    keep.append(len(values) - 1)
+    track.frames = [track.frames[j] for j in keep]
+    track.values = [track.values[j] for j in keep]
 
 
 def export_html(logs, path: str | Path, fps: float = DEFAULT_FPS, layout: str = "offset",
@@ -180,8 +209,10 @@ class RecordingWindow:
         import umsgpack
 
         data = command.lower()
-        packed = umsgpack.packb(data)
         kind = data["type"]
+        # keyframe values need no double precision: float32 keeps 0.1 um at 1 m
+        packed = umsgpack.packb(data, force_float_precision="single"
+                                if kind == "set_animation" else "double")
         if kind == "delete":
             gone = data["path"].rstrip("/") + "/"
             self._order = [k for k in self._order if isinstance(k, bytes)

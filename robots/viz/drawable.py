@@ -3,8 +3,12 @@
 A :class:`Drawable` is the whole description the viewer needs: shapes fixed in link
 frames, a placement function ``q -> {link: 4x4 world pose}``, and which world axes the
 task vectors (``r``, ``u`` of a :class:`~scenarios.log.RunLog`) live on. Nothing here
-imports meshcat; a URDF/mesh robot can be added as another Drawable whose shapes are
-meshes and whose placements come from Pinocchio's forward kinematics.
+imports meshcat. URDF robots are :class:`robots.viz.urdf_drawable.UrdfDrawable`: their
+shapes are decimated meshes, their placements come from Pinocchio's forward kinematics.
+
+Optional Drawable attributes the scene reads (planar-arm defaults in brackets):
+``scenery`` (``"rail"``; or ``"ground"``, ``"none"``), ``rail_z`` (-0.085 m), ``ground_z``,
+``contact_frames`` / ``contact_points(q)`` (none) and ``view_points(q)`` (camera framing).
 """
 
 from __future__ import annotations
@@ -18,8 +22,9 @@ import pinocchio as pin
 
 from robots.planar_arm import PlanarArmParams, build_planar_arm_model
 from robots.robot import Robot
+from robots.viz.meshes import MeshData
 
-ShapeKind = Literal["box", "cylinder", "sphere"]
+ShapeKind = Literal["box", "cylinder", "sphere", "mesh"]
 
 
 @dataclass(frozen=True)
@@ -30,11 +35,13 @@ class Shape:
         name: scene-tree name of the shape (unique within its link).
         link: frame the shape is attached to.
         kind: ``box`` (size = x, y, z lengths [m]), ``cylinder`` (size = length, radius [m],
-            axis along the shape frame's y, as in three.js) or ``sphere`` (size = (radius,) [m]).
+            axis along the shape frame's y, as in three.js), ``sphere`` (size = (radius,) [m])
+            or ``mesh`` (size = (), the triangles in ``mesh``).
         size: dimensions [m], see ``kind``.
         offset: pose of the shape's centre in the link frame (4x4, translation in m).
         tint: ``"primary"`` takes the controller's colour, ``"dark"`` a darker shade of it,
             ``"neutral"`` is grey whatever the controller.
+        mesh: vertices [m, in the shape frame] and faces of a ``mesh`` shape.
     """
 
     name: str
@@ -43,6 +50,7 @@ class Shape:
     size: tuple[float, ...]
     offset: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
     tint: Literal["primary", "dark", "neutral"] = "primary"
+    mesh: MeshData | None = dataclasses.field(default=None, compare=False, repr=False)
 
 
 class Drawable(Protocol):
@@ -135,14 +143,24 @@ def params_from_plant(plant: dict) -> PlanarArmParams:
 
 
 def drawable_for(obj) -> Drawable:
-    """A Drawable for PlanarArmParams, a planar-arm Robot, a scenario dict or a Drawable."""
+    """A Drawable for PlanarArmParams, a planar-arm Robot, a scenario dict or a Drawable.
+
+    A scenario dict whose ``robot.kind`` is ``"urdf"`` gives a (cached) UrdfDrawable of the
+    robot the scenario builds; a URDF ``Robot`` alone does not say where its meshes are:
+    pass its scenario dict or a ``UrdfDrawable(robot, spec)``.
+    """
     if isinstance(obj, PlanarArmParams):
         return PlanarArmDrawable(obj)
     if isinstance(obj, Robot):
         if obj.model.name != "planar_base_arm":
-            raise ValueError(f"no drawable description for robot model {obj.model.name!r} yet")
+            raise ValueError(f"no drawable description for robot model {obj.model.name!r}: "
+                             "pass its scenario dict or a robots.viz.UrdfDrawable(robot, spec)")
         return PlanarArmDrawable.from_robot(obj)
     if isinstance(obj, dict):
+        from robots.viz import urdf_drawable
+
+        if urdf_drawable.is_urdf_scenario(obj):
+            return urdf_drawable.from_scenario(obj)
         return PlanarArmDrawable(params_from_plant(obj.get("plant", {})))
     if hasattr(obj, "shapes") and hasattr(obj, "placements"):
         return obj

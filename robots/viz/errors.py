@@ -19,6 +19,22 @@ class PortInUseError(VizError, OSError):
     """A port the meshcat server was asked to bind is already taken."""
 
 
+class ViewerAddressError(VizError, ValueError):
+    """The host or port given for the viewer is unusable: bad input, not a viewer fault.
+
+    A :class:`ValueError` too, so a caller can treat it as bad input (exit 2) rather than
+    as a failure of the viewer.
+    """
+
+
+class InvalidPortError(ViewerAddressError):
+    """A port outside 1..65535 (or not an integer)."""
+
+
+class BadHostError(ViewerAddressError):
+    """A host name that does not resolve, or an address that is not one of this machine's."""
+
+
 class ServerStartTimeout(VizError, TimeoutError):
     """The meshcat server did not report its URLs within the timeout."""
 

@@ -3,7 +3,10 @@
 Scene tree (under meshcat's ``/meshcat``), one lane per RunLog::
 
     l1wbc/<controller>/robot/<link>/<shape>   the robot (controller colour)
-    l1wbc/<controller>/rail                   the base's rail (grey)
+    l1wbc/<controller>/rail                   the base's rail (grey; rail robots)
+    l1wbc/<controller>/contacts/<frame>/{on,off}  contact markers (legged robots): dark
+                                              while the foot touches, yellow while lifted
+    l1wbc/ground                              the ground plane (legged robots; grey)
     l1wbc/<controller>/command                commanded EE path r(t), whole run (dark grey)
     l1wbc/<controller>/target                 commanded EE point r(t) now (dark grey sphere)
     l1wbc/<controller>/trace/<k>              traced EE path, chunk k (controller colour)
@@ -14,6 +17,7 @@ Colours follow matplotlib's default cycle (C0 blue, C1 orange, ...) in the order
 logs, as in the plots. Arrows are drawn ``FORCE_SCALE`` m per N (u) and ``PUSH_SCALE``
 m per N (push). With ``layout="offset"`` lane i is shifted by ``i * spacing`` along y
 (the camera looks along +y, so lane 0 is in front); ``"overlay"`` draws all at y = 0.
+The default spacing is the drawable's ``lane_spacing`` (0.35 m for the planar arm).
 """
 
 from __future__ import annotations
@@ -36,6 +40,11 @@ COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e3
 """matplotlib's default colour cycle C0..C9."""
 NEUTRAL = 0x9a9a9a
 DARK = 0x333333
+GROUND = 0xd0d3d6
+LIFTED = 0xffcc00
+"""Colour of a contact marker whose foot is off the ground."""
+CONTACT_RADIUS = 0.03
+"""Radius of the contact markers [m]."""
 SHAFT_RADIUS, HEAD_LENGTH, HEAD_RADIUS = 0.006, 0.03, 0.014
 """Arrow dimensions [m]."""
 ROOT = "l1wbc"
@@ -103,6 +112,7 @@ class Lane:
         offset: where the lane's origin sits in the world [m].
         rows: log row shown at each frame of the scene's time grid.
         q, ee, r, u, push: the log's arrays in world coordinates [m, rad, N].
+        in_contact: (N, nc) contact flags of the log's contact frames (nc = 0: none).
     """
 
     name: str
@@ -115,6 +125,7 @@ class Lane:
     r: np.ndarray
     u: np.ndarray
     push: np.ndarray
+    in_contact: np.ndarray
 
     @property
     def path(self) -> str:
@@ -128,11 +139,13 @@ class Scene:
         logs: RunLogs (or anything with ``controller``, ``scenario`` and the arrays).
         fps: frames per simulated second [1/s].
         layout: ``"offset"`` or ``"overlay"`` (module docstring).
-        spacing: lane spacing along y for ``"offset"`` [m].
+        spacing: lane spacing along y for ``"offset"`` [m] (None: the drawable's
+            ``lane_spacing``, else 0.35).
         drawable: robot description to use instead of the one read from each scenario.
     """
 
-    def __init__(self, logs, fps: float = 30.0, layout: str = "offset", spacing: float = 0.35,
+    def __init__(self, logs, fps: float = 30.0, layout: str = "offset",
+                 spacing: float | None = None,
                  drawable: Drawable | None = None) -> None:
         if not logs:
             raise ValueError("nothing to draw: no logs given")
@@ -154,14 +167,18 @@ class Scene:
             robot = drawable or drawable_for(log.scenario)
             axes = robot.task_axes
             rows = sample_indices(np.asarray(log.t), self.times)
-            dy = i * spacing if layout == "offset" else 0.0
+            gap = spacing if spacing is not None else getattr(robot, "lane_spacing", 0.35)
+            dy = i * gap if layout == "offset" else 0.0
             arrays = log.arrays
             push = arrays.get("push", np.zeros((len(log.t), 3)))
+            nc = len(getattr(robot, "contact_frames", ()))
+            contact = np.asarray(arrays.get("in_contact", np.ones((len(log.t), nc))), bool)
             self.lanes.append(Lane(
                 name=name, color=color_int(f"C{i}"), drawable=robot,
                 offset=np.array([0.0, dy, 0.0]), rows=rows, q=np.asarray(log.q),
                 ee=np.asarray(arrays["ee"]) if "ee" in arrays else _lift(log.X[:, 0::2], axes),
-                r=_lift(log.r, axes), u=_lift(log.u, axes), push=np.asarray(push)))
+                r=_lift(log.r, axes), u=_lift(log.u, axes), push=np.asarray(push),
+                in_contact=contact.reshape(len(log.t), -1)[:, :nc]))
         frames = max(1, int(round(TRACE_CHUNK * self.fps)))
         n = len(self.times)
         self.chunk_bounds = [(b, min(b + frames, n - 1)) for b in range(0, max(n - 1, 1), frames)]
@@ -187,11 +204,17 @@ class Scene:
                 node = lv[f"robot/{shape.link}/{shape.name}"]
                 node.set_object(_geometry(g, shape), _material(g, shape, lane.color))
                 node.set_transform(shape.offset)
-            base_x = lane.q[:, 0]
-            span = (float(base_x.min()) - 0.25, float(base_x.max()) + 0.45)
-            rail = g.Box([span[1] - span[0], 0.04, 0.01])
-            lv["rail"].set_object(rail, g.MeshLambertMaterial(color=NEUTRAL))
-            lv["rail"].set_transform(translation([(span[0] + span[1]) / 2.0, 0.0, -0.085]))
+            if getattr(lane.drawable, "scenery", "rail") == "rail":
+                base_x = lane.q[:, 0]
+                span = (float(base_x.min()) - 0.25, float(base_x.max()) + 0.45)
+                rail = g.Box([span[1] - span[0], 0.04, 0.01])
+                z = getattr(lane.drawable, "rail_z", -0.08) - 0.005
+                lv["rail"].set_object(rail, g.MeshLambertMaterial(color=NEUTRAL))
+                lv["rail"].set_transform(translation([(span[0] + span[1]) / 2.0, 0.0, z]))
+            for name in getattr(lane.drawable, "contact_frames", ()):
+                for state, color in (("on", DARK), ("off", LIFTED)):
+                    lv[f"contacts/{name}/{state}"].set_object(
+                        g.Sphere(CONTACT_RADIUS), g.MeshLambertMaterial(color=color))
             lv["command"].set_object(_line(g, lane.r[lane.rows], DARK))
             lv["target"].set_object(g.Sphere(0.01), g.MeshLambertMaterial(color=DARK))
             ee = lane.ee[lane.rows]
@@ -204,11 +227,43 @@ class Scene:
                 lv[f"{arrow}/shaft"].set_object(g.Cylinder(1.0, SHAFT_RADIUS), mat)
                 lv[f"{arrow}/head"].set_object(
                     g.Cylinder(HEAD_LENGTH, radiusTop=0.0, radiusBottom=HEAD_RADIUS), mat)
+        self._ground(vis, g)
         self._camera(vis)
         for path, pose in self.poses(0).items():
             vis[path].set_transform(pose)
+        for path, j, visible in self.toggles():
+            if j == 0:
+                vis[path].set_property("visible", visible)
+
+    def _view_points(self) -> np.ndarray | None:
+        """World points (lane offsets included) to frame, or None for the planar arm."""
+        if not all(hasattr(lane.drawable, "view_points") for lane in self.lanes):
+            return None
+        pts = []
+        for lane in self.lanes:
+            for k in np.unique(lane.rows[np.linspace(0, len(lane.rows) - 1, 8).astype(int)]):
+                pts.append(lane.drawable.view_points(lane.q[k]) + lane.offset)
+            pts.append(lane.ee[lane.rows] + lane.offset)
+        return np.vstack(pts)
+
+    def _ground(self, vis, g) -> None:
+        """A ground plane under every lane when some lane stands on the ground."""
+        ground = [lane for lane in self.lanes if getattr(lane.drawable, "scenery", "") == "ground"]
+        pts = self._view_points() if ground else None
+        if pts is None:
+            return
+        lo, hi = pts.min(axis=0) - 0.6, pts.max(axis=0) + 0.6
+        z = float(getattr(ground[0].drawable, "ground_z", 0.0))
+        vis[f"{ROOT}/ground"].set_object(g.Box([hi[0] - lo[0], hi[1] - lo[1], 0.01]),
+                                         g.MeshLambertMaterial(color=GROUND))
+        vis[f"{ROOT}/ground"].set_transform(translation([(lo[0] + hi[0]) / 2.0,
+                                                         (lo[1] + hi[1]) / 2.0, z - 0.0051]))
 
     def _camera(self, vis) -> None:
+        pts = self._view_points()
+        if pts is not None:
+            self._frame(vis, pts)
+            return
         x = np.concatenate([lane.ee[:, 0] for lane in self.lanes] +
                            [lane.q[:, 0] for lane in self.lanes])
         y_mid = float(np.mean([lane.offset[1] for lane in self.lanes]))
@@ -227,6 +282,22 @@ class Scene:
         vis["/Cameras/default/rotated/<object>"].set_property(
             "position", [float(eye[0]), float(eye[2]), float(-eye[1])])
 
+    def _frame(self, vis, pts: np.ndarray) -> None:
+        """Camera on the bounding box of ``pts`` (URDF robots), grid on the floor."""
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        target = 0.5 * (lo + hi)
+        size = hi - lo
+        reach = max(0.8, float(np.hypot(size[0], size[1])), 1.3 * size[2])
+        eye = np.array([0.75, -1.0, 0.6]) * 0.75 * reach  # from the front left, above
+        floor = min(float(getattr(lane.drawable, "floor_z", 0.0)) for lane in self.lanes)
+        vis[ROOT].set_transform(translation(-target))
+        vis["/Grid"].set_transform(translation([0.0, 0.0, floor + 0.001 - target[2]]))
+        vis["/Axes"].set_property("visible", False)
+        vis["/Background"].set_property("top_color", [1.0, 1.0, 1.0])
+        vis["/Background"].set_property("bottom_color", [0.82, 0.84, 0.86])
+        vis["/Cameras/default/rotated/<object>"].set_property(
+            "position", [float(eye[0]), float(eye[2]), float(-eye[1])])
+
     def poses(self, j: int) -> dict[str, np.ndarray]:
         """Pose of every moving node (path -> 4x4, lane coordinates) at frame ``j``."""
         out: dict[str, np.ndarray] = {}
@@ -235,6 +306,10 @@ class Scene:
             for link, pose in lane.drawable.placements(lane.q[k]).items():
                 out[f"{lane.path}/robot/{link}"] = pose
             out[f"{lane.path}/target"] = translation(lane.r[k])
+            if lane.in_contact.shape[1]:
+                feet = lane.drawable.contact_points(lane.q[k])
+                for name, point in zip(lane.drawable.contact_frames, feet, strict=True):
+                    out[f"{lane.path}/contacts/{name}"] = translation(point)
             base = lane.drawable.base_position(lane.q[k])
             push = lane.push[k] * PUSH_SCALE
             for arrow, origin, vec in (("force", lane.ee[k], lane.u[k] * FORCE_SCALE),
@@ -249,6 +324,21 @@ class Scene:
         return [(f"{lane.path}/trace/{k}", b1) for lane in self.lanes
                 for k, (_, b1) in enumerate(self.chunk_bounds)]
 
+    def toggles(self) -> list[tuple[str, int, bool]]:
+        """(contact marker path, frame, visible) at frame 0 and wherever a foot's contact
+        state changes, for every lane."""
+        out = []
+        for lane in self.lanes:
+            flags = lane.in_contact[lane.rows]
+            for c, name in enumerate(getattr(lane.drawable, "contact_frames", ())[
+                    :flags.shape[1]]):
+                col = flags[:, c]
+                for j in [0] + list(np.flatnonzero(col[1:] != col[:-1]) + 1):
+                    on = bool(col[j])
+                    out.append((f"{lane.path}/contacts/{name}/on", int(j), on))
+                    out.append((f"{lane.path}/contacts/{name}/off", int(j), not on))
+        return out
+
     def scaled_paths(self) -> set[str]:
         """Paths whose poses carry a scale (animations need a scale track for these)."""
         return {f"{lane.path}/{a}/{p}" for lane in self.lanes for a in ("force", "push")
@@ -262,6 +352,8 @@ def _geometry(g, shape: Shape):
         return g.Cylinder(shape.size[0], shape.size[1])
     if shape.kind == "sphere":
         return g.Sphere(shape.size[0])
+    if shape.kind == "mesh" and shape.mesh is not None:
+        return g.TriangularMeshGeometry(shape.mesh.vertices, shape.mesh.faces)
     raise ValueError(f"unknown shape kind {shape.kind!r}")
 
 

@@ -5,6 +5,11 @@ reads (it eventually blocks) and whose web port listens on every interface. Here
 server runs ``python -m robots.viz._serve`` instead: stdout and stderr go to a log file,
 the web port is bound to ``host`` (127.0.0.1 unless a host is given explicitly) and the
 ZMQ command port always to 127.0.0.1.
+
+The host and ports are checked before the server starts (:func:`check_address`: a port in
+1..65535, a host that resolves), and the server dies with the process that started it,
+however that process dies (``_serve --parent-pid``: a kernel parent-death signal and a
+watchdog), so a killed ``l1wbc run --viz`` never leaves a server holding its ports.
 """
 
 from __future__ import annotations
@@ -12,14 +17,18 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from robots.viz.errors import (
+    BadHostError,
+    InvalidPortError,
     PortInUseError,
     ServerGoneError,
     ServerStartTimeout,
@@ -32,6 +41,35 @@ DEFAULT_PORT = 7000
 DEFAULT_ZMQ_PORT = 6000
 ZMQ_TIMEOUT_MS = 5000
 """How long one command may wait for the server's reply before :class:`ServerGoneError`."""
+PORT_RANGE = (1, 65535)
+ALL_INTERFACES = ("", "0.0.0.0", "::")
+
+
+def check_address(host: str = DEFAULT_HOST, port: int | None = DEFAULT_PORT,
+                  zmq_port: int | None = DEFAULT_ZMQ_PORT) -> None:
+    """Check the viewer's host and ports as given, before anything starts.
+
+    Raises:
+        InvalidPortError: a port that is not an integer in 1..65535 (None: pick one).
+        BadHostError: a host that is not a string or does not resolve.
+    """
+    for what, value in (("port", port), ("zmq port", zmq_port)):
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int) or not (
+                PORT_RANGE[0] <= value <= PORT_RANGE[1]):
+            raise InvalidPortError(f"viewer {what} {value!r} is not a TCP port (an integer "
+                                   f"in {PORT_RANGE[0]}..{PORT_RANGE[1]})")
+    if not isinstance(host, str):
+        raise BadHostError(f"viewer host {host!r} is not a host name or address")
+    if host in ALL_INTERFACES:
+        return
+    try:
+        socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError, ValueError) as err:
+        reason = getattr(err, "strerror", None) or str(err)
+        raise BadHostError(f"viewer host {host!r} does not resolve ({reason}); give an "
+                           "address of this machine, e.g. 127.0.0.1") from None
 
 
 @dataclass
@@ -115,8 +153,10 @@ def start_server(
         timeout: seconds to wait for the server to report its URLs.
 
     Raises:
+        InvalidPortError, BadHostError (both ValueError: bad input, checked first),
         MeshcatNotInstalledError, PortInUseError, ServerStartTimeout, VizError.
     """
+    check_address(host, port, zmq_port)
     require_meshcat()
     if reuse and zmq_port is not None:
         zmq_url = f"tcp://127.0.0.1:{zmq_port}"
@@ -128,7 +168,12 @@ def start_server(
         os.close(fd)
         log_path = Path(name)
     log_path = Path(log_path)
-    cmd = [sys.executable, "-u", "-m", "robots.viz._serve", "--host", host]
+    cmd = [sys.executable, "-u", "-m", "robots.viz._serve", "--host", host,
+           "--parent-pid", str(os.getpid())]
+    if threading.current_thread() is threading.main_thread():
+        # PR_SET_PDEATHSIG fires when the forking *thread* ends: only the main thread lives
+        # as long as the process; from other threads the server's watchdog alone acts.
+        cmd.append("--die-with-parent")
     if port is not None:
         cmd += ["--port", str(port)]
     if zmq_port is not None:
@@ -155,11 +200,8 @@ def _wait_for_urls(proc: subprocess.Popen, log_path: Path, timeout: float) -> di
         text = log_path.read_text(errors="replace")
         fields = dict(line.split("=", 1) for line in text.splitlines()
                       if line.split("=", 1)[0] in ("zmq_url", "web_url", "error"))
-        if "error" in fields and fields["error"].startswith("port_in_use"):
-            _, which, port = fields["error"].split()[:3]
-            raise PortInUseError(
-                f"meshcat server: {which} port {port} is already in use (another meshcat "
-                "server? reuse it with reuse=True, or pick another port / port=None)")
+        if "error" in fields:
+            _raise_start_error(fields["error"])
         if "zmq_url" in fields and "web_url" in fields:
             return fields
         if proc.poll() is not None:
@@ -170,6 +212,20 @@ def _wait_for_urls(proc: subprocess.Popen, log_path: Path, timeout: float) -> di
             raise ServerStartTimeout(
                 f"meshcat server did not start within {timeout:g} s (log: {log_path})")
         time.sleep(0.05)
+
+
+def _raise_start_error(line: str) -> None:
+    """Raise the error type for the server's ``error=KIND WHICH WHAT REASON`` line."""
+    kind, which, what, *rest = (line.split(maxsplit=3) + ["", "", ""])[:4]
+    reason = rest[0] if rest else ""
+    if kind == "port_in_use":
+        raise PortInUseError(
+            f"meshcat server: {which} port {what} is already in use (another meshcat "
+            "server? reuse it with reuse=True, or pick another port / port=None)")
+    if kind == "bad_host":
+        raise BadHostError(f"meshcat server: cannot listen on viewer host {what!r} "
+                           f"({reason}); give an address of this machine, e.g. 127.0.0.1")
+    raise VizError(f"meshcat server: cannot bind the {which} port {what} ({reason})")
 
 
 def _host_of(url: str) -> str:

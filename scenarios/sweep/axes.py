@@ -20,6 +20,7 @@ from scipy.stats import qmc
 
 from scenarios.config import Scenario
 from scenarios.schema import ScenarioError
+from scenarios.sweep.limits import MAX_CASES, check_count, check_seed, check_value
 
 AXIS_KEYS = ("key", "values", "start", "stop", "num", "scale", "low", "high")
 SAMPLING_KEYS = ("method", "n", "seed")
@@ -72,15 +73,25 @@ def schema_leaf(key: str, where: str, value: Any = None) -> type:
 
 
 def coerce(kind: type, value: Any, where: str) -> Any:
-    """``value`` as the axis's type (ints accepted for floats), or a ScenarioError."""
+    """``value`` as the axis's type (ints accepted for floats), or a ScenarioError.
+
+    Integers must fit a 64-bit Parquet column and strings be at most ``MAX_STRING`` long
+    (see :mod:`scenarios.sweep.limits`).
+    """
     if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
-        if not math.isfinite(value):
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond any float
+            number = math.inf
+        if not math.isfinite(number):
             raise ScenarioError(where, value, "must be a finite number")
-        return float(value)
+        return number
     if kind is int and isinstance(value, float) and value.is_integer():
+        check_value(where, int(value))
         return int(value)
     if kind in (int, str, bool, list) and isinstance(value, kind) and not (
             kind is int and isinstance(value, bool)):
+        check_value(where, value)
         return value
     name = {float: "a number", int: "an integer", str: "a string", bool: "true or false",
             list: "a list"}[kind]
@@ -114,6 +125,7 @@ def parse_axis(raw: Any, i: int) -> Axis:
         values = typed(raw, "values", list, None, where)
         if not values:
             raise ScenarioError(f"{where}.values", values, f"is empty (axis {key})")
+        check_count(f"{where}.values", len(values), MAX_CASES, "values on one axis")
         out = tuple(coerce(kind, v, f"{where}.values[{j}] ({key})") for j, v in
                     enumerate(values))
         return Axis(key, _unique(out, f"{where}.values", key), scale=scale, kind=kind)
@@ -126,12 +138,15 @@ def parse_axis(raw: Any, i: int) -> Axis:
         if num is None or num < 1:
             raise ScenarioError(f"{where}.num", num, f"is an empty range (axis {key}): "
                                 "num must be at least 1")
+        check_count(f"{where}.num", num, MAX_CASES, "values on one axis")
         grid = _spaced(start, stop, num, scale, where, key)
         if kind is int:
             if np.any(np.abs(grid - np.round(grid)) > 1e-9):
                 raise ScenarioError(where, key, f"is an integer key but start/stop/num give "
                                     f"non-integer values {list(np.round(grid, 4))}")
             values = tuple(int(round(v)) for v in grid)
+            for j, v in enumerate(values):
+                check_value(f"{where} ({key}) value {j}", v)
         else:
             values = tuple(float(v) for v in grid)
         return Axis(key, _unique(values, where, key), scale=scale, kind=kind)
@@ -141,6 +156,9 @@ def parse_axis(raw: Any, i: int) -> Axis:
                             f"needs low ({low}) < high")
     if scale == "log" and low <= 0:
         raise ScenarioError(f"{where}.low", low, "must be positive on a log scale")
+    if kind is int:  # samples are rounded to integers: they must fit an int64 column
+        for name, bound in (("low", low), ("high", high)):
+            check_value(f"{where}.{name}", int(bound))
     return Axis(key, None, low=low, high=high, scale=scale, kind=kind)
 
 
@@ -168,7 +186,10 @@ def parse_sampling(raw: Any, needed: bool) -> tuple[str, int, int] | None:
     n = typed(raw, "n", int, None, "sampling")
     if n is None or n < 1:
         raise ScenarioError("sampling.n", n, "must be a positive number of samples")
-    return method, n, typed(raw, "seed", int, 0, "sampling")
+    check_count("sampling.n", n, MAX_CASES, "samples")
+    seed = typed(raw, "seed", int, 0, "sampling")
+    check_seed("sampling.seed", seed)
+    return method, n, seed
 
 
 def sample_points(axes: tuple[Axis, ...], method: str, n: int, seed: int

@@ -2,7 +2,8 @@
 
 Bad input raises :class:`scenarios.schema.ScenarioError` before any case runs; the main
 CLI turns it into one message and exit code 2. ``sweep`` exits 1 when a run is missing or
-ended as ``error`` or ``timeout`` (a ``diverged`` run is a result, not a failure).
+ended as ``error`` or ``timeout`` (a ``diverged`` run is a result, not a failure), and
+128 + N when stopped by SIGTERM or SIGHUP (N), its pool shut down and its rows kept.
 """
 
 from __future__ import annotations
@@ -24,7 +25,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         epilog="exit codes: 0 every run finished (ok or diverged: divergence is a result); "
                "1 a run ended as error or timeout, or is missing (see the status and error "
                "columns; --resume runs only missing rows); 2 bad input (one message, "
-               "before any case runs)")
+               "before any case runs), or --out is in use by another sweep; 129/143 stopped "
+               "by SIGHUP/SIGTERM (the rows done are kept: --resume completes them). "
+               "--resume moves unreadable files of --out to --out/quarantine and computes "
+               "their rows again; part files another sweep wrote are never used or removed")
     sweep.add_argument("sweep", help="sweep TOML file or built-in name "
                        f"({', '.join(builtin_sweeps())})")
     sweep.add_argument("--workers", type=int, metavar="N",

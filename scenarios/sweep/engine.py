@@ -7,16 +7,24 @@ in-flight rows with it: the pool is rebuilt and those rows are rerun one at a ti
 row that kills its worker is found without blaming the others; it is retried once, then
 recorded as ``"error"``. On Dask, the scheduler reschedules work of a lost worker itself and a row
 it gives up on (``KilledWorker``) is recorded as ``"error"``.
+
+The local pool dies with the sweep however the sweep dies (:mod:`scenarios.sweep.lifeline`);
+SIGTERM and SIGHUP stop it cleanly first: the pool is shut down, the rows written so far are
+kept for ``--resume`` and the process exits with 128 + the signal number. One sweep at a
+time may use an output folder (:func:`scenarios.sweep.store.lock`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 import time
 from collections import Counter, deque
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -27,7 +35,7 @@ from tqdm import tqdm
 
 from scenarios.config import Scenario
 from scenarios.schema import ScenarioError
-from scenarios.sweep import store
+from scenarios.sweep import lifeline, store
 from scenarios.sweep.spec import Sweep
 from scenarios.sweep.worker import column_value, run_row
 
@@ -36,7 +44,20 @@ CONNECT_TIMEOUT_S = 5.0
 """How long to wait for a Dask scheduler before giving up [s]."""
 MAX_WORKER_DEATHS = 2
 """A row that killed this many worker processes (alone in flight) is recorded as an error."""
-PRELOAD = ["scenarios.sweep.worker", "scenarios.runner", "scenarios.metrics"]
+PRELOAD = ["scenarios.sweep._forkserver_guard", "scenarios.sweep.worker", "scenarios.runner",
+           "scenarios.metrics"]
+"""Modules the forkserver imports once; the guard first (it ties the forkserver's life to ours)."""
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP")
+                     if hasattr(signal, name))
+"""Signals that stop a running sweep cleanly (the pool first), exit status 128 + signal."""
+
+
+class SweepTerminated(SystemExit):
+    """A stop signal (SIGTERM, SIGHUP) reached a running sweep; exits with 128 + its number."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(128 + signum)
+        self.signum = signum
 
 
 @dataclass(frozen=True)
@@ -89,10 +110,21 @@ def run_sweep(sweep: Sweep, out: Path, *, engine: str = "local", workers: int | 
     if workers is not None and workers < 1:
         raise ScenarioError("--workers", workers, "must be at least 1")
     client = _connect(scheduler) if engine == "dask" else None
-    done = store.prepare(Path(out), sweep, resume)
+    try:
+        with store.lock(Path(out)):
+            return _run_locked(sweep, Path(out), client, workers, resume, progress)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run_locked(sweep: Sweep, out: Path, client, workers: int | None, resume: bool,
+                progress: bool | None) -> Summary:
+    """:func:`run_sweep` once ``out`` is locked."""
+    done = store.prepare(out, sweep, resume)
     tasks = pending_tasks(sweep, done)
     summary = Summary(skipped=len(done))
-    writer = store.PartWriter(Path(out))
+    writer = store.PartWriter(out, sweep.digest)
     bar = tqdm(total=len(tasks) + len(done), initial=len(done), unit="run", desc=sweep.name,
                disable=not (sys.stderr.isatty() if progress is None else progress),
                dynamic_ncols=True, smoothing=0.1)
@@ -107,40 +139,72 @@ def run_sweep(sweep: Sweep, out: Path, *, engine: str = "local", workers: int | 
         bar.set_postfix({k: v for k, v in sorted(summary.statuses.items())}, refresh=False)
 
     try:
-        if client is None:
-            _run_local(tasks, workers or os.cpu_count() or 1, record)
-        else:
-            _run_dask(client, tasks, record)
+        with _stop_signals_raise():
+            if client is None:
+                _run_local(tasks, workers or os.cpu_count() or 1, record,
+                           str(out / store.WORKER_LOG))
+            else:
+                _run_dask(client, tasks, record)
+    except SweepTerminated as exc:
+        bar.close()
+        print(f"l1wbc: {signal.Signals(exc.signum).name}: sweep stopped; the "
+              f"{summary.computed + summary.skipped} runs done are kept in {out}/ (run again "
+              "with --resume to complete it)", file=sys.stderr, flush=True)
+        raise
     finally:
         bar.close()
         summary.wall_s = time.perf_counter() - start
-        if client is not None:
-            client.close()
-    store.compact(Path(out))
+        log = out / store.WORKER_LOG
+        if log.is_file() and log.stat().st_size == 0:
+            log.unlink()  # nothing to read: no clutter
+    store.compact(out, sweep.digest)
     return summary
+
+
+@contextlib.contextmanager
+def _stop_signals_raise() -> Iterator[None]:
+    """Turn SIGTERM/SIGHUP into :class:`SweepTerminated` while the block runs (main thread).
+
+    The first such signal raises (so that ``finally`` blocks stop the pool); the default
+    action is back in place for a second one.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_DFL)
+        raise SweepTerminated(signum)
+
+    previous = {sig: signal.signal(sig, handler) for sig in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, action in previous.items():
+            signal.signal(sig, action)
 
 
 # --- local processes -------------------------------------------------------------------
 
 
-def _worker_init() -> None:
-    """Leave Ctrl-C to the parent; die with the parent (Linux) instead of lingering."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-
-
-def _pool(workers: int) -> ProcessPoolExecutor:
-    context = mp.get_context("forkserver") if "forkserver" in mp.get_all_start_methods() \
-        else mp.get_context("spawn")
-    if context.get_start_method() == "forkserver":
+def _pool(workers: int, log_path: str | None = None) -> ProcessPoolExecutor:
+    """A pool whose workers die with this process and write their output to ``log_path``."""
+    if "forkserver" in mp.get_all_start_methods():
+        context = mp.get_context("forkserver")
         context.set_forkserver_preload(PRELOAD)
-    return ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init)
+        from multiprocessing import forkserver
+
+        with lifeline.forkserver_environment():
+            forkserver.ensure_running()  # now, from this thread (see forkserver_environment)
+    else:
+        context = mp.get_context("spawn")
+    return ProcessPoolExecutor(workers, mp_context=context, initializer=lifeline.worker_init,
+                               initargs=(os.getpid(), log_path))
 
 
-def _run_local(tasks: list[Task], workers: int, record) -> None:
+def _run_local(tasks: list[Task], workers: int, record: Callable[[list[dict[str, Any]]], None],
+               log_path: str | None = None) -> None:
     """Run ``tasks`` on ``workers`` processes, at most ``workers + 1`` in flight.
 
     A worker that dies breaks the whole pool and every row in flight is lost with it,
@@ -153,7 +217,7 @@ def _run_local(tasks: list[Task], workers: int, record) -> None:
     pending = deque(tasks)
     suspects: deque[Task] = deque()  # lost with a broken pool; run alone
     deaths: Counter = Counter()
-    pool = _pool(workers)
+    pool = _pool(workers, log_path)
     in_flight: dict[Future, Task] = {}
     try:
         while pending or suspects or in_flight:
@@ -179,7 +243,7 @@ def _run_local(tasks: list[Task], workers: int, record) -> None:
                 lost.extend(in_flight.values())
                 in_flight.clear()
                 _stop(pool)
-                pool = _pool(workers)
+                pool = _pool(workers, log_path)
                 if len(lost) > 1:  # any of them may have killed it: isolate, charge none
                     suspects.extend(lost)
                 else:  # alone in flight: this row killed the worker

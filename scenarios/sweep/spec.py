@@ -37,6 +37,10 @@ validated as a full scenario before anything runs, as ``l1wbc run`` checks one: 
 effort limits against the gravity load, the L1 design, and every controller's allocator
 and QP solver (each distinct one constructed once). A case's id is a hash of its
 parameters, so ids and parameters depend only on the file (and its seed).
+
+Every count and size is bounded (:mod:`scenarios.sweep.limits`: at most 100 000 cases and
+1 000 000 rows, integers that fit 64 bits, a finite ``timeout_s`` of at most 7 days, ...),
+and the number of cases is checked before any is built.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -52,6 +57,7 @@ from typing import Any
 
 from l1.errors import L1DesignError
 from scenarios.config import (
+    NAME_PATTERN,
     Scenario,
     apply_override,
     builtin_names,
@@ -69,7 +75,20 @@ from scenarios.sweep.axes import (
     schema_leaf,
     typed,
 )
-from wbc.registry import AllocatorSpecError
+from scenarios.sweep.limits import (
+    MAX_AXES,
+    MAX_CASES,
+    MAX_CONTROLLERS,
+    MAX_FILE_BYTES,
+    MAX_NAME,
+    MAX_OVERRIDES,
+    MAX_ROWS,
+    MAX_STRING,
+    check_count,
+    check_timeout,
+    check_value,
+)
+from wbc.errors import AllocatorSpecError
 
 TOP_KEYS = ("name", "description", "base", "controllers", "timeout_s", "set", "axis",
             "sampling")
@@ -139,14 +158,14 @@ def load_sweep(name_or_file: str) -> Sweep:
         text = (resources.files("scenarios") / "sweeps" / f"{name_or_file}.toml").read_text()
         source, folder = f"builtin:{name_or_file}", None
     elif path.is_file():
-        text, source, folder = path.read_text(), str(path), path.resolve().parent
+        text, source, folder = _read_text(path), str(path), path.resolve().parent
     else:
         raise ScenarioError("sweep", name_or_file, "is neither a file nor a built-in sweep "
                             f"(built-in: {', '.join(builtin_sweeps())})")
     try:
         raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("sweep", source, f"is not valid TOML: {exc}") from exc
+    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
+        raise ScenarioError("sweep", source, f"is not valid TOML: {exc}") from None
     return parse_sweep(raw, source, folder)
 
 
@@ -160,28 +179,50 @@ def parse_sweep(raw: dict, source: str = "<dict>", folder: Path | None = None) -
         base = str(folder / base)
     base_raw, _ = read_raw(base)
     overrides = tuple(_flatten(typed(raw, "set", dict, {}), "set"))
+    check_count("set", len(overrides), MAX_OVERRIDES, "overrides")
     for key, value in overrides:
         schema_leaf(key, f"set.{key}", value)
+        check_value(f"set.{key}", value)
         apply_override(base_raw, key, value)
     controllers = tuple(typed(raw, "controllers", list, None) or ("pd", "l1pd"))
+    check_count("controllers", len(controllers), MAX_CONTROLLERS, "controllers")
     for i, spec in enumerate(controllers):
         if not isinstance(spec, str):
             raise ScenarioError(f"controllers[{i}]", spec, "must be a string (NAME[@ALLOCATOR])")
         check_controller_spec(f"controllers[{i}]", spec)  # NAME or NAME@ALLOCATOR
     timeout = typed(raw, "timeout_s", (int, float), DEFAULT_TIMEOUT_S)
-    if not timeout > 0:
-        raise ScenarioError("timeout_s", timeout, "must be positive")
-    axes = tuple(parse_axis(a, i) for i, a in enumerate(typed(raw, "axis", list, [])))
+    check_timeout(timeout)
+    raw_axes = typed(raw, "axis", list, [])
+    check_count("axis", len(raw_axes), MAX_AXES, "axes")
+    axes = tuple(parse_axis(a, i) for i, a in enumerate(raw_axes))
     keys = [a.key for a in axes]
     for i, key in enumerate(keys):
         if key in keys[:i]:
             raise ScenarioError(f"axis[{i}].key", key, "is swept twice")
     sampling = parse_sampling(raw.get("sampling"), any(a.values is None for a in axes))
-    cases = expand(axes, sampling, base_raw, controllers)
+    n_cases = math.prod(len(a.values) for a in axes if a.values is not None) * (
+        sampling[1] if sampling and any(a.values is None for a in axes) else 1)
+    check_count("axis", n_cases, MAX_CASES, "cases (the product of the axis lengths and "
+                "sampling.n)")
+    check_count("controllers", n_cases * len(controllers), MAX_ROWS,
+                "rows (cases x controllers)")
     name = typed(raw, "name", str, Path(source).stem.removeprefix("builtin:"))
+    if len(name) > MAX_NAME:
+        raise ScenarioError("name", name[:40] + "...", f"is longer than {MAX_NAME} characters")
+    if "name" not in raw:  # from the file's stem: made safe, not refused
+        name = "".join(c if c.isalnum() or c in "._-" else "_" for c in name).strip("._") \
+            or "sweep"
+    if not NAME_PATTERN.fullmatch(name):
+        raise ScenarioError("name", name, "must be a plain file name (letters, digits, '.', "
+                            "'_', '-'; no path, no leading dot): it names the sweep's folder")
+    description = typed(raw, "description", str, "")
+    if len(description) > MAX_STRING:
+        raise ScenarioError("description", description[:40] + "...",
+                            f"is longer than {MAX_STRING} characters")
+    cases = expand(axes, sampling, base_raw, controllers)
     digest = _digest({"base": base_raw, "controllers": controllers, "timeout_s": timeout,
                       "cases": [[c.case_id, c.params] for c in cases]})
-    return Sweep(name=name, description=typed(raw, "description", str, ""), source=source,
+    return Sweep(name=name, description=description, source=source,
                  base=base, overrides=overrides, controllers=controllers, axes=axes,
                  sampling=sampling, timeout_s=float(timeout), cases=cases, digest=digest)
 
@@ -237,6 +278,21 @@ def _parts(exc: ScenarioError | AllocatorSpecError | L1DesignError) -> tuple[str
     return exc.field, exc.value, exc.reason
 
 # --- small helpers ---------------------------------------------------------------------
+
+
+def _read_text(path: Path) -> str:
+    """A sweep file's text: at most ``MAX_FILE_BYTES`` of UTF-8, else a ScenarioError."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError("sweep", str(path), f"is {size:,} bytes; a sweep file is at "
+                                f"most {MAX_FILE_BYTES:,} bytes")
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError("sweep", str(path), f"is not UTF-8 text ({exc.reason} at byte "
+                            f"{exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError("sweep", str(path), f"cannot be read ({exc.strerror})") from None
 
 
 def _flatten(table: dict, where: str, prefix: str = "") -> list[tuple[str, Any]]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import json
 import math
+import numbers
 import signal
 import threading
 import time
@@ -71,10 +72,13 @@ def column_value(value: Any) -> Any:
 
 
 def flatten_metrics(metrics: dict[str, Any]) -> dict[str, float]:
-    """Scalar metrics as floats (None -> NaN); lists become ``_x``/``_z`` or ``_i`` columns."""
+    """Scalar metrics as floats (None -> NaN); lists become ``_x``/``_z`` or ``_i`` columns.
+
+    Metrics that are not numbers (e.g. the task ``axes`` names) are not columns.
+    """
     out: dict[str, float] = {}
     for name, value in metrics.items():
-        if name in SKIPPED_METRICS:
+        if name in SKIPPED_METRICS or not _numeric(value):
             continue
         if isinstance(value, list | tuple):
             suffixes = TASK_AXIS_NAMES if name in PER_AXIS_METRICS and len(value) == 2 \
@@ -84,6 +88,12 @@ def flatten_metrics(metrics: dict[str, Any]) -> dict[str, float]:
         else:
             out[name] = _float(value)
     return out
+
+
+def _numeric(value: Any) -> bool:
+    """True for a number, None, or a list/tuple of those."""
+    items = value if isinstance(value, list | tuple) else [value]
+    return all(v is None or isinstance(v, numbers.Real) for v in items)
 
 
 def _float(value: Any) -> float:

@@ -30,6 +30,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from robots.errors import close_matches
 from wbc.errors import AllocatorSpecError
 from wbc.qp.problem import DenseQP
 
@@ -99,11 +100,11 @@ def available_solvers() -> list[str]:
 
 def make_solver(name: str) -> QPSolver:
     """The backend called ``name``; raises ``AllocatorSpecError`` listing the valid names."""
-
     available = available_solvers()
     if not isinstance(name, str) or name not in available:
+        hint = close_matches(name, available) if isinstance(name, str) else ""
         raise AllocatorSpecError("controller.qp_solver", name,
-                                 f"unknown QP solver; available: {', '.join(available)}")
+                                 f"unknown QP solver; available: {', '.join(available)}{hint}")
     if name == DEFAULT_SOLVER:
         return ProxsuiteSolver()
     return QpsolversSolver(name.removeprefix(QPSOLVERS_PREFIX))

@@ -1,0 +1,132 @@
+"""Output folders that appear whole or not at all, and say which run wrote them.
+
+A run writes into a staging folder next to its output folder
+(``.<name>.l1wbc-partial-<id>``), then renames it into place: a reader (or a run killed
+half-way, even by SIGKILL or a full disk) sees either the previous complete result or the
+new complete result, never a mix. Every output folder holds ``run.json``: the run's id,
+its time, the command, the scenario and the controllers run, and the list of its files.
+
+An existing ``--out`` folder is replaced only if ``run.json`` says l1wbc wrote it; a
+folder holding anything else is refused before any simulation (exit 2), so a user's own
+files are never overwritten. Staging folders left by a killed run are removed by the
+next run into the same folder.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+import uuid
+from pathlib import Path
+from types import TracebackType
+
+from scenarios.schema import ScenarioError
+
+MARKER = "run.json"
+"""The file that marks a folder as written by l1wbc."""
+_PARTIAL = ".l1wbc-partial-"
+_OLD = ".l1wbc-old-"
+MAX_FILE_NAME = 200
+"""Longest file or folder name written [bytes] (file systems allow 255)."""
+
+
+def safe_stem(spec: str) -> str:
+    """A file name for a controller spec: ``l1pd@qp_force`` stays, a plug-in path
+    ``l1pd@dir/my.py:Cls`` becomes ``l1pd@my.py-Cls``; other unsafe characters -> ``_``."""
+    name, sep, allocator = spec.partition("@")
+    if sep:
+        module, colon, cls = allocator.rpartition(":")
+        if colon:
+            allocator = f"{Path(module).name}-{cls}"
+        spec = f"{name}@{allocator}"
+    stem = "".join(c if c.isalnum() or c in "._@-" else "_" for c in spec).lstrip(".")
+    return stem[:MAX_FILE_NAME] or "run"
+
+
+class OutputFolder:
+    """``with OutputFolder(out, ...) as folder:`` write into ``folder``; on success it
+    becomes ``out`` atomically, on any exception it is removed and ``out`` is untouched.
+
+    Args:
+        out: the output folder the user asked for.
+        record: what ``run.json`` records besides the id, time, command and files
+            (e.g. the scenario name and the controllers run).
+    """
+
+    def __init__(self, out: Path, record: dict | None = None) -> None:
+        self.out = Path(out).absolute()
+        self.record = dict(record or {})
+        self.run_id = uuid.uuid4().hex[:12]
+        self.staging = self.out.parent / f".{self.out.name}{_PARTIAL}{self.run_id}"
+        check_writable(self.out)
+
+    def __enter__(self) -> Path:
+        for stale in self.out.parent.glob(f".{self.out.name}{_PARTIAL}*"):
+            shutil.rmtree(stale, ignore_errors=True)
+        try:
+            self.staging.mkdir(parents=False)
+        except OSError as exc:
+            raise ScenarioError("--out", str(self.out), f"cannot be written: "
+                                f"{exc.strerror}") from None
+        return self.staging
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if kind is not None:
+            shutil.rmtree(self.staging, ignore_errors=True)
+            return
+        try:
+            self._publish()
+        except OSError as error:
+            shutil.rmtree(self.staging, ignore_errors=True)
+            raise ScenarioError("--out", str(self.out), f"could not be written: "
+                                f"{error.strerror}") from None
+
+    def _publish(self) -> None:
+        files = sorted(str(p.relative_to(self.staging)) for p in self.staging.rglob("*")
+                       if p.is_file())
+        record = {"tool": "l1wbc", "run_id": self.run_id,
+                  "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                  "command": sys.argv, **self.record, "files": files}
+        write_atomic(self.staging / MARKER, json.dumps(record, indent=2))
+        if self.out.exists():
+            old = self.out.parent / f".{self.out.name}{_OLD}{self.run_id}"
+            os.rename(self.out, old)
+            os.rename(self.staging, self.out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(self.staging, self.out)
+
+
+def check_writable(out: Path) -> None:
+    """Raise ScenarioError (key ``--out``) unless ``out`` can become l1wbc's output folder:
+    a new path, or a folder l1wbc wrote (``run.json``), in a writable parent."""
+    out = Path(out).absolute()
+    if len(out.name.encode()) > MAX_FILE_NAME:
+        raise ScenarioError("--out", str(out), f"has a name longer than {MAX_FILE_NAME} bytes")
+    if out.exists() and not out.is_dir():
+        raise ScenarioError("--out", str(out), "exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
+        raise ScenarioError("--out", str(out), f"holds files l1wbc did not write (no "
+                            f"{MARKER}); give a new or empty folder, or remove them")
+    parent = out.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError("--out", str(out), f"cannot be created: {exc.strerror}") from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ScenarioError("--out", str(out), f"its folder {parent} is not writable")
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()

@@ -1,0 +1,255 @@
+"""Bad input and faults: one message, a distinct exit code, nothing outside --out, results
+that appear whole or not at all (issue "Hardening", classes 1, 2, 4, 5, 6, 8)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from scenarios import cli
+from scenarios.config import Scenario
+from scenarios.output import MARKER
+
+ROOT = Path(__file__).resolve().parent.parent
+L1WBC = [sys.executable, "-m", "scenarios"]
+FAST = ["--controller", "pd", "--set", "duration=0.05"]
+
+
+def l1wbc(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([*L1WBC, *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout, env=env)
+
+
+def tree(root: Path) -> set[str]:
+    return {str(p.relative_to(root)) for p in root.rglob("*")}
+
+
+# --- class 1: files outside the output folder ------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["../escape", "/tmp/l1wbc-escape", "", ".hidden", "a/b",
+                                  "x" * 101])
+def test_unsafe_names_are_refused_and_nothing_is_written(name: str, tmp_path: Path,
+                                                         capsys) -> None:
+    work = tmp_path / "work"
+    work.mkdir()
+    before = tree(tmp_path)
+    code = cli.main(["run", "paper-fig4", *FAST, "--set", f'name="{name}"', "--out",
+                     str(work / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("l1wbc: error: name = ") and "Traceback" not in err
+    assert tree(tmp_path) == before
+    assert not Path("/tmp/l1wbc-escape.png").exists()
+
+
+# --- class 2: results appear whole, and a user's files are never overwritten ---------------
+
+
+def test_a_user_folder_is_never_overwritten(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("my notes")
+    assert cli.main(["run", "paper-fig4", *FAST, "--out", str(out)]) == 2
+    assert "holds files l1wbc did not write" in capsys.readouterr().err
+    assert tree(out) == {"notes.txt"} and (out / "notes.txt").read_text() == "my notes"
+
+
+def test_a_rerun_killed_mid_run_leaves_the_old_result_whole(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    first = l1wbc("run", "paper-fig4", "--controller", "pd", "--set", "duration=0.2",
+                  "--out", str(out), cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    old = json.loads((out / MARKER).read_text())
+    old_files = tree(out)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([*L1WBC, "run", "paper-fig4", "--controller", "pd", "--controller",
+                             "l1pd", "--set", "duration=10.0", "--out", str(out)], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    staging = list(tmp_path.glob(".out.l1wbc-partial-*"))
+    deadline = time.monotonic() + 60
+    while not staging and time.monotonic() < deadline:  # the run has started writing
+        time.sleep(0.2)
+        staging = list(tmp_path.glob(".out.l1wbc-partial-*"))
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert staging, "the run never created its staging folder"
+    assert json.loads((out / MARKER).read_text())["run_id"] == old["run_id"]
+    assert tree(out) == old_files  # the old result, whole: no file of the killed run
+    third = l1wbc("run", "paper-fig4", "--controller", "pd", "--set", "duration=0.2",
+                  "--out", str(out), cwd=tmp_path)
+    assert third.returncode == 0, third.stderr
+    assert json.loads((out / MARKER).read_text())["run_id"] != old["run_id"]
+    assert not list(tmp_path.glob(".out.l1wbc-*"))  # the killed run's staging is gone
+
+
+def test_run_json_says_which_run_wrote_what(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert cli.main(["run", "paper-fig4", *FAST, "--out", str(out)]) == 0
+    record = json.loads((out / MARKER).read_text())
+    assert record["tool"] == "l1wbc" and record["controllers"] == ["pd"]
+    assert set(record["files"]) | {MARKER} == tree(out)
+    scenario = json.loads((out / "scenario.json").read_text())
+    assert scenario["controllers"] == ["pd"]  # the controllers actually run
+
+
+# --- class 4: exit codes ------------------------------------------------------------------------
+
+
+def test_an_internal_error_has_its_own_exit_code_and_one_line(tmp_path: Path, capsys,
+                                                              monkeypatch) -> None:
+    from scenarios import report
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("a deliberate bug")
+
+    monkeypatch.setattr(report, "simulate", broken)
+    code = cli.main(["run", "paper-fig4", *FAST, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_INTERNAL == 4
+    assert err.count("\n") == 1 and "internal error: RuntimeError: a deliberate bug" in err
+    assert not (tmp_path / "out").exists()  # nothing half-written
+
+
+def test_an_unwritable_out_is_bad_input_before_any_simulation(tmp_path: Path, capsys,
+                                                              monkeypatch) -> None:
+    from scenarios import report
+
+    monkeypatch.setattr(report, "simulate", lambda *a: pytest.fail("simulated anyway"))
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert cli.main(["run", "paper-fig4", *FAST, "--out", str(blocker / "out")]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+def test_design_checks_report_a_numerical_failure_instead_of_crashing(monkeypatch) -> None:
+    import numpy.linalg
+
+    from scenarios import checks
+    from scenarios.build import load_scenario
+
+    def singular(*args, **kwargs):
+        raise numpy.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(checks, "design_report", singular)
+    reports = checks.controller_reports(load_scenario("paper-fig4"), ["l1pd"])
+    result = reports["l1pd"].checks[0]
+    assert result.name == "design_checks" and not result.passed and "Singular" in result.detail
+
+
+# --- class 5: plug-ins run code ---------------------------------------------------------------
+
+
+def test_a_plugin_that_exits_on_import_is_one_error(tmp_path: Path, capsys) -> None:
+    (tmp_path / "evil.py").write_text("import sys\nsys.exit(0)\n")
+    code = cli.main(["run", "paper-fig4", *FAST, "--controller", f"l1pd@{tmp_path}/evil.py:X",
+                     "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "exited: SystemExit" in err and not (tmp_path / "out").exists()
+
+
+def test_a_file_plugin_loads_from_the_scenario_folder_through_the_installed_cli(
+        tmp_path: Path) -> None:
+    project = tmp_path / "project"
+    project.mkdir()
+    shutil.copy(ROOT / "examples" / "custom_allocator.py", project / "my_alloc.py")
+    (project / "limits.toml").write_text(
+        'name = "plugin-run"\ncontrollers = ["l1pd"]\nduration = 0.3\n'
+        '[controller]\nallocator = "my_alloc.py:SmoothEffortAllocator"\n')
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    exe = Path(sys.executable).parent / "l1wbc"
+    result = subprocess.run([str(exe), "run", str(project / "limits.toml"), "--out", "res"],
+                            capture_output=True, text=True, cwd=elsewhere, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert (elsewhere / "res" / "l1pd.npz").is_file()
+
+
+# --- class 6 and 8: inputs that would pass and fail later; smaller ones ---------------------
+
+
+@pytest.mark.parametrize(("override", "key"), [
+    ("initial.base_x=1e20", "initial.base_x"),
+    ("plant.substeps=100000000", "plant.substeps"),
+    ("noise.seed=9223372036854775808", "noise.seed"),
+    ("command.delta=[50.0, 0.0]", "command.delta[0]"),
+    ("controller.kpd=[[1.0]]", "controller.kpd"),
+    ("duration=20000.0", "duration"),  # 2e7 steps: more control steps than a run may take
+])
+def test_values_that_could_only_fail_later_are_refused_up_front(override: str, key: str,
+                                                                tmp_path: Path, capsys) -> None:
+    code = cli.main(["run", "paper-fig4", "--controller", "pd", "--set", override, "--out",
+                     str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"error: {key} = " in err and not (tmp_path / "out").exists()
+
+
+def test_a_non_utf8_file_and_a_bad_port_are_bad_input(tmp_path: Path) -> None:
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes('name = "caf\xe9"\n'.encode("latin-1"))
+    result = l1wbc("run", str(bad), cwd=tmp_path)
+    assert result.returncode == 2 and "is not UTF-8" in result.stderr
+    assert "Traceback" not in result.stderr
+    result = l1wbc("run", "paper-fig4", "--viz", "--viz-port", "70000", cwd=tmp_path)
+    assert result.returncode == 2 and "70000 is outside" in result.stderr
+
+
+# --- fuzz: random keys of the schema, values of the wrong kind or range -----------------------
+
+
+def _leaf_keys(cls: type = Scenario, prefix: str = "") -> list[str]:
+    import dataclasses
+
+    keys = []
+    for f in dataclasses.fields(cls):
+        default = f.default_factory() if f.default_factory is not dataclasses.MISSING \
+            else f.default
+        if dataclasses.is_dataclass(default):
+            keys += _leaf_keys(type(default), f"{prefix}{f.name}.")
+        else:
+            keys.append(prefix + f.name)
+    return keys
+
+
+WRONG = st.one_of(
+    st.sampled_from(['"text"', "true", "[]", "[1, 2, 3]", "{a = 1}", "-1", "0", "1e300",
+                     "-1e300", "nan", "inf", "9223372036854775808", '"../../x"', "[[1.0]]",
+                     '["pd@"]', '"qp_wbc"']),
+    st.floats(allow_nan=False, allow_infinity=False).map(repr),
+    st.integers(min_value=-10**20, max_value=10**20).map(str),
+)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                  HealthCheck.function_scoped_fixture])
+@given(key=st.sampled_from(_leaf_keys()), value=WRONG)
+def test_fuzzed_overrides_end_in_0_1_or_2_without_traceback_or_stray_files(
+        key: str, value: str, tmp_path_factory, capsys) -> None:
+    root = tmp_path_factory.mktemp("fuzz")
+    out = root / "out"
+    before = tree(root)
+    args = ["run", "paper-fig4", "--controller", "pd", "--set", f"{key}={value}", "--set",
+            "duration=0.05", "--out", str(out)]
+    if key == "duration":
+        args = args[:-4] + ["--out", str(out)]
+    code = cli.main(args)
+    err = capsys.readouterr().err
+    assert code in (0, 1, 2), (key, value, err)
+    assert "Traceback" not in err
+    stray = {p for p in tree(root) - before if not (p == "out" or p.startswith("out/"))}
+    assert not stray, (key, value, stray)
+    if code == 2:
+        assert err.startswith("l1wbc: error: ") and err.count("\n") == 1, err
+    if code == 0:
+        assert (out / MARKER).is_file()  # a run that succeeded published its folder whole
