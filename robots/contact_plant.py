@@ -43,33 +43,25 @@ its LOCAL frame, then joint rates.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
 
+from robots.library import FEET
 from robots.plant import PlantState
 
 PushForce = Callable[[float], np.ndarray]
 """World-frame force [N] (3,) on the trunk (root joint origin) at time t [s]."""
 
-FOOT_FRAMES: tuple[str, ...] = ("FL_foot", "FR_foot", "RL_foot", "RR_foot")
+FOOT_FRAMES = FEET
+"""The B1's feet (:data:`robots.library.FEET`)."""
 FOOT_RADIUS = 0.04
 """Radius [m] of the B1's foot collision spheres (URDF)."""
 CONTACT_FORCE_THRESHOLD = 1e-3
 """Normal force [N] above which a contact counts as established."""
-
-
-def b1z1_paths() -> tuple[Path, Path]:
-    """URDF and SRDF of the Unitree B1 + Z1 from example-robot-data (data-only wheel)."""
-    for root in map(Path, pin.__path__):
-        for parent in root.parents:
-            base = parent / "share" / "example-robot-data" / "robots" / "b1_description"
-            if base.is_dir():
-                return base / "urdf" / "b1-z1.urdf", base / "srdf" / "b1-z1.srdf"
-    raise FileNotFoundError("example-robot-data's b1_description was not found")
 
 
 @dataclass(frozen=True)
@@ -103,32 +95,25 @@ def contact_points(model: pin.Model, data: pin.Data, frame_ids: Sequence[int],
     return np.array([data.oMf[f].translation for f in frame_ids]) - [0.0, 0.0, radius]
 
 
-def settle_on_ground(model: pin.Model, q: np.ndarray, frames: Sequence[str],
-                     radius: float = FOOT_RADIUS) -> np.ndarray:
-    """Shift the trunk height so that the lowest contact point touches z = 0."""
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, q)
-    z = contact_points(model, data, [model.getFrameId(f) for f in frames], radius)[:, 2]
-    q = np.array(q, float)
-    q[2] -= z.min()
-    return q
-
-
 def load_b1z1(keyframe: str = "standing_with_arm_up",
               foot_radius: float = FOOT_RADIUS) -> LeggedRobot:
-    """B1 + Z1 with the gripper locked at the SRDF value, settled onto the ground."""
-    urdf, srdf = b1z1_paths()
-    full = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
-    pin.loadReferenceConfigurations(full, str(srdf))
-    q_ref = full.referenceConfigurations[keyframe].copy()
-    gid = full.getJointId("jointGripper")
-    locked = {"jointGripper": float(q_ref[full.joints[gid].idx_q])}
-    model = pin.buildReducedModel(full, [gid], q_ref)
-    q0 = settle_on_ground(model, model.referenceConfigurations[keyframe], FOOT_FRAMES,
-                          foot_radius)
-    actuated = np.arange(6, model.nv)
-    return LeggedRobot(model, q0, FOOT_FRAMES, model.effortLimit[actuated].copy(), actuated,
-                       urdf, locked, foot_radius)
+    """B1 + Z1 of :data:`robots.library.PRESETS` (gripper locked, no object), standing with
+    the lowest points of its foot spheres of ``foot_radius`` on the ground."""
+    from robots.library import PRESETS
+    from robots.urdf import build_urdf_robot, load_model, resolve
+    from robots.urdf import keyframe as reference
+
+    spec = replace(PRESETS["b1z1"], keyframe=keyframe)
+    robot, q0 = build_urdf_robot(spec, object_mass=0.0)  # foot frame origins on z = 0
+    q0 = q0.copy()
+    q0[2] += foot_radius
+    full = load_model(spec)
+    q_full = reference(full, spec)
+    locked = {name: float(q_full[full.idx_qs[full.getJointId(name)]])
+              for name in spec.locked_joints}
+    return LeggedRobot(robot.model, q0, tuple(spec.contact_frames), robot.effort_limit,
+                       robot.actuated.copy(), resolve(spec.urdf, "robot.urdf"), locked,
+                       foot_radius)
 
 
 @dataclass(frozen=True)

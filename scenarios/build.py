@@ -9,7 +9,7 @@ and the sweeps agree. :func:`load_scenario` is the public entry point: it reads 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -257,10 +257,7 @@ def allocator(s: Scenario, name: str | None = None) -> Allocator:
         limit = controller_robot(s).effort_limit
     options = {}
     if name == "qp_wbc":
-        from wbc.qp.wholebody import TrunkSway, WholeBodyGains
-
-        options = {"gains": WholeBodyGains(**asdict(s.controller.wbc)),
-                   "trunk": TrunkSway(**asdict(s.trunk))}
+        options = {"gains": s.controller.wbc, "trunk": s.trunk}
     return make_allocator(name, limit, s.controller.qp_solver, **options)
 
 

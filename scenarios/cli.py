@@ -199,7 +199,7 @@ LOOP_PAUSE_S = 1.0
 def _live(viz, logs, args: argparse.Namespace, out: Path) -> None:
     """Replay in the live viewer: once (``--viz-once``), or in a loop until the user stops
     it (Ctrl-C anywhere, or Enter on a terminal), so a browser opened late sees the run."""
-    with viz.start_server(host=args.viz_host, port=args.viz_port,
+    with viz.start_server(host=args.viz_host, port=args.viz_port, zmq_port=None,
                           log_path=out / "meshcat-server.log") as server:
         how = "once" if args.viz_once else (
             "in a loop until you press Enter or Ctrl-C" if sys.stdin.isatty()

@@ -20,6 +20,7 @@ from typing import Any
 from robots.errors import close_matches
 from robots.planar_arm import PlanarArmParams
 from scenarios.schema import ScenarioError, from_dict, to_dict
+from wbc.qp.wholebody import TrunkSway, WholeBodyGains
 
 ROBOT_KINDS = ("planar_arm", "urdf")
 CONTACT_PLANTS = ("pinocchio", "mujoco")
@@ -195,30 +196,8 @@ class L1Config:
     omega_range: list[float] = field(default_factory=lambda: [0.5, 2.0])
 
 
-@dataclass(frozen=True)
-class WholeBodyConfig:
-    """Weights and gains of the whole-body QP (``qp_wbc``; see :mod:`wbc.qp.wholebody`).
-
-    Attributes:
-        tool_weight, trunk_weight, posture_weight: task weights [-].
-        force_weight, effort_weight: regularization weights [1/N^2, 1/(N m)^2].
-        trunk_kp, trunk_kd: trunk pose PD [1/s^2, 1/s]. posture_kp, posture_kd: joint PD.
-        friction: friction coefficient the QP assumes (its pyramid is inscribed) [-].
-        min_normal_force, max_normal_force: per stance foot [N].
-    """
-
-    tool_weight: float = 1.0
-    trunk_weight: float = 1.0
-    posture_weight: float = 1e-2
-    force_weight: float = 1e-5
-    effort_weight: float = 1e-6
-    trunk_kp: float = 400.0
-    trunk_kd: float = 40.0
-    posture_kp: float = 100.0
-    posture_kd: float = 20.0
-    friction: float = 0.6
-    min_normal_force: float = 10.0
-    max_normal_force: float = 1500.0
+WholeBodyConfig = WholeBodyGains
+"""``[controller.wbc]``: the weights and gains of ``qp_wbc`` (:class:`WholeBodyGains`)."""
 
 
 @dataclass(frozen=True)
@@ -246,25 +225,12 @@ class ControllerConfig:
     model_mass_error: float = 0.0
     model_gravity_error: float = 0.0
     l1: L1Config = field(default_factory=L1Config)
-    wbc: WholeBodyConfig = field(default_factory=lambda: WholeBodyConfig())
+    wbc: WholeBodyConfig = field(default_factory=WholeBodyConfig)
 
 
-@dataclass(frozen=True)
-class TrunkConfig:
-    """The trunk reference of a floating-base robot, relative to its start pose.
-
-    A sway as in a trot: height z0 + height_amplitude sin(2 pi f t) and roll
-    roll_amplitude_deg sin(2 pi f t), from t = 0 (zero: the trunk holds its start pose).
-
-    Attributes:
-        height_amplitude: [m]. roll_amplitude_deg: [deg]. pitch_amplitude_deg: [deg].
-        frequency: f [Hz].
-    """
-
-    height_amplitude: float = 0.0
-    roll_amplitude_deg: float = 0.0
-    pitch_amplitude_deg: float = 0.0
-    frequency: float = 0.0
+TrunkConfig = TrunkSway
+"""``[trunk]``: the trunk reference of a floating-base robot (:class:`TrunkSway`), a sway
+about the start pose as in a trot; zero amplitudes hold the start pose."""
 
 
 @dataclass(frozen=True)

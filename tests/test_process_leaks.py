@@ -23,9 +23,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 GONE_WITHIN_S = 5.0
-SWEEP = ('name = "leak"\nbase = "paper-fig4"\ncontrollers = ["pd"]\n[set]\nduration = 3.0\n'
-         '[[axis]]\nkey = "plant.object_mass"\nstart = 2.5\nstop = 20.0\nnum = 12\n')
-"""12 runs of about 1.5 s on 2 workers: still running when it is killed, even on a busy machine."""
+SWEEP = ('name = "leak"\nbase = "paper-fig4"\ncontrollers = ["pd"]\n[set]\nduration = 6.0\n'
+         '[[axis]]\nkey = "plant.object_mass"\nstart = 2.5\nstop = 20.0\nnum = 24\n')
+"""24 runs of about 3 s on 2 workers (over 30 s of work): still running when it is killed, and
+when a second sweep tries the lock, even on a busy machine."""
 
 
 def _l1wbc(*args: str, **kwargs) -> subprocess.Popen:
