@@ -219,9 +219,7 @@ def _raise_start_error(line: str) -> None:
     kind, which, what, *rest = (line.split(maxsplit=3) + ["", "", ""])[:4]
     reason = rest[0] if rest else ""
     if kind == "port_in_use":
-        raise PortInUseError(
-            f"meshcat server: {which} port {what} is already in use (another meshcat "
-            "server? reuse it with reuse=True, or pick another port / port=None)")
+        raise PortInUseError.taken(which, what)
     if kind == "bad_host":
         raise BadHostError(f"meshcat server: cannot listen on viewer host {what!r} "
                            f"({reason}); give an address of this machine, e.g. 127.0.0.1")
