@@ -57,6 +57,7 @@ class Robot:
 
     def __post_init__(self) -> None:
         self.name = self.name or self.model.name
+        self._frame_ids: dict[str, int] = {}
         self.data = self.model.createData()
         self.dynamics_data = self.model.createData()
         self.kinematics_pass = 0
@@ -120,6 +121,13 @@ class Robot:
         """
         if isinstance(frame, int | np.integer):
             return int(frame)
+        cached = self._frame_ids.get(frame)
+        if cached is not None:
+            return cached
+        self._frame_ids[frame] = found = self._find_frame(frame)
+        return found
+
+    def _find_frame(self, frame: str) -> int:
         model = self.model
         if model.existFrame(frame, pin.FrameType.BODY):
             return model.getFrameId(frame, pin.FrameType.BODY)

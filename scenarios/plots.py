@@ -8,6 +8,7 @@ pyplot state, no backend switch in the caller's process).
 
 from __future__ import annotations
 
+import textwrap
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -151,7 +152,7 @@ def tracking_figure(logs: list[RunLog], title: str, path: str | Path) -> Path:
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("end-effector position [m]")
     axes[0][-1].legend(loc="center right", fontsize=8)
-    fig.suptitle(title, fontsize=10)
+    fig.suptitle(textwrap.fill(title, width=int(58 * len(logs)) + 20), fontsize=10)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)

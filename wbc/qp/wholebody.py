@@ -288,7 +288,10 @@ class WholeBodyAllocator(QPAllocator):
                          + np.array([0.0, 0.0, height[2]]))
             omega_ref = start.rotation @ np.array([rates[0], rates[1], 0.0])
             alpha_ref = start.rotation @ np.array([accels[0], accels[1], 0.0])
-            a[:3] = rot.T @ acc_world - np.cross(omega, v_lin)
+            w, u = omega, v_lin  # classical -> spatial: subtract omega x v (no np.cross: slow)
+            coriolis = np.array([w[1] * u[2] - w[2] * u[1], w[2] * u[0] - w[0] * u[2],
+                                 w[0] * u[1] - w[1] * u[0]])
+            a[:3] = rot.T @ acc_world - coriolis
             a[3:6] = (g.trunk_kp * pin.log3(rot.T @ rot_ref)
                       + g.trunk_kd * (rot.T @ omega_ref - omega) + rot.T @ alpha_ref)
         return a
