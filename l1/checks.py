@@ -17,11 +17,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import control
 import numpy as np
 import scipy.linalg
 
 from l1 import closed_loop
+from l1._lazy import control
 from l1.design import L1Design
 from l1.errors import L1DesignError
 from l1.filters import filter_loop

@@ -16,16 +16,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 
-import control
 import numpy as np
-import scipy.linalg
 
+from l1._lazy import control
 from l1.errors import L1DesignError
 from l1.filters import integrator_filter, l1_control_law
 
 
 def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretization (A_d, B_d) by one block exponential."""
+    import scipy.linalg  # loaded when a design is first discretized, not at CLI start
+
     n, p = b.shape
     block = np.zeros((n + p, n + p))
     block[:n, :n] = a
@@ -122,6 +123,8 @@ class L1Design:
     @cached_property
     def adaptation_gain(self) -> np.ndarray:
         """Gamma with [sigma1; sigma2] = Gamma (Xhat - X): -B^-1 Phi^-1 exp(A_m T_s)."""
+        import scipy.linalg
+
         e = scipy.linalg.expm(self.a_m * self.adaptation_period)
         return -np.linalg.solve(self.b, np.linalg.solve(self.phi, e))
 

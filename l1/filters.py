@@ -23,9 +23,9 @@ full matrices.
 
 from __future__ import annotations
 
-import control
 import numpy as np
 
+from l1._lazy import control
 from l1.errors import L1DesignError
 
 _TOL = 1e-9

@@ -17,9 +17,8 @@ import traceback
 from pathlib import Path
 
 from robots.errors import ConfigError
-from scenarios import build, figures, report
+from scenarios import build, figures
 from scenarios.build import load_scenario
-from scenarios.checks import design_report_text
 from scenarios.config import builtin_names, check_controller_spec, read_raw
 from scenarios.output import OutputFolder, safe_stem
 from scenarios.sweep import cli as sweep_cli
@@ -112,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
             return _list()
         if args.command == "check":
             scenario = load_scenario(args.scenario, args.set)
+            from scenarios.checks import design_report_text  # the design stack, on demand
+
             print(design_report_text(scenario))
             return 0
         if args.command == "run":
@@ -145,6 +146,8 @@ def _list() -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from scenarios import report  # the simulation stack: loaded by the commands that run
+
     scenario = load_scenario(args.scenario, args.set)
     if args.viz:  # a viewer address that cannot work is bad input, found before any run
         from robots.viz.errors import ViewerAddressError
@@ -220,6 +223,8 @@ def _live(viz, logs, args: argparse.Namespace, out: Path) -> None:
 
 
 def _paper(args: argparse.Namespace) -> int:
+    from scenarios import report  # the simulation stack: loaded by the commands that run
+
     out: Path = args.out
     scenarios = [load_scenario(name, args.set) for name in PAPER_SCENARIOS]  # bad input first
     for scenario in scenarios:
@@ -253,6 +258,8 @@ def _paper(args: argparse.Namespace) -> int:
 
 
 def _robots(args: argparse.Namespace) -> int:
+    from scenarios import report  # the simulation stack: loaded by the commands that run
+
     out: Path = args.out
     names = args.only or list(ROBOT_SCENARIOS)
     for name in names:

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.stats import qmc
 
 from scenarios.config import Scenario
 from scenarios.schema import ScenarioError
@@ -199,6 +198,8 @@ def sample_points(axes: tuple[Axis, ...], method: str, n: int, seed: int
     if not sampled:
         return [{}]
     if method == "lhs":
+        from scipy.stats import qmc  # 0.5 s of import: only when a sweep samples LHS
+
         unit = qmc.LatinHypercube(d=len(sampled), seed=np.random.default_rng(seed)).random(n)
     else:
         unit = np.random.default_rng(seed).random((n, len(sampled)))
