@@ -3,6 +3,8 @@ bad input before a run, and the paper's claims on the Z1 rail and the standing B
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -131,6 +133,7 @@ def raise_from_build(spec: UrdfRobotSpec) -> None:
         raise ScenarioError(exc.key, exc.value, exc.reason) from None
 
 
+@functools.cache  # tests share runs with the same arguments
 def _run(name: str, controller: str, *overrides: str) -> dict:
     s = load_scenario(name, list(overrides))
     log = simulate(s, controller)
@@ -172,3 +175,16 @@ def test_a_push_beyond_friction_stops_the_run_with_its_time_and_keeps_the_data()
     metrics = compute_metrics(log)
     assert metrics["status"] == "fell" and metrics["ss_error_mm"][0] is None or np.isnan(
         metrics["ss_error_mm"][0])
+
+
+def test_l1pd_holds_still_under_the_sway_and_the_push_without_slipping() -> None:
+    hold = "duration=5.0"  # the steady window [3, 5] s lies after the (empty) ramp's end
+    reach = _run("b1z1-reach", "l1pd", "duration=6.0")
+    for name in ("b1z1-sway", "b1z1-push"):
+        m = _run(name, "l1pd", hold)
+        assert m["ss_error_norm_mm"] <= 2.0 * reach["ss_error_norm_mm"], name
+        assert m["max_slip_mm"] < 5.0 and m["lift_offs"] == 0 and m["qp_failures"] == 0, name
+        assert m["friction_violations"] == 0, name
+    rail = _run("z1-rail-reach", "l1pd")
+    push = _run("z1-rail-push", "l1pd")
+    assert push["ss_error_norm_mm"] <= 2.0 * rail["ss_error_norm_mm"]
