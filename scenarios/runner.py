@@ -19,6 +19,7 @@ log keeps everything computed up to that step and says when and why.
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import asdict
 
 import numpy as np
 
@@ -177,6 +178,8 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
             "actuators": list(ctrl_robot.actuated_joint_names),
             "effort_limit": [float(x) for x in plant_robot.effort_limit],
             "contacts": list(ctrl_robot.contact_frames)}
+    if s.robot.kind == "urdf":  # what a viewer needs to rebuild the robot (robots.viz)
+        meta["urdf_spec"] = asdict(build.robot_spec(s)) | {"object_mass": s.plant.object_mass}
     return RunLog(controller=controller_name, scenario=s.to_dict(), arrays=arrays,
                   status=status, message=message, qp_info=qp_info, meta=meta)
 

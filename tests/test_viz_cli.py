@@ -112,7 +112,7 @@ def test_viewer_failure_keeps_the_results(tmp_path):
 @needs_browser
 def test_a_browser_that_disconnects_does_not_stop_the_replay(tmp_path):
     from robots.viz import replay, start_server
-    from robots.viz.demo import demo_logs
+    from scenarios.viz_demo import demo_logs
 
     logs = demo_logs(duration=2.0)
     with start_server(port=None, zmq_port=None, log_path=tmp_path / "s.log") as server:

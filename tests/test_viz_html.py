@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from robots.viz import browser
-from robots.viz.demo import demo_logs
+from scenarios.viz_demo import demo_logs
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")

@@ -20,7 +20,7 @@ from robots.viz import (
     server,
     start_server,
 )
-from robots.viz.demo import demo_logs
+from scenarios.viz_demo import demo_logs
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 

@@ -145,22 +145,26 @@ def params_from_plant(plant: dict) -> PlanarArmParams:
 def drawable_for(obj) -> Drawable:
     """A Drawable for PlanarArmParams, a planar-arm Robot, a scenario dict or a Drawable.
 
-    A scenario dict whose ``robot.kind`` is ``"urdf"`` gives a (cached) UrdfDrawable of the
-    robot the scenario builds; a URDF ``Robot`` alone does not say where its meshes are:
-    pass its scenario dict or a ``UrdfDrawable(robot, spec)``.
+    A log's metadata dict with ``urdf_spec`` (what the runner writes for a robot from URDF)
+    gives a (cached) UrdfDrawable; a URDF ``Robot`` alone does not say where its meshes are:
+    pass its log's ``meta`` or a ``UrdfDrawable(robot, spec)``.
     """
     if isinstance(obj, PlanarArmParams):
         return PlanarArmDrawable(obj)
     if isinstance(obj, Robot):
         if obj.model.name != "planar_base_arm":
             raise ValueError(f"no drawable description for robot model {obj.model.name!r}: "
-                             "pass its scenario dict or a robots.viz.UrdfDrawable(robot, spec)")
+                             "pass its run log's meta or a robots.viz.UrdfDrawable(robot, spec)")
         return PlanarArmDrawable.from_robot(obj)
     if isinstance(obj, dict):
         from robots.viz import urdf_drawable
 
-        if urdf_drawable.is_urdf_scenario(obj):
-            return urdf_drawable.from_scenario(obj)
+        if urdf_drawable.is_urdf_meta(obj):
+            return urdf_drawable.from_meta(obj)
+        robot = obj.get("robot")
+        if isinstance(robot, dict) and robot.get("kind") == "urdf":
+            raise ValueError("a scenario dict does not say how its URDF robot was resolved: "
+                             "pass the run log's meta (RunLog.meta) instead")
         return PlanarArmDrawable(params_from_plant(obj.get("plant", {})))
     if hasattr(obj, "shapes") and hasattr(obj, "placements"):
         return obj

@@ -164,7 +164,8 @@ class Scene:
             while name in seen:
                 name += "_"
             seen.add(name)
-            robot = drawable or drawable_for(log.scenario)
+            meta = getattr(log, "meta", None) or {}
+            robot = drawable or drawable_for(meta if "urdf_spec" in meta else log.scenario)
             axes = robot.task_axes
             rows = sample_indices(np.asarray(log.t), self.times)
             gap = spacing if spacing is not None else getattr(robot, "lane_spacing", 0.35)

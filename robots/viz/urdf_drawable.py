@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from robots.robot import Robot
+from robots.urdf import UrdfRobotSpec, build_urdf_robot
 from robots.viz.drawable import Shape, translation
 from robots.viz.meshes import DEFAULT_FRACTION, VisualPart, visual_parts
 
@@ -99,22 +100,25 @@ class UrdfDrawable:
         return np.vstack(pts + [self.contact_points(q).reshape(-1, 3)])
 
 
+_TUPLES = ("tool_offset", "contact_frames", "locked_joints", "task_axes")
+
+
 @functools.lru_cache(maxsize=8)
-def _from_scenario_json(text: str, fraction: float) -> UrdfDrawable:
-    from scenarios import build
-    from scenarios.config import Scenario
-    from scenarios.schema import from_dict
-
-    s = from_dict(Scenario, json.loads(text))
-    return UrdfDrawable(build.plant_robot(s), build.robot_spec(s), fraction)
-
-
-def from_scenario(scenario: dict, fraction: float = DEFAULT_FRACTION) -> UrdfDrawable:
-    """The drawable of a resolved scenario dict with ``robot.kind == "urdf"`` (cached)."""
-    return _from_scenario_json(json.dumps(scenario, sort_keys=True, default=str), fraction)
+def _from_spec_json(text: str, fraction: float) -> UrdfDrawable:
+    fields = json.loads(text)
+    object_mass = float(fields.pop("object_mass", 0.0))
+    spec = UrdfRobotSpec(**{k: tuple(v) if k in _TUPLES else v for k, v in fields.items()})
+    robot, _ = build_urdf_robot(spec, object_mass)
+    return UrdfDrawable(robot, spec, fraction)
 
 
-def is_urdf_scenario(scenario: dict) -> bool:
-    """Whether a scenario dict describes a robot from URDF."""
-    robot = scenario.get("robot") if isinstance(scenario, dict) else None
-    return isinstance(robot, dict) and robot.get("kind") == "urdf"
+def from_meta(meta: dict, fraction: float = DEFAULT_FRACTION) -> UrdfDrawable:
+    """The drawable of a run's log metadata (``meta["urdf_spec"]``, written by the runner:
+    the resolved :class:`~robots.urdf.UrdfRobotSpec` and the object mass); cached."""
+    fields = dict(meta["urdf_spec"])
+    return _from_spec_json(json.dumps(fields, sort_keys=True), fraction)
+
+
+def is_urdf_meta(meta: dict) -> bool:
+    """Whether a log's metadata describes a robot from URDF."""
+    return isinstance(meta, dict) and isinstance(meta.get("urdf_spec"), dict)

@@ -82,7 +82,7 @@ __all__ = ["command", "demo_log", "demo_logs"]
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m robots.viz.demo --html F [--png P --at T] [--logs a.npz b.npz]``."""
+    """``python -m scenarios.viz_demo --html F [--png P --at T] [--logs a.npz b.npz]``."""
     import argparse
 
     from robots.viz import export_html
