@@ -123,13 +123,20 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-def _port_free(port: int) -> bool:
-    with socket.socket() as sock:
-        try:
-            sock.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
+def _port_free(port: int, timeout: float = GONE_WITHIN_S) -> bool:
+    """True once ``port`` can be bound on 127.0.0.1 (the kernel may take a moment after
+    the listening process died), within ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        with socket.socket() as sock:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as servers bind
+            try:
+                sock.bind(("127.0.0.1", port))
+                return True
+            except OSError:
+                if time.monotonic() > deadline:
+                    return False
+        time.sleep(0.1)
 
 
 def test_kill_9_of_run_viz_ends_the_meshcat_server_and_frees_its_port(tmp_path):
