@@ -77,6 +77,9 @@ class Robot:
         start = 6 if self.floating_base else 0
         self.actuated = np.arange(start, self.model.nv)
         self.selection = np.eye(self.model.nv)[self.actuated]
+        self.manipulator = self._manipulator_columns()
+        """Entries of v of the joints that carry the tool (a free-flyer root excluded):
+        rail + arm, or the arm on a legged trunk."""
         if self.effort_limit_override is not None:
             limit = np.asarray(self.effort_limit_override, float)
             if limit.shape != (self.na,):
@@ -136,6 +139,15 @@ class Robot:
         names = sorted({f.name for f in model.frames})
         raise ConfigError("frame", frame, f"is not a frame of {self.name!r}"
                           + close_matches(frame, names))
+
+    def _manipulator_columns(self) -> np.ndarray:
+        model = self.model
+        columns: list[int] = []
+        for jid in model.supports[model.frames[self.ee_frame_id].parentJoint][1:]:
+            if self.floating_base and jid == 1:
+                continue
+            columns += range(model.idx_vs[jid], model.idx_vs[jid] + model.nvs[jid])
+        return np.asarray(columns, dtype=int)
 
     # --- limits ----------------------------------------------------------------------
 

@@ -22,24 +22,11 @@ MIN_SINGULAR_VALUE = 0.02
 [m/rad]: closer to a singularity the Cartesian controllers lose an axis."""
 
 
-def manipulator_columns(robot: Robot) -> np.ndarray:
-    """Indices in v of the joints that move the tool (the free-flyer root excluded)."""
-    model = robot.model
-    joint = model.frames[robot.ee_frame_id].parentJoint
-    columns = []
-    for jid in model.supports[joint][1:]:
-        if robot.floating_base and jid == 1:
-            continue
-        start = model.idx_vs[jid]
-        columns += list(range(start, start + model.nvs[jid]))
-    return np.asarray(columns, dtype=int)
-
-
 def solve_reach(robot: Robot, q0: np.ndarray, target: np.ndarray, iterations: int = 200
                 ) -> tuple[np.ndarray, float]:
     """(q, residual [m]) of a damped least-squares IK from ``q0`` towards ``target``."""
     model = robot.model
-    columns = manipulator_columns(robot)
+    columns = robot.manipulator
     q = np.asarray(q0, float).copy()
     lower, upper = model.lowerPositionLimit, model.upperPositionLimit
     residual = np.inf
@@ -78,7 +65,7 @@ def check_reach(robot: Robot, q0: np.ndarray, delta: np.ndarray) -> None:
 
 def _check_singular(robot: Robot, jacobian: np.ndarray, where: str, key: str,
                     value: object) -> None:
-    columns = manipulator_columns(robot)
+    columns = robot.manipulator
     smallest = float(np.linalg.svd(jacobian[:, columns], compute_uv=False)[-1])
     if smallest < MIN_SINGULAR_VALUE:
         raise ScenarioError(key, value, f"puts the tool near a singularity at {where} "

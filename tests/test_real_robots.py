@@ -15,7 +15,7 @@ from scenarios.build import load_scenario
 from scenarios.metrics import compute_metrics
 from scenarios.runner import simulate
 from scenarios.schema import ScenarioError
-from wbc.qp.wholebody import WholeBodyAllocator, manipulator_columns
+from wbc.qp.wholebody import WholeBodyAllocator
 
 RNG = np.random.default_rng(7)
 
@@ -72,7 +72,7 @@ def test_qp_wbc_gives_the_tool_exactly_the_papers_mapping(name: str) -> None:
     assert not result.info["fallback"] and not result.saturated
     x = alloc.last_solution.x
     blocks = alloc.blocks(x)
-    cols = manipulator_columns(r)
+    cols = r.manipulator
     m, h = kin.mass_matrix(), kin.nonlinear_effects()
     j = kin.task.jacobian
     m_mm, j_m = m[np.ix_(cols, cols)], j[:, cols]
@@ -188,3 +188,12 @@ def test_l1pd_holds_still_under_the_sway_and_the_push_without_slipping() -> None
     rail = _run("z1-rail-reach", "l1pd")
     push = _run("z1-rail-push", "l1pd")
     assert push["ss_error_norm_mm"] <= 2.0 * rail["ss_error_norm_mm"]
+
+
+def test_the_manipulator_is_the_chain_that_carries_the_tool() -> None:
+    rail, _ = robot("z1-rail")
+    legged, _ = robot("b1z1")
+    np.testing.assert_array_equal(rail.manipulator, np.arange(7))  # rail + 6 arm joints
+    np.testing.assert_array_equal(legged.manipulator, np.arange(18, 24))  # the arm only
+    assert [legged.actuated_joint_names[i - 6] for i in legged.manipulator] == [
+        f"joint{k}" for k in range(1, 7)]

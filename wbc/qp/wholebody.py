@@ -154,17 +154,6 @@ class AccelerationTargetTask:
         return self._a, ctx.extras[self.key][self._idx]
 
 
-def manipulator_columns(robot: Robot) -> np.ndarray:
-    """Entries of v of the joints that carry the tool (a free-flyer root excluded)."""
-    model = robot.model
-    columns: list[int] = []
-    for jid in model.supports[model.frames[robot.ee_frame_id].parentJoint][1:]:
-        if robot.floating_base and jid == 1:
-            continue
-        columns += range(model.idx_vs[jid], model.idx_vs[jid] + model.nvs[jid])
-    return np.asarray(columns, dtype=int)
-
-
 class WholeBodyAllocator(QPAllocator):
     """``qp_wbc`` (see the module docstring).
 
@@ -213,7 +202,6 @@ class WholeBodyAllocator(QPAllocator):
         joint_limits = JointLimitAccelerationBound(layout, robot, self.joint_limit_horizon)
         if joint_limits.active:
             bounds.append(joint_limits)
-        self._manipulator = manipulator_columns(robot)
         # the projection onto the tool and contact constraints is weighted like the tasks,
         # so the trunk keeps its reference and the arm does the reaching
         weight = np.ones(nv)
@@ -237,7 +225,7 @@ class WholeBodyAllocator(QPAllocator):
                 self._trunk0 = _pose(kin.q)
         m = ctx.mass_matrix = kin.mass_matrix()
         h = ctx.nonlinear_effects = kin.nonlinear_effects()
-        cols = self._manipulator
+        cols = robot.manipulator
         j_m = task.jacobian[:, cols]
         m_mm = m[np.ix_(cols, cols)]
         minv_jt = np.linalg.solve(m_mm, np.column_stack([j_m.T, h[cols]]))
