@@ -25,8 +25,9 @@ import numpy as np
 from robots.errors import close_matches
 from wbc.allocation import Allocator, JacobianTranspose
 from wbc.errors import AllocatorSpecError
+from wbc.qp.factory import QP_ALLOCATORS, make_qp_allocator
 
-BUILTIN_ALLOCATORS = ("jt", "qp_force", "qp_dynamics", "qp_wbc")
+BUILTIN_ALLOCATORS = ("jt", *QP_ALLOCATORS)
 
 
 def make_allocator(name: str, effort_limit: np.ndarray | None, solver: str = "proxsuite",
@@ -35,14 +36,8 @@ def make_allocator(name: str, effort_limit: np.ndarray | None, solver: str = "pr
     built-in QP allocator's constructor (e.g. ``gains=`` and ``trunk=`` of ``qp_wbc``)."""
     if name == "jt":
         return JacobianTranspose(effort_limit)
-    if name in ("qp_force", "qp_dynamics", "qp_wbc"):
-        try:
-            from wbc import qp
-        except ImportError as exc:  # pragma: no cover - depends on installation
-            raise AllocatorSpecError("controller.allocator", name,
-                                     f"needs the QP extras (pip install 'l1wbc[qp]'): {exc}"
-                                     ) from exc
-        return qp.make_qp_allocator(name, effort_limit=effort_limit, solver=solver, **options)
+    if name in QP_ALLOCATORS:
+        return make_qp_allocator(name, effort_limit=effort_limit, solver=solver, **options)
     if ":" not in name:
         raise AllocatorSpecError("controller.allocator", name,
                                  f"unknown allocator; use one of {BUILTIN_ALLOCATORS} or "

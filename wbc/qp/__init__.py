@@ -10,17 +10,13 @@ Quick map (see each module's docstring for the details):
 * :mod:`wbc.qp.solvers` -- backends by name (``"proxsuite"``, ``"qpsolvers:<name>"``)
   returning a :class:`SolveResult`;
 * :mod:`wbc.qp.allocators` -- :class:`QPAllocator` (the base for your own),
-  :class:`QPForceAllocator` (``qp_force``), :class:`QPDynamicsAllocator` (``qp_dynamics``)
-  and :func:`make_qp_allocator`.
+  :class:`QPForceAllocator` (``qp_force``), :class:`QPDynamicsAllocator` (``qp_dynamics``);
+* :mod:`wbc.qp.wholebody` -- the whole-body ``qp_wbc`` with :mod:`wbc.qp.contacts`;
+* :mod:`wbc.qp.factory` -- :func:`make_qp_allocator`, the built-in ones by name.
 """
 
-from wbc.qp.allocators import (
-    QP_ALLOCATORS,
-    QPAllocator,
-    QPDynamicsAllocator,
-    QPForceAllocator,
-    make_qp_allocator,
-)
+from wbc.qp.allocators import QPAllocator, QPDynamicsAllocator, QPForceAllocator
+from wbc.qp.factory import QP_ALLOCATORS, make_qp_allocator
 from wbc.qp.problem import (
     Bound,
     DenseQP,

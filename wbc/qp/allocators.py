@@ -34,7 +34,6 @@ import numpy as np
 from robots.kinematics import Kinematics, TaskKinematics
 from robots.robot import Robot
 from wbc.allocation import AllocationResult, force_from_efforts
-from wbc.errors import AllocatorSpecError
 from wbc.qp.problem import QPFormulation, TickContext, VariableLayout
 from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
 from wbc.qp.terms import (
@@ -47,9 +46,6 @@ from wbc.qp.terms import (
 )
 
 logger = logging.getLogger(__name__)
-
-QP_ALLOCATORS = ("qp_force", "qp_dynamics", "qp_wbc")
-
 
 class QPAllocator:
     """Base class: a QP on a decision vector, solved once per :meth:`allocate`.
@@ -335,19 +331,3 @@ class QPDynamicsAllocator(QPAllocator):
         ctx.extras["a_jt"] = a_jt
         ctx.extras["ee_acceleration_target"] = (ctx.task.jacobian @ a_jt
                                                 + ctx.task.bias_acceleration)
-
-
-def make_qp_allocator(name: str, effort_limit: Sequence[float] | np.ndarray | None = None,
-                      solver: str = DEFAULT_SOLVER, **options: object) -> QPAllocator:
-    """Build ``"qp_force"``, ``"qp_dynamics"`` or ``"qp_wbc"`` (options go to the class)."""
-    if name == "qp_force":
-        return QPForceAllocator(effort_limit, solver, **options)  # type: ignore[arg-type]
-    if name == "qp_dynamics":
-        return QPDynamicsAllocator(effort_limit, solver, **options)  # type: ignore[arg-type]
-
-    if name == "qp_wbc":
-        from wbc.qp.wholebody import WholeBodyAllocator
-
-        return WholeBodyAllocator(effort_limit, solver, **options)  # type: ignore[arg-type]
-    raise AllocatorSpecError("controller.allocator", name,
-                             f"unknown QP allocator; use one of {QP_ALLOCATORS}")

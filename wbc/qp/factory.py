@@ -1,0 +1,30 @@
+"""The built-in QP allocators by name (``controller.allocator``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from wbc.errors import AllocatorSpecError
+from wbc.qp.allocators import QPAllocator, QPDynamicsAllocator, QPForceAllocator
+from wbc.qp.solvers import DEFAULT_SOLVER
+from wbc.qp.wholebody import WholeBodyAllocator
+
+QP_ALLOCATOR_CLASSES: dict[str, type[QPAllocator]] = {
+    "qp_force": QPForceAllocator,
+    "qp_dynamics": QPDynamicsAllocator,
+    "qp_wbc": WholeBodyAllocator,
+}
+QP_ALLOCATORS = tuple(QP_ALLOCATOR_CLASSES)
+"""Names of the built-in QP allocators."""
+
+
+def make_qp_allocator(name: str, effort_limit: Sequence[float] | np.ndarray | None = None,
+                      solver: str = DEFAULT_SOLVER, **options: object) -> QPAllocator:
+    """Build ``"qp_force"``, ``"qp_dynamics"`` or ``"qp_wbc"`` (options go to the class)."""
+    cls = QP_ALLOCATOR_CLASSES.get(name)
+    if cls is None:
+        raise AllocatorSpecError("controller.allocator", name,
+                                 f"unknown QP allocator; use one of {QP_ALLOCATORS}")
+    return cls(effort_limit, solver, **options)  # type: ignore[arg-type]
