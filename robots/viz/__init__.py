@@ -14,13 +14,7 @@ meshes (:mod:`robots.viz.meshes`, cached under ``~/.cache/l1wbc/meshes``).
 """
 
 from robots.viz.api import DEFAULT_FPS, animation_of, export_html, replay, show
-from robots.viz.drawable import (
-    Drawable,
-    PlanarArmDrawable,
-    Shape,
-    drawable_for,
-    params_from_plant,
-)
+from robots.viz.drawable import Drawable, PlanarArmDrawable, drawable_for, params_from_plant
 from robots.viz.errors import (
     MeshcatNotInstalledError,
     PortInUseError,
@@ -30,6 +24,7 @@ from robots.viz.errors import (
 )
 from robots.viz.scene import COLORS, FORCE_SCALE, PUSH_SCALE, Scene
 from robots.viz.server import MeshcatServer, connect, start_server
+from robots.viz.shapes import Shape
 from robots.viz.urdf_drawable import UrdfDrawable
 
 __all__ = [

@@ -14,43 +14,15 @@ Optional Drawable attributes the scene reads (planar-arm defaults in brackets):
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
 
 from robots.planar_arm import PlanarArmParams, build_planar_arm_model
 from robots.robot import Robot
-from robots.viz.meshes import MeshData
-
-ShapeKind = Literal["box", "cylinder", "sphere", "mesh"]
-
-
-@dataclass(frozen=True)
-class Shape:
-    """One primitive, rigidly attached to a link frame.
-
-    Attributes:
-        name: scene-tree name of the shape (unique within its link).
-        link: frame the shape is attached to.
-        kind: ``box`` (size = x, y, z lengths [m]), ``cylinder`` (size = length, radius [m],
-            axis along the shape frame's y, as in three.js), ``sphere`` (size = (radius,) [m])
-            or ``mesh`` (size = (), the triangles in ``mesh``).
-        size: dimensions [m], see ``kind``.
-        offset: pose of the shape's centre in the link frame (4x4, translation in m).
-        tint: ``"primary"`` takes the controller's colour, ``"dark"`` a darker shade of it,
-            ``"neutral"`` is grey whatever the controller.
-        mesh: vertices [m, in the shape frame] and faces of a ``mesh`` shape.
-    """
-
-    name: str
-    link: str
-    kind: ShapeKind
-    size: tuple[float, ...]
-    offset: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
-    tint: Literal["primary", "dark", "neutral"] = "primary"
-    mesh: MeshData | None = dataclasses.field(default=None, compare=False, repr=False)
+from robots.viz.shapes import Shape, translation
+from robots.viz.urdf_drawable import from_meta, is_urdf_meta
 
 
 class Drawable(Protocol):
@@ -67,13 +39,6 @@ class Drawable(Protocol):
     def base_position(self, q: np.ndarray) -> np.ndarray:
         """World point [m] where an external push on the base is drawn."""
         ...
-
-
-def translation(p) -> np.ndarray:
-    """4x4 homogeneous translation by p [m]."""
-    m = np.eye(4)
-    m[:3, 3] = p
-    return m
 
 
 def _along_x(length: float) -> np.ndarray:
@@ -157,10 +122,8 @@ def drawable_for(obj) -> Drawable:
                              "pass its run log's meta or a robots.viz.UrdfDrawable(robot, spec)")
         return PlanarArmDrawable.from_robot(obj)
     if isinstance(obj, dict):
-        from robots.viz import urdf_drawable
-
-        if urdf_drawable.is_urdf_meta(obj):
-            return urdf_drawable.from_meta(obj)
+        if is_urdf_meta(obj):
+            return from_meta(obj)
         robot = obj.get("robot")
         if isinstance(robot, dict) and robot.get("kind") == "urdf":
             raise ValueError("a scenario dict does not say how its URDF robot was resolved: "

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robots.viz.drawable import Drawable, Shape, drawable_for, translation
+from robots.viz.drawable import Drawable, drawable_for
+from robots.viz.shapes import Shape, translation
 
 FORCE_SCALE = 0.002
 """Commanded task force arrow length per force [m/N] (100 N -> 0.2 m)."""

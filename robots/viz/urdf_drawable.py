@@ -20,8 +20,8 @@ import pinocchio as pin
 
 from robots.robot import Robot
 from robots.urdf import UrdfRobotSpec, build_urdf_robot
-from robots.viz.drawable import Shape, translation
 from robots.viz.meshes import DEFAULT_FRACTION, VisualPart, visual_parts
+from robots.viz.shapes import Shape, translation
 
 _Y_TO_Z = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, 0.0],
                     [0.0, 0.0, 0.0, 1.0]])
