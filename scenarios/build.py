@@ -22,7 +22,7 @@ from robots.library import PRESETS
 from robots.planar_arm import PlanarArmParams, configuration, planar_arm
 from robots.robot import AXIS_NAMES, Robot
 from robots.urdf import UrdfRobotSpec, build_urdf_robot
-from scenarios.config import Scenario, read_scenario, split_controller_spec
+from scenarios.config import Scenario, read_scenario, split_controller_spec, value_at
 from scenarios.reach import check_reach
 from scenarios.schema import ScenarioError
 from wbc.allocation import Allocator
@@ -222,20 +222,13 @@ def l1_design(s: Scenario) -> L1Design:
         key = _DESIGN_KEYS.get(exc.key)
         if key is None:
             raise
-        raise ScenarioError(key, _value_of(s, key), exc.reason.replace(
+        raise ScenarioError(key, value_at(s, key), exc.reason.replace(
             "all eigenvalues", "every eigenvalue of A_m = blockdiag(a_m_block, ...)")) from None
 
 
 _DESIGN_KEYS = {"a_m": "controller.l1.a_m_block", "expected_mass": "controller.expected_mass",
                 "adaptation_period": "controller.l1.adaptation_period",
                 "control_period": "controller.control_period"}
-
-
-def _value_of(s: Scenario, key: str) -> object:
-    node: object = s
-    for part in key.split("."):
-        node = getattr(node, part)
-    return node
 
 
 def task_controller(name: str, s: Scenario, design: L1Design | None = None

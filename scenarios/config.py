@@ -414,6 +414,14 @@ MAX_OMEGA = 1e3
 """Upper end allowed for ``controller.l1.omega_range``."""
 
 
+def value_at(s: Scenario, key: str) -> Any:
+    """The value of dotted ``key`` (e.g. ``"controller.l1.k"``) in scenario ``s``."""
+    node: Any = s
+    for part in key.split("."):
+        node = getattr(node, part)
+    return node
+
+
 def _finite_numbers(node: Any, prefix: str = "") -> None:
     """Every number anywhere in the scenario must be finite."""
     if dataclasses.is_dataclass(node):
@@ -468,9 +476,7 @@ def validate(s: Scenario) -> None:
                             "'_', '-'; at most 100 characters; no path, no leading dot): it "
                             "names the output folder and files")
     for key, (low, high) in BOUNDS.items():
-        node: Any = s
-        for part in key.split("."):
-            node = getattr(node, part)
+        node = value_at(s, key)
         if not low <= node <= high:
             raise ScenarioError(key, node, f"must lie in [{low:g}, {high:g}]")
     for i, d in enumerate(s.command.delta):
