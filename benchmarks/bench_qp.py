@@ -53,13 +53,14 @@ def record(ticks: int, dt: float = 1e-3) -> list[tuple[np.ndarray, np.ndarray, n
 
 def bench(name: str, solver: str, limit: np.ndarray | None, ticks, repeats: int) -> dict:
     robot = planar_arm()
-    kins = [robot.kinematics(q, v) for q, v, _ in ticks]
     allocator = make_qp_allocator(name, effort_limit=limit, solver=solver)
     wall, backend, iters = [], [], []
     saturated = fallbacks = 0
     for _ in range(repeats):
         allocator.reset(robot)
-        for (_q, _v, force), kin in zip(ticks, kins, strict=True):
+        for q, v, force in ticks:
+            kin = robot.kinematics(q, v)  # one pass per tick, outside the timed call
+            _ = kin.task
             start = time.perf_counter()
             result = allocator.allocate(force, kin)
             wall.append(time.perf_counter() - start)

@@ -23,13 +23,16 @@ import numpy as np
 from l1.design import L1Design
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class L1Step:
     """What one control step computed.
 
+    Built every control tick, so a plain slotted dataclass (a frozen one costs about a
+    microsecond more per construction): treat it as read-only.
+
     Attributes:
         u: the filter's input command (for a Cartesian design: force [N], world frame).
-        sigma: current [sigma1; sigma2] estimates (matched then unmatched).
+        sigma: current [sigma1; sigma2] estimates (matched then unmatched), read-only.
         prediction_error: Xhat - X at this step, in the state's units.
     """
 
@@ -49,12 +52,19 @@ class L1AdaptiveController:
                                                   np.asarray(law.C), np.asarray(law.D))
         self._gamma = design.adaptation_gain
         self._omega0 = design.omega0
+        self._steps_per_adaptation = design.steps_per_adaptation
+        self._n = design.n
+        m = design.m
+        # B_d [omega0 u + sigma1; sigma2] = (B_d[:, :m] omega0) u + B_d sigma: folded once
+        self._bd_applied = self._bd[:, :m] @ self._omega0
         self.reset(np.zeros(design.n))
 
     def reset(self, x0: np.ndarray) -> None:
         """Start from rest: Xhat = X0, sigma = 0, filter state 0."""
         self.x_hat = np.asarray(x0, float).copy()
         self.sigma = np.zeros(self.design.n)
+        self._sigma_input = np.zeros(self.design.n)  # B_d sigma, updated with sigma
+        self._inputs = np.zeros(self._bf.shape[1])  # [sigma; drive], the filter's input
         self.filter_state = np.zeros(self._af.shape[0])
         self._k = 0
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
@@ -62,12 +72,15 @@ class L1AdaptiveController:
     def compute(self, x: np.ndarray, drive: np.ndarray) -> L1Step:
         """Steps 1-2: adapt (when due) and return the command for measured state ``x``."""
         error = self.x_hat - x
-        if self._k % self.design.steps_per_adaptation == 0:
-            self.sigma = self._gamma @ error
-        inputs = np.concatenate([self.sigma, drive])
-        u = self._cf @ self.filter_state + self._df @ inputs
+        if self._k % self._steps_per_adaptation == 0:
+            self.sigma = self._gamma.dot(error)
+            self.sigma.setflags(write=False)  # shared with the L1Step, never updated in place
+            self._sigma_input = self._bd.dot(self.sigma)
+        inputs = self._inputs
+        inputs[:self._n], inputs[self._n:] = self.sigma, drive
+        u = self._cf.dot(self.filter_state) + self._df.dot(inputs)
         self._pending = (u, inputs)
-        return L1Step(u=u, sigma=self.sigma.copy(), prediction_error=error)
+        return L1Step(u=u, sigma=self.sigma, prediction_error=error)
 
     def commit(self, u_applied: np.ndarray | None = None) -> None:
         """Step 4: advance predictor and filter with the input actually applied."""
@@ -75,10 +88,8 @@ class L1AdaptiveController:
             raise RuntimeError("commit() called before compute()")
         u, inputs = self._pending
         applied = u if u_applied is None else np.asarray(u_applied, float)
-        m = self.design.m
-        self.filter_state = self._af @ self.filter_state + self._bf @ inputs
-        sigma1, sigma2 = self.sigma[:m], self.sigma[m:]
-        self.x_hat = self._ad @ self.x_hat + self._bd @ np.concatenate(
-            [self._omega0 @ applied + sigma1, sigma2])
+        self.filter_state = self._af.dot(self.filter_state) + self._bf.dot(inputs)
+        self.x_hat = (self._ad.dot(self.x_hat) + self._bd_applied.dot(applied)
+                      + self._sigma_input)
         self._k += 1
         self._pending = None

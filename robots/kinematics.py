@@ -20,7 +20,8 @@ second ``pin.Data`` (Pinocchio's dynamics algorithms overwrite the kinematic buf
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -33,9 +34,12 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.ReferenceFrame.WORLD
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class TaskKinematics:
     """The task point's kinematics along the task axes at one (q, v).
+
+    A value built every control tick: treat it as read-only (it is not frozen because a
+    frozen dataclass costs a microsecond per construction, a few percent of a tick).
 
     Attributes:
         position: task-point position along the task axes, world frame [m], shape (k,).
@@ -49,11 +53,40 @@ class TaskKinematics:
     velocity: np.ndarray
     jacobian: np.ndarray
     bias_acceleration: np.ndarray
+    state: np.ndarray = field(init=False)
+    """Interleaved task state X = [p_1, v_1, p_2, v_2, ...] [m, m/s]."""
+    _force_map: np.ndarray | None = field(init=False, default=None, repr=False)
 
-    @property
-    def state(self) -> np.ndarray:
-        """Interleaved task state X = [p_1, v_1, p_2, v_2, ...] [m, m/s]."""
-        return interleave(self.position, self.velocity)
+    def __post_init__(self) -> None:
+        self.state = interleave(self.position, self.velocity)
+
+    def force_map(self) -> np.ndarray:
+        """P = (J J^T)^-1 J, shape (k, nv): the task force [N] that generalized efforts
+        tau_g realize is F = P tau_g, the least-squares solution of J^T F = tau_g (exact
+        when tau_g is in the range of J^T). Computed once per tick; read-only.
+
+        J J^T is symmetric positive definite when J has full row rank, so this is one
+        Cholesky solve (LAPACK ``dposv``); at a singularity of the task it is not, and
+        ``numpy.linalg.LinAlgError`` is raised.
+        """
+        if self._force_map is None:
+            jac = self.jacobian
+            _, solution, info = _lapack().dposv(jac.dot(jac.T), jac)
+            if info != 0:
+                raise np.linalg.LinAlgError(
+                    f"J J^T of the task is not positive definite (LAPACK dposv info {info}): "
+                    "the task Jacobian has lost rank")
+            solution.setflags(write=False)
+            self._force_map = solution
+        return self._force_map
+
+
+@cache
+def _lapack():
+    """scipy's LAPACK wrappers, loaded on first use (not at CLI start)."""
+    from scipy.linalg import lapack
+
+    return lapack
 
 
 def interleave(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
@@ -75,6 +108,9 @@ class Kinematics:
         t: time of the measurement [s] (for references that depend on time).
     """
 
+    __slots__ = ("robot", "q", "v", "t", "_pass", "_frames", "_jacobians", "_biases", "_task",
+                 "_mass", "_nle")
+
     def __init__(self, robot: Robot, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> None:
         self.robot, self.q, self.v, self.t = robot, q, v, t
         robot.kinematics_pass += 1
@@ -82,7 +118,7 @@ class Kinematics:
         model, data = robot.model, robot.data
         pin.forwardKinematics(model, data, q, v, robot.zero_v)
         pin.computeJointJacobians(model, data)
-        self._frames: dict[int, bool] = {}
+        self._frames: dict[int, pin.SE3] = {}
         self._jacobians: dict[int, np.ndarray] = {}
         self._biases: dict[int, np.ndarray] = {}
         self._task: TaskKinematics | None = None
@@ -95,10 +131,11 @@ class Kinematics:
         if self._pass != self.robot.kinematics_pass:
             raise RuntimeError("this Kinematics is stale: a newer pass of the same robot has "
                                "overwritten its buffers (build one per tick and use it)")
-        if frame_id not in self._frames:
-            pin.updateFramePlacement(self.robot.model, self.robot.data, frame_id)
-            self._frames[frame_id] = True
-        return self.robot.data.oMf[frame_id]
+        placement = self._frames.get(frame_id)
+        if placement is None:
+            placement = pin.updateFramePlacement(self.robot.model, self.robot.data, frame_id)
+            self._frames[frame_id] = placement
+        return placement
 
     def position(self, frame: str | int) -> np.ndarray:
         """Origin of ``frame`` in the world frame [m], shape (3,)."""
@@ -168,14 +205,16 @@ class Kinematics:
         """The robot's task point (``robot.ee_frame``) along ``robot.task_axes``."""
         if self._task is None:
             robot = self.robot
-            fid, axes = robot.ee_frame_id, robot.axes_index
-            data = robot.data
-            self._placement(fid)
-            jac = pin.getFrameJacobian(robot.model, data, fid, _LWA)[axes]
-            vel = pin.getFrameVelocity(robot.model, data, fid, _LWA).linear[axes]
-            acc = pin.getFrameClassicalAcceleration(robot.model, data, fid, _LWA).linear[axes]
-            self._task = TaskKinematics(position=data.oMf[fid].translation[axes].copy(),
-                                        velocity=vel.copy(), jacobian=jac.copy(),
+            fid, axes = robot.ee_frame_id, robot.axes_rows
+            model, data = robot.model, robot.data
+            placement = self._placement(fid)
+            jac = pin.getFrameJacobian(model, data, fid, _LWA)[axes]
+            vel = pin.getFrameVelocity(model, data, fid, _LWA).linear[axes]
+            acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear[axes]
+            # the Jacobian is a fresh array (a row view of it is safe); a Motion's .linear
+            # lives in the Motion object, so velocity and acceleration are copied
+            self._task = TaskKinematics(position=placement.translation[axes].copy(),
+                                        velocity=vel.copy(), jacobian=jac,
                                         bias_acceleration=acc.copy())
         return self._task
 

@@ -28,9 +28,13 @@ PushForce = Callable[[float], np.ndarray]
 """World-frame force [N] (shape (3,)) on the base joint at time t [s]."""
 
 
-@dataclass
+@dataclass(slots=True)
 class PlantState:
-    """Generalized position q, velocity v and time t [s] of the plant."""
+    """Generalized position q, velocity v and time t [s] of the plant.
+
+    Built every control tick, so a plain slotted dataclass (a frozen one costs about a
+    microsecond more per construction): treat it as read-only.
+    """
 
     q: np.ndarray
     v: np.ndarray
@@ -65,6 +69,7 @@ class Plant:
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps!r}")
         self.robot = robot
+        self._model, self._data = robot.model, robot.data
         self.integrator = integrator
         self.substeps = int(substeps)
         self.push = push
@@ -82,16 +87,22 @@ class Plant:
         self._fext = pin.StdVec_Force()
         for _ in range(robot.model.njoints):
             self._fext.append(pin.Force.Zero())
+        self._push_rotation = _constant_rotation_t(robot.model, robot.base_joint_id)
+        self._rk_acc = np.empty((4, nv))
+        self._rk_vel = np.empty((4, nv))
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float) -> np.ndarray:
-        """Joint acceleration a = ABA(q, v, tau, f_push(t))."""
-        model, data = self.robot.model, self.robot.data
+        """Joint acceleration a = ABA(q, v, tau, f_push(t)) (nv,)."""
+        model, data = self._model, self._data
         if self.push is None:
             return pin.aba(model, data, q, v, tau)
         jid = self.robot.base_joint_id
-        pin.forwardKinematics(model, data, q)
-        rot = data.oMi[jid].rotation
-        self._fext[jid] = pin.Force(rot.T @ self.push(t), np.zeros(3))
+        if self._push_rotation is None:
+            pin.forwardKinematics(model, data, q)
+            rotation_t = data.oMi[jid].rotation.T
+        else:
+            rotation_t = self._push_rotation
+        self._fext[jid].linear = rotation_t.dot(self.push(t))
         return pin.aba(model, data, q, v, tau, self._fext)
 
     def actuate(self, tau: np.ndarray) -> np.ndarray:
@@ -123,17 +134,35 @@ class Plant:
         return self.state
 
     def _rk4(self, q, v, tau, t, h):
-        model = self.robot.model
-        a1 = self.acceleration(q, v, tau, t)
-        v2 = v + 0.5 * h * a1
-        q2 = pin.integrate(model, q, 0.5 * h * v)
-        a2 = self.acceleration(q2, v2, tau, t + 0.5 * h)
-        v3 = v + 0.5 * h * a2
-        q3 = pin.integrate(model, q, 0.5 * h * v2)
-        a3 = self.acceleration(q3, v3, tau, t + 0.5 * h)
-        v4 = v + h * a3
-        q4 = pin.integrate(model, q, h * v3)
-        a4 = self.acceleration(q4, v4, tau, t + h)
-        dq = (v + 2.0 * v2 + 2.0 * v3 + v4) * (h / 6.0)
-        dv = (a1 + 2.0 * a2 + 2.0 * a3 + a4) * (h / 6.0)
-        return pin.integrate(model, q, dq), v + dv
+        """One classical RK4 step on the configuration manifold (``pin.integrate``).
+
+        Stage velocities and accelerations go to the rows of two (4, nv) buffers; the
+        weighted sums (h/6) [1, 2, 2, 1] are one dot product each."""
+        model, acc, vel, f = self._model, self._rk_acc, self._rk_vel, self.acceleration
+        half = 0.5 * h
+        vel[0] = v
+        acc[0] = a = f(q, v, tau, t)
+        vel[1] = v2 = v + half * a
+        acc[1] = a = f(pin.integrate(model, q, half * v), v2, tau, t + half)
+        vel[2] = v3 = v + half * a
+        acc[2] = a = f(pin.integrate(model, q, half * v2), v3, tau, t + half)
+        vel[3] = v4 = v + h * a
+        acc[3] = f(pin.integrate(model, q, h * v3), v4, tau, t + h)
+        weights = _RK4_WEIGHTS * (h / 6.0)
+        return pin.integrate(model, q, weights.dot(vel)), v + weights.dot(acc)
+
+
+_RK4_WEIGHTS = np.array([1.0, 2.0, 2.0, 1.0])
+_TRANSLATING_JOINTS = {"JointModelPX", "JointModelPY", "JointModelPZ",
+                       "JointModelPrismaticUnaligned"}
+
+
+def _constant_rotation_t(model: pin.Model, joint_id: int) -> np.ndarray | None:
+    """world_R_joint^T of ``joint_id`` if no joint on its chain rotates (fixed, prismatic
+    and rail roots), else None (then it is recomputed at every stage)."""
+    for jid in model.supports[joint_id][1:]:
+        if model.joints[jid].shortname() not in _TRANSLATING_JOINTS:
+            return None
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    return data.oMi[joint_id].rotation.T.copy()

@@ -71,6 +71,9 @@ class Robot:
         self.base_joint_id = self.model.getJointId(self.base_joint)
         self.contact_frame_ids = tuple(self.frame_id(f) for f in self.contact_frames)
         self.axes_index = list(self.task_axes)
+        self.axes_rows = _rows(self.axes_index)
+        """``axes_index`` as a basic slice when the axes are evenly spaced (x, z -> 0:3:2),
+        which numpy selects without a copy; else the list."""
         self.zero_v = np.zeros(self.model.nv)
         first = self.model.joints[1] if self.model.njoints > 1 else None
         self.floating_base = bool(first is not None and first.shortname() == "JointModelFreeFlyer")
@@ -186,3 +189,12 @@ class Robot:
     def total_mass(self) -> float:
         """Sum of all body masses [kg]."""
         return float(sum(inertia.mass for inertia in self.model.inertias))
+
+
+def _rows(index: list[int]) -> slice | list[int]:
+    if len(index) == 1:
+        return slice(index[0], index[0] + 1)
+    step = index[1] - index[0]
+    if step > 0 and all(b - a == step for a, b in zip(index, index[1:], strict=False)):
+        return slice(index[0], index[-1] + 1, step)
+    return index

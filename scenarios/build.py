@@ -167,13 +167,21 @@ class RampCommand:
 
     def __call__(self, t: float) -> Reference:
         """Commanded position and velocity at time ``t``."""
+        position, velocity = self.trajectory(np.array([float(t)]))
+        return Reference(position[0], velocity[0])
+
+    def trajectory(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Commanded positions and velocities at ``times`` [s], shapes (len(times), k)."""
+        times = np.asarray(times, float)
         span = self.t_end - self.t_start
-        if t < self.t_start or span <= 0.0:
-            done = 0.0 if t < self.t_start else 1.0
-            return Reference(self.start + done * self.delta, np.zeros_like(self.delta))
-        if t >= self.t_end:
-            return Reference(self.start + self.delta, np.zeros_like(self.delta))
-        return Reference(self.start + (t - self.t_start) / span * self.delta, self.delta / span)
+        ramping = (times >= self.t_start) & (times < self.t_end) & (span > 0.0)
+        done = np.where(times < self.t_start, 0.0, 1.0)
+        if span > 0.0:
+            done = np.where(ramping, (times - self.t_start) / span, done)
+        position = self.start + done[:, None] * self.delta
+        rate = self.delta / span if span > 0.0 else np.zeros_like(self.delta)
+        velocity = np.where(ramping[:, None], rate, 0.0)
+        return position, velocity
 
 
 def command(s: Scenario, start: np.ndarray) -> RampCommand:

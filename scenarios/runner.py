@@ -18,6 +18,7 @@ log keeps everything computed up to that step and says when and why.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import asdict
 
@@ -28,6 +29,7 @@ from scenarios import build
 from scenarios.config import Scenario, split_controller_spec
 from scenarios.log import RunLog
 from scenarios.plots import qp_arrays
+from wbc.task_space import Reference
 
 DIVERGENCE_ERROR_M = 1.0
 """A tool error above this [m] stops the run as diverged."""
@@ -68,100 +70,74 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     controller = build.task_controller(name, s)
     allocator = build.allocator(s, allocator_name)
     allocator.reset(ctrl_robot)
-    rng = np.random.default_rng(s.noise.seed)
-    dropout_rng = np.random.default_rng(s.faults.seed)
     k = ctrl_robot.task_dim
-    noise_std = np.tile([s.noise.position_std, s.noise.velocity_std], k)
     faults = s.faults
-
     na, nc = ctrl_robot.na, len(ctrl_robot.contact_frames)
     dt = s.controller.control_period
     steps = int(round(s.duration / dt))
+
     kin = ctrl_robot.kinematics(plant.state.q, plant.state.v)
-    task = kin.task
-    reference = build.command(s, task.position)
+    controller.reset(kin.task.state)
+    trunk0 = _trunk(kin) if ctrl_robot.floating_base else None
+    n_sigma = getattr(getattr(controller, "design", None), "n", 0)
+    log = _allocate_log(steps, plant_robot.model, k, na, n_sigma, nc)
+    # what does not depend on the state is computed for the whole run up front
+    log["t"][:] = np.arange(steps) * dt
+    log["r"][:], r_dot = build.command(s, kin.task.position).trajectory(log["t"])
+    log["r_pd"][:, 0::2], log["r_pd"][:, 1::2] = log["r"], r_dot
+    noise = _sensor_noise(s, steps, k)
     push = build.push(s)
-    controller.reset(task.state)
-    sensor_line = deque([task.state] * (faults.sensor_delay_steps + 1),
-                        maxlen=faults.sensor_delay_steps + 1)
+    if push is not None:
+        log["push"][:] = [push(t) for t in log["t"]]
+    delay = faults.sensor_delay_steps  # the sample taken `delay` steps ago is the one seen
+    sensor_line = deque([kin.task.state] * (delay + 1), maxlen=delay + 1) if delay else None
+    dropout_rng = np.random.default_rng(s.faults.seed)
+    dropout = faults.dropout_probability
     # (efforts, the task force they realize) on their way to the plant
     actuator_line = deque([(np.zeros(na), np.zeros(k))] * faults.actuator_delay_steps)
-    held = task.state
-    trunk0 = _trunk(kin) if ctrl_robot.floating_base else None
+    held = kin.task.state
 
-    n_sigma = getattr(getattr(controller, "design", None), "n", 0)
-    arrays = {
-        "t": np.zeros(steps), "q": np.zeros((steps, plant_robot.model.nq)),
-        "v": np.zeros((steps, plant_robot.model.nv)), "X": np.zeros((steps, 2 * k)),
-        "X_measured": np.zeros((steps, 2 * k)), "r": np.zeros((steps, k)),
-        "r_pd": np.zeros((steps, 2 * k)), "u": np.zeros((steps, k)),
-        "u_applied": np.zeros((steps, k)), "tau": np.zeros((steps, na)),
-        "sigma": np.zeros((steps, n_sigma)), "push": np.zeros((steps, 3)),
-        "ee": np.zeros((steps, 3)),
-    }
-    if nc:
-        arrays |= {"contact_force": np.zeros((steps, nc, 3)),
-                   "in_contact": np.zeros((steps, nc), dtype=bool),
-                   "slip": np.zeros((steps, nc)), "trunk": np.zeros((steps, 6))}
     qp_info: list[dict] = []
     status, message, done = "ok", "", steps
     first_failure: float | None = None
-    axes = ctrl_robot.axes_index
     tool = ctrl_robot.ee_frame_id
+    (t_log, q_log, v_log, x_log, xm_log, r_log, rpd_log, u_log, ua_log, tau_log,
+     sigma_log, ee_log) = (log[n] for n in ("t", "q", "v", "X", "X_measured", "r", "r_pd",
+                                            "u", "u_applied", "tau", "sigma", "ee"))
     for i in range(steps):
-        t = i * dt
+        t = t_log[i]
         q, v = plant.state.q, plant.state.v
         kin = ctrl_robot.kinematics(q, v, t)
         task = kin.task
         x_true = task.state
-        sample = x_true + rng.normal(0.0, 1.0, x_true.shape) * noise_std if noise_std.any() \
-            else x_true
-        sensor_line.append(sample)
-        if faults.dropout_probability == 0.0 or dropout_rng.random() >= \
-                faults.dropout_probability:
-            held = sensor_line[0]
-        x_meas = held
-        ref = reference(t)
-        cmd = controller.command(x_meas, ref)
+        sample = x_true if noise is None else x_true + noise[i]
+        if sensor_line is not None:
+            sensor_line.append(sample)
+            sample = sensor_line[0]
+        if dropout == 0.0 or dropout_rng.random() >= dropout:
+            held = sample
+        ref = Reference(r_log[i], r_dot[i], rpd_log[i])
+        cmd = controller.command(held, ref)
         result = allocator.allocate(cmd.force, kin)
         controller.observe_applied(result.applied_force)
         if result.info:
             qp_info.append(result.info)
             if first_failure is None and result.info.get("fallback"):
                 first_failure = t
-
-        arrays["t"][i] = t
-        arrays["q"][i], arrays["v"][i] = q, v
-        arrays["X"][i], arrays["X_measured"][i] = x_true, x_meas
-        arrays["r"][i], arrays["r_pd"][i] = ref.position, ref.pd
-        actuator_line.append((result.tau, result.applied_force))
-        tau, applied = actuator_line.popleft()
-        arrays["u"][i], arrays["u_applied"][i] = cmd.force, applied
-        arrays["tau"][i] = tau
-        arrays["sigma"][i] = cmd.sigma
-        if push is not None:
-            arrays["push"][i] = push(t)
-        if axes == [0, 1, 2]:
-            arrays["ee"][i] = task.position
+        if actuator_line:
+            actuator_line.append((result.tau, result.applied_force))
+            tau, applied = actuator_line.popleft()
         else:
-            arrays["ee"][i] = kin.position(tool)
-        fell = ""
-        if nc:
-            report = plant.contact_report()
-            arrays["contact_force"][i] = report.force
-            arrays["in_contact"][i] = report.in_contact
-            arrays["slip"][i] = report.slip
-            trunk = arrays["trunk"][i] = _trunk(kin)
-            fell = _fall(trunk, trunk0)
-            if not fell and report.slip.max() > SLIP_LIMIT_M:
-                foot = ctrl_robot.contact_frames[int(report.slip.argmax())]
-                fell = f"{foot} slipped {1e3 * report.slip.max():.0f} mm: footing lost"
+            tau, applied = result.tau, result.applied_force
 
-        error = np.linalg.norm(task.position - ref.position)
-        if not (np.all(np.isfinite(x_true)) and np.all(np.isfinite(tau))) \
-                or error > DIVERGENCE_ERROR_M or np.max(np.abs(v)) > DIVERGENCE_SPEED or fell:
+        q_log[i], v_log[i], x_log[i], xm_log[i] = q, v, x_true, held
+        u_log[i], ua_log[i], tau_log[i], sigma_log[i] = cmd.force, applied, tau, cmd.sigma
+        ee_log[i] = kin.position(tool)
+        fell = _contacts(plant, ctrl_robot, kin, log, i, trunk0) if nc else ""
+        error = task.position - ref.position
+        if fell or not _plausible(error, v, tau):
             status = "fell" if fell else "diverged"
-            why = fell or (f"tool error {error:.3g} m, max joint speed "
+            why = fell or (f"tool error {np.linalg.norm(error):.3g} m, max joint speed "
                            f"{np.max(np.abs(v)):.3g}")
             if first_failure is not None:
                 why += f"; the QP first failed at t = {first_failure:.3f} s"
@@ -171,17 +147,77 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
         plant.step(tau, dt)
 
     if done < steps:
-        arrays = {name: a[:done] for name, a in arrays.items()}
+        log = {name: a[:done] for name, a in log.items()}
     if qp_info:
-        arrays |= qp_arrays(qp_info)
+        log |= qp_arrays(qp_info)
+    return RunLog(controller=controller_name, scenario=s.to_dict(), arrays=log,
+                  status=status, message=message, qp_info=qp_info,
+                  meta=run_meta(s, ctrl_robot, plant_robot))
+
+
+def run_meta(s: Scenario, ctrl_robot, plant_robot) -> dict:
+    """The log's ``meta``: task axes, robot, actuators, effort limits, contacts (and for a
+    URDF robot the spec a viewer rebuilds it from, see robots.viz)."""
     meta = {"axes": list(ctrl_robot.axis_names), "robot": ctrl_robot.name,
             "actuators": list(ctrl_robot.actuated_joint_names),
             "effort_limit": [float(x) for x in plant_robot.effort_limit],
             "contacts": list(ctrl_robot.contact_frames)}
-    if s.robot.kind == "urdf":  # what a viewer needs to rebuild the robot (robots.viz)
+    if s.robot.kind == "urdf":
         meta["urdf_spec"] = asdict(build.robot_spec(s)) | {"object_mass": s.plant.object_mass}
-    return RunLog(controller=controller_name, scenario=s.to_dict(), arrays=arrays,
-                  status=status, message=message, qp_info=qp_info, meta=meta)
+    return meta
+
+
+def _allocate_log(steps: int, model, k: int, na: int, n_sigma: int,
+                  nc: int) -> dict[str, np.ndarray]:
+    """The log's arrays (see :mod:`scenarios.log`), one row per control step."""
+    log = {"t": np.zeros(steps), "q": np.zeros((steps, model.nq)),
+           "v": np.zeros((steps, model.nv)), "X": np.zeros((steps, 2 * k)),
+           "X_measured": np.zeros((steps, 2 * k)), "r": np.zeros((steps, k)),
+           "r_pd": np.zeros((steps, 2 * k)), "u": np.zeros((steps, k)),
+           "u_applied": np.zeros((steps, k)), "tau": np.zeros((steps, na)),
+           "sigma": np.zeros((steps, n_sigma)), "push": np.zeros((steps, 3)),
+           "ee": np.zeros((steps, 3))}
+    if nc:
+        log |= {"contact_force": np.zeros((steps, nc, 3)),
+                "in_contact": np.zeros((steps, nc), dtype=bool),
+                "slip": np.zeros((steps, nc)), "trunk": np.zeros((steps, 6))}
+    return log
+
+
+def _sensor_noise(s: Scenario, steps: int, k: int) -> np.ndarray | None:
+    """Gaussian measurement noise for every step (steps, 2k) [m, m/s], or None.
+
+    Drawn in one call: the same numbers, in the same order, as one draw per step."""
+    std = np.tile([s.noise.position_std, s.noise.velocity_std], k)
+    if not std.any():
+        return None
+    return np.random.default_rng(s.noise.seed).normal(0.0, 1.0, (steps, 2 * k)) * std
+
+
+def _plausible(error: np.ndarray, v: np.ndarray, tau: np.ndarray) -> bool:
+    """Tool error within DIVERGENCE_ERROR_M, every joint speed within DIVERGENCE_SPEED
+    and finite efforts (False for NaN anywhere). Scalar tests first: |v|^2 <= S^2 bounds
+    every |v_i| by S, so the elementwise test runs only when the norm test fails."""
+    if not error.dot(error) <= DIVERGENCE_ERROR_M ** 2:
+        return False
+    if not math.isfinite(tau.dot(tau)):
+        return False
+    return v.dot(v) <= DIVERGENCE_SPEED ** 2 or bool(np.max(np.abs(v)) <= DIVERGENCE_SPEED)
+
+
+def _contacts(plant, robot, kin, log: dict, i: int, trunk0: np.ndarray | None) -> str:
+    """Log the feet's contact report and the trunk pose at step i; why the robot fell
+    (a fall or a slip beyond SLIP_LIMIT_M), or ""."""
+    report = plant.contact_report()
+    log["contact_force"][i] = report.force
+    log["in_contact"][i] = report.in_contact
+    log["slip"][i] = report.slip
+    trunk = log["trunk"][i] = _trunk(kin)
+    fell = _fall(trunk, trunk0)
+    if not fell and report.slip.max() > SLIP_LIMIT_M:
+        foot = robot.contact_frames[int(report.slip.argmax())]
+        fell = f"{foot} slipped {1e3 * report.slip.max():.0f} mm: footing lost"
+    return fell
 
 
 def _trunk(kin) -> np.ndarray:

@@ -20,9 +20,12 @@ from robots.kinematics import Kinematics
 from robots.robot import Robot
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class AllocationResult:
     """Output of one allocation step.
+
+    Built every control tick, so a plain slotted dataclass (a frozen one costs about a
+    microsecond more per construction): treat it as read-only.
 
     Attributes:
         tau: efforts of the actuated joints, shape (na,) in ``robot.actuated`` order
@@ -96,7 +99,7 @@ class JacobianTranspose:
     def allocate(self, force: np.ndarray, kin: Kinematics) -> AllocationResult:
         """tau = S J^T F, then clipped to the limits."""
         jacobian = kin.task.jacobian
-        tau = jacobian.T @ force
+        tau = force.dot(jacobian)  # J^T F
         if self._selection is not None:
             tau = tau[self._selection]
         if self.effort_limit is None:

@@ -23,34 +23,40 @@ import numpy as np
 
 from l1.controller import L1AdaptiveController
 from l1.design import L1Design
+from robots.kinematics import interleave
 
 DRIVES = ("kg", "pd", "pd+kg")
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Reference:
     """The commanded end-effector motion at one instant.
+
+    Built every control tick, so a plain slotted dataclass (a frozen one costs about a
+    microsecond more per construction): treat it as read-only.
 
     Attributes:
         position: r, commanded position per task axis [m], world frame.
         velocity: rdot, commanded velocity per task axis [m/s].
+        pd: r_PD = [r_1, rdot_1, r_2, rdot_2, ...]; interleaved from ``position`` and
+            ``velocity`` when not given (a caller that already holds it passes it).
     """
 
     position: np.ndarray
     velocity: np.ndarray
+    pd: np.ndarray = None  # type: ignore[assignment]  # filled in __post_init__
 
-    @property
-    def pd(self) -> np.ndarray:
-        """r_PD = [r_1, rdot_1, r_2, rdot_2, ...]."""
-        out = np.empty(2 * len(self.position))
-        out[0::2] = self.position
-        out[1::2] = self.velocity
-        return out
+    def __post_init__(self) -> None:
+        if self.pd is None:
+            self.pd = interleave(self.position, self.velocity)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class TaskCommand:
     """Output of a task-space controller at one step.
+
+    Built every control tick, so a plain slotted dataclass (a frozen one costs about a
+    microsecond more per construction): treat it as read-only.
 
     Attributes:
         force: commanded end-effector force [N], world frame.
@@ -58,7 +64,11 @@ class TaskCommand:
     """
 
     force: np.ndarray
-    sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sigma: np.ndarray = field(default_factory=lambda: _NO_ESTIMATES)
+
+
+_NO_ESTIMATES = np.zeros(0)
+_NO_ESTIMATES.setflags(write=False)
 
 
 @runtime_checkable
@@ -93,7 +103,7 @@ class CartesianPD:
 
     def command(self, x: np.ndarray, reference: Reference) -> TaskCommand:
         """The PD force."""
-        return TaskCommand(force=self.k_pd @ (reference.pd - x))
+        return TaskCommand(force=self.k_pd.dot(reference.pd - x))
 
     def observe_applied(self, applied_force: np.ndarray) -> None:
         """Stateless: saturation has nothing to wind up."""
@@ -123,11 +133,11 @@ class L1Cartesian:
 
     def drive_term(self, x: np.ndarray, reference: Reference) -> np.ndarray:
         """The drive signal entering eta (eq. 14 / eq. 23)."""
-        out = np.zeros(self.design.m)
-        if "pd" in self.drive:
-            out += self.k_pd @ (reference.pd - x)
-        if "kg" in self.drive:
-            out += self._k_g @ reference.position
+        if self.drive == "pd":
+            return self.k_pd.dot(reference.pd - x)
+        out = self._k_g.dot(reference.position)
+        if self.drive == "pd+kg":
+            out = self.k_pd.dot(reference.pd - x) + out
         return out
 
     def command(self, x: np.ndarray, reference: Reference) -> TaskCommand:

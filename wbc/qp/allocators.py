@@ -26,6 +26,7 @@ force of the returned efforts, :func:`wbc.allocation.force_from_efforts`.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Sequence
 
@@ -35,6 +36,7 @@ from robots.kinematics import Kinematics, TaskKinematics
 from robots.robot import Robot
 from wbc.allocation import AllocationResult, force_from_efforts
 from wbc.qp.problem import QPFormulation, TickContext, VariableLayout
+from wbc.qp.realized_force import RealizedForceQP
 from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
 from wbc.qp.terms import (
     BlockTargetTask,
@@ -42,7 +44,6 @@ from wbc.qp.terms import (
     EffortBound,
     EndEffectorAccelerationTask,
     JointLimitAccelerationBound,
-    RealizedForceTask,
 )
 
 logger = logging.getLogger(__name__)
@@ -94,8 +95,7 @@ class QPAllocator:
 
     def efforts(self, x: np.ndarray) -> np.ndarray:
         """Actuated efforts tau (na,) from the QP solution x."""
-        assert self._form is not None
-        return x[self._form.layout.slice("tau")]
+        return x[self._tau_block]
 
     def blocks(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """The decision vector x split into its named blocks (e.g. ``"a"``, ``"tau"``)."""
@@ -127,8 +127,16 @@ class QPAllocator:
             raise ValueError(f"effort_limit needs {na} entries (one per actuated joint), "
                              f"got {limit.shape[0]}")
         self.limit = np.where(np.isfinite(limit), limit, np.inf)
+        # |tau| at or above this counts as saturated (a relative 1e-6 below the limit)
+        finite = np.isfinite(self.limit)
+        self._saturation_level = np.where(
+            finite, self.limit - 1e-6 * np.maximum(1.0, np.where(finite, self.limit, 1.0)),
+            np.inf)
+        self._full_actuation = sel.shape == (nv, nv) and np.array_equal(sel, np.eye(nv))
         self.robot = robot
         self._form = self.formulation(robot)
+        self._tau_block = self._form.layout.slice("tau") if any(
+            name == "tau" for name, _ in self._form.layout.blocks) else slice(0, 0)
         self._ctx = TickContext(robot=robot, kin=None,  # type: ignore[arg-type]
                                 force=np.zeros(robot.task_dim))
         self.solver.reset()
@@ -146,9 +154,9 @@ class QPAllocator:
         self.last_solution = None
         reason = ""
         try:
-            if not (np.isfinite(ctx.force).all() and np.isfinite(q).all()
-                    and np.isfinite(v).all() and np.isfinite(kin.task.jacobian).all()):
-                reason = "non-finite input"
+            if not math.isfinite(ctx.force.dot(ctx.force) + q.dot(q) + v.dot(v)
+                                 + np.add.reduce(kin.task.jacobian, axis=None)):
+                reason = "non-finite input"  # (one number: NaN and inf propagate into it)
             else:
                 start = time.perf_counter()
                 self.prepare(ctx)
@@ -169,17 +177,15 @@ class QPAllocator:
         if reason:
             return self._fallback(ctx, reason, result)
         assert result is not None
-        tau = np.clip(self.efforts(result.x), -self.limit, self.limit)
+        tau = np.minimum(np.maximum(self.efforts(result.x), -self.limit), self.limit)
         return self._result(kin.task, tau, result, fallback=False)
 
     # -- internals ----------------------------------------------------------------------
 
     def _result(self, kin: TaskKinematics, tau: np.ndarray, result: SolveResult | None,
                 fallback: bool, status: str | None = None) -> AllocationResult:
-        generalized = self.selection.T @ tau
-        finite = np.isfinite(self.limit)
-        margin = 1e-6 * np.maximum(1.0, self.limit[finite])
-        saturated = bool((np.abs(tau[finite]) >= self.limit[finite] - margin).any())
+        generalized = tau if self._full_actuation else self.selection.T.dot(tau)
+        saturated = bool((np.abs(tau) >= self._saturation_level).any())
         info = {
             "status": status if status is not None else (result.status if result else "none"),
             "iterations": result.iterations if result else -1,
@@ -196,10 +202,14 @@ class QPAllocator:
     def applied_force(self, kin: TaskKinematics, generalized: np.ndarray,
                       result: SolveResult | None, fallback: bool) -> np.ndarray:
         """The task force [N] the returned efforts realize (told to the L1 layer): the
-        least-squares F with J^T F = S^T tau (subclasses may define it otherwise)."""
-        if not np.isfinite(kin.jacobian).all():
+        least-squares F with J^T F = S^T tau, ``kin.force_map() @ S^T tau`` (an SVD
+        least-squares solve where J J^T is singular; subclasses may define it otherwise)."""
+        if fallback and not math.isfinite(np.add.reduce(kin.jacobian, axis=None)):
             return np.zeros(kin.jacobian.shape[0])
-        return force_from_efforts(kin.jacobian, generalized)
+        try:
+            return kin.force_map().dot(generalized)
+        except np.linalg.LinAlgError:
+            return force_from_efforts(kin.jacobian, generalized)
 
     def _fallback(self, ctx: TickContext, reason: str,
                   result: SolveResult | None) -> AllocationResult:
@@ -246,18 +256,15 @@ class QPForceAllocator(QPAllocator):
         self.regularization = float(regularization)
         self.force_weight = force_weight
 
-    def formulation(self, robot: Robot) -> QPFormulation:
-        """tau block; realized-force task, regularization to S J^T F, effort box."""
-        layout = VariableLayout((("tau", self.selection.shape[0]),))
-        tasks = [RealizedForceTask(layout, self.selection, robot.task_dim,
-                                   weight=self.force_weight),
-                 BlockTargetTask(layout, "tau", "tau_jt", self.regularization,
-                                 name="effort_regularization")]
-        return QPFormulation(layout, tasks, bounds=[EffortBound(layout, self.limit)])
+    def formulation(self, robot: Robot) -> RealizedForceQP:
+        """The realized-force task, the regularization to S J^T F and the effort box,
+        assembled by :class:`~wbc.qp.realized_force.RealizedForceQP`."""
+        return RealizedForceQP(self.selection, self.limit, self.regularization,
+                               self.force_weight, robot.task_dim)
 
     def prepare(self, ctx: TickContext) -> None:
         """tau_jt = S J^T F, the paper's efforts."""
-        ctx.extras["tau_jt"] = self.selection @ (ctx.task.jacobian.T @ ctx.force)
+        ctx.extras["tau_jt"] = self._form.efforts_for(ctx)
 
 
 class QPDynamicsAllocator(QPAllocator):

@@ -27,6 +27,7 @@ formulation only stacks; the solver (``wbc.qp.solvers``) only solves.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -119,6 +120,8 @@ class Task(Protocol):
         name: label used in error messages.
         dim: number of rows of A (fixed for the life of the formulation).
         weight: scalar or per-row weights (dim,), >= 0 [1 / unit of b squared].
+        fixed_matrix: optional; True when A is the same at every tick (only b moves):
+            the formulation then computes its Hessian share once.
     """
 
     name: str
@@ -158,7 +161,8 @@ class Inequality(Protocol):
 class Bound(Protocol):
     """Box ``lb <= x[indices] <= ub`` on some decision entries (+-inf allowed).
 
-    Several bounds on the same entry intersect (the tightest one wins).
+    Several bounds on the same entry intersect (the tightest one wins). A bound with an
+    attribute ``fixed = True`` returns the same (lb, ub) at every tick and is applied once.
     """
 
     name: str
@@ -186,13 +190,22 @@ class DenseQP:
     lb: np.ndarray
     ub: np.ndarray
     constant: float = 0.0
+    _blocks: tuple[np.ndarray, ...] | None = field(default=None, repr=False, compare=False)
 
     @classmethod
     def zeros(cls, n: int, n_eq: int, n_in: int) -> DenseQP:
-        """Buffers for n variables, n_eq equalities and n_in inequalities."""
-        return cls(H=np.zeros((n, n)), g=np.zeros(n), A=np.zeros((n_eq, n)), b=np.zeros(n_eq),
-                   C=np.zeros((n_in, n)), l=np.full(n_in, -np.inf), u=np.full(n_in, np.inf),
-                   lb=np.full(n, -np.inf), ub=np.full(n, np.inf))
+        """Buffers for n variables, n_eq equalities and n_in inequalities.
+
+        The matrices and right-hand sides are views into one contiguous block, the lower
+        and the upper bounds into two more, so that :meth:`is_finite` is three sums."""
+        sizes = [n * n, n, n_eq * n, n_eq, n_in * n]
+        data = np.zeros(sum(sizes))
+        h, g, a, b, c = np.split(data, np.cumsum(sizes)[:-1])
+        lower, upper = np.full(n_in + n, -np.inf), np.full(n_in + n, np.inf)
+        qp = cls(H=h.reshape(n, n), g=g, A=a.reshape(n_eq, n), b=b, C=c.reshape(n_in, n),
+                 l=lower[:n_in], u=upper[:n_in], lb=lower[n_in:], ub=upper[n_in:])
+        qp._blocks = (data, lower, upper)
+        return qp
 
     @property
     def n(self) -> int:
@@ -211,29 +224,35 @@ class DenseQP:
 
     def objective(self, x: np.ndarray) -> float:
         """Task cost at x: 1/2 x^T H x + g^T x + constant (= sum of weighted residuals)."""
-        return float(0.5 * x @ self.H @ x + self.g @ x + self.constant)
+        return float(0.5 * x.dot(self.H).dot(x) + self.g.dot(x) + self.constant)
 
     def is_finite(self) -> bool:
         """False when a matrix or right-hand side holds NaN or inf, or a bound holds NaN.
 
-        Uses sums (one reduction per array): an overflowing sum of huge entries (> 1e308)
-        also counts as not finite, which is what a solver would make of it too.
+        Uses sums (one reduction per contiguous block of :meth:`zeros`, else per array): an
+        overflowing sum of huge entries (> 1e308) also counts as not finite, which is what a
+        solver would make of it too.
         """
-        data = self.H.sum() + self.g.sum() + self.A.sum() + self.b.sum() + self.C.sum()
-        lower = self.l.sum() + self.lb.sum()  # -inf is allowed, NaN is not
-        upper = self.u.sum() + self.ub.sum()
-        return bool(np.isfinite(data) and not np.isnan(lower) and not np.isnan(upper))
+        if self._blocks is not None:
+            add = np.add.reduce
+            data, lower, upper = (add(self._blocks[0]), add(self._blocks[1]),
+                                  add(self._blocks[2]))
+        else:
+            data = self.H.sum() + self.g.sum() + self.A.sum() + self.b.sum() + self.C.sum()
+            lower = self.l.sum() + self.lb.sum()  # -inf is allowed, NaN is not
+            upper = self.u.sum() + self.ub.sum()
+        return math.isfinite(data) and not math.isnan(lower) and not math.isnan(upper)
 
     def max_violation(self, x: np.ndarray) -> float:
         """Largest constraint violation at x (equality residual, inequality and box excess)."""
         worst = 0.0
-        if self.n_eq:
+        if self.b.shape[0]:
             worst = max(worst, float(np.abs(self.A @ x - self.b).max()))
-        if self.n_in:
+        if self.l.shape[0]:
             cx = self.C @ x
             worst = max(worst, float(np.maximum(self.l - cx, cx - self.u).max()))
-        if self.n:
-            worst = max(worst, float(np.maximum(self.lb - x, x - self.ub).max()))
+        if self.g.shape[0]:
+            worst = max(worst, float((self.lb - x).max()), float((x - self.ub).max()))
         return max(worst, 0.0)
 
 
@@ -280,22 +299,30 @@ class QPFormulation:
                 raise ValueError(f"task {t.name!r}: weights must be finite and >= 0, got {w}")
 
     def build(self, ctx: TickContext) -> DenseQP:
-        """Evaluate every term at ``ctx`` and write the QP into the preallocated buffers."""
+        """Evaluate every term at ``ctx`` and write the QP into the preallocated buffers.
+
+        On the first call the fixed parts (the Hessian share of ``fixed_matrix`` tasks,
+        the box of ``fixed`` bounds) are computed and kept; later calls start from them."""
         qp, n = self.qp, self.qp.n
-        check = _check if not self._checked else _skip
-        qp.H.fill(0.0)
+        first = not self._checked
+        check = _check if first else _skip
+        if first:
+            self._prepare_fixed(ctx)
+        qp.H[:] = self._fixed_hessian
         qp.g.fill(0.0)
         constant = 0.0
-        for task, w, wa in zip(self.tasks, self._weights, self._weighted, strict=True):
+        for task, w, wa, fixed in zip(self.tasks, self._weights, self._weighted,
+                                      self._fixed_tasks, strict=True):
             a_mat, b_vec = task.residual(ctx)
             check(task.name, "A", a_mat, (task.dim, n))
             check(task.name, "b", b_vec, (task.dim,))
-            np.multiply(a_mat, w[:, None], out=wa)
-            np.matmul(a_mat.T, wa, out=self._hess)
-            qp.H += self._hess
+            if not fixed:
+                np.multiply(a_mat, w[:, None], out=wa)
+                np.matmul(a_mat.T, wa, out=self._hess)
+                qp.H += self._hess
             np.matmul(b_vec, wa, out=self._grad)
             qp.g -= self._grad
-            constant += float(b_vec @ (w * b_vec))
+            constant += float(b_vec.dot(w * b_vec))
         qp.H *= 2.0
         qp.g *= 2.0
         qp.constant = constant
@@ -317,18 +344,41 @@ class QPFormulation:
             qp.l[row:row + ineq.dim] = lo
             qp.u[row:row + ineq.dim] = hi
             row += ineq.dim
-        qp.lb.fill(-np.inf)
-        qp.ub.fill(np.inf)
-        for bound in self.bounds:
-            lo, hi = bound.bounds(ctx)
-            size = (len(bound.indices),)
-            check(bound.name, "lb", lo, size)
-            check(bound.name, "ub", hi, size)
-            idx = bound.indices
-            qp.lb[idx] = np.maximum(qp.lb[idx], lo)
-            qp.ub[idx] = np.minimum(qp.ub[idx], hi)
+        if self._moving_bounds or first:
+            qp.lb[:], qp.ub[:] = self._fixed_box
+            for bound in self._moving_bounds:
+                self._apply(bound, bound.bounds(ctx), check)
         self._checked = True
         return qp
+
+    def _prepare_fixed(self, ctx: TickContext) -> None:
+        """The Hessian share of fixed-matrix tasks and the box of fixed bounds, once."""
+        n = self.qp.n
+        self._fixed_tasks = [bool(getattr(t, "fixed_matrix", False)) for t in self.tasks]
+        self._fixed_hessian = np.zeros((n, n))
+        for task, w, wa, fixed in zip(self.tasks, self._weights, self._weighted,
+                                      self._fixed_tasks, strict=True):
+            if fixed:
+                a_mat, _ = task.residual(ctx)
+                _check(task.name, "A", a_mat, (task.dim, n))
+                np.multiply(a_mat, w[:, None], out=wa)  # kept: g uses it every tick
+                self._fixed_hessian += a_mat.T @ wa
+        self.qp.lb.fill(-np.inf)
+        self.qp.ub.fill(np.inf)
+        fixed_bounds = [b for b in self.bounds if getattr(b, "fixed", False)]
+        self._moving_bounds = [b for b in self.bounds if not getattr(b, "fixed", False)]
+        for bound in fixed_bounds:
+            self._apply(bound, bound.bounds(ctx), _check)
+        self._fixed_box = (self.qp.lb.copy(), self.qp.ub.copy())
+
+    def _apply(self, bound: Bound, box: tuple[np.ndarray, np.ndarray], check) -> None:
+        lo, hi = box
+        size = (len(bound.indices),)
+        check(bound.name, "lb", lo, size)
+        check(bound.name, "ub", hi, size)
+        idx, qp = bound.indices, self.qp
+        qp.lb[idx] = np.maximum(qp.lb[idx], lo)
+        qp.ub[idx] = np.minimum(qp.ub[idx], hi)
 
 
 def _skip(term: str, what: str, array: np.ndarray, shape: tuple[int, ...]) -> None:

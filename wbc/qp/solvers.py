@@ -24,6 +24,7 @@ cost at the returned x (same definition for every backend).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -44,9 +45,9 @@ _QPSOLVERS_OPTIONS: dict[str, dict[str, Any]] = {
 }
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class SolveResult:
-    """Outcome of one QP solve.
+    """Outcome of one QP solve (built every tick: treat it as read-only).
 
     Attributes:
         x: primal solution (NaN-filled when nothing usable came back).
@@ -111,7 +112,7 @@ def make_solver(name: str) -> QPSolver:
 
 
 def _objective(qp: DenseQP, x: np.ndarray) -> float:
-    return qp.objective(x) if np.isfinite(x).all() else float("nan")
+    return qp.objective(x) if math.isfinite(x.sum()) else float("nan")
 
 
 class ProxsuiteSolver:
@@ -158,14 +159,14 @@ class ProxsuiteSolver:
 
     def solve(self, qp: DenseQP) -> SolveResult:
         """``init`` (first tick or after a failure) or ``update``, then ``solve``."""
-        dims = (qp.n, qp.n_eq, qp.n_in)
-        eq = (qp.A, qp.b) if qp.n_eq else (None, None)
-        ineq = (qp.C, qp.l, qp.u) if qp.n_in else (None, None, None)
+        n_eq, n_in = qp.b.shape[0], qp.l.shape[0]
+        eq = (qp.A, qp.b) if n_eq else (None, None)
+        ineq = (qp.C, qp.l, qp.u) if n_in else (None, None, None)
         start = time.perf_counter()
         try:
-            if self._solver is None or self._dims != dims:
+            if self._solver is None or self._dims != (qp.g.shape[0], n_eq, n_in):
                 self._solver = self._create(qp)
-                self._dims = dims
+                self._dims = (qp.g.shape[0], n_eq, n_in)
                 self._solver.init(qp.H, qp.g, *eq, *ineq, qp.lb, qp.ub)
             else:
                 self._solver.update(qp.H, qp.g, *eq, *ineq, qp.lb, qp.ub)
@@ -176,13 +177,15 @@ class ProxsuiteSolver:
                                time.perf_counter() - start, float("nan"))
         elapsed = time.perf_counter() - start
         results = self._solver.results
-        x = np.array(results.x, dtype=float)
-        status = results.info.status
-        ok = status == self._proxqp.QPSolverOutput.PROXQP_SOLVED and bool(np.isfinite(x).all())
+        x = results.x.copy()
+        info = results.info
+        status = info.status
+        finite = math.isfinite(np.add.reduce(x))
+        ok = finite and status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
         if not ok:
             self.reset()  # never warm start from a failed result
-        return SolveResult(x, ok, status.name, int(results.info.iter), elapsed,
-                           _objective(qp, x))
+        return SolveResult(x, ok, status.name, info.iter, elapsed,
+                           qp.objective(x) if finite else float("nan"))
 
 
 class QpsolversSolver:

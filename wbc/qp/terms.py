@@ -33,6 +33,7 @@ class BlockTargetTask:
         self.dim = self.block.stop - self.block.start
         self.name = name or f"{block}->{key}"
         self.weight = weight
+        self.fixed_matrix = True  # A only selects the block
         self._a = np.zeros((self.dim, layout.size))
         self._a[:, self.block] = np.eye(self.dim)
 
@@ -65,10 +66,10 @@ class RealizedForceTask:
 
     def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
         """A = P S^T on the effort block, b = P J^T F."""
-        jac = ctx.task.jacobian
-        p_map = np.linalg.solve(jac @ jac.T, jac)
-        self._a[:, self._block] = p_map @ self.selection.T
-        return self._a, p_map @ (jac.T @ ctx.force)
+        task = ctx.task
+        p_map = task.force_map()
+        self._a[:, self._block] = p_map.dot(self.selection.T)
+        return self._a, p_map.dot(ctx.force.dot(task.jacobian))
 
 
 class EndEffectorAccelerationTask:
@@ -128,6 +129,7 @@ class EffortBound:
     def __init__(self, layout: VariableLayout, limit: np.ndarray, block: str = "tau",
                  name: str = "effort_limit") -> None:
         self.name = name
+        self.fixed = True  # the same box at every tick
         self.indices = layout.indices(block)
         self._ub = np.broadcast_to(np.asarray(limit, float), self.indices.shape).copy()
         self._lb = -self._ub

@@ -1,0 +1,73 @@
+"""The ``qp_force`` problem written directly: two least-squares terms and a box.
+
+:class:`RealizedForceQP` is the formulation of :class:`~wbc.qp.allocators.QPForceAllocator`
+on the effort vector tau (na)::
+
+    min_tau  ||A tau - b||^2_W + r ||tau - tau_jt||^2      s.t.  -limit <= tau <= limit
+
+    A = P S^T,  b = P J^T F,  tau_jt = S J^T F,  P = (J J^T)^-1 J  (TaskKinematics.force_map)
+
+so, in the :class:`~wbc.qp.problem.DenseQP` convention (1/2 x^T H x + g^T x + constant),
+
+    H = 2 (A^T W A + r I),   g = -2 (A^T W b + r tau_jt),   constant = b^T W b + r |tau_jt|^2.
+
+It is the same problem as stacking :class:`~wbc.qp.terms.RealizedForceTask`,
+:class:`~wbc.qp.terms.BlockTargetTask` and :class:`~wbc.qp.terms.EffortBound` in a
+:class:`~wbc.qp.problem.QPFormulation` (a test checks H, g and the constant against that
+stack), written out because it runs every control tick: the generic stacking costs about
+twenty small numpy calls more per tick than these formulas.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wbc.qp.problem import DenseQP, TickContext, VariableLayout
+
+
+class RealizedForceQP:
+    """H, g and the box of ``qp_force`` at each tick (see the module docstring).
+
+    Args:
+        selection: S (na, nv); generalized efforts are S^T tau.
+        limit: |tau| limits (na,) [N or N m], inf where unlimited.
+        regularization: r [1 / (N or N m)^2].
+        force_weight: W, scalar or per task axis (k,) [1/N^2].
+        task_dim: k.
+    """
+
+    def __init__(self, selection: np.ndarray, limit: np.ndarray, regularization: float,
+                 force_weight: float | np.ndarray, task_dim: int) -> None:
+        na, nv = selection.shape
+        self.layout = VariableLayout((("tau", na),))
+        self.selection = selection
+        self._full_actuation = na == nv and np.array_equal(selection, np.eye(nv))
+        self.regularization = float(regularization)
+        weight = np.broadcast_to(np.asarray(force_weight, float), (task_dim,)).copy()
+        if (weight < 0).any() or not np.isfinite(weight).all():
+            raise ValueError(f"force_weight must be finite and >= 0, got {force_weight!r}")
+        self._weight = weight[:, None]
+        self._reg_hessian = 2.0 * self.regularization * np.eye(na)
+        self.qp = DenseQP.zeros(na, 0, 0)
+        self.qp.lb[:], self.qp.ub[:] = -limit, limit
+        self._weighted = np.zeros((task_dim, na))  # W A
+
+    def efforts_for(self, ctx: TickContext) -> np.ndarray:
+        """tau_jt = S J^T F [N, N m], the paper's efforts (the regularization target)."""
+        tau_jt = ctx.force.dot(ctx.task.jacobian)
+        return tau_jt if self._full_actuation else self.selection.dot(tau_jt)
+
+    def build(self, ctx: TickContext) -> DenseQP:
+        """Write H, g and the constant of this tick (the box is fixed)."""
+        qp, task, r = self.qp, ctx.task, self.regularization
+        p_map = task.force_map()
+        a_mat = p_map if self._full_actuation else p_map.dot(self.selection.T)
+        b_vec = p_map.dot(ctx.force.dot(task.jacobian))
+        tau_jt = ctx.extras["tau_jt"]
+        weighted = np.multiply(a_mat, self._weight, out=self._weighted)
+        np.dot(a_mat.T, weighted, out=qp.H)
+        qp.H *= 2.0
+        qp.H += self._reg_hessian
+        np.multiply(b_vec.dot(weighted) + r * tau_jt, -2.0, out=qp.g)
+        qp.constant = float(b_vec.dot(self._weight[:, 0] * b_vec) + r * tau_jt.dot(tau_jt))
+        return qp
