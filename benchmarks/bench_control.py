@@ -1,12 +1,19 @@
-"""Control-step and scenario timing (median of repeated runs, printed as a table).
+"""One 10 s paper run against the tight Python floor, and each allocator against jt.
 
-    python benchmarks/bench_control.py [--repeats 5]
+    python benchmarks/bench_control.py [--repeats 7]
 
-* control step: one call of the task-space controller plus the J^T allocation,
-  with the controller's Pinocchio kinematics at the measured state (what runs at 1 kHz
-  on a robot), median over 10,000 steps along a real rollout;
-* scenario: wall time of one 10 s paper scenario (10,000 control steps, RK4 plant at
-  2 kHz) and its real-time factor (simulated seconds per wall second).
+Runs ``paper-fig4`` (10,000 control ticks at 1 kHz, RK4 plant at 2 kHz) through
+:func:`scenarios.runner.simulate`, and the tight loop of ``benchmarks/floor.py`` (the same
+Pinocchio calls with preallocated buffers and nothing else; it reproduces simulate's
+trajectory, which is checked first). All variants run interleaved in one process, repeat
+after repeat, so that a slow phase of the machine hits all of them; the table gives the
+median wall time and two ratios:
+
+* ``/ floor``: our run over the floor loop of the same controller (1.0 = no overhead);
+* ``/ l1pd``: an allocator's run over the same controller with jt (the cost of the QP).
+
+A last column gives the median control step (kinematics + controller + allocation,
+the plant excluded) along the run [us].
 """
 
 from __future__ import annotations
@@ -14,59 +21,74 @@ from __future__ import annotations
 import argparse
 import platform
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from scenarios import build
-from scenarios.build import load_scenario
-from scenarios.runner import simulate
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from floor import check_against, floor_run  # noqa: E402
+
+from scenarios import build  # noqa: E402
+from scenarios.build import load_scenario  # noqa: E402
+from scenarios.config import split_controller_spec  # noqa: E402
+from scenarios.runner import simulate  # noqa: E402
+
+RUNS = ("pd", "l1pd", "l1pd@qp_force", "l1pd@qp_dynamics")
 
 
-def control_step_us(controller: str, steps: int = 10_000) -> float:
-    """Median time of kinematics + controller + allocation for one step [us]."""
-    s = load_scenario("paper-fig4")
-    log = simulate(s, controller)
+def control_step_us(s, spec: str, log, ticks: int = 3000) -> float:
+    """Median time of kinematics + controller + allocation along ``log`` [us]."""
+    name, allocator_name = split_controller_spec(spec)
     robot = build.controller_robot(s)
-    ctrl = build.task_controller(controller, s)
-    alloc = build.allocator(s)
+    ctrl = build.task_controller(name, s)
+    alloc = build.allocator(s, allocator_name)
     alloc.reset(robot)
     reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
     ctrl.reset(log.X[0])
-    times = np.empty(steps)
-    for i in range(steps):
-        q, v, t = log.q[i], log.v[i], log.t[i]
+    times = np.empty(ticks)
+    for i in range(ticks):
+        ref = reference(log.t[i])
         start = time.perf_counter()
-        kin = robot.kinematics(q, v)
-        cmd = ctrl.command(kin.task.state, reference(t))
+        kin = robot.kinematics(log.q[i], log.v[i])
+        cmd = ctrl.command(kin.task.state, ref)
         result = alloc.allocate(cmd.force, kin)
         ctrl.observe_applied(result.applied_force)
         times[i] = time.perf_counter() - start
     return float(np.median(times) * 1e6)
 
 
-def scenario_seconds(controller: str, repeats: int) -> float:
-    """Median wall time of one 10 s paper-fig4 run [s]."""
-    s = load_scenario("paper-fig4")
-    walls = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        simulate(s, controller)
-        walls.append(time.perf_counter() - start)
-    return statistics.median(walls)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
-    print(f"python {platform.python_version()}, {platform.machine()}, "
-          f"median of {args.repeats} runs")
-    print(f"{'controller':10s} {'step [us]':>10s} {'10 s run [s]':>13s} {'real-time x':>12s}")
+    s = load_scenario("paper-fig4")
     for name in ("pd", "l1pd"):
-        step = statistics.median(control_step_us(name) for _ in range(args.repeats))
-        wall = scenario_seconds(name, args.repeats)
-        print(f"{name:10s} {step:10.1f} {wall:13.2f} {10.0 / wall:12.1f}")
+        check_against(s, name, simulate(s, name))
+    walls: dict[str, list[float]] = {}
+    for _ in range(args.repeats):
+        for spec in RUNS:
+            if spec in ("pd", "l1pd"):
+                start = time.perf_counter()
+                floor_run(s, spec)
+                walls.setdefault(f"floor {spec}", []).append(time.perf_counter() - start)
+            start = time.perf_counter()
+            log = simulate(s, spec)
+            walls.setdefault(spec, []).append(time.perf_counter() - start)
+    median = {k: statistics.median(v) for k, v in walls.items()}
+    print(f"paper-fig4, 10 s; python {platform.python_version()}, {platform.machine()}; "
+          f"median of {args.repeats} interleaved runs")
+    print("| run | 10 s run [s] | / floor | / l1pd | control step [us] |")
+    print("|---|---|---|---|---|")
+    for spec in ("floor pd", "floor l1pd", *RUNS):
+        floor = median.get(f"floor {spec}")
+        vs_floor = f"{median[spec] / floor:.2f}" if floor else ""
+        vs_l1pd = f"{median[spec] / median['l1pd']:.2f}" if "@" in spec else ""
+        step = "" if spec.startswith("floor") else \
+            f"{control_step_us(s, spec, simulate(s, spec)):.1f}"
+        print(f"| {spec} | {median[spec]:.3f} | {vs_floor} | {vs_l1pd} | {step} |")
 
 
 if __name__ == "__main__":

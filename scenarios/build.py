@@ -216,22 +216,30 @@ def filter_bandwidth(s: Scenario) -> float:
 
 
 def l1_design(s: Scenario) -> L1Design:
-    """The L1 design of the scenario: the paper's structure on every task axis."""
+    """The L1 design of the scenario: the paper's structure on every task axis (built once
+    per distinct set of design numbers; designs are immutable)."""
     cfg = s.controller.l1
-    d = integrator_filter() if cfg.filter == "integrator" else second_order_filter(
-        filter_bandwidth(s))
+    bandwidth = filter_bandwidth(s) if cfg.filter != "integrator" else None
     try:
-        return cartesian_design(
-            s.controller.expected_mass, axes=task_dim(s),
-            a_m_block=np.asarray(cfg.a_m_block, float), k=cfg.k, d=d,
-            adaptation_period=cfg.adaptation_period,
-            control_period=s.controller.control_period, use_eta2m=cfg.eta2m)
+        return _l1_design(s.controller.expected_mass, task_dim(s),
+                          tuple(map(tuple, cfg.a_m_block)), cfg.k, cfg.filter, bandwidth,
+                          cfg.adaptation_period, s.controller.control_period, cfg.eta2m)
     except L1DesignError as exc:  # name the key the user set, not the internal matrix
         key = _DESIGN_KEYS.get(exc.key)
         if key is None:
             raise
         raise ScenarioError(key, value_at(s, key), exc.reason.replace(
             "all eigenvalues", "every eigenvalue of A_m = blockdiag(a_m_block, ...)")) from None
+
+
+@lru_cache(maxsize=64)
+def _l1_design(expected_mass: float, axes: int, a_m_block: tuple, k: float, filter_kind: str,
+               bandwidth: float | None, adaptation_period: float, control_period: float,
+               eta2m: bool) -> L1Design:
+    d = integrator_filter() if filter_kind == "integrator" else second_order_filter(bandwidth)
+    return cartesian_design(expected_mass, axes=axes, a_m_block=np.asarray(a_m_block, float),
+                            k=k, d=d, adaptation_period=adaptation_period,
+                            control_period=control_period, use_eta2m=eta2m)
 
 
 _DESIGN_KEYS = {"a_m": "controller.l1.a_m_block", "expected_mass": "controller.expected_mass",

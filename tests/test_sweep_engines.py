@@ -150,8 +150,11 @@ def test_killed_sweep_resumes_with_every_row_exactly_once(tmp_path):
                     '[set]\nduration = 1.5\n[[axis]]\nkey = "plant.object_mass"\n'
                     'start = 2.5\nstop = 20.0\nnum = 10\n')
     out = tmp_path / "out"
+    # per case, so that rows land one part at a time (a batch lands all its rows at once);
+    # the resume below runs batched
     proc = subprocess.Popen([sys.executable, "-m", "scenarios", "sweep", str(path), "--out",
-                             str(out), "--workers", "2", "--no-progress"], cwd=ROOT,
+                             str(out), "--workers", "2", "--no-progress", "--per-case"],
+                            cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     try:

@@ -40,6 +40,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument("--resume", action="store_true",
                        help="run only the rows missing from --out")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.add_argument("--per-case", action="store_true",
+                       help="run every row on its own (the reference path) instead of "
+                            "stepping the planar robot's pd/l1 rows together")
 
     plot = sub.add_parser("sweep-plot", help="heatmaps / curves of a sweep's metric (PNG)")
     plot.add_argument("dir", type=Path, help="a sweep's output folder")
@@ -66,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
           f"controllers = {n_rows} runs -> {out}/", flush=True)
     summary = run_sweep(sweep, out, engine=args.engine, workers=args.workers,
                         scheduler=args.scheduler, resume=args.resume,
-                        progress=False if args.no_progress else None)
+                        progress=False if args.no_progress else None,
+                        batch=not args.per_case)
     frame = read_results(out)
     counts = frame["status"].value_counts().to_dict() if len(frame) else {}
     print(f"ran {summary.computed} runs in {summary.wall_s:.1f} s "

@@ -37,7 +37,7 @@ from scenarios.config import Scenario
 from scenarios.schema import ScenarioError
 from scenarios.sweep import lifeline, store
 from scenarios.sweep.spec import Sweep
-from scenarios.sweep.worker import column_value, run_row
+from scenarios.sweep.worker import column_value, run_batch, run_row
 
 ENGINES = ("local", "dask")
 CONNECT_TIMEOUT_S = 5.0
@@ -47,6 +47,10 @@ MAX_WORKER_DEATHS = 2
 PRELOAD = ["scenarios.sweep._forkserver_guard", "scenarios.sweep.worker", "scenarios.runner",
            "scenarios.metrics"]
 """Modules the forkserver imports once; the guard first (it ties the forkserver's life to ours)."""
+BATCH_CASES = 64
+"""At most this many cases step in one batch (memory: about 3 MB per 10 s case)."""
+MIN_BATCH_CASES = 8
+"""Batches are not split below this size to give every worker one."""
 STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP")
                      if hasattr(signal, name))
 """Signals that stop a running sweep cleanly (the pool first), exit status 128 + signal."""
@@ -80,6 +84,25 @@ class Task:
                 "status": "error", "error": message, "wall_time_s": float("nan")}
 
 
+@dataclass(frozen=True)
+class BatchTask:
+    """Rows of one controller on cases that step together (:mod:`scenarios.batch`).
+
+    ``run`` returns their rows; if the batch fails (an exception, or it overruns the sum
+    of its rows' time limits) its rows are run one by one instead, each with its own limit,
+    so a failing case is charged to itself alone."""
+
+    tasks: tuple[Task, ...]
+
+    def run(self) -> list[dict[str, Any]]:
+        first = self.tasks[0]
+        try:
+            return run_batch([(t.case_id, t.params, t.scenario) for t in self.tasks],
+                             first.controller, sum(t.timeout_s for t in self.tasks))
+        except Exception:  # noqa: BLE001 - CaseTimeout included: the per-case path decides
+            return [task.run() for task in self.tasks]
+
+
 @dataclass
 class Summary:
     """What a run did: rows computed now, skipped (already done), counts by status, wall [s]."""
@@ -101,10 +124,40 @@ def pending_tasks(sweep: Sweep, done: set[tuple[str, str]]) -> list[Task]:
             if (c.case_id, name) not in done]
 
 
+def plan(tasks: list[Task], workers: int) -> list[Task | BatchTask]:
+    """Group the rows that can step together (:func:`scenarios.batch.batch_key`) into
+    batches of at most ``BATCH_CASES``, split so that ``workers`` processes all get one
+    when there are enough rows; the others stay single rows (QP allocators, URDF robots)."""
+    from scenarios.batch import batch_key, batch_reason
+
+    groups: dict[tuple, list[Task]] = {}
+    single: list[Task | BatchTask] = []
+    for task in tasks:
+        if batch_reason(task.scenario, task.controller):
+            single.append(task)
+        else:
+            groups.setdefault(batch_key(task.scenario, task.controller), []).append(task)
+    batchable = sum(len(g) for g in groups.values())
+    size = min(BATCH_CASES, max(MIN_BATCH_CASES, -(-batchable // max(workers, 1))))
+    units: list[Task | BatchTask] = []
+    for group in groups.values():
+        for start in range(0, len(group), size):
+            chunk = group[start:start + size]
+            units.append(BatchTask(tuple(chunk)) if len(chunk) > 1 else chunk[0])
+    return units + single
+
+
+def _rows_of(unit: Task | BatchTask) -> list[Task]:
+    return list(unit.tasks) if isinstance(unit, BatchTask) else [unit]
+
+
 def run_sweep(sweep: Sweep, out: Path, *, engine: str = "local", workers: int | None = None,
               scheduler: str | None = None, resume: bool = False,
-              progress: bool | None = None) -> Summary:
-    """Run the rows of ``sweep`` missing from ``out`` and compact the results."""
+              progress: bool | None = None, batch: bool = True) -> Summary:
+    """Run the rows of ``sweep`` missing from ``out`` and compact the results.
+
+    ``batch``: step the rows that allow it together (:func:`plan`); False runs every row
+    on its own (the reference path; the rows are the same to rounding)."""
     if engine not in ENGINES:
         raise ScenarioError("--engine", engine, f"must be one of {ENGINES}")
     if workers is not None and workers < 1:
@@ -112,17 +165,20 @@ def run_sweep(sweep: Sweep, out: Path, *, engine: str = "local", workers: int | 
     client = _connect(scheduler) if engine == "dask" else None
     try:
         with store.lock(Path(out)):
-            return _run_locked(sweep, Path(out), client, workers, resume, progress)
+            return _run_locked(sweep, Path(out), client, workers, resume, progress, batch)
     finally:
         if client is not None:
             client.close()
 
 
 def _run_locked(sweep: Sweep, out: Path, client, workers: int | None, resume: bool,
-                progress: bool | None) -> Summary:
+                progress: bool | None, batch: bool) -> Summary:
     """:func:`run_sweep` once ``out`` is locked."""
     done = store.prepare(out, sweep, resume)
     tasks = pending_tasks(sweep, done)
+    workers = workers or os.cpu_count() or 1
+    units = plan(tasks, workers if client is None else _cluster_size(client)) if batch \
+        else list(tasks)
     summary = Summary(skipped=len(done))
     writer = store.PartWriter(out, sweep.digest)
     bar = tqdm(total=len(tasks) + len(done), initial=len(done), unit="run", desc=sweep.name,
@@ -141,10 +197,9 @@ def _run_locked(sweep: Sweep, out: Path, client, workers: int | None, resume: bo
     try:
         with _stop_signals_raise():
             if client is None:
-                _run_local(tasks, workers or os.cpu_count() or 1, record,
-                           str(out / store.WORKER_LOG))
+                _run_local(units, workers, record, str(out / store.WORKER_LOG))
             else:
-                _run_dask(client, tasks, record)
+                _run_dask(client, units, record)
     except SweepTerminated as exc:
         bar.close()
         print(f"l1wbc: {signal.Signals(exc.signum).name}: sweep stopped; the "
@@ -203,7 +258,8 @@ def _pool(workers: int, log_path: str | None = None) -> ProcessPoolExecutor:
                                initargs=(os.getpid(), log_path))
 
 
-def _run_local(tasks: list[Task], workers: int, record: Callable[[list[dict[str, Any]]], None],
+def _run_local(tasks: list[Task | BatchTask], workers: int,
+               record: Callable[[list[dict[str, Any]]], None],
                log_path: str | None = None) -> None:
     """Run ``tasks`` on ``workers`` processes, at most ``workers + 1`` in flight.
 
@@ -212,13 +268,14 @@ def _run_local(tasks: list[Task], workers: int, record: Callable[[list[dict[str,
     suspects, run one at a time on a fresh pool until each has finished or one dies alone
     in flight, which is the culprit and the only row charged a death. A culprit charged
     MAX_WORKER_DEATHS deaths becomes an ``"error"`` row and the remaining suspects return
-    to the parallel queue (any of them may still be a culprit: it is isolated again).
+    to the parallel queue (any of them may still be a culprit: it is isolated again). A
+    batch lost with a pool is split into its rows, which become suspects.
     """
-    pending = deque(tasks)
+    pending: deque[Task | BatchTask] = deque(tasks)
     suspects: deque[Task] = deque()  # lost with a broken pool; run alone
     deaths: Counter = Counter()
     pool = _pool(workers, log_path)
-    in_flight: dict[Future, Task] = {}
+    in_flight: dict[Future, Task | BatchTask] = {}
     try:
         while pending or suspects or in_flight:
             if suspects:
@@ -232,15 +289,18 @@ def _run_local(tasks: list[Task], workers: int, record: Callable[[list[dict[str,
             finished, _ = wait(in_flight, timeout=1.0, return_when=FIRST_COMPLETED)
             rows, lost = [], []
             for future in finished:
-                task = in_flight.pop(future)
+                unit = in_flight.pop(future)
                 try:
-                    rows.append(future.result())
+                    result = future.result()
+                    rows.extend(result if isinstance(unit, BatchTask) else [result])
                 except BrokenProcessPool:
-                    lost.append(task)
+                    lost.extend(_rows_of(unit))
                 except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
-                    rows.append(task.error_row(f"{type(exc).__name__}: {exc}"))
+                    rows.extend(t.error_row(f"{type(exc).__name__}: {exc}")
+                                for t in _rows_of(unit))
             if lost:  # a worker died: every row in flight is gone with the pool
-                lost.extend(in_flight.values())
+                for unit in in_flight.values():
+                    lost.extend(_rows_of(unit))
                 in_flight.clear()
                 _stop(pool)
                 pool = _pool(workers, log_path)
@@ -293,18 +353,31 @@ def _connect(address: str | None):
                             f"{CONNECT_TIMEOUT_S:g} s ({reason})") from None
 
 
-def _run_dask(client, tasks: list[Task], record) -> None:
+def _cluster_size(client) -> int:
+    """Worker threads of the cluster (at least 1)."""
+    try:
+        return max(1, sum(client.nthreads().values()))
+    except Exception:  # noqa: BLE001 - a scheduler that does not say
+        return 1
+
+
+def _run_dask(client, tasks: list[Task | BatchTask], record) -> None:
     from dask.distributed import as_completed
 
-    futures = {client.submit(Task.run, task, key=f"l1wbc-{task.case_id}-{task.controller}-"
-                             f"{os.getpid()}-{time.time_ns()}"): task for task in tasks}
+    futures = {}
+    for unit in tasks:
+        first = _rows_of(unit)[0]
+        key = (f"l1wbc-{first.case_id}-{first.controller}-{len(_rows_of(unit))}-"
+               f"{os.getpid()}-{time.time_ns()}")
+        futures[client.submit(type(unit).run, unit, key=key)] = unit
     try:
         for future in as_completed(futures, loop=client.loop):
-            task = futures[future]
+            unit = futures[future]
             try:
-                row = future.result()
+                result = future.result()
+                rows = result if isinstance(unit, BatchTask) else [result]
             except Exception as exc:  # noqa: BLE001 - KilledWorker, lost data, ...
-                row = task.error_row(f"{type(exc).__name__}: {exc}")
-            record([row])
+                rows = [t.error_row(f"{type(exc).__name__}: {exc}") for t in _rows_of(unit)]
+            record(rows)
     finally:
         client.cancel(list(futures))

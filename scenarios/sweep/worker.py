@@ -45,8 +45,7 @@ def run_row(case_id: str, params: dict[str, Any], scenario: Scenario, controller
     from scenarios.metrics import compute_metrics
     from scenarios.runner import simulate
 
-    row: dict[str, Any] = {"case_id": case_id, "controller": controller}
-    row.update({key: column_value(v) for key, v in params.items()})
+    row = _row_head(case_id, params, controller)
     start = time.perf_counter()
     try:
         with time_limit(timeout_s):
@@ -63,6 +62,36 @@ def run_row(case_id: str, params: dict[str, Any], scenario: Scenario, controller
         row["error"] = (f"{type(exc).__name__}: {exc} (at {last.filename.split('/')[-1]}:"
                         f"{last.lineno})")
     row["wall_time_s"] = time.perf_counter() - start
+    return row
+
+
+def run_batch(rows: list[tuple[str, dict[str, Any], Scenario]], controller: str,
+               timeout_s: float) -> list[dict[str, Any]]:
+    """Rows of ``controller`` on many cases stepped together (:mod:`scenarios.batch`): the
+    same columns as :func:`run_row` from the same metrics; each row's ``wall_time_s`` is
+    its share of the batch's. Raises :class:`CaseTimeout` past ``timeout_s`` (for the whole
+    batch) and whatever the batch raises: the caller then runs the cases one by one."""
+    from scenarios.batch import simulate_batch
+    from scenarios.metrics import compute_metrics
+
+    start = time.perf_counter()
+    with time_limit(timeout_s):
+        logs = simulate_batch([scenario for _, _, scenario in rows], controller)
+        out = []
+        for (case_id, params, _), log in zip(rows, logs, strict=True):
+            row = _row_head(case_id, params, controller)
+            row.update(flatten_metrics(compute_metrics(log)))
+            row["status"], row["error"] = log.status, log.message
+            out.append(row)
+    share = (time.perf_counter() - start) / max(len(out), 1)
+    for row in out:
+        row["wall_time_s"] = share
+    return out
+
+
+def _row_head(case_id: str, params: dict[str, Any], controller: str) -> dict[str, Any]:
+    row: dict[str, Any] = {"case_id": case_id, "controller": controller}
+    row.update({key: column_value(v) for key, v in params.items()})
     return row
 
 

@@ -129,6 +129,7 @@ class _Regularization:
         self.contact, self.dim = contact, 3
         self.name = f"force_regularization[{contact.frame}]"
         self.weight = contact.force_weight
+        self.fixed_matrix = True  # A only selects the forces
         self._a = np.zeros((3, layout.size))
         self._a[:, contact.force_slice] = np.eye(3)
         self._rows = slice(3 * contact.index, 3 * contact.index + 3)

@@ -146,6 +146,7 @@ class AccelerationTargetTask:
         self.name, self.key, self.weight = name, key, weight
         self._idx = np.asarray(indices, dtype=int)
         self.dim = len(self._idx)
+        self.fixed_matrix = True  # A only selects accelerations
         self._a = np.zeros((self.dim, layout.size))
         self._a[np.arange(self.dim), layout.slice("a").start + self._idx] = 1.0
 
