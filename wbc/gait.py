@@ -1,0 +1,171 @@
+"""The gait layer: which feet stand when, where a swing foot lands, and how it gets there.
+
+Three small pieces, each a pure function of time and state (no robot model):
+
+* :class:`Gait` -- a periodic contact schedule. Foot i is in stance while its phase
+  ``(t / period + offset_i) mod 1`` is below ``duty_factor``; ``stand`` (duty 1), ``trot``
+  (diagonal pairs half a cycle apart) and ``crawl`` (one foot at a time) are the same class
+  with other numbers (:func:`gait`).
+* :func:`raibert_touchdown` -- where a swing foot should land: under its nominal position
+  in the trunk frame at the middle of its next stance, plus a velocity-error correction
+  (Raibert's heuristic).
+* :class:`SwingTrajectory` -- lift-off to touchdown in a given time: a minimum-jerk blend
+  of the two points plus a vertical bump of height ``step_height``, with zero velocity and
+  acceleration at both ends (so a contact switch asks for no jump in acceleration).
+
+Units: seconds, metres, world frame (z up). Limits a user can set are checked by
+:func:`check_gait` with the scenario key named.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robots.errors import ConfigError
+
+GAITS = ("stand", "trot", "crawl")
+PERIOD_RANGE_S = (0.2, 2.0)
+"""Gait cycle periods the layer supports [s]."""
+MAX_SPEED_M_S = 0.6
+"""Largest commanded trunk speed [m/s]."""
+MAX_STEP_LENGTH_M = 0.3
+"""Largest distance a foot may travel in one swing [m] (speed x cycle period)."""
+STEP_HEIGHT_RANGE_M = (0.02, 0.2)
+"""Swing apex heights above the lift-off/touchdown line [m]."""
+MIN_DUTY = {"stand": 1.0, "trot": 0.5, "crawl": 0.75}
+"""Smallest duty factor that keeps each gait's support (2 feet for trot, 3 for crawl)."""
+
+
+@dataclass(frozen=True)
+class Gait:
+    """A periodic contact schedule for n feet.
+
+    Attributes:
+        period: one gait cycle [s].
+        duty_factor: fraction of the cycle each foot is in stance, in (0, 1].
+        offsets: phase offset of each foot, in [0, 1) (foot order of the robot's contacts).
+    """
+
+    period: float
+    duty_factor: float
+    offsets: tuple[float, ...]
+
+    def phase(self, t: float) -> np.ndarray:
+        """Each foot's phase in [0, 1) at time t [s]; stance is phase < duty_factor."""
+        return np.mod(t / self.period + np.asarray(self.offsets), 1.0)
+
+    def in_stance(self, t: float) -> np.ndarray:
+        """Which feet are in stance at time t (bool, one per foot)."""
+        if self.duty_factor >= 1.0:
+            return np.ones(len(self.offsets), dtype=bool)
+        return self.phase(t) < self.duty_factor
+
+    @property
+    def stance_time(self) -> float:
+        """How long each stance lasts [s]."""
+        return self.duty_factor * self.period
+
+    @property
+    def swing_time(self) -> float:
+        """How long each swing lasts [s] (0 for standing)."""
+        return (1.0 - self.duty_factor) * self.period
+
+    def swing_progress(self, t: float) -> np.ndarray:
+        """For each foot: the fraction of its current swing done, in [0, 1) (NaN in stance)."""
+        phase = self.phase(t)
+        if self.duty_factor >= 1.0:
+            return np.full(len(self.offsets), np.nan)
+        progress = (phase - self.duty_factor) / (1.0 - self.duty_factor)
+        return np.where(phase >= self.duty_factor, progress, np.nan)
+
+
+def gait(kind: str, period: float, duty_factor: float | None = None,
+         feet: int = 4) -> Gait:
+    """A named gait for a quadruped with feet ordered FL, FR, RL, RR.
+
+    ``trot``: FL+RR and FR+RL half a cycle apart (duty 0.5 by default); ``crawl``: one
+    foot at a time in the order RL, FL, RR, FR (duty 0.75); ``stand``: all feet down.
+    """
+    if feet != 4:
+        raise ConfigError("gait.kind", kind, f"the named gaits are for 4 feet, not {feet}")
+    if kind == "stand":
+        return Gait(period, 1.0, (0.0, 0.0, 0.0, 0.0))
+    if kind == "trot":
+        return Gait(period, 0.5 if duty_factor is None else duty_factor, (0.0, 0.5, 0.5, 0.0))
+    if kind == "crawl":
+        # phase offsets so that the feet lift off in the order RL, FL, RR, FR
+        return Gait(period, 0.75 if duty_factor is None else duty_factor,
+                    (0.5, 0.0, 0.75, 0.25))  # lift-offs at 0.25, 0.75, 0, 0.5 of a cycle
+    raise ConfigError("gait.kind", kind, f"must be one of {GAITS}")
+
+
+def check_gait(kind: str, period: float, duty_factor: float, speed: float,
+               step_height: float) -> None:
+    """Reject gait settings outside what the layer supports (ConfigError names the key)."""
+    if kind not in GAITS:
+        raise ConfigError("gait.kind", kind, f"must be one of {GAITS}")
+    lo, hi = PERIOD_RANGE_S
+    if not lo <= period <= hi:
+        raise ConfigError("gait.period", period, f"must lie in [{lo}, {hi}] s")
+    if not MIN_DUTY[kind] <= duty_factor <= 1.0:
+        raise ConfigError("gait.duty_factor", duty_factor,
+                          f"must lie in [{MIN_DUTY[kind]}, 1] for a {kind} (fewer feet "
+                          "would hold the trunk)")
+    if abs(speed) > MAX_SPEED_M_S:
+        raise ConfigError("gait.speed", speed, f"must satisfy |speed| <= {MAX_SPEED_M_S} m/s")
+    if kind != "stand" and abs(speed) * period > MAX_STEP_LENGTH_M:
+        raise ConfigError("gait.speed", speed,
+                          f"with a {period} s cycle makes steps of {abs(speed) * period:.2f} m,"
+                          f" more than {MAX_STEP_LENGTH_M} m (shorten gait.period)")
+    lo, hi = STEP_HEIGHT_RANGE_M
+    if kind != "stand" and not lo <= step_height <= hi:
+        raise ConfigError("gait.step_height", step_height, f"must lie in [{lo}, {hi}] m")
+
+
+def raibert_touchdown(nominal_xy: np.ndarray, trunk_velocity: np.ndarray,
+                      command_velocity: np.ndarray, time_to_touchdown: float,
+                      stance_time: float, gain: float = 0.03) -> np.ndarray:
+    """Touchdown point (x, y) [m] of a swing foot.
+
+    ``nominal_xy`` is where the foot stands under the trunk now (world frame); the trunk
+    moves at ``command_velocity`` [m/s] until touchdown and on for half a stance, so the
+    foot lands where the trunk will be above it at mid-stance, corrected by ``gain`` [s]
+    times the velocity error (a trunk moving too fast steps further ahead).
+    """
+    command = np.asarray(command_velocity, float)
+    return (np.asarray(nominal_xy, float) + command * (time_to_touchdown + 0.5 * stance_time)
+            + gain * (np.asarray(trunk_velocity, float) - command))
+
+
+@dataclass(frozen=True)
+class SwingTrajectory:
+    """A swing foot from ``start`` to ``end`` (3-D, world [m]) over ``duration`` [s].
+
+    p(s) = start + (end - start) m(s) + z_hat step_height 64 s^3 (1 - s)^3, with s = t /
+    duration and m the minimum-jerk blend 10 s^3 - 15 s^4 + 6 s^5: position, velocity
+    and acceleration are continuous, and velocity and acceleration vanish at both ends.
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+    duration: float
+    step_height: float
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position [m], velocity [m/s] and acceleration [m/s^2] at time t since lift-off
+        (clamped to the swing)."""
+        s = min(max(t / self.duration, 0.0), 1.0)
+        d = self.duration
+        blend = (10 * s**3 - 15 * s**4 + 6 * s**5,
+                 (30 * s**2 - 60 * s**3 + 30 * s**4) / d,
+                 (60 * s - 180 * s**2 + 120 * s**3) / d**2)
+        bump = (64 * s**3 * (1 - s) ** 3,
+                64 * (3 * s**2 * (1 - s) ** 3 - 3 * s**3 * (1 - s) ** 2) / d,
+                64 * (6 * s * (1 - s) ** 3 - 18 * s**2 * (1 - s) ** 2
+                      + 6 * s**3 * (1 - s)) / d**2)
+        delta = np.asarray(self.end, float) - np.asarray(self.start, float)
+        up = np.array([0.0, 0.0, self.step_height])
+        position = np.asarray(self.start, float) + delta * blend[0] + up * bump[0]
+        return position, delta * blend[1] + up * bump[1], delta * blend[2] + up * bump[2]
