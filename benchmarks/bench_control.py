@@ -75,7 +75,7 @@ def main() -> None:
                 floor_run(s, spec)
                 walls.setdefault(f"floor {spec}", []).append(time.perf_counter() - start)
             start = time.perf_counter()
-            log = simulate(s, spec)
+            simulate(s, spec)
             walls.setdefault(spec, []).append(time.perf_counter() - start)
     median = {k: statistics.median(v) for k, v in walls.items()}
     print(f"paper-fig4, 10 s; python {platform.python_version()}, {platform.machine()}; "

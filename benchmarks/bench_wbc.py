@@ -6,8 +6,10 @@ A tick is what runs at 1 kHz on the robot: state in -> one Pinocchio kinematics 
 (:class:`robots.kinematics.Kinematics`) -> the L1 + PD task controller -> the ``qp_wbc``
 allocator (per-tick quantities: M, h, the paper-mapping target and the consistent
 references; QP assembly; the ProxSuite solve) -> efforts out. States are replayed from a
-real closed-loop run of ``b1z1-reach`` (and ``z1-rail-reach``) through the ramp, so the
-warm starts and active sets are those of a run. Times are per tick [us]; the table gives
+real closed-loop run of ``b1z1-reach`` (and ``z1-rail-reach``) through the ramp, and of
+``b1z1-walk-carry`` from its start (the walking tick: gait, the tool's and the trunk's L1
+loops, the QP with switching contacts), so the warm starts and active sets are those of a
+run. Times are per tick [us]; the table gives
 the median and the 99th percentile of each phase over ``--ticks`` ticks, the median over
 ``--repeats`` repeats, and each phase's share of the median tick.
 """
@@ -28,18 +30,18 @@ from scenarios.runner import simulate
 PHASES = ("kinematics", "controller", "prepare", "assembly", "solve", "rest", "tick")
 
 
-def tick_phases(scenario: str, ticks: int) -> dict[str, np.ndarray]:
-    """Per-tick phase times [us] replaying ``ticks`` states of a closed-loop run."""
-    s = load_scenario(scenario, [f"duration={ticks / 1000 + 1.0}"])
+def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.ndarray]:
+    """Per-tick phase times [us] replaying ``ticks`` states of a closed-loop run from
+    tick ``offset`` on."""
+    s = load_scenario(scenario, [f"duration={(ticks + offset) / 1000 + 0.01}"])
     log = simulate(s, "l1pd")
     robot = build.controller_robot(s)
     ctrl = build.task_controller("l1pd", s)
-    alloc = build.allocator(s)
+    alloc = build.allocator(s, controller="l1pd")
     alloc.reset(robot)
     reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
     ctrl.reset(log.X[0])
     out = {name: np.empty(ticks) for name in PHASES}
-    offset = 1000  # start at t = 1 s: the ramp
     for i in range(ticks):
         k = offset + i
         q, v, t = log.q[k], log.v[k], log.t[k]
@@ -71,8 +73,9 @@ def main() -> None:
     args = parser.parse_args()
     print(f"python {platform.python_version()}, {platform.machine()}, {args.ticks} ticks, "
           f"median of {args.repeats} repeats; times per tick [us]")
-    for scenario in ("b1z1-reach", "z1-rail-reach"):
-        runs = [tick_phases(scenario, args.ticks) for _ in range(args.repeats)]
+    for scenario, offset in (("b1z1-reach", 1000), ("z1-rail-reach", 1000),
+                             ("b1z1-walk-carry", 0)):
+        runs = [tick_phases(scenario, args.ticks, offset) for _ in range(args.repeats)]
         print(f"\n{scenario}")
         print(f"{'phase':12s} {'median':>8s} {'p99':>8s} {'share':>7s}")
         tick = statistics.median(float(np.median(r["tick"])) for r in runs)

@@ -13,6 +13,7 @@ discretizations, the adaptation gain, the filter realization) is computed once h
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -156,7 +157,7 @@ class L1Design:
         return control.c2d(law, self.control_period, method="zoh")
 
 
-def cartesian_design(expected_mass: float = 5.0, axes: int = 2,
+def cartesian_design(expected_mass: float | Sequence[float] = 5.0, axes: int = 2,
                      a_m_block: np.ndarray | None = None, k: float | np.ndarray = 50.0,
                      **overrides) -> L1Design:
     """The paper's structure (eqs. 27-31) on ``axes`` Cartesian axes of a point mass.
@@ -166,11 +167,16 @@ def cartesian_design(expected_mass: float = 5.0, axes: int = 2,
     B_m = 1/m_hat on the velocity rows; B_um = the position rows (e1, e3, ...);
     C selects the positions; K = k I [1/s] (or the matrix ``k``). ``overrides`` go to
     :class:`L1Design` (d, adaptation_period, control_period, use_eta2m, ...).
+
+    ``expected_mass`` may give one value per axis: a rotational axis then has its inertia
+    [kg m^2], its state (angle, rate) [rad, rad/s] and a torque input [N m] (the trunk
+    task of a legged robot: height, roll, pitch).
     """
-    if not expected_mass > 0.0:
-        raise L1DesignError("expected_mass", expected_mass, "must be positive (kg)")
+    masses = np.broadcast_to(np.asarray(expected_mass, float), (max(axes, 1),))
     if axes < 1:
         raise L1DesignError("axes", axes, "must be at least 1")
+    if not (masses > 0.0).all():
+        raise L1DesignError("expected_mass", expected_mass, "must be positive (kg)")
     a1 = np.array([[0.0, 1.0], [-1.0, -1.4]]) if a_m_block is None else np.asarray(
         a_m_block, float)
     n = 2 * axes
@@ -178,7 +184,7 @@ def cartesian_design(expected_mass: float = 5.0, axes: int = 2,
     b_um = np.zeros((n, axes))
     c = np.zeros((axes, n))
     for i in range(axes):
-        b_m[2 * i + 1, i] = 1.0 / expected_mass
+        b_m[2 * i + 1, i] = 1.0 / masses[i]
         b_um[2 * i, i] = 1.0
         c[i, 2 * i] = 1.0
     gain = k * np.eye(axes) if np.ndim(k) == 0 else np.asarray(k, float)

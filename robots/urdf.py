@@ -144,7 +144,7 @@ def _scale_masses(model: pin.Model, scale: float) -> None:
 
 def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float = 1.0,
                      gravity: float = 9.81, effort_limit: np.ndarray | None = None,
-                     ) -> tuple[Robot, np.ndarray]:
+                     trunk_load: float = 0.0) -> tuple[Robot, np.ndarray]:
     """The robot of ``spec`` carrying ``object_mass`` at its tool point, and its start q.
 
     Args:
@@ -153,6 +153,8 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
         mass_scale: every body's mass and inertia times this (a model error) [-].
         gravity: magnitude of gravity along -z [m/s^2].
         effort_limit: |effort| per actuated joint replacing the URDF's [N, N m], or None.
+        trunk_load: a payload rigidly on the root body, at its frame origin [kg] (a load
+            the controllers do not know of goes into the plant's model only).
     """
     model = load_model(spec)
     q_full = keyframe(model, spec)
@@ -175,6 +177,9 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
     if spec.root_joint == "prismatic_x":
         _mount_rail(model, spec)
     _attach_tool(model, spec, object_mass)
+    if trunk_load > 0.0:
+        model.appendBodyToJoint(1, pin.Inertia(trunk_load, np.zeros(3), _LOAD_INERTIA * trunk_load),
+                                pin.SE3.Identity())
     robot = Robot(model=model, ee_frame=TOOL_FRAME, task_axes=tuple(spec.task_axes),
                   base_joint=model.names[1], contact_frames=tuple(spec.contact_frames),
                   name=spec.name, effort_limit_override=effort_limit)
@@ -216,6 +221,18 @@ def _attach_tool(model: pin.Model, spec: UrdfRobotSpec, object_mass: float) -> N
                                 pin.SE3.Identity())
     model.addFrame(pin.Frame(TOOL_FRAME, frame.parentJoint, parent, placement,
                              pin.FrameType.OP_FRAME))
+
+
+_LOAD_INERTIA = np.diag([0.2**2 + 0.1**2, 0.5**2 + 0.1**2, 0.5**2 + 0.2**2]) / 12.0
+"""Inertia per kg of a trunk payload: a uniform 0.5 x 0.2 x 0.1 m box [m^2]."""
+
+
+def root_body(model: pin.Model) -> str:
+    """Name of the body frame carried by the root joint (the trunk of a legged robot)."""
+    for frame in model.frames:
+        if frame.parentJoint == 1 and frame.type == pin.FrameType.BODY:
+            return frame.name
+    raise ConfigError("robot.urdf", model.name, "has no body on its root joint")
 
 
 GROUND_TOLERANCE = 0.005

@@ -84,9 +84,10 @@ def robot_spec(s: Scenario) -> UrdfRobotSpec:
 
 @lru_cache(maxsize=16)
 def _urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float, gravity: float,
-                effort_limit: tuple[float, ...] | None) -> tuple[Robot, np.ndarray]:
+                effort_limit: tuple[float, ...] | None, trunk_load: float = 0.0
+                ) -> tuple[Robot, np.ndarray]:
     limit = None if effort_limit is None else np.asarray(effort_limit, float)
-    return build_urdf_robot(spec, object_mass, mass_scale, gravity, limit)
+    return build_urdf_robot(spec, object_mass, mass_scale, gravity, limit, trunk_load)
 
 
 def _fresh(robot: Robot) -> Robot:
@@ -108,7 +109,7 @@ def plant_robot(s: Scenario) -> Robot:
             robot = replace_limits(robot, s.plant.effort_limit)
         return robot
     robot, _ = _urdf_robot(robot_spec(s), s.plant.object_mass, 1.0, s.plant.gravity,
-                           _limit_tuple(s))
+                           _limit_tuple(s), s.plant.trunk_load)
     return _fresh(robot)
 
 
@@ -135,7 +136,7 @@ def initial_configuration(s: Scenario) -> np.ndarray:
     if s.robot.kind == "planar_arm":
         return configuration(s.initial.base_x, math.radians(s.initial.theta_deg))
     _, q0 = _urdf_robot(robot_spec(s), s.plant.object_mass, 1.0, s.plant.gravity,
-                        _limit_tuple(s))
+                        _limit_tuple(s), s.plant.trunk_load)
     return q0.copy()
 
 
@@ -256,9 +257,11 @@ def task_controller(name: str, s: Scenario, design: L1Design | None = None
     return L1Cartesian(design or l1_design(s), k_pd, DRIVE_OF[name])
 
 
-def allocator(s: Scenario, name: str | None = None) -> Allocator:
+def allocator(s: Scenario, name: str | None = None, controller: str = "pd") -> Allocator:
     """The allocation step ``name`` (default: ``controller.allocator``), limited to the
-    actuators' limits (``plant.effort_limit``, or the URDF's)."""
+    actuators' limits (``plant.effort_limit``, or the URDF's), for task controller
+    ``controller`` (an L1 controller also runs the trunk's L1 loop in ``qp_wbc`` when
+    ``controller.trunk.adaptive``)."""
     name = name or s.controller.allocator
     if s.robot.kind == "planar_arm":
         limit = None if s.plant.effort_limit is None else np.asarray(s.plant.effort_limit, float)
@@ -266,7 +269,9 @@ def allocator(s: Scenario, name: str | None = None) -> Allocator:
         limit = controller_robot(s).effort_limit
     options = {}
     if name == "qp_wbc":
-        options = {"gains": s.controller.wbc, "trunk": s.trunk}
+        options = {"gains": s.controller.wbc, "trunk": s.trunk, "gait": s.gait,
+                   "control_period": s.controller.control_period,
+                   "trunk_loop": s.controller.trunk if controller in DRIVE_OF else None}
     return make_allocator(name, limit, s.controller.qp_solver, **options)
 
 
@@ -314,10 +319,43 @@ def check_robot(s: Scenario) -> None:
                                     else "controller.allocator", alloc,
                                     f"cannot balance the floating-base robot {robot.name!r} on "
                                     "its feet; use 'qp_wbc' (the whole-body QP with contacts)")
+    if s.plant.trunk_load > 0.0 and not robot.floating_base:
+        raise ScenarioError("plant.trunk_load", s.plant.trunk_load,
+                            f"needs a legged robot's trunk: {robot.name!r} has no free-flyer root")
+    if s.controller.trunk.adaptive:
+        check_trunk_loop(s, robot)
+    if s.gait.walking and not robot.contact_frames:
+        raise ScenarioError("gait.kind", s.gait.kind, f"needs a legged robot: {robot.name!r} "
+                            "has no contact frames")
+    if s.gait.walking and s.controller.allocator != "qp_wbc":
+        raise ScenarioError("controller.allocator", s.controller.allocator,
+                            "must be 'qp_wbc' for a walking gait (it owns the contact switching)")
     if s.robot.kind == "planar_arm":
         check_effort_limits(s)
     else:
-        check_reach(robot, q0, np.asarray(s.command.delta, float))
+        # a walking trunk carries the tool: what the arm must reach is the command's end
+        # relative to where the trunk reference has moved by then
+        walked = s.gait.speed * max(s.command.t_end - s.gait.start_time, 0.0) \
+            if s.gait.walking and robot.floating_base else 0.0
+        check_reach(robot, q0, np.asarray(s.command.delta, float) - [walked, 0.0, 0.0],
+                    reported=np.asarray(s.command.delta, float))
+
+
+def check_trunk_loop(s: Scenario, robot: Robot) -> None:
+    """The trunk loop's design must exist (a unit-inertia trial; keys named)."""
+    from wbc.qp.trunk_loop import TrunkL1
+
+    trunk = s.controller.trunk
+    if not robot.floating_base:
+        raise ScenarioError("controller.trunk.adaptive", True,
+                            f"needs a legged robot's trunk: {robot.name!r} has none")
+    try:
+        TrunkL1(np.ones(3), s.controller.wbc.trunk_kp, s.controller.wbc.trunk_kd, trunk,
+                s.controller.control_period)
+    except L1DesignError as exc:
+        key = {"a_m": "controller.trunk.a_m_block", "k": "controller.trunk.k"}.get(
+            exc.key, f"controller.trunk.{exc.key}")
+        raise ScenarioError(key, exc.value, exc.reason) from None
 
 
 MAX_LOG_BYTES = 2 << 30
@@ -397,11 +435,14 @@ def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
 def mujoco_options(s: Scenario) -> dict:
     """What the MuJoCo contact plant needs beyond the Pinocchio model: the URDF it loads
     and the angles [rad] of the joints locked in the Pinocchio model."""
-    from robots.urdf import keyframe, load_model, resolve
+    from robots.urdf import keyframe, load_model, resolve, root_body
 
     spec = robot_spec(s)
     full = load_model(spec)
     q = keyframe(full, spec)
     locked = {name: float(q[full.idx_qs[full.getJointId(name)]]) for name in spec.locked_joints}
+    masses = {spec.tool_frame: (spec.tool_offset, s.plant.object_mass)}
+    if s.plant.trunk_load > 0.0:
+        masses[root_body(full)] = ((0.0, 0.0, 0.0), s.plant.trunk_load)
     return {"urdf": resolve(spec.urdf, "robot.urdf"), "locked_joints": locked,
-            "point_masses": {spec.tool_frame: (spec.tool_offset, s.plant.object_mass)}}
+            "point_masses": masses}

@@ -20,7 +20,9 @@ from typing import Any
 from robots.errors import close_matches
 from robots.planar_arm import PlanarArmParams
 from scenarios.schema import ScenarioError, from_dict, to_dict
-from wbc.qp.wholebody import TrunkSway, WholeBodyGains
+from wbc.qp.stepping import GaitPlan
+from wbc.qp.trunk_loop import TrunkLoopGains
+from wbc.qp.wholebody_terms import TrunkSway, WholeBodyGains
 
 ROBOT_KINDS = ("planar_arm", "urdf")
 CONTACT_PLANTS = ("pinocchio", "mujoco")
@@ -88,6 +90,8 @@ class PlantConfig:
         contact_model: contact simulator of floating-base robots, ``"pinocchio"``
             (default) or ``"mujoco"`` (the independent check).
         friction: Coulomb friction coefficient of the ground [-].
+        trunk_load: a payload on a legged robot's trunk that the controllers do not know
+            of [kg] (0: none).
     """
 
     base_mass: float = _PAPER_ROBOT.base_mass
@@ -101,6 +105,7 @@ class PlantConfig:
     effort_limit: list[float] | None = None
     contact_model: str = "pinocchio"
     friction: float = 0.7
+    trunk_load: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -199,6 +204,10 @@ class L1Config:
 WholeBodyConfig = WholeBodyGains
 """``[controller.wbc]``: the weights and gains of ``qp_wbc`` (:class:`WholeBodyGains`)."""
 
+TrunkLoopConfig = TrunkLoopGains
+"""``[controller.trunk]``: the L1 loop on a legged robot's trunk task
+(:class:`~wbc.qp.trunk_loop.TrunkLoopGains`), run by the L1 controllers when ``adaptive``."""
+
 
 @dataclass(frozen=True)
 class ControllerConfig:
@@ -226,11 +235,16 @@ class ControllerConfig:
     model_gravity_error: float = 0.0
     l1: L1Config = field(default_factory=L1Config)
     wbc: WholeBodyConfig = field(default_factory=WholeBodyConfig)
+    trunk: TrunkLoopConfig = field(default_factory=TrunkLoopConfig)
 
 
 TrunkConfig = TrunkSway
 """``[trunk]``: the trunk reference of a floating-base robot (:class:`TrunkSway`), a sway
 about the start pose as in a trot; zero amplitudes hold the start pose."""
+
+GaitConfig = GaitPlan
+"""``[gait]``: how a legged robot's feet step (:class:`~wbc.qp.stepping.GaitPlan`); the
+default stands."""
 
 
 @dataclass(frozen=True)
@@ -250,6 +264,7 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     trunk: TrunkConfig = field(default_factory=TrunkConfig)
+    gait: GaitConfig = field(default_factory=GaitConfig)
 
     def to_dict(self) -> dict:
         """Plain-dict form (what ``metrics.json`` and the npz files store)."""
@@ -393,6 +408,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "plant.arm_length": (0.0, 100.0),
     "plant.gravity": (0.0, 1e3),
     "plant.friction": (0.0, 10.0),
+    "plant.trunk_load": (0.0, 200.0),
     "controller.expected_mass": (0.0, 1e4),
     "controller.control_period": (1e-6, 1.0),
     "controller.l1.k": (0.0, 1e6),
@@ -454,6 +470,7 @@ def validate(s: Scenario) -> None:
         raise ScenarioError("plant.contact_model", p.contact_model,
                             f"must be one of {CONTACT_PLANTS}")
     _positive("plant.friction", p.friction)
+    _non_negative("plant.trunk_load", p.trunk_load)
     _validate_robot_table(s.robot)
     direction = s.disturbance.direction
     if len(direction) != 3 or math.hypot(*direction) == 0.0:
@@ -490,7 +507,7 @@ def validate(s: Scenario) -> None:
     wbc = ctl.wbc
     for name in ("tool_weight", "trunk_weight", "posture_weight", "force_weight",
                  "effort_weight", "trunk_kp", "trunk_kd", "posture_kp", "posture_kd",
-                 "min_normal_force"):
+                 "min_normal_force", "swing_weight"):
         _non_negative(f"controller.wbc.{name}", getattr(wbc, name))
     _positive("controller.wbc.friction", wbc.friction)
     if not wbc.max_normal_force > wbc.min_normal_force:
@@ -506,6 +523,16 @@ def validate(s: Scenario) -> None:
     for name in ("roll_amplitude_deg", "pitch_amplitude_deg"):
         if getattr(tr, name) > 20.0:
             raise ScenarioError(f"trunk.{name}", getattr(tr, name), "must be at most 20 deg")
+    s.gait.check()
+    trunk_loop = ctl.trunk
+    _positive("controller.trunk.k", trunk_loop.k)
+    _positive("controller.trunk.adaptation_period", trunk_loop.adaptation_period)
+    if trunk_loop.a_m_block is not None and (len(trunk_loop.a_m_block) != 2 or any(
+            len(row) != 2 for row in trunk_loop.a_m_block)):
+        raise ScenarioError("controller.trunk.a_m_block", trunk_loop.a_m_block,
+                            "must be a 2 x 2 matrix")
+    for name in ("start_time", "swing_kp", "swing_kd"):
+        _non_negative(f"gait.{name}", getattr(s.gait, name))
     l1 = ctl.l1
     if len(l1.a_m_block) != 2 or any(len(row) != 2 for row in l1.a_m_block):
         raise ScenarioError("controller.l1.a_m_block", l1.a_m_block, "must be a 2 x 2 matrix")

@@ -16,7 +16,9 @@ the resolved scenario, never guessed from array shapes):
 * ``qp``: allocator diagnostics per tick (solve time [us], iterations, fallbacks) when the
   runs have them: ``log.qp_info`` in memory, or the ``qp_solve_us``, ``qp_iterations``,
   ``qp_fallback`` arrays of a saved log (see :func:`qp_arrays`);
-* ``contacts``: normal force per foot [N] with the QP's minimum, cumulative slip [mm].
+* ``contacts``: normal force per foot [N] with the QP's minimum, cumulative slip [mm];
+* ``gait`` (walking runs, :mod:`scenarios.figures_gait`): the stance timeline per foot and
+  the trunk's height and roll/pitch errors.
 
 Every title names the controllers with their allocator; legends sit outside the axes.
 Importing this module does not import matplotlib (a run that writes no figure never does).
@@ -337,8 +339,11 @@ def build_figures(logs: list[RunLog], title: str, names: list[str] | None = None
     per log, default ``"NAME @ ALLOCATOR"``)."""
     if not logs:
         raise ValueError("build_figures needs at least one log")
+    from scenarios.figures_gait import gait_figure  # it draws with this module's helpers
+
     labels = names or [controller_label(log) for log in logs]
-    figures = {kind: build(logs, labels, title) for kind, build in FIGURES.items()}
+    builders = FIGURES | {"gait": gait_figure}
+    figures = {kind: build(logs, labels, title) for kind, build in builders.items()}
     return {kind: fig for kind, fig in figures.items() if fig is not None}
 
 

@@ -46,21 +46,26 @@ def solve_reach(robot: Robot, q0: np.ndarray, target: np.ndarray, iterations: in
     return q, residual
 
 
-def check_reach(robot: Robot, q0: np.ndarray, delta: np.ndarray) -> None:
-    """Raise ScenarioError (``command.delta``) when start + delta is out of reach."""
+def check_reach(robot: Robot, q0: np.ndarray, delta: np.ndarray,
+                reported: np.ndarray | None = None) -> None:
+    """Raise ScenarioError (``command.delta``) when start + delta is out of reach.
+
+    ``reported``: the value of ``command.delta`` to name in the error when ``delta`` is
+    relative to a moving trunk (default: ``delta``)."""
+    reported = delta if reported is None else reported
     start = robot.task_kinematics(q0, robot.zero_v)
     _check_singular(robot, start.jacobian, "the start (robot.keyframe)", "robot.keyframe",
                     robot.name)
     target = start.position + delta
     q_end, residual = solve_reach(robot, q0, target)
     if residual > REACH_TOLERANCE_M:
-        raise ScenarioError("command.delta", delta.tolist(),
+        raise ScenarioError("command.delta", reported.tolist(),
                             f"ends at {np.round(target, 4).tolist()} m, out of reach of "
                             f"{robot.name!r}'s tool with its base held (closest "
                             f"{1e3 * residual:.0f} mm away)")
     end = robot.task_kinematics(q_end, robot.zero_v)
     _check_singular(robot, end.jacobian, "the end of the command", "command.delta",
-                    delta.tolist())
+                    reported.tolist())
 
 
 def _check_singular(robot: Robot, jacobian: np.ndarray, where: str, key: str,

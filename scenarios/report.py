@@ -241,7 +241,8 @@ def noise_markdown(noise: dict[str, dict]) -> str:
 # --- the contact-plant cross-check ---------------------------------------------------------
 
 _CROSS_HEADER = ["scenario", "controller", "plant", "rms [mm]", "max [mm]", "ss [mm]",
-                 "trunk tilt rms [deg]", "min f_n [N]", "slip [mm]"]
+                 "trunk height rms [mm]", "trunk tilt rms [deg]", "min f_n [N]", "slip [mm]",
+                 "status"]
 
 
 def _cross_rows(crosscheck: dict[str, dict[str, dict[str, dict]]]) -> list[list[str]]:
@@ -253,8 +254,10 @@ def _cross_rows(crosscheck: dict[str, dict[str, dict[str, dict]]]) -> list[list[
                 m = per[controller]
                 rows.append([scenario, controller, plant, f"{m['rms_error_mm']:.2f}",
                              f"{m['max_error_mm']:.2f}", _opt(m, "ss_error_norm_mm", 2),
+                             _opt(m, "trunk_height_rms_mm", 1),
                              _opt(m, "trunk_orientation_rms_deg", 2),
-                             _opt(m, "min_normal_force_n", 1), _opt(m, "max_slip_mm", 2)])
+                             _opt(m, "min_normal_force_n", 1), _opt(m, "max_slip_mm", 2),
+                             m.get("status", "")])
     return rows
 
 

@@ -68,7 +68,7 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     plant = make_plant(s, plant_robot, q0)
     name, allocator_name = split_controller_spec(controller_name)
     controller = build.task_controller(name, s)
-    allocator = build.allocator(s, allocator_name)
+    allocator = build.allocator(s, allocator_name, controller=name)
     allocator.reset(ctrl_robot)
     k = ctrl_robot.task_dim
     faults = s.faults

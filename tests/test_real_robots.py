@@ -168,12 +168,14 @@ def test_a_push_beyond_friction_stops_the_run_with_its_time_and_keeps_the_data()
     s = load_scenario("b1z1-push", ["duration=1.5", "disturbance.amplitude=3000.0",
                                     "disturbance.frequency=0.25"])
     log = simulate(s, "l1pd")
-    assert log.status == "fell" and " at t = " in log.message
+    # five times the robot's weight throws it off its feet: it slips, falls or (all feet in
+    # the air, joints spinning) leaves the plausible envelope; any of them stops the run
+    assert log.status in ("fell", "diverged") and " at t = " in log.message
     stopped = float(log.message.split(" at t = ")[1].split(" s")[0])
     assert 0.0 < stopped < 1.5 and len(log.t) == round(stopped / 1e-3) + 1
     assert np.isfinite(log.q).all()
     metrics = compute_metrics(log)
-    assert metrics["status"] == "fell" and metrics["ss_error_mm"][0] is None or np.isnan(
+    assert metrics["status"] == log.status and metrics["ss_error_mm"][0] is None or np.isnan(
         metrics["ss_error_mm"][0])
 
 

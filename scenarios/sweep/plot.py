@@ -250,6 +250,17 @@ AXIS_LABELS: dict[str, tuple[str, str]] = {
     "trunk.roll_amplitude_deg": ("trunk sway roll amplitude", "deg"),
     "trunk.pitch_amplitude_deg": ("trunk sway pitch amplitude", "deg"),
     "trunk.frequency": ("trunk sway frequency", "Hz"),
+    "controller.wbc.swing_weight": ("swing-foot task weight", "-"),
+    "controller.trunk.k": ("trunk L1 filter gain k", "1/s"),
+    "controller.trunk.adaptation_period": ("trunk L1 adaptation period", "s"),
+    "plant.trunk_load": ("trunk load", "kg"),
+    "gait.period": ("gait period", "s"),
+    "gait.duty_factor": ("duty factor", "-"),
+    "gait.speed": ("walking speed", "m/s"),
+    "gait.step_height": ("step height", "m"),
+    "gait.start_time": ("stepping start", "s"),
+    "gait.swing_kp": ("swing-foot stiffness", "1/s^2"),
+    "gait.swing_kd": ("swing-foot damping", "1/s"),
 }
 """Dotted scenario key -> (human name, unit) of a sweep axis; ``"-"`` is dimensionless.
 

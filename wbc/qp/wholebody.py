@@ -42,9 +42,7 @@ stance -- never plain J^T F; each such tick is logged and counted.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -56,103 +54,28 @@ from wbc.qp.allocators import QPAllocator
 from wbc.qp.contacts import FORCE_BLOCK, PointContact
 from wbc.qp.problem import QPFormulation, TickContext, VariableLayout
 from wbc.qp.solvers import DEFAULT_SOLVER, SolveResult
+from wbc.qp.stepping import GaitPlan, Stepper
 from wbc.qp.terms import (
     BlockTargetTask,
     EffortBound,
     EndEffectorAccelerationTask,
     JointLimitAccelerationBound,
 )
+from wbc.qp.trunk_loop import TrunkL1, TrunkLoopGains
+from wbc.qp.wholebody_terms import (
+    AccelerationTargetTask,
+    ContactDynamicsEquality,
+    SwingFootTask,
+    TrunkSway,
+    WholeBodyGains,
+)
+from wbc.task_space import Reference
 
 logger = logging.getLogger(__name__)
 
-
-@dataclass(frozen=True)
-class WholeBodyGains:
-    """Weights and gains of ``qp_wbc`` (units: weights [-] unless noted).
-
-    Attributes:
-        tool_weight, trunk_weight, posture_weight: acceleration-task weights.
-        force_weight: contact-force regularization [1/N^2]. effort_weight: [1/(N m)^2].
-        trunk_kp, trunk_kd: trunk pose PD [1/s^2, 1/s].
-        posture_kp, posture_kd: joint posture PD towards the start configuration.
-        friction: mu of the QP's (inscribed) friction pyramid [-].
-        min_normal_force, max_normal_force: per stance foot [N].
-    """
-
-    tool_weight: float = 1.0
-    trunk_weight: float = 1.0
-    posture_weight: float = 1e-2
-    force_weight: float = 1e-5
-    effort_weight: float = 1e-6
-    trunk_kp: float = 400.0
-    trunk_kd: float = 40.0
-    posture_kp: float = 100.0
-    posture_kd: float = 20.0
-    friction: float = 0.6
-    min_normal_force: float = 10.0
-    max_normal_force: float = 1500.0
-
-
-@dataclass(frozen=True)
-class TrunkSway:
-    """Trunk reference about its start pose: z0 + h sin(w t), roll/pitch = A sin(w t).
-
-    Attributes:
-        height_amplitude: h [m]. roll_amplitude_deg, pitch_amplitude_deg: [deg].
-        frequency: w / 2 pi [Hz].
-    """
-
-    height_amplitude: float = 0.0
-    roll_amplitude_deg: float = 0.0
-    pitch_amplitude_deg: float = 0.0
-    frequency: float = 0.0
-
-    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(dz, ddz, dddz) [m, m/s, m/s^2] and (roll, pitch, their rates, accels) [rad]."""
-        w = 2.0 * math.pi * self.frequency
-        s, c = math.sin(w * t), math.cos(w * t)
-        height = self.height_amplitude * np.array([s, w * c, -w * w * s])
-        angles = np.radians([self.roll_amplitude_deg, self.pitch_amplitude_deg])
-        return height, angles * s, angles * (w * c), angles * (-w * w * s)
-
-
-class ContactDynamicsEquality:
-    """``M a + h = S^T tau + J_c^T f`` written ``[M, -S^T, -J_c^T] x = -h`` (nv rows)."""
-
-    def __init__(self, layout: VariableLayout, selection: np.ndarray,
-                 contacts: Sequence[PointContact], name: str = "dynamics") -> None:
-        self.name, self.contacts = name, tuple(contacts)
-        self._acc, self._f = layout.slice("a"), layout.slice(FORCE_BLOCK)
-        self.dim = self._acc.stop - self._acc.start
-        self._a = np.zeros((self.dim, layout.size))
-        self._a[:, layout.slice("tau")] = -np.asarray(selection, float).T
-        self._b = np.zeros(self.dim)
-
-    def equality(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
-        """Rows of the controller model's equations of motion."""
-        self._a[:, self._acc] = ctx.mass_matrix
-        start = self._f.start
-        for c in self.contacts:
-            self._a[:, start + 3 * c.index:start + 3 * c.index + 3] = -ctx.kin.jacobian(c.frame).T
-        np.negative(ctx.nonlinear_effects, out=self._b)
-        return self._a, self._b
-
-
-class AccelerationTargetTask:
-    """``||a[indices] - target[indices]||^2`` with the target ``ctx.extras[key]`` (nv,)."""
-
-    def __init__(self, layout: VariableLayout, indices: np.ndarray, key: str, weight: float,
-                 name: str) -> None:
-        self.name, self.key, self.weight = name, key, weight
-        self._idx = np.asarray(indices, dtype=int)
-        self.dim = len(self._idx)
-        self.fixed_matrix = True  # A only selects accelerations
-        self._a = np.zeros((self.dim, layout.size))
-        self._a[np.arange(self.dim), layout.slice("a").start + self._idx] = 1.0
-
-    def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
-        """A selects the accelerations; b is their reference."""
-        return self._a, ctx.extras[self.key][self._idx]
+LEG_PROJECTION_WEIGHT = 1e-2
+"""Weight of a leg joint's posture target in the projection (arm joints: 1, trunk rows:
+trunk_weight / posture_weight)."""
 
 
 class WholeBodyAllocator(QPAllocator):
@@ -163,6 +86,11 @@ class WholeBodyAllocator(QPAllocator):
         solver: QP backend name.
         gains: weights and gains (:class:`WholeBodyGains`).
         trunk: trunk reference (:class:`TrunkSway`) for floating-base robots.
+        gait: how the feet step (:class:`~wbc.qp.stepping.GaitPlan`; None or ``"stand"``
+            keeps every foot down).
+        trunk_loop: the trunk task's L1 loop (:class:`~wbc.qp.trunk_loop.TrunkLoopGains`
+            with ``adaptive`` true), or None for the trunk PD.
+        control_period: dt [s] (the trunk loop's discretization).
         joint_limit_horizon: T [s] of the joint-limit acceleration bounds.
     """
 
@@ -170,11 +98,17 @@ class WholeBodyAllocator(QPAllocator):
 
     def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
                  solver: str = DEFAULT_SOLVER, gains: WholeBodyGains | None = None,
-                 trunk: TrunkSway | None = None, joint_limit_horizon: float = 0.05,
-                 feasibility_tol: float = 1e-4) -> None:
+                 trunk: TrunkSway | None = None, gait: GaitPlan | None = None,
+                 trunk_loop: TrunkLoopGains | None = None, control_period: float = 1e-3,
+                 joint_limit_horizon: float = 0.05, feasibility_tol: float = 1e-4) -> None:
         super().__init__(effort_limit, solver, None, feasibility_tol)
         self.gains = gains or WholeBodyGains()
         self.trunk = trunk or TrunkSway()
+        self.gait = gait if gait is not None and gait.walking else None
+        self.trunk_loop = trunk_loop if trunk_loop is not None and trunk_loop.adaptive else None
+        self.control_period = float(control_period)
+        self.trunk_l1: TrunkL1 | None = None
+        """The trunk task's L1 loop of the current run (built at its first tick)."""
         self.joint_limit_horizon = float(joint_limit_horizon)
 
     def formulation(self, robot: Robot) -> QPFormulation:
@@ -197,6 +131,10 @@ class WholeBodyAllocator(QPAllocator):
         if base.size:
             tasks.insert(1, AccelerationTargetTask(layout, base, "a_ref", g.trunk_weight, "trunk"))
         tasks += [c.regularization for c in self.contacts]
+        self.stepper = None
+        if self.gait is not None and self.contacts:
+            self.stepper = Stepper(self.gait, tuple(robot.contact_frames))
+            tasks += [SwingFootTask(layout, c, g.swing_weight) for c in self.contacts]
         equalities = [ContactDynamicsEquality(layout, self.selection, self.contacts)]
         equalities += [c.motion for c in self.contacts]
         bounds: list = [EffortBound(layout, self.limit)] + [c.normal for c in self.contacts]
@@ -204,12 +142,18 @@ class WholeBodyAllocator(QPAllocator):
         if joint_limits.active:
             bounds.append(joint_limits)
         # the projection onto the tool and contact constraints is weighted like the tasks,
-        # so the trunk keeps its reference and the arm does the reaching
+        # so the trunk keeps its reference and the arm does the reaching; a leg's joints
+        # follow from its foot and the trunk (3 joints, 3 foot coordinates), so their
+        # posture targets get a hundredth of the weight: they never pull the trunk
         weight = np.ones(nv)
         weight[base] = g.trunk_weight / max(g.posture_weight, 1e-12)
+        if robot.floating_base:
+            legs = np.setdiff1d(robot.actuated, robot.manipulator)
+            weight[legs] = LEG_PROJECTION_WEIGHT
         self._projection_inverse_weight = 1.0 / weight
         self._q_nominal: np.ndarray | None = None
         self._trunk0: pin.SE3 | None = None
+        self.trunk_l1 = None
         self._last_tau: np.ndarray | None = None
         return QPFormulation(layout, tasks, equalities=equalities,
                              inequalities=[c.friction_cone for c in self.contacts],
@@ -220,11 +164,15 @@ class WholeBodyAllocator(QPAllocator):
     def prepare(self, ctx: TickContext) -> None:
         """M, h; a_des (paper mapping); the consistent references a_ref, f_ref, tau_ref."""
         kin, task, robot = ctx.kin, ctx.task, ctx.robot
+        m = ctx.mass_matrix = kin.mass_matrix()
         if self._q_nominal is None:
             self._q_nominal = kin.q.copy()
             if robot.floating_base:
                 self._trunk0 = _pose(kin.q)
-        m = ctx.mass_matrix = kin.mass_matrix()
+                if self.trunk_loop is not None:  # composite inertias along z, roll, pitch
+                    g = self.gains
+                    self.trunk_l1 = TrunkL1(np.diag(m)[2:5], g.trunk_kp, g.trunk_kd,
+                                            self.trunk_loop, self.control_period)
         h = ctx.nonlinear_effects = kin.nonlinear_effects()
         cols = robot.manipulator
         j_m = task.jacobian[:, cols]
@@ -235,10 +183,14 @@ class WholeBodyAllocator(QPAllocator):
         a_des = self._inv_lambda @ ctx.force - self._drift + task.bias_acceleration
         ctx.extras["tool_acceleration"] = a_des
 
+        swing = self._step(ctx)
         a_post = self._posture_acceleration(kin)
         active = [c for c in self.contacts if c.active]
-        rows = [kin.jacobian(c.frame) for c in active] + [task.jacobian]
-        rhs = [-kin.bias_acceleration(c.frame) for c in active] + [a_des - task.bias_acceleration]
+        swinging = [c for c in self.contacts if c.index in swing]
+        rows = ([kin.jacobian(c.frame) for c in active + swinging] + [task.jacobian])
+        rhs = ([-kin.bias_acceleration(c.frame) for c in active]
+               + [swing[c.index] - kin.bias_acceleration(c.frame) for c in swinging]
+               + [a_des - task.bias_acceleration])
         a_mat, b_vec = np.vstack(rows), np.concatenate(rhs)
         winv_at = self._projection_inverse_weight[:, None] * a_mat.T
         a_ref = a_post + winv_at @ np.linalg.solve(a_mat @ winv_at, b_vec - a_mat @ a_post)
@@ -257,6 +209,19 @@ class WholeBodyAllocator(QPAllocator):
         ctx.extras["force_reference"] = f_ref
         ctx.extras["tau_ref"] = generalized[robot.actuated]
 
+    def _step(self, ctx: TickContext) -> dict[int, np.ndarray]:
+        """Switch the contacts to the gait's stance; the swing feet's desired accelerations
+        (also left in ``ctx.extras["swing_acceleration"]``)."""
+        if self.stepper is None:
+            return {}
+        kin = ctx.kin
+        rot = _pose(kin.q).rotation
+        stance, swing = self.stepper.update(kin, kin.t, kin.q[:2], (rot @ kin.v[:3])[:2])
+        for contact, down in zip(self.contacts, stance, strict=True):
+            contact.active = bool(down)
+        ctx.extras["swing_acceleration"] = swing
+        return swing
+
     def _posture_acceleration(self, kin) -> np.ndarray:
         """PD accelerations towards the trunk reference and the start posture (nv,)."""
         g, robot = self.gains, kin.robot
@@ -268,22 +233,42 @@ class WholeBodyAllocator(QPAllocator):
             height, angles, rates, accels = self.trunk.at(kin.t)
             start = self._trunk0
             rot_ref = start.rotation @ pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0)
-            p_ref = start.translation + np.array([0.0, 0.0, height[0]])
+            drift, drift_rate = (self.stepper.trunk_drift(kin.t) if self.stepper is not None
+                                 else (0.0, 0.0))
+            p_ref = start.translation + np.array([drift, 0.0, height[0]])
             pose = _pose(kin.q)
             rot = pose.rotation
             v_lin, omega = kin.v[:3], kin.v[3:6]
             acc_world = (g.trunk_kp * (p_ref - pose.translation)
-                         + g.trunk_kd * (np.array([0.0, 0.0, height[1]]) - rot @ v_lin)
+                         + g.trunk_kd * (np.array([drift_rate, 0.0, height[1]]) - rot @ v_lin)
                          + np.array([0.0, 0.0, height[2]]))
             omega_ref = start.rotation @ np.array([rates[0], rates[1], 0.0])
             alpha_ref = start.rotation @ np.array([accels[0], accels[1], 0.0])
             w, u = omega, v_lin  # classical -> spatial: subtract omega x v (no np.cross: slow)
             coriolis = np.array([w[1] * u[2] - w[2] * u[1], w[2] * u[0] - w[0] * u[2],
                                  w[0] * u[1] - w[1] * u[0]])
+            if self.trunk_l1 is not None:  # height, roll and pitch from the L1 loop
+                loop = self._trunk_loop_acceleration(pose, kin.v, start, height, angles, rates)
+                acc_world[2] = loop[0] + height[2]
             a[:3] = rot.T @ acc_world - coriolis
             a[3:6] = (g.trunk_kp * pin.log3(rot.T @ rot_ref)
                       + g.trunk_kd * (rot.T @ omega_ref - omega) + rot.T @ alpha_ref)
+            if self.trunk_l1 is not None:
+                a[3:5] = loop[1:] + (rot.T @ alpha_ref)[:2]
         return a
+
+    def _trunk_loop_acceleration(self, pose: pin.SE3, v: np.ndarray, start: pin.SE3,
+                                 height: np.ndarray, angles: np.ndarray,
+                                 rates: np.ndarray) -> np.ndarray:
+        """The L1 loop's accelerations (z, roll, pitch) at the measured trunk state."""
+        assert self.trunk_l1 is not None
+        state = _trunk_state(pose, v)
+        start_rpy = pin.rpy.matrixToRpy(start.rotation)
+        reference = Reference(
+            np.array([start.translation[2] + height[0], start_rpy[0] + angles[0],
+                      start_rpy[1] + angles[1]]),
+            np.array([height[1], rates[0], rates[1]]))
+        return self.trunk_l1.acceleration(state, reference)
 
     # -- results ----------------------------------------------------------------------
 
@@ -295,6 +280,8 @@ class WholeBodyAllocator(QPAllocator):
         else:
             a = result.x[self._form.layout.slice("a")] if self._form else None
             self._last_tau = self.efforts(result.x).copy()
+        if self.trunk_l1 is not None and a is not None and np.isfinite(a).all():
+            self.trunk_l1.observe(_trunk_acceleration(self._ctx.kin.q, self._ctx.kin.v, a))
         if a is None or not np.isfinite(a).all() or not hasattr(self, "_inv_lambda"):
             return np.zeros(kin.jacobian.shape[0])
         return np.linalg.solve(self._inv_lambda, kin.jacobian @ a + self._drift)
@@ -310,6 +297,28 @@ class WholeBodyAllocator(QPAllocator):
             tau = self._last_tau if self._last_tau is not None else np.zeros(self.limit.shape)
         tau = np.clip(tau, -self.limit, self.limit)
         return self._result(ctx.task, tau, result, fallback=True, status=reason)
+
+
+def _trunk_state(pose: pin.SE3, v: np.ndarray) -> np.ndarray:
+    """[z, zdot, roll, roll rate, pitch, pitch rate] of a free-flyer trunk: world height and
+    vertical speed [m, m/s], roll and pitch [rad] and the world angular velocity about x and
+    y [rad/s] (the roll and pitch rates for small tilts)."""
+    rot = pose.rotation
+    velocity, omega = rot @ v[:3], rot @ v[3:6]
+    rpy = pin.rpy.matrixToRpy(rot)
+    return np.array([pose.translation[2], velocity[2], rpy[0], omega[0], rpy[1], omega[1]])
+
+
+def _trunk_acceleration(q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(z, roll, pitch) accelerations of the trunk for generalized accelerations ``a``:
+    the world vertical (classical) acceleration [m/s^2] and the base-frame angular
+    accelerations about x and y [rad/s^2]."""
+    rot = _pose(q).rotation
+    omega, lin = v[3:6], v[:3]
+    classical = a[:3] + np.array([omega[1] * lin[2] - omega[2] * lin[1],
+                                  omega[2] * lin[0] - omega[0] * lin[2],
+                                  omega[0] * lin[1] - omega[1] * lin[0]])
+    return np.array([(rot @ classical)[2], a[3], a[4]])
 
 
 def _pose(q: np.ndarray) -> pin.SE3:

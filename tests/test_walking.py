@@ -1,0 +1,127 @@
+"""Stepping B1 + Z1 (locomanipulation, first working step): the gait layer inside qp_wbc.
+
+Measured on the Pinocchio contact plant, with the same gains as the standing scenarios:
+
+* ``b1z1-walk-world``: trotting in place, both controllers stay up for the whole run, each
+  foot is in stance for its duty factor of the cycle and touches down cycle after cycle,
+  no foot slips 2 cm, and L1 + PD holds the world-fixed tool point at least 2x closer than
+  PD;
+* ``b1z1-walk``: trotting forward at 0.3 m/s, both controllers walk the commanded
+  distance (within 5 %) without a fall or a 2 cm slip;
+* ``b1z1-walk-carry`` (an unknown 30 kg load on the trunk, a 3 kg object expected 1.5 kg):
+  with L1 on the trunk the trunk height error is at least 3x smaller than the trunk PD's
+  and under 2 cm, and the tool error stays within 2x of its ``b1z1-walk`` value;
+* standing with that load, the trunk loop removes the sag the trunk PD leaves;
+* gait settings outside what the layer supports are refused before the run, key named.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from functools import cache
+
+import numpy as np
+import pytest
+
+from scenarios.build import load_scenario
+from scenarios.runner import simulate
+
+SLIP_LIMIT_M = 0.02
+
+
+@cache
+def _run(name: str, controller: str):
+    return simulate(load_scenario(name), controller)
+
+
+def _tool_error(log) -> np.ndarray:
+    return np.linalg.norm(log.ee[:, log.axes_index] - log.r, axis=1)
+
+
+@pytest.mark.parametrize("controller", ["pd", "l1pd"])
+def test_trotting_in_place_keeps_the_robot_up_and_steps_every_foot(controller: str) -> None:
+    log = _run("b1z1-walk-world", controller)
+    s = load_scenario("b1z1-walk-world")
+    assert log.status == "ok", log.message
+    assert log.t[-1] == pytest.approx(s.duration - s.controller.control_period)
+    stepping = log.t >= s.gait.start_time + s.gait.period
+    np.testing.assert_allclose(log.in_contact[stepping].mean(axis=0),
+                               s.gait.schedule.duty_factor, atol=0.05)
+    touchdowns = (~log.in_contact[:-1] & log.in_contact[1:]).sum(axis=0)
+    cycles = (s.duration - s.gait.start_time) / s.gait.period
+    assert (touchdowns >= cycles - 1).all()
+    assert log.slip[-1].max() < SLIP_LIMIT_M
+    trunk_drift = np.linalg.norm(log.trunk[-1, :2] - log.trunk[0, :2])
+    assert trunk_drift < 0.05  # stepping in place stays in place
+
+
+def test_l1_holds_the_world_point_closer_than_pd_while_trotting() -> None:
+    pd, l1pd = (_tool_error(_run("b1z1-walk-world", c)) for c in ("pd", "l1pd"))
+    late = _run("b1z1-walk-world", "pd").t > 1.0
+    assert 2.0 * l1pd[late].mean() < pd[late].mean()
+    assert l1pd[late].mean() < 0.015
+
+
+@pytest.mark.parametrize("controller", ["pd", "l1pd"])
+def test_trotting_forward_at_the_commanded_speed(controller: str) -> None:
+    log = _run("b1z1-walk", controller)
+    s = load_scenario("b1z1-walk")
+    assert log.status == "ok", log.message
+    walked = log.trunk[-1, 0] - log.trunk[0, 0]
+    commanded = s.gait.speed * (log.t[-1] - s.gait.start_time)
+    assert walked == pytest.approx(commanded, rel=0.05)
+    assert log.slip[-1].max() < SLIP_LIMIT_M
+    assert abs(log.trunk[-1, 1] - log.trunk[0, 1]) < 0.05  # straight ahead
+
+
+def _height_rms(log) -> float:
+    return float(np.sqrt(np.mean((log.trunk[:, 2] - log.trunk[0, 2]) ** 2)))
+
+
+def test_l1_on_the_trunk_carries_an_unknown_load_while_walking() -> None:
+    pd, l1pd = _run("b1z1-walk-carry", "pd"), _run("b1z1-walk-carry", "l1pd")
+    assert pd.status == "ok" and l1pd.status == "ok", (pd.message, l1pd.message)
+    assert 3.0 * _height_rms(l1pd) < _height_rms(pd)
+    assert _height_rms(l1pd) < 0.02
+    unloaded = _tool_error(_run("b1z1-walk", "l1pd"))
+    assert np.sqrt(np.mean(_tool_error(l1pd) ** 2)) < 2.0 * np.sqrt(np.mean(unloaded ** 2))
+    assert l1pd.slip[-1].max() < SLIP_LIMIT_M
+
+
+def test_standing_the_trunk_loop_removes_the_sag_of_an_unknown_load() -> None:
+    s = load_scenario("b1z1-reach", ["duration=2.5", "plant.trunk_load=30",
+                                     "controller.trunk.adaptive=true"])
+    sag = {c: simulate(s, c).trunk[:, 2] for c in ("pd", "l1pd")}
+    sag = {c: z[0] - z[-250:].mean() for c, z in sag.items()}
+    assert sag["pd"] > 0.01 and abs(sag["l1pd"]) < 0.003
+
+
+@pytest.mark.parametrize(("setting", "key"), [("gait.period=5.0", "gait.period"),
+                                              ("gait.duty_factor=0.3", "gait.duty_factor"),
+                                              ("gait.speed=0.9", "gait.speed"),
+                                              ('gait.kind="gallop"', "gait.kind"),
+                                              ("controller.trunk.k=-1", "controller.trunk.k")])
+def test_unsupported_gaits_are_refused_before_the_run(setting: str, key: str) -> None:
+    done = subprocess.run([sys.executable, "-m", "scenarios", "check", "b1z1-walk", "--set",
+                           setting], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.startswith(f"l1wbc: error: {key} = ") and "Traceback" not in done.stderr
+
+
+def test_a_walking_run_gets_a_gait_figure_and_a_standing_one_does_not() -> None:
+    from scenarios.figures import build_figures
+
+    walking = simulate(load_scenario("b1z1-walk-world", ["duration=1.3"]), "l1pd")
+    figures = build_figures([walking], "walk")
+    assert "gait" in figures
+    timeline = figures["gait"].axes[0]
+    bars = [c for c in timeline.collections if c.get_label().endswith("_foot")]
+    assert [c.get_label() for c in bars] == list(walking.meta["contacts"])
+    stances = [len(c.get_paths()) for c in bars]
+    from scenarios.plots import runs
+
+    assert stances == [len(runs(walking.in_contact[:, i])) for i in range(4)]
+    assert min(stances) >= 2  # every foot has landed again at least once
+    standing = simulate(load_scenario("b1z1-reach", ["duration=0.3"]), "pd")
+    assert "gait" not in build_figures([standing], "stand")
