@@ -62,6 +62,27 @@ def _report(name: str, s: Scenario, design, k_pd, plant) -> DesignReport:
                          tuple(s.controller.l1.omega_range))
 
 
+def trunk_loop_report(s: Scenario) -> DesignReport | None:
+    """The design checks of the trunk's L1 loop (``controller.trunk.adaptive`` on a legged
+    robot), with the controller model's composite inertias at the start pose; None when
+    the scenario runs no trunk loop. Closed-loop checks do not apply (the QP runs it)."""
+    if not s.controller.trunk.adaptive or s.robot.kind == "planar_arm":
+        return None
+    from wbc.qp.trunk_loop import TrunkL1
+
+    robot = build.controller_robot(s)
+    inertia = np.diag(robot.mass_matrix(build.initial_configuration(s)))[2:5]
+    wbc = s.controller.wbc
+    loop = TrunkL1(inertia, wbc.trunk_kp, wbc.trunk_kd, s.controller.trunk,
+                   s.controller.control_period)
+    report = design_report(loop.design, loop.controller.k_pd, "pd", None,
+                           tuple(s.controller.l1.omega_range))
+    report.not_applicable.update({
+        name: "the trunk loop runs inside the whole-body QP, which is not a linear map"
+        for name in ("closed_loop_eigenvalues", "delay_margin")})
+    return report
+
+
 def design_report_text(s: Scenario, controllers: list[str] | None = None) -> str:
     """The reports as printable text, one block per controller."""
     where = (f"linearized at theta = {s.initial.theta_deg} deg" if s.robot.kind == "planar_arm"
@@ -71,4 +92,8 @@ def design_report_text(s: Scenario, controllers: list[str] | None = None) -> str
     blocks = [header]
     for name, rep in controller_reports(s, controllers).items():
         blocks.append(f"\n[{name}]\n{rep.format()}")
+    trunk = trunk_loop_report(s)
+    if trunk is not None:
+        blocks.append(f"\n[trunk loop of the L1 controllers (height, roll, pitch)]\n"
+                      f"{trunk.format()}")
     return "\n".join(blocks)

@@ -125,3 +125,16 @@ def test_a_walking_run_gets_a_gait_figure_and_a_standing_one_does_not() -> None:
     assert min(stances) >= 2  # every foot has landed again at least once
     standing = simulate(load_scenario("b1z1-reach", ["duration=0.3"]), "pd")
     assert "gait" not in build_figures([standing], "stand")
+
+
+def test_the_trunk_loop_has_its_own_design_checks() -> None:
+    done = subprocess.run([sys.executable, "-m", "scenarios", "check", "b1z1-walk-carry"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    trunk = done.stdout.split("[trunk loop of the L1 controllers (height, roll, pitch)]")[1]
+    for check in ("a_m_hurwitz", "controllable", "filter_loop_stable", "c0_identity"):
+        assert any(line.startswith(check) and " pass " in line for line in trunk.splitlines())
+    assert "the trunk loop runs inside the whole-body QP" in trunk
+    plain = subprocess.run([sys.executable, "-m", "scenarios", "check", "b1z1-walk"],
+                           capture_output=True, text=True, timeout=120)
+    assert "trunk loop" not in plain.stdout  # no trunk loop, no block
