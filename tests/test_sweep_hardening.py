@@ -221,3 +221,18 @@ def test_sweep_plot_on_a_corrupt_manifest_is_one_message(finished, tmp_path, cap
     assert main(["sweep-plot", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "unreadable sweep.json" in err
+
+
+def test_a_part_keeps_every_column_of_rows_with_different_metrics(tmp_path):
+    """A pd row (no QP columns) and a QP row written in one part: both keep their columns
+    (pyarrow's from_pylist alone takes the first row's keys and dropped the QP ones)."""
+    writer = store.PartWriter(tmp_path, "digest")
+    pd_row = {"case_id": "a", "controller": "pd", "rms_error_mm": 1.0, "status": "ok"}
+    qp_row = {"case_id": "a", "controller": "pd@qp_force", "rms_error_mm": 2.0,
+              "qp_failures": 3, "qp_iterations": 2.0, "status": "ok"}
+    table = pq.read_table(writer.write([pd_row, qp_row]))
+    rows = table.to_pylist()
+    assert table.column_names == ["case_id", "controller", "rms_error_mm", "status",
+                                  "qp_failures", "qp_iterations"]
+    assert rows[1]["qp_failures"] == 3 and rows[1]["qp_iterations"] == 2.0
+    assert rows[0]["qp_failures"] is None

@@ -214,7 +214,11 @@ class PartWriter:
         if not rows:
             return None
         path = self.folder / f"{self._prefix}-{next(self._seq):06d}.parquet"
-        _atomic_table(path, pa.Table.from_pylist(rows), self.digest)
+        # every column of every row: from_pylist alone takes the columns of the FIRST row,
+        # and a pd row (no QP columns) first would drop a QP row's diagnostics
+        columns = list(dict.fromkeys(key for row in rows for key in row))
+        table = pa.Table.from_pylist([{key: row.get(key) for key in columns} for row in rows])
+        _atomic_table(path, table, self.digest)
         return path
 
 
