@@ -7,6 +7,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -55,18 +56,22 @@ def test_html_replay_of_paper_fig5_draws_both_robots(tmp_path):
 def test_live_viz_streams_a_moving_robot_on_loopback(tmp_path):
     port = _free_port()
     out = tmp_path / "live"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "scenarios", "run", "paper-fig4", "--controller", "pd",
-         "--viz", "--realtime", "--viz-port", str(port), "--out", str(out),
-         "--set", "duration=4.0"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
-        text=True)
+    # stderr goes to a file and stdout is drained after the URL line: an undrained pipe
+    # that fills up would block the viewer on a write and fake a hang on exit
+    with open(tmp_path / "stderr.txt", "w") as stderr:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "scenarios", "run", "paper-fig4", "--controller", "pd",
+             "--viz", "--realtime", "--viz-port", str(port), "--out", str(out),
+             "--set", "duration=4.0"],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=stderr, stdin=subprocess.DEVNULL,
+            text=True)
     try:
         url = None
         for line in proc.stdout:
             if line.startswith("meshcat viewer: "):
                 url = line.split()[2]
                 break
+        threading.Thread(target=proc.stdout.read, daemon=True).start()
         assert url is not None and url.startswith("http://127.0.0.1:")
         # Results are on disk before the viewer starts.
         assert json.loads((out / "metrics.json").read_text())["pd"]["status"] == "ok"
@@ -88,7 +93,12 @@ def test_live_viz_streams_a_moving_robot_on_loopback(tmp_path):
         assert moved.sum() > 300
         assert proc.poll() is None  # the viewer stays up until the user stops it
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=60) == 0
+        try:
+            code = proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            raise AssertionError("the viewer did not stop within 60 s of SIGINT; its stderr: "
+                                 + (tmp_path / "stderr.txt").read_text()[-2000:]) from None
+        assert code == 0
     finally:
         proc.kill()
         proc.wait()
