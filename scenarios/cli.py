@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import threading
 import traceback
@@ -210,6 +211,7 @@ def _live(viz, logs, args: argparse.Namespace, out: Path) -> None:
         print(f"meshcat viewer: {server.web_url} (log: {server.log_path}); replaying {how}",
               flush=True)
         stop = threading.Event()
+        _stoppable_by_sigint()
         if sys.stdin.isatty() and not args.viz_once:
             threading.Thread(target=lambda: (sys.stdin.readline(), stop.set()),
                              daemon=True).start()
@@ -220,6 +222,16 @@ def _live(viz, logs, args: argparse.Namespace, out: Path) -> None:
                     break
         except KeyboardInterrupt:
             print("l1wbc: viewer stopped", file=sys.stderr)
+
+
+def _stoppable_by_sigint() -> None:
+    """Let SIGINT stop the live loop even when this process started with SIGINT ignored or
+    blocked (a job started with ``&`` from a script inherits SIG_IGN, and Python then never
+    installs its KeyboardInterrupt handler)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _paper(args: argparse.Namespace) -> int:

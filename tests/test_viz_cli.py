@@ -133,3 +133,22 @@ def test_a_browser_that_disconnects_does_not_stop_the_replay(tmp_path):
         replay(logs, viewer=server, realtime=False)  # completes, nobody watching
         assert time.monotonic() - started < 30
         assert server.alive()
+
+
+def test_sigint_stops_the_live_viewer_even_if_started_with_sigint_ignored(tmp_path):
+    """A job started with ``&`` from a script inherits SIGINT ignored; the viewer must still
+    stop on SIGINT (it installs the handler itself)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "scenarios", "run", "paper-fig4", "--controller", "pd",
+         "--viz", "--viz-port", str(_free_port()), "--out", str(tmp_path / "ign"),
+         "--set", "duration=1.0"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+        text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        assert any(line.startswith("meshcat viewer: ") for line in proc.stdout)
+        threading.Thread(target=proc.stdout.read, daemon=True).start()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        proc.kill()
+        proc.wait()
