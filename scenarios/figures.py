@@ -28,21 +28,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import textwrap
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from scenarios.figures_gait import gait_figure
 from scenarios.log import RunLog
 from scenarios.plots import (
+    LEGEND,
     actuator_groups,
     actuator_names,
     allocator_of,
     controller_label,
     effort_limits,
-    new_figure,
+    figure_title,
+    finish_axes,
+    foot_names,
+    logs_with,
+    panel_grid,
     qp_series,
     running_median,
     runs,
@@ -55,34 +60,14 @@ if TYPE_CHECKING:
 
 SATURATED = 0.999
 """An effort at or above this fraction of its limit counts as saturated."""
-LEGEND = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False,
-              borderaxespad=0.0)
-"""Legend placement: right of the axes, never over the data."""
 PLANAR_EFFORTS = {"base_x": ("F_b", "N"), "arm": ("\\tau", "N m")}
 """The paper robot's actuators, plotted in their own units."""
 DPI = 110
 MEDIAN_TICKS = 51
 """Window of the running median drawn over the per-tick QP solve times [ticks]."""
-MIN_WIDTH = 8.0
-"""Narrowest figure [in], so that titles and outside legends keep room."""
 
 
 # --- drawing helpers -------------------------------------------------------------------------
-
-def _figure(rows: int, cols: int, width: float, height: float, **kwargs: object
-            ) -> tuple[Figure, np.ndarray]:
-    fig = new_figure(figsize=(max(width, MIN_WIDTH), height), layout="constrained")
-    return fig, fig.subplots(rows, cols, squeeze=False, sharex=True, **kwargs)
-
-
-def _suptitle(fig: Figure, kind: str, title: str, logs: list[RunLog], labels: list[str]
-              ) -> None:
-    width = int(fig.get_figwidth() * 13)
-    allocators = ", ".join(dict.fromkeys(allocator_of(log) for log in logs))
-    head = textwrap.fill(f"{title}", width)
-    fig.suptitle(f"{head}\n{kind} | allocator: {allocators} | " + ", ".join(labels),
-                 fontsize=9)
-
 
 def _shade(ax: Axes, t: np.ndarray, mask: np.ndarray, label: str, gid: str = "saturation",
            **style: object) -> None:
@@ -118,19 +103,12 @@ def _row_legend(row: np.ndarray) -> None:
                        ncols=1 + (len(seen) - 1) // 14)
 
 
-def _finish(axes: np.ndarray) -> None:
-    for ax in axes.flat:
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time [s]")
-
-
 # --- the figures ---------------------------------------------------------------------------
 
 def error_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure:
     """Tool error p - r per task axis [mm]: one panel per axis (titled by its name)."""
     names = logs[0].axes
-    fig, axes = _figure(len(names), 1, 8.0, 1.0 + 1.9 * len(names))
+    fig, axes = panel_grid(len(names), 1, 8.0, 1.0 + 1.9 * len(names))
     for row, axis in enumerate(names):
         ax = axes[row, 0]
         _ramp(ax, logs[0])
@@ -142,8 +120,8 @@ def error_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure:
         ax.set_title(f"{axis}: tool error $e_{axis} = p_{axis} - r_{axis}$", fontsize=9)
         ax.set_ylabel(f"$e_{axis}$ [mm]")
     axes[0, 0].legend(**LEGEND)
-    _finish(axes)
-    _suptitle(fig, "tracking error", title, logs, labels)
+    finish_axes(axes)
+    figure_title(fig, "tracking error", title, logs, labels)
     return fig
 
 
@@ -153,7 +131,7 @@ def efforts_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure:
     planar = len(names) <= 2
     groups = ({n: [i] for i, n in enumerate(names)} if planar
               else actuator_groups(names))
-    fig, axes = _figure(len(groups), len(logs), 1.0 + 3.6 * len(logs),
+    fig, axes = panel_grid(len(groups), len(logs), 1.0 + 3.6 * len(logs),
                         1.0 + (2.1 if planar else 2.6) * len(groups), sharey="row")
     for col, (log, label) in enumerate(zip(logs, labels, strict=True)):
         limit, tau = effort_limits(log), log.tau
@@ -171,8 +149,8 @@ def efforts_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure:
         _row_legend(row)
         for ax in row[1:]:
             ax.set_ylabel("")
-    _finish(axes)
-    _suptitle(fig, "efforts", title, logs, labels)
+    finish_axes(axes)
+    figure_title(fig, "efforts", title, logs, labels)
     return fig
 
 
@@ -220,7 +198,7 @@ def sigma_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure | 
         return None
     names = pairs[0][0].axes
     k = len(names)
-    fig, axes = _figure(k, 2, 10.0, 1.0 + 1.9 * k, sharey=False)
+    fig, axes = panel_grid(k, 2, 10.0, 1.0 + 1.9 * k, sharey=False)
     for j, (log, label) in enumerate(pairs):
         if log.sigma.shape[1] != 2 * k:
             continue
@@ -234,8 +212,8 @@ def sigma_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure | 
         axes[i, 1].set_title(f"$\\sigma_{{2,{axis}}}$ (unmatched)", fontsize=9)
         axes[i, 1].set_ylabel(f"$\\sigma_{{2,{axis}}}$ [m/s]")
     axes[0, 1].legend(**LEGEND)
-    _finish(axes)
-    _suptitle(fig, "L1 adaptive estimates", title, [p[0] for p in pairs],
+    finish_axes(axes)
+    figure_title(fig, "L1 adaptive estimates", title, [p[0] for p in pairs],
               [p[1] for p in pairs])
     return fig
 
@@ -245,7 +223,7 @@ def push_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure | N
     longest = max(logs, key=lambda log: len(log.t))
     if not len(longest.t) or not np.any(longest.push):
         return None
-    fig, axes = _figure(2, 1, 8.0, 4.8)
+    fig, axes = panel_grid(2, 1, 8.0, 4.8)
     for i, axis in enumerate("xyz"):
         if np.any(longest.push[:, i]):
             axes[0, 0].plot(longest.t, longest.push[:, i], color=f"C{i}", label=f"push {axis}")
@@ -258,8 +236,8 @@ def push_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure | N
     axes[1, 0].set_ylabel("|p - r| [mm]")
     for ax in axes[:, 0]:
         ax.legend(**LEGEND)
-    _finish(axes)
-    _suptitle(fig, "push", title, logs, labels)
+    finish_axes(axes)
+    figure_title(fig, "push", title, logs, labels)
     return fig
 
 
@@ -269,7 +247,7 @@ def qp_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure | Non
             if (s := qp_series(log)) is not None]
     if not data:
         return None
-    fig, axes = _figure(2, 1, 8.0, 4.8)
+    fig, axes = panel_grid(2, 1, 8.0, 4.8)
     for j, (log, label, s) in enumerate(data):
         t = log.t[:len(s["qp_solve_us"])]
         us = s["qp_solve_us"]
@@ -292,22 +270,19 @@ def qp_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure | Non
     axes[1, 0].set_ylabel("iterations")
     for ax in axes[:, 0]:
         ax.legend(**LEGEND)
-    _finish(axes)
-    _suptitle(fig, "allocator diagnostics", title, [d[0] for d in data], [d[1] for d in data])
+    finish_axes(axes)
+    figure_title(fig, "allocator diagnostics", title, [d[0] for d in data], [d[1] for d in data])
     return fig
 
 
 def contacts_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure | None:
     """Normal force per foot [N] with the QP's minimum, and cumulative slip per foot [mm]."""
-    pairs = [(log, label) for log, label in zip(logs, labels, strict=True)
-             if "contact_force" in log.arrays]
+    pairs = logs_with(logs, labels, "contact_force")
     if not pairs:
         return None
-    fig, axes = _figure(2, len(pairs), 1.0 + 3.8 * len(pairs), 5.2, sharey="row")
+    fig, axes = panel_grid(2, len(pairs), 1.0 + 3.8 * len(pairs), 5.2, sharey="row")
     for col, (log, label) in enumerate(pairs):
-        feet = list(log.meta.get("contacts") or [])
-        feet += [f"foot {i}" for i in range(len(feet), log.contact_force.shape[1])]
-        for i, foot in enumerate(feet):
+        for i, foot in enumerate(foot_names(log, log.contact_force.shape[1])):
             axes[0, col].plot(log.t, log.contact_force[:, i, 2], color=f"C{i}", lw=0.9,
                               label=foot)
             axes[1, col].plot(log.t, 1e3 * log.slip[:, i], color=f"C{i}", lw=0.9, label=foot)
@@ -322,14 +297,14 @@ def contacts_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure
     axes[1, 0].set_ylabel("slip [mm]")
     for ax in axes[:, -1]:
         ax.legend(**LEGEND)
-    _finish(axes)
-    _suptitle(fig, "contacts", title, [p[0] for p in pairs], [p[1] for p in pairs])
+    finish_axes(axes)
+    figure_title(fig, "contacts", title, [p[0] for p in pairs], [p[1] for p in pairs])
     return fig
 
 
 FIGURES: dict[str, Callable[[list[RunLog], list[str], str], Figure | None]] = {
     "error": error_figure, "efforts": efforts_figure, "sigma": sigma_figure,
-    "push": push_figure, "qp": qp_figure, "contacts": contacts_figure}
+    "push": push_figure, "qp": qp_figure, "contacts": contacts_figure, "gait": gait_figure}
 """Figure kind -> builder; a builder returns None when the runs have nothing to show."""
 
 
@@ -339,11 +314,8 @@ def build_figures(logs: list[RunLog], title: str, names: list[str] | None = None
     per log, default ``"NAME @ ALLOCATOR"``)."""
     if not logs:
         raise ValueError("build_figures needs at least one log")
-    from scenarios.figures_gait import gait_figure  # it draws with this module's helpers
-
     labels = names or [controller_label(log) for log in logs]
-    builders = FIGURES | {"gait": gait_figure}
-    figures = {kind: build(logs, labels, title) for kind, build in builders.items()}
+    figures = {kind: build(logs, labels, title) for kind, build in FIGURES.items()}
     return {kind: fig for kind, fig in figures.items() if fig is not None}
 
 

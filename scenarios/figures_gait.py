@@ -10,22 +10,27 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenarios.figures import LEGEND, _figure, _finish, _suptitle
 from scenarios.log import RunLog
-from scenarios.plots import runs
+from scenarios.plots import (
+    LEGEND,
+    figure_title,
+    finish_axes,
+    foot_names,
+    logs_with,
+    panel_grid,
+    runs,
+)
 
 
 def gait_figure(logs: list[RunLog], labels: list[str], title: str):
     """Stance timeline per foot, trunk height error [mm], roll/pitch errors [deg]."""
-    pairs = [(log, label) for log, label in zip(logs, labels, strict=True)
-             if "in_contact" in log.arrays and len(log.t)
-             and (log.scenario.get("gait") or {}).get("kind", "stand") != "stand"]
+    pairs = [(log, label) for log, label in logs_with(logs, labels, "in_contact")
+             if (log.scenario.get("gait") or {}).get("kind", "stand") != "stand"]
     if not pairs:
         return None
-    fig, axes = _figure(3, len(pairs), 1.0 + 3.8 * len(pairs), 6.6, sharey="row")
+    fig, axes = panel_grid(3, len(pairs), 1.0 + 3.8 * len(pairs), 6.6, sharey="row")
     for col, (log, label) in enumerate(pairs):
-        feet = list(log.meta.get("contacts") or [])
-        feet += [f"foot {i}" for i in range(len(feet), log.in_contact.shape[1])]
+        feet = foot_names(log, log.in_contact.shape[1])
         dt = float(log.t[1] - log.t[0]) if len(log.t) > 1 else 1e-3
         for i, foot in enumerate(feet):
             spans = [(float(log.t[a]), float(log.t[b] - log.t[a]) + dt)
@@ -45,6 +50,6 @@ def gait_figure(logs: list[RunLog], labels: list[str], title: str):
     axes[2, 0].set_ylabel("angle error [deg]")
     for ax in axes[1:, -1]:
         ax.legend(**LEGEND)
-    _finish(axes)
-    _suptitle(fig, "gait", title, [p[0] for p in pairs], [p[1] for p in pairs])
+    finish_axes(axes)
+    figure_title(fig, "gait", title, [p[0] for p in pairs], [p[1] for p in pairs])
     return fig

@@ -27,6 +27,11 @@ QP_ARRAYS = ("qp_solve_us", "qp_iterations", "qp_fallback")
 """Per-tick allocator diagnostics a saved log may carry (see :func:`qp_arrays`)."""
 TITLES = {"pd": "Cartesian PD", "l1": "L1 adaptive", "l1pd": "L1 + Cartesian PD",
           "l1pd_ff": "L1 + PD + K_g r"}
+LEGEND = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False,
+              borderaxespad=0.0)
+"""Legend placement: right of the axes, never over the data."""
+MIN_WIDTH = 8.0
+"""Narrowest run figure [in], so that titles and outside legends keep room."""
 
 
 def new_figure(**kwargs: object) -> Figure:
@@ -37,6 +42,47 @@ def new_figure(**kwargs: object) -> Figure:
     fig = Figure(**kwargs)
     FigureCanvasAgg(fig)
     return fig
+
+
+def panel_grid(rows: int, cols: int, width: float, height: float, **kwargs: object
+               ) -> tuple[Figure, np.ndarray]:
+    """A constrained-layout Figure of ``rows`` x ``cols`` panels sharing the time axis
+    (``width``, ``height`` [in], the width at least :data:`MIN_WIDTH`; ``kwargs`` as for
+    ``Figure.subplots``)."""
+    fig = new_figure(figsize=(max(width, MIN_WIDTH), height), layout="constrained")
+    return fig, fig.subplots(rows, cols, squeeze=False, sharex=True, **kwargs)
+
+
+def figure_title(fig: Figure, kind: str, title: str, logs: list[RunLog], labels: list[str]
+                 ) -> None:
+    """The run figure's title: the scenario's ``title`` wrapped to the figure's width, then
+    the figure ``kind``, the allocators the ``logs`` used and the controllers' ``labels``."""
+    width = int(fig.get_figwidth() * 13)
+    allocators = ", ".join(dict.fromkeys(allocator_of(log) for log in logs))
+    head = textwrap.fill(f"{title}", width)
+    fig.suptitle(f"{head}\n{kind} | allocator: {allocators} | " + ", ".join(labels),
+                 fontsize=9)
+
+
+def finish_axes(axes: np.ndarray) -> None:
+    """Grid on every panel, the time label under the bottom row."""
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+
+
+def logs_with(logs: list[RunLog], labels: list[str], array: str
+              ) -> list[tuple[RunLog, str]]:
+    """The (log, label) pairs whose log carries ``array`` and has at least one tick."""
+    return [(log, label) for log, label in zip(logs, labels, strict=True)
+            if array in log.arrays and len(log.t)]
+
+
+def foot_names(log: RunLog, count: int) -> list[str]:
+    """The log's ``count`` contact names (``meta["contacts"]``), ``foot i`` where unnamed."""
+    feet = list(log.meta.get("contacts") or [])[:count]
+    return feet + [f"foot {i}" for i in range(len(feet), count)]
 
 
 def allocator_of(log: RunLog) -> str:
