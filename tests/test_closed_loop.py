@@ -182,3 +182,14 @@ def test_linear_delay_margin_predicts_the_nonlinear_simulation(plants, name) -> 
     assert late < 0.5 * early
     # ... above it, the error grows until the arm leaves the workspace
     assert not np.all(np.isfinite(above)) or np.ptp(above[-500:]) > 0.05
+
+
+def test_per_axis_pd_places_each_axis_gains_on_its_own_state_pair() -> None:
+    from wbc.task_space import per_axis_pd
+
+    np.testing.assert_array_equal(per_axis_pd(1000.0, 100.0, axes=2),
+                                  [[1000, 100, 0, 0], [0, 0, 1000, 100]])
+    k_pd = per_axis_pd(4.0, 0.5, np.array([60.0, 2.0, 9.0]))  # masses, inertias
+    assert k_pd.shape == (3, 6)
+    x = np.array([1.0, 0.0, 0.0, 2.0, 3.0, 0.0])  # e_1 = 1, edot_2 = 2, e_3 = 3
+    np.testing.assert_allclose(k_pd @ x, [60 * 4.0, 2 * 0.5 * 2.0, 9 * 4.0 * 3.0])

@@ -28,6 +28,21 @@ from robots.kinematics import interleave
 DRIVES = ("kg", "pd", "pd+kg")
 
 
+def per_axis_pd(kp: float, kd: float, scale: np.ndarray | float = 1.0, axes: int | None = None
+                ) -> np.ndarray:
+    """K_PD (k, 2k) of a decoupled PD on the interleaved state: row i is
+    ``scale_i * [kp, kd]`` at columns (2i, 2i + 1).
+
+    Args:
+        kp, kd: per-axis gains [N/m, N s/m] (or [1/s^2, 1/s] when ``scale`` is a mass).
+        scale: one factor per axis (e.g. the axis' mass or inertia [kg, kg m^2]), or one
+            for all.
+        axes: k, needed when ``scale`` is a scalar.
+    """
+    scale = np.broadcast_to(np.asarray(scale, float), (axes,) if axes else np.shape(scale))
+    return np.kron(np.diag(scale), [[kp, kd]])
+
+
 @dataclass(slots=True)
 class Reference:
     """The commanded end-effector motion at one instant.

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from l1.design import cartesian_design
-from wbc.task_space import L1Cartesian, Reference
+from wbc.task_space import L1Cartesian, Reference, per_axis_pd
 
 AXES = ("z", "roll", "pitch")
 
@@ -64,10 +64,8 @@ class TrunkL1:
         self.design = cartesian_design(self.inertia, axes=3, a_m_block=block, k=gains.k,
                                        adaptation_period=gains.adaptation_period,
                                        control_period=control_period)
-        k_pd = np.zeros((3, 6))
-        for i, m in enumerate(self.inertia):
-            k_pd[i, 2 * i:2 * i + 2] = m * kp, m * kd
-        self.controller = L1Cartesian(self.design, k_pd, drive="pd")
+        self.controller = L1Cartesian(self.design, per_axis_pd(kp, kd, self.inertia),
+                                      drive="pd")
         self.wrench = np.zeros(3)
         """The latest wrench command [N, N m, N m]."""
         self.sigma = np.zeros(self.design.n)
