@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,7 +29,16 @@ from scenarios.schema import ScenarioError
 from wbc.allocation import Allocator
 from wbc.errors import AllocatorSpecError
 from wbc.registry import make_allocator
-from wbc.task_space import CartesianPD, L1Cartesian, Reference, TaskSpaceController
+from wbc.task_space import (
+    CartesianPD,
+    L1Cartesian,
+    Reference,
+    TaskSpaceController,
+    per_axis_pd,
+)
+
+if TYPE_CHECKING:
+    from wbc.qp.trunk_loop import TrunkL1
 
 DRIVE_OF = {"l1": "kg", "l1pd": "pd", "l1pd_ff": "pd+kg"}
 """Drive term of each L1 controller name (``pd`` has no L1 part)."""
@@ -144,7 +154,7 @@ def kpd(s: Scenario, task_dim: int) -> np.ndarray:
     """K_PD (k, 2k): the file's matrix, or the paper's [1000, 100] on every axis."""
     if s.controller.kpd is not None:
         return np.asarray(s.controller.kpd, float)
-    return np.kron(np.eye(task_dim), [[PAPER_KP, PAPER_KD]])
+    return per_axis_pd(PAPER_KP, PAPER_KD, axes=task_dim)
 
 
 def task_dim(s: Scenario) -> int:
@@ -323,7 +333,7 @@ def check_robot(s: Scenario) -> None:
         raise ScenarioError("plant.trunk_load", s.plant.trunk_load,
                             f"needs a legged robot's trunk: {robot.name!r} has no free-flyer root")
     if s.controller.trunk.adaptive:
-        check_trunk_loop(s, robot)
+        trunk_loop(s, robot, q0)
     if s.gait.walking and not robot.contact_frames:
         raise ScenarioError("gait.kind", s.gait.kind, f"needs a legged robot: {robot.name!r} "
                             "has no contact frames")
@@ -341,17 +351,19 @@ def check_robot(s: Scenario) -> None:
                     reported=np.asarray(s.command.delta, float))
 
 
-def check_trunk_loop(s: Scenario, robot: Robot) -> None:
-    """The trunk loop's design must exist (a unit-inertia trial; keys named)."""
-    from wbc.qp.trunk_loop import TrunkL1
+def trunk_loop(s: Scenario, robot: Robot, q0: np.ndarray) -> TrunkL1:
+    """The trunk's L1 loop of ``controller.trunk`` as the whole-body QP builds it: on the
+    composite inertias of ``robot`` along z, roll and pitch at ``q0`` [kg, kg m^2];
+    :class:`ScenarioError` naming the ``controller.trunk`` key a design error comes from."""
+    from wbc.qp.trunk_loop import TrunkL1  # noqa: F811 - the QP layer loads on use
 
-    trunk = s.controller.trunk
     if not robot.floating_base:
         raise ScenarioError("controller.trunk.adaptive", True,
                             f"needs a legged robot's trunk: {robot.name!r} has none")
+    inertia = np.diag(robot.mass_matrix(q0))[2:5]
     try:
-        TrunkL1(np.ones(3), s.controller.wbc.trunk_kp, s.controller.wbc.trunk_kd, trunk,
-                s.controller.control_period)
+        return TrunkL1(inertia, s.controller.wbc.trunk_kp, s.controller.wbc.trunk_kd,
+                       s.controller.trunk, s.controller.control_period)
     except L1DesignError as exc:
         key = {"a_m": "controller.trunk.a_m_block", "k": "controller.trunk.k"}.get(
             exc.key, f"controller.trunk.{exc.key}")

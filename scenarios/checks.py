@@ -68,13 +68,7 @@ def trunk_loop_report(s: Scenario) -> DesignReport | None:
     the scenario runs no trunk loop. Closed-loop checks do not apply (the QP runs it)."""
     if not s.controller.trunk.adaptive or s.robot.kind == "planar_arm":
         return None
-    from wbc.qp.trunk_loop import TrunkL1
-
-    robot = build.controller_robot(s)
-    inertia = np.diag(robot.mass_matrix(build.initial_configuration(s)))[2:5]
-    wbc = s.controller.wbc
-    loop = TrunkL1(inertia, wbc.trunk_kp, wbc.trunk_kd, s.controller.trunk,
-                   s.controller.control_period)
+    loop = build.trunk_loop(s, build.controller_robot(s), build.initial_configuration(s))
     report = design_report(loop.design, loop.controller.k_pd, "pd", None,
                            tuple(s.controller.l1.omega_range))
     report.not_applicable.update({
