@@ -88,8 +88,8 @@ class Stepper:
         trunk's REFERENCE (its start plus the commanded drift), so that a trunk pushed off
         its reference is brought back over the footprint rather than followed by it; the
         measured velocity enters through Raibert's correction."""
-        positions = [kin.position(f) for f in self.feet]
         if self._offsets is None:  # the standing footprint, relative to the trunk
+            positions = [kin.position(f) for f in self.feet]
             self._trunk0 = np.asarray(trunk_xy, float).copy()
             self._offsets = np.array([p[:2] - trunk_xy for p in positions])
             self._ground = np.array([p[2] for p in positions])
@@ -103,19 +103,20 @@ class Stepper:
                                         command, self.schedule.swing_time,
                                         self.schedule.stance_time)
             end = np.array([landing[0], landing[1], self._ground[i]])
-            self._swings[i] = SwingTrajectory(positions[i], end, self.schedule.swing_time,
-                                              self.plan.step_height)
+            self._swings[i] = SwingTrajectory(kin.position(self.feet[i]), end,
+                                              self.schedule.swing_time, self.plan.step_height)
             self._lift_off[i] = t
         self._stance = stance
         targets: dict[int, np.ndarray] = {}
-        for i in np.flatnonzero(~stance):
+        for i in np.flatnonzero(~stance):  # only swing feet are looked up after the first tick
+            position = kin.position(self.feet[i])
             swing = self._swings.get(i)
             if swing is None:  # swinging from the first tick: start where the foot is
                 swing = self._swings[i] = SwingTrajectory(
-                    positions[i], positions[i], self.schedule.swing_time, self.plan.step_height)
+                    position, position, self.schedule.swing_time, self.plan.step_height)
                 self._lift_off[i] = t
             p_ref, v_ref, a_ref = swing.at(t - self._lift_off[i])
             velocity = kin.velocity(self.feet[i])
-            targets[int(i)] = (a_ref + self.plan.swing_kp * (p_ref - positions[i])
+            targets[int(i)] = (a_ref + self.plan.swing_kp * (p_ref - position)
                                + self.plan.swing_kd * (v_ref - velocity))
         return stance, targets
