@@ -134,22 +134,41 @@ class Plant:
         return self.state
 
     def _rk4(self, q, v, tau, t, h):
-        """One classical RK4 step on the configuration manifold (``pin.integrate``).
+        """One RK4 step on the configuration manifold (``pin.integrate``), efforts held."""
+        f, model, half = self.acceleration, self._model, 0.5 * h
+        times = (t, t + half, t + half, t + h)
+        return rk4_step(q, v, h, lambda q, v, stage: f(q, v, tau, times[stage]),
+                        lambda q, dq: pin.integrate(model, q, dq), self._rk_vel, self._rk_acc)
 
-        Stage velocities and accelerations go to the rows of two (4, nv) buffers; the
-        weighted sums (h/6) [1, 2, 2, 1] are one dot product each."""
-        model, acc, vel, f = self._model, self._rk_acc, self._rk_vel, self.acceleration
-        half = 0.5 * h
-        vel[0] = v
-        acc[0] = a = f(q, v, tau, t)
-        vel[1] = v2 = v + half * a
-        acc[1] = a = f(pin.integrate(model, q, half * v), v2, tau, t + half)
-        vel[2] = v3 = v + half * a
-        acc[2] = a = f(pin.integrate(model, q, half * v2), v3, tau, t + half)
-        vel[3] = v4 = v + h * a
-        acc[3] = f(pin.integrate(model, q, h * v3), v4, tau, t + h)
-        weights = _RK4_WEIGHTS * (h / 6.0)
-        return pin.integrate(model, q, weights.dot(vel)), v + weights.dot(acc)
+
+StageAcceleration = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
+"""acceleration(q, v, stage) at RK4 stage 0 (t), 1 and 2 (t + h/2) or 3 (t + h)."""
+
+
+def rk4_step(q: np.ndarray, v: np.ndarray, h: float, acceleration: StageAcceleration,
+             integrate: Callable[[np.ndarray, np.ndarray], np.ndarray],
+             vel: np.ndarray, acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One classical RK4 step of q' = v, v' = acceleration over ``h`` [s].
+
+    ``integrate(q, dq)`` moves a configuration by a velocity times a time (``pin.integrate``
+    on a manifold, ``q + dq`` on a vector space; arrays of any shape, e.g. (B, nv) for a
+    batch). The stage velocities and accelerations go to the rows of the (4, *v.shape)
+    buffers ``vel`` and ``acc``; the weighted sums (h/6) [1, 2, 2, 1] are one dot each."""
+    half = 0.5 * h
+    vel[0] = v
+    acc[0] = a = acceleration(q, v, 0)
+    vel[1] = v2 = v + half * a
+    acc[1] = a = acceleration(integrate(q, half * v), v2, 1)
+    vel[2] = v3 = v + half * a
+    acc[2] = a = acceleration(integrate(q, half * v2), v3, 2)
+    vel[3] = v4 = v + h * a
+    acc[3] = acceleration(integrate(q, h * v3), v4, 3)
+    weights = _RK4_WEIGHTS * (h / 6.0)
+    if v.ndim == 1:
+        return integrate(q, weights.dot(vel)), v + weights.dot(acc)
+    shape = v.shape
+    return (integrate(q, weights.dot(vel.reshape(4, -1)).reshape(shape)),
+            v + weights.dot(acc.reshape(4, -1)).reshape(shape))
 
 
 _RK4_WEIGHTS = np.array([1.0, 2.0, 2.0, 1.0])

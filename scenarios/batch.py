@@ -26,6 +26,7 @@ import numpy as np
 
 from l1.batch import L1Batch, batched_dot
 from robots.planar_arm_batch import PlanarArmBatch
+from robots.plant import rk4_step
 from scenarios import build
 from scenarios.config import Scenario, split_controller_spec
 from scenarios.log import RunLog
@@ -33,7 +34,6 @@ from scenarios.runner import DIVERGENCE_ERROR_M, DIVERGENCE_SPEED, run_meta
 
 BATCH_CONTROLLERS = ("pd", "l1", "l1pd", "l1pd_ff")
 """Controllers the batched path implements (the rest run case by case)."""
-_RK4_WEIGHTS = np.array([1.0, 2.0, 2.0, 1.0])
 
 
 def batch_reason(s: Scenario, controller: str) -> str:
@@ -255,23 +255,12 @@ class _Batch:
         return q, v, t
 
     def _rk4(self, q, v, tau, h, push):
-        """One RK4 step, as robots.plant.Plant._rk4 (weights h/6 [1, 2, 2, 1])."""
+        """One RK4 step of every case (:func:`robots.plant.rk4_step`, the plant's own), the
+        push at the stage times t, t + h/2, t + h (rows of ``push``)."""
         accel = self.plant.acceleration
-        half = 0.5 * h
-        p0, p_half, p1 = (None, None, None) if push is None else push
-        vel, acc = self._rk_vel, self._rk_acc
-        vel[0] = v
-        acc[0] = a = accel(q, v, tau, p0)
-        vel[1] = v2 = v + half * a
-        acc[1] = a = accel(q + half * v, v2, tau, p_half)
-        vel[2] = v3 = v + half * a
-        acc[2] = a = accel(q + half * v2, v3, tau, p_half)
-        vel[3] = v4 = v + h * a
-        acc[3] = accel(q + h * v3, v4, tau, p1)
-        w = _RK4_WEIGHTS * (h / 6.0)
-        shape = q.shape
-        return (q + w.dot(vel.reshape(4, -1)).reshape(shape),
-                v + w.dot(acc.reshape(4, -1)).reshape(shape))
+        pushes = (None,) * 4 if push is None else (push[0], push[1], push[1], push[2])
+        return rk4_step(q, v, h, lambda q, v, stage: accel(q, v, tau, pushes[stage]),
+                        _add, self._rk_vel, self._rk_acc)
 
     # --- inputs drawn up front, outputs cut per case -----------------------------------
 
@@ -310,3 +299,8 @@ def _interleave(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     out = np.empty((position.shape[0], 2 * position.shape[1]))
     out[:, 0::2], out[:, 1::2] = position, velocity
     return out
+
+
+def _add(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """The batch plant's configuration update: its coordinates are a vector space."""
+    return q + dq
