@@ -21,11 +21,12 @@ second ``pin.Data`` (Pinocchio's dynamics algorithms overwrite the kinematic buf
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cache
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+
+from robots.linalg import lapack
 
 if TYPE_CHECKING:
     from robots.robot import Robot
@@ -71,7 +72,7 @@ class TaskKinematics:
         """
         if self._force_map is None:
             jac = self.jacobian
-            _, solution, info = _lapack().dposv(jac.dot(jac.T), jac)
+            _, solution, info = lapack().dposv(jac.dot(jac.T), jac)
             if info != 0:
                 raise np.linalg.LinAlgError(
                     f"J J^T of the task is not positive definite (LAPACK dposv info {info}): "
@@ -81,12 +82,6 @@ class TaskKinematics:
         return self._force_map
 
 
-@cache
-def _lapack():
-    """scipy's LAPACK wrappers, loaded on first use (not at CLI start)."""
-    from scipy.linalg import lapack
-
-    return lapack
 
 
 def interleave(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:

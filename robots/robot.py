@@ -60,6 +60,7 @@ class Robot:
         self._frame_ids: dict[str, int] = {}
         self.data = self.model.createData()
         self.dynamics_data = self.model.createData()
+        self._strict_lower = np.tril_indices(self.model.nv, -1)
         self.kinematics_pass = 0
         """Counts kinematics passes on ``data`` (a :class:`Kinematics` of an older pass is
         stale and refuses lookups)."""
@@ -81,6 +82,9 @@ class Robot:
         self.actuated = np.arange(start, self.model.nv)
         self.selection = np.eye(self.model.nv)[self.actuated]
         self.manipulator = self._manipulator_columns()
+        self.manipulator_rows = _rows(self.manipulator.tolist())
+        """``manipulator`` as a slice when its entries are evenly spaced (they are for a
+        serial arm), for cheap per-tick indexing; else the index list."""
         """Entries of v of the joints that carry the tool (a free-flyer root excluded):
         rail + arm, or the arm on a legged trunk."""
         if self.effort_limit_override is not None:
@@ -175,8 +179,10 @@ class Robot:
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia M(q) (symmetric, nv x nv)."""
-        m = pin.crba(self.model, self.dynamics_data, q)
-        return np.triu(m) + np.triu(m, 1).T
+        m = pin.crba(self.model, self.dynamics_data, q).copy()  # CRBA fills the upper half
+        lower = self._strict_lower
+        m[lower] = m.T[lower]
+        return m
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """h(q, v) = C(q, v) v + g(q) so that M a + h = S^T tau (+ contact forces)."""
@@ -192,6 +198,8 @@ class Robot:
 
 
 def _rows(index: list[int]) -> slice | list[int]:
+    if not index:
+        return slice(0, 0)
     if len(index) == 1:
         return slice(index[0], index[0] + 1)
     step = index[1] - index[0]

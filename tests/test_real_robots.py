@@ -80,8 +80,9 @@ def test_qp_wbc_gives_the_tool_exactly_the_papers_mapping(name: str) -> None:
     tool = j @ blocks["a"] + kin.task.bias_acceleration
     np.testing.assert_allclose(tool, paper, atol=1e-6 * max(1.0, np.abs(paper).max()))
     np.testing.assert_allclose(result.applied_force, force, atol=1e-5)
-    # the equations of motion of the controller's model hold at the solution
-    gen = r.selection.T @ blocks["tau"]
+    # the equations of motion of the controller's model hold at the solution, with the
+    # efforts the allocator returns (they are not QP variables: the unactuated rows are)
+    gen = r.selection.T @ result.tau
     for c in alloc.contacts:
         gen = gen + kin.jacobian(c.frame).T @ blocks["f"][3 * c.index:3 * c.index + 3]
     np.testing.assert_allclose(m @ blocks["a"] + h, gen, atol=1e-6)
@@ -108,6 +109,24 @@ def test_qp_wbc_clips_to_limits_and_reports_the_force_it_realizes() -> None:
     r, kin, _, result = _allocate("z1-rail", force)
     assert result.saturated and np.all(np.abs(result.tau) <= r.effort_limit + 1e-9)
     assert np.linalg.norm(result.applied_force) < 0.5 * np.linalg.norm(force)
+
+
+def test_qp_wbc_efforts_at_their_limits_still_satisfy_every_row_of_the_dynamics() -> None:
+    """The efforts are no QP variables (they are the actuated rows of the dynamics): where
+    the arm's limits bind, the returned efforts must still be those rows, within limits,
+    and the trunk's unactuated rows must hold with the same a and f."""
+    force = np.array([0.0, 300.0, 2000.0])  # N: far beyond the arm's torque limits
+    r, kin, alloc, result = _allocate("b1z1", force)
+    assert result.saturated and not result.info["fallback"]
+    assert np.all(np.abs(result.tau) <= r.effort_limit + 1e-9)
+    blocks = alloc.blocks(alloc.last_solution.x)
+    gen = r.selection.T @ result.tau
+    for c in alloc.contacts:
+        gen = gen + kin.jacobian(c.frame).T @ blocks["f"][3 * c.index:3 * c.index + 3]
+    np.testing.assert_allclose(kin.mass_matrix() @ blocks["a"] + kin.nonlinear_effects(), gen,
+                               atol=1e-4)
+    bound = np.abs(result.tau) >= r.effort_limit - 1e-6
+    assert bound[r.manipulator - 6].any()  # an arm joint is at its limit
 
 
 def test_bad_robot_input_is_one_error_naming_the_key() -> None:

@@ -287,16 +287,28 @@ class QPFormulation:
                 raise ValueError(f"bound {bound.name!r}: indices outside 0..{n - 1}")
         self.qp = DenseQP.zeros(n, sum(e.dim for e in self.equalities),
                                 sum(c.dim for c in self.inequalities))
-        # scratch buffers, one per task, so that build() allocates nothing of size n x n
-        self._weighted = [np.zeros((t.dim, n)) for t in self.tasks]
-        self._weights = [np.broadcast_to(np.asarray(t.weight, float), (t.dim,)).copy()
-                         for t in self.tasks]
-        self._checked = False
-        self._hess = np.zeros((n, n))
-        self._grad = np.zeros(n)
-        for t, w in zip(self.tasks, self._weights, strict=True):
+        weights = [np.broadcast_to(np.asarray(t.weight, float), (t.dim,)).copy()
+                   for t in self.tasks]
+        for t, w in zip(self.tasks, weights, strict=True):
             if (w < 0).any() or not np.isfinite(w).all():
                 raise ValueError(f"task {t.name!r}: weights must be finite and >= 0, got {w}")
+        # every task's rows stacked in one (rows, n) buffer, the tasks whose A moves first:
+        # build() then makes H and g with a few products over all rows instead of per task
+        fixed = [bool(getattr(t, "fixed_matrix", False)) for t in self.tasks]
+        order = [i for i in range(len(self.tasks)) if not fixed[i]] + \
+                [i for i in range(len(self.tasks)) if fixed[i]]
+        self._stacked, start = [], 0
+        for i in order:
+            self._stacked.append((self.tasks[i], slice(start, start + self.tasks[i].dim),
+                                  fixed[i]))
+            start += self.tasks[i].dim
+        self._moving_rows = sum(self.tasks[i].dim for i in order if not fixed[i])
+        self._a = np.zeros((start, n))
+        self._b = np.zeros(start)
+        self._w = np.concatenate([weights[i] for i in order]) if order else np.zeros(0)
+        self._wa = np.zeros((self._moving_rows, n))  # scratch: W A of the moving rows
+        self._wb = np.zeros(start)
+        self._checked = False
 
     def build(self, ctx: TickContext) -> DenseQP:
         """Evaluate every term at ``ctx`` and write the QP into the preallocated buffers.
@@ -308,24 +320,24 @@ class QPFormulation:
         check = _check if first else _skip
         if first:
             self._prepare_fixed(ctx)
-        qp.H[:] = self._fixed_hessian
-        qp.g.fill(0.0)
-        constant = 0.0
-        for task, w, wa, fixed in zip(self.tasks, self._weights, self._weighted,
-                                      self._fixed_tasks, strict=True):
+        stacked_a, stacked_b = self._a, self._b
+        for task, rows, fixed in self._stacked:
             a_mat, b_vec = task.residual(ctx)
             check(task.name, "A", a_mat, (task.dim, n))
             check(task.name, "b", b_vec, (task.dim,))
             if not fixed:
-                np.multiply(a_mat, w[:, None], out=wa)
-                np.matmul(a_mat.T, wa, out=self._hess)
-                qp.H += self._hess
-            np.matmul(b_vec, wa, out=self._grad)
-            qp.g -= self._grad
-            constant += float(b_vec.dot(w * b_vec))
+                stacked_a[rows] = a_mat
+            stacked_b[rows] = b_vec
+        # H = 2 (A_fixed^T W A_fixed + A_moving^T W A_moving), g = -2 A^T W b, c = b^T W b
+        moving = stacked_a[:self._moving_rows]
+        np.multiply(moving, self._w[:self._moving_rows, None], out=self._wa)
+        np.matmul(moving.T, self._wa, out=qp.H)
+        qp.H += self._fixed_hessian
         qp.H *= 2.0
-        qp.g *= 2.0
-        qp.constant = constant
+        np.multiply(self._w, stacked_b, out=self._wb)
+        np.matmul(self._wb, stacked_a, out=qp.g)
+        qp.g *= -2.0
+        qp.constant = float(stacked_b.dot(self._wb))
         row = 0
         for eq in self.equalities:
             a_mat, b_vec = eq.equality(ctx)
@@ -352,17 +364,17 @@ class QPFormulation:
         return qp
 
     def _prepare_fixed(self, ctx: TickContext) -> None:
-        """The Hessian share of fixed-matrix tasks and the box of fixed bounds, once."""
+        """The rows and Hessian share of fixed-matrix tasks and the box of fixed bounds,
+        once."""
         n = self.qp.n
-        self._fixed_tasks = [bool(getattr(t, "fixed_matrix", False)) for t in self.tasks]
-        self._fixed_hessian = np.zeros((n, n))
-        for task, w, wa, fixed in zip(self.tasks, self._weights, self._weighted,
-                                      self._fixed_tasks, strict=True):
+        fixed_rows = self._a[self._moving_rows:]
+        for task, rows, fixed in self._stacked:
             if fixed:
                 a_mat, _ = task.residual(ctx)
                 _check(task.name, "A", a_mat, (task.dim, n))
-                np.multiply(a_mat, w[:, None], out=wa)  # kept: g uses it every tick
-                self._fixed_hessian += a_mat.T @ wa
+                self._a[rows] = a_mat
+        weights = self._w[self._moving_rows:, None]
+        self._fixed_hessian = fixed_rows.T @ (weights * fixed_rows)
         self.qp.lb.fill(-np.inf)
         self.qp.ub.fill(np.inf)
         fixed_bounds = [b for b in self.bounds if getattr(b, "fixed", False)]

@@ -1,17 +1,22 @@
 """``qp_wbc``: the whole-body QP with contacts that realizes the L1-augmented tool command.
 
-Decision x = [a (nv); tau (na); f (3 nc)], forces world frame [N]. Problem::
+Decision x = [a (nv); f (3 nc)], forces world frame [N]; the efforts are the actuated rows
+of the equations of motion, tau(x) = S (M a + h - sum_c J_c^T f_c)
+(:class:`~wbc.qp.wholebody_terms.EquationsOfMotion`). Problem::
 
     min   w_tool ||J a + Jdot v - a_des||^2 + w_trunk ||a_base - a_ref,base||^2
           + w_post ||a_joints - a_ref,joints||^2 + sum_c w_f ||f_c - f_ref,c||^2
-          + w_tau ||tau - tau_ref||^2
-    s.t.  M(q) a + h(q, v) = S^T tau + sum_c J_c^T f_c          (floating-base dynamics)
+          + w_tau ||tau(x) - tau_ref||^2
+    s.t.  unactuated rows of M(q) a + h(q, v) = sum_c J_c^T f_c   (the free flyer's 6)
           J_c a + Jdot_c v = 0              for every stance foot c
           |f_x|, |f_y| <= mu/sqrt(2) f_z,   f_min <= f_z <= f_max  (swing feet: f = 0)
-          -limit <= tau <= limit,           joint limits as acceleration bounds
+          -limit <= tau(x) <= limit,        joint limits as acceleration bounds
 
-with the controller's model (its expected object mass). The contacts are
-:class:`~wbc.qp.contacts.PointContact` objects; every term has fixed dimensions.
+with the controller's model (its expected object mass). It is the QP on
+[a; tau; f] with the full dynamics as equality, with tau eliminated: the same optimum on a
+third fewer variables and half the equality rows (the solve costs about a third). The
+contacts are :class:`~wbc.qp.contacts.PointContact` objects; every term has fixed
+dimensions.
 
 **The tool sees exactly the paper's mapping.** The command F becomes the tool
 acceleration the paper's tau = J^T F would give the manipulator (the joints that carry
@@ -48,6 +53,7 @@ import numpy as np
 import pinocchio as pin
 
 from robots.kinematics import TaskKinematics
+from robots.linalg import least_squares, spd_solve
 from robots.robot import Robot
 from wbc.allocation import AllocationResult
 from wbc.qp.allocators import QPAllocator
@@ -55,18 +61,16 @@ from wbc.qp.contacts import FORCE_BLOCK, PointContact
 from wbc.qp.problem import QPFormulation, TickContext, VariableLayout
 from wbc.qp.solvers import DEFAULT_SOLVER, SolveResult
 from wbc.qp.stepping import GaitPlan, Stepper
-from wbc.qp.terms import (
-    BlockTargetTask,
-    EffortBound,
-    EndEffectorAccelerationTask,
-    JointLimitAccelerationBound,
-)
+from wbc.qp.terms import EndEffectorAccelerationTask, JointLimitAccelerationBound
 from wbc.qp.trunk_loop import TrunkL1, TrunkLoopGains
 from wbc.qp.wholebody_terms import (
     AccelerationTargetTask,
-    ContactDynamicsEquality,
+    EffortLimitInequality,
+    EffortTargetTask,
+    EquationsOfMotion,
     SwingFootTask,
     TrunkSway,
+    UnactuatedDynamicsEquality,
     WholeBodyGains,
 )
 from wbc.task_space import Reference
@@ -112,22 +116,25 @@ class WholeBodyAllocator(QPAllocator):
         self.joint_limit_horizon = float(joint_limit_horizon)
 
     def formulation(self, robot: Robot) -> QPFormulation:
-        """Blocks a, tau, f; tool/trunk/posture/effort tasks; dynamics, contacts, bounds."""
+        """Blocks a, f; tool/trunk/posture/effort tasks; dynamics, contacts, limits."""
         g = self.gains
-        nv, na = robot.model.nv, self.selection.shape[0]
+        nv = robot.model.nv
+        if not np.array_equal(self.selection, np.eye(nv)[robot.actuated]):
+            raise ValueError("qp_wbc takes the robot's own actuation (S picks the actuated "
+                             "joints): its efforts are rows of the equations of motion")
         self.contacts = [PointContact(frame, g.friction, g.min_normal_force,
                                       g.max_normal_force, g.force_weight)
                          for frame in robot.contact_frames]
-        layout = VariableLayout((("a", nv), ("tau", na), (FORCE_BLOCK, 3 * len(self.contacts))))
+        layout = VariableLayout((("a", nv), (FORCE_BLOCK, 3 * len(self.contacts))))
         for i, contact in enumerate(self.contacts):
             contact.bind(layout, i)
+        self.dynamics = EquationsOfMotion(layout, robot.actuated, self.contacts)
         base = np.arange(6) if robot.floating_base else np.zeros(0, dtype=int)
         tasks = [EndEffectorAccelerationTask(layout, robot.task_dim, key="tool_acceleration",
                                              weight=g.tool_weight, name="tool"),
                  AccelerationTargetTask(layout, robot.actuated, "a_ref", g.posture_weight,
                                         "posture"),
-                 BlockTargetTask(layout, "tau", "tau_ref", g.effort_weight,
-                                 name="effort_regularization")]
+                 EffortTargetTask(self.dynamics, "tau_ref", g.effort_weight)]
         if base.size:
             tasks.insert(1, AccelerationTargetTask(layout, base, "a_ref", g.trunk_weight, "trunk"))
         tasks += [c.regularization for c in self.contacts]
@@ -135,9 +142,9 @@ class WholeBodyAllocator(QPAllocator):
         if self.gait is not None and self.contacts:
             self.stepper = Stepper(self.gait, tuple(robot.contact_frames))
             tasks += [SwingFootTask(layout, c, g.swing_weight) for c in self.contacts]
-        equalities = [ContactDynamicsEquality(layout, self.selection, self.contacts)]
+        equalities = [UnactuatedDynamicsEquality(self.dynamics)]
         equalities += [c.motion for c in self.contacts]
-        bounds: list = [EffortBound(layout, self.limit)] + [c.normal for c in self.contacts]
+        bounds: list = [c.normal for c in self.contacts]
         joint_limits = JointLimitAccelerationBound(layout, robot, self.joint_limit_horizon)
         if joint_limits.active:
             bounds.append(joint_limits)
@@ -155,9 +162,14 @@ class WholeBodyAllocator(QPAllocator):
         self._trunk0: pin.SE3 | None = None
         self.trunk_l1 = None
         self._last_tau: np.ndarray | None = None
-        return QPFormulation(layout, tasks, equalities=equalities,
-                             inequalities=[c.friction_cone for c in self.contacts],
+        inequalities = [EffortLimitInequality(self.dynamics, self.limit)]
+        inequalities += [c.friction_cone for c in self.contacts]
+        return QPFormulation(layout, tasks, equalities=equalities, inequalities=inequalities,
                              bounds=bounds)
+
+    def efforts(self, x: np.ndarray) -> np.ndarray:
+        """tau = S (M a + h - J_c^T f) at this tick for the decision x = [a; f] (na,)."""
+        return self.dynamics.efforts(x)
 
     # -- per tick -------------------------------------------------------------------
 
@@ -174,13 +186,13 @@ class WholeBodyAllocator(QPAllocator):
                     self.trunk_l1 = TrunkL1(np.diag(m)[2:5], g.trunk_kp, g.trunk_kd,
                                             self.trunk_loop, self.control_period)
         h = ctx.nonlinear_effects = kin.nonlinear_effects()
-        cols = robot.manipulator
+        cols = robot.manipulator_rows
         j_m = task.jacobian[:, cols]
-        m_mm = m[np.ix_(cols, cols)]
-        minv_jt = np.linalg.solve(m_mm, np.column_stack([j_m.T, h[cols]]))
-        self._inv_lambda = j_m @ minv_jt[:, :-1]
-        self._drift = j_m @ minv_jt[:, -1]
-        a_des = self._inv_lambda @ ctx.force - self._drift + task.bias_acceleration
+        m_mm = m[cols, cols] if isinstance(cols, slice) else m[np.ix_(cols, cols)]
+        minv_jt = spd_solve(m_mm, np.column_stack([j_m.T, h[cols]]))
+        self._inv_lambda = j_m.dot(minv_jt[:, :-1])
+        self._drift = j_m.dot(minv_jt[:, -1])
+        a_des = self._inv_lambda.dot(ctx.force) - self._drift + task.bias_acceleration
         ctx.extras["tool_acceleration"] = a_des
 
         swing = self._step(ctx)
@@ -193,21 +205,19 @@ class WholeBodyAllocator(QPAllocator):
                + [a_des - task.bias_acceleration])
         a_mat, b_vec = np.vstack(rows), np.concatenate(rhs)
         winv_at = self._projection_inverse_weight[:, None] * a_mat.T
-        a_ref = a_post + winv_at @ np.linalg.solve(a_mat @ winv_at, b_vec - a_mat @ a_post)
+        a_ref = a_post + winv_at.dot(spd_solve(a_mat.dot(winv_at), b_vec - a_mat.dot(a_post)))
         ctx.extras["a_ref"] = a_ref
-        wrench = m @ a_ref + h
         f_ref = np.zeros(3 * len(self.contacts))
-        jc_t = None
-        if active and robot.floating_base:
+        if active and robot.floating_base:  # least-norm forces that carry the trunk rows
+            wrench = m[:6].dot(a_ref) + h[:6]
             jc_t = np.column_stack([kin.jacobian(c.frame)[:, :6].T for c in active])  # 6 x 3na
-            forces = np.linalg.lstsq(jc_t, wrench[:6], rcond=None)[0]
+            forces = least_squares(jc_t, wrench)
             for i, c in enumerate(active):
                 f_ref[3 * c.index:3 * c.index + 3] = forces[3 * i:3 * i + 3]
-        generalized = wrench.copy()
-        for c in self.contacts:
-            generalized -= kin.jacobian(c.frame).T @ f_ref[3 * c.index:3 * c.index + 3]
         ctx.extras["force_reference"] = f_ref
-        ctx.extras["tau_ref"] = generalized[robot.actuated]
+        dynamics = self.dynamics
+        dynamics.update(ctx)  # tau_ref: the actuated rows of the dynamics at (a_ref, f_ref)
+        ctx.extras["tau_ref"] = dynamics.efforts(np.concatenate([a_ref, f_ref]))
 
     def _step(self, ctx: TickContext) -> dict[int, np.ndarray]:
         """Switch the contacts to the gait's stance; the swing feet's desired accelerations
@@ -284,7 +294,7 @@ class WholeBodyAllocator(QPAllocator):
             self.trunk_l1.observe(_trunk_acceleration(self._ctx.kin.q, self._ctx.kin.v, a))
         if a is None or not np.isfinite(a).all() or not hasattr(self, "_inv_lambda"):
             return np.zeros(kin.jacobian.shape[0])
-        return np.linalg.solve(self._inv_lambda, kin.jacobian @ a + self._drift)
+        return spd_solve(self._inv_lambda, kin.jacobian.dot(a) + self._drift)
 
     def _fallback(self, ctx: TickContext, reason: str,
                   result: SolveResult | None) -> AllocationResult:

@@ -1,5 +1,6 @@
 """The parts of ``qp_wbc`` that are not the allocator: its gains, the trunk reference, and
-its terms (the floating-base dynamics, acceleration targets, swing-foot tasks).
+its terms (the efforts as a map of the decision, the unactuated dynamics, the effort
+limits and regularization, acceleration targets, swing-foot tasks).
 
 Every term follows :mod:`wbc.qp.problem`: fixed dimensions, buffers written in place.
 """
@@ -68,26 +69,106 @@ class TrunkSway:
         return height, angles * s, angles * (w * c), angles * (-w * w * s)
 
 
-class ContactDynamicsEquality:
-    """``M a + h = S^T tau + J_c^T f`` written ``[M, -S^T, -J_c^T] x = -h`` (nv rows)."""
+class EquationsOfMotion:
+    """``M a + h - J_c^T f = S^T tau`` as a linear map of the decision x = [a; f]: the rows
+    ``D x + d`` with ``D = [M, -J_c^T]`` (nv, n) and ``d = h`` (nv,) [N, N m].
 
-    def __init__(self, layout: VariableLayout, selection: np.ndarray,
-                 contacts: Sequence[PointContact], name: str = "dynamics") -> None:
-        self.name, self.contacts = name, tuple(contacts)
+    ``qp_wbc`` does not carry tau in its decision vector. Each actuated row of D x + d IS
+    one effort, ``tau = E x + e`` (:attr:`effort_matrix`, :attr:`effort_offset`); the
+    unactuated rows (a free flyer's 6) must vanish (:class:`UnactuatedDynamicsEquality`).
+    The terms on efforts (:class:`EffortLimitInequality`, :class:`EffortTargetTask`) read
+    the map, which the allocator writes once per tick (:meth:`update`) before assembly.
+
+    Args:
+        layout: decision layout with blocks ``"a"`` (nv) and ``"f"`` (3 per contact).
+        actuated: the actuated entries of v, consecutive (S's rows are the unit rows at
+            these indices, as :class:`~robots.robot.Robot` makes them).
+        contacts: every contact of the layout (a swing foot's forces are bounded to zero,
+            so its columns change nothing).
+    """
+
+    def __init__(self, layout: VariableLayout, actuated: np.ndarray,
+                 contacts: Sequence[PointContact]) -> None:
+        actuated = np.asarray(actuated, dtype=int)
         self._acc, self._f = layout.slice("a"), layout.slice(FORCE_BLOCK)
-        self.dim = self._acc.stop - self._acc.start
-        self._a = np.zeros((self.dim, layout.size))
-        self._a[:, layout.slice("tau")] = -np.asarray(selection, float).T
+        nv = self._acc.stop - self._acc.start
+        first = int(actuated[0]) if actuated.size else nv
+        if not np.array_equal(actuated, np.arange(first, nv)):
+            raise ValueError(f"the actuated joints must be the last entries of v, got "
+                             f"{actuated.tolist()} of {nv}")
+        self.contacts = tuple(contacts)
+        self.matrix = np.zeros((nv, layout.size))
+        """D = [M, -J_c^T] (nv, n)."""
+        self.offset = np.zeros(nv)
+        """d = h (nv,) [N, N m]."""
+        self.actuated, self.unactuated = slice(first, nv), slice(0, first)
+        self.effort_matrix = self.matrix[self.actuated]
+        """E (na, n): efforts per unit of the decision vector (a view of D's rows)."""
+        self.effort_offset = self.offset[self.actuated]
+        """e (na,): the efforts at x = 0, i.e. S h [N, N m] (a view)."""
+        self.na = nv - first
+
+    def update(self, ctx: TickContext) -> None:
+        """D and d at this tick (``ctx.mass_matrix``, ``ctx.nonlinear_effects`` and the
+        contact Jacobians of the controller's model)."""
+        self.matrix[:, self._acc] = ctx.mass_matrix
+        start = self._f.start
+        for c in self.contacts:
+            column = start + 3 * c.index
+            np.negative(ctx.kin.jacobian(c.frame).T, out=self.matrix[:, column:column + 3])
+        self.offset[:] = ctx.nonlinear_effects
+
+    def efforts(self, x: np.ndarray) -> np.ndarray:
+        """tau = E x + e (na,) for a decision vector x."""
+        return self.effort_matrix.dot(x) + self.effort_offset
+
+
+class UnactuatedDynamicsEquality:
+    """The unactuated rows of :class:`EquationsOfMotion` (a free flyer's 6):
+    ``[M_u, -J_c,u^T] x = -h_u``; no rows on a fully actuated robot."""
+
+    def __init__(self, dynamics: EquationsOfMotion, name: str = "dynamics") -> None:
+        self.name, self.dynamics = name, dynamics
+        self._a = dynamics.matrix[dynamics.unactuated]
+        self.dim = self._a.shape[0]
         self._b = np.zeros(self.dim)
 
     def equality(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
-        """Rows of the controller model's equations of motion."""
-        self._a[:, self._acc] = ctx.mass_matrix
-        start = self._f.start
-        for c in self.contacts:
-            self._a[:, start + 3 * c.index:start + 3 * c.index + 3] = -ctx.kin.jacobian(c.frame).T
-        np.negative(ctx.nonlinear_effects, out=self._b)
+        """The unactuated rows of the equations of motion (a view; b = -h_u)."""
+        np.negative(self.dynamics.offset[self.dynamics.unactuated], out=self._b)
         return self._a, self._b
+
+
+class EffortLimitInequality:
+    """``-limit <= E x + e <= limit`` (na rows; inf where a joint is unlimited) [N, N m]."""
+
+    def __init__(self, dynamics: EquationsOfMotion, limit: np.ndarray,
+                 name: str = "effort_limit") -> None:
+        self.name, self.dynamics, self.dim = name, dynamics, dynamics.na
+        self._limit = np.broadcast_to(np.asarray(limit, float), (self.dim,)).copy()
+        self._lo, self._hi = np.zeros(self.dim), np.zeros(self.dim)
+
+    def inequality(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """C = E, l = -limit - e, u = limit - e."""
+        offset = self.dynamics.effort_offset
+        np.subtract(-self._limit, offset, out=self._lo)
+        np.subtract(self._limit, offset, out=self._hi)
+        return self.dynamics.effort_matrix, self._lo, self._hi
+
+
+class EffortTargetTask:
+    """``||E x + e - tau_target||^2`` with the target ``ctx.extras[key]`` (na,) [N, N m]."""
+
+    def __init__(self, dynamics: EquationsOfMotion, key: str, weight: float,
+                 name: str = "effort_regularization") -> None:
+        self.name, self.key, self.weight = name, key, weight
+        self.dynamics, self.dim = dynamics, dynamics.na
+        self._b = np.zeros(self.dim)
+
+    def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
+        """A = E, b = tau_target - e."""
+        np.subtract(ctx.extras[self.key], self.dynamics.effort_offset, out=self._b)
+        return self.dynamics.effort_matrix, self._b
 
 
 class AccelerationTargetTask:
