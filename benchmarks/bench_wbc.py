@@ -11,7 +11,10 @@ real closed-loop run of ``b1z1-reach`` (and ``z1-rail-reach``) through the ramp,
 loops, the QP with switching contacts), so the warm starts and active sets are those of a
 run. Times are per tick [us]; the table gives
 the median and the 99th percentile of each phase over ``--ticks`` ticks, the median over
-``--repeats`` repeats, and each phase's share of the median tick.
+``--repeats`` repeats, and each phase's share of the median tick. The last row is the
+tick's compiled floor, timed in the same loop: Pinocchio's kinematics pass, CRBA and RNEA
+at the tick's state plus ProxSuite's update + solve of the tick's QP; the tick's ratio to
+it is what the Python around them costs.
 """
 
 from __future__ import annotations
@@ -22,12 +25,16 @@ import statistics
 import time
 
 import numpy as np
+import pinocchio as pin
 
 from scenarios import build
 from scenarios.build import load_scenario
 from scenarios.runner import simulate
 
 PHASES = ("kinematics", "controller", "prepare", "assembly", "solve", "rest", "tick")
+FLOOR = "C++ floor"
+"""The compiled work a tick cannot avoid: Pinocchio's kinematics pass, CRBA and RNEA at
+the tick's state, plus ProxSuite's update + solve of the tick's QP (the ``solve`` phase)."""
 
 
 def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.ndarray]:
@@ -41,7 +48,8 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
     alloc.reset(robot)
     reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
     ctrl.reset(log.X[0])
-    out = {name: np.empty(ticks) for name in PHASES}
+    out = {name: np.empty(ticks) for name in (*PHASES, FLOOR)}
+    model, data = robot.model, robot.model.createData()
     for i in range(ticks):
         k = offset + i
         q, v, t = log.q[k], log.v[k], log.t[k]
@@ -63,6 +71,12 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
         out["tick"][i] = end - start
         out["rest"][i] = (end - after_ctrl) - info["prepare_time_s"] - info["build_time_s"] \
             - info["solve_time_s"]
+        start = time.perf_counter()
+        pin.forwardKinematics(model, data, q, v, robot.zero_v)
+        pin.computeJointJacobians(model, data)
+        pin.crba(model, data, q)
+        pin.nonLinearEffects(model, data, q, v)
+        out[FLOOR][i] = time.perf_counter() - start + info["solve_time_s"]
     return {name: 1e6 * values for name, values in out.items()}
 
 
@@ -83,6 +97,8 @@ def main() -> None:
             median = statistics.median(float(np.median(r[name])) for r in runs)
             p99 = statistics.median(float(np.percentile(r[name], 99)) for r in runs)
             print(f"{name:12s} {median:8.1f} {p99:8.1f} {100 * median / tick:6.0f}%")
+        floor = statistics.median(float(np.median(r[FLOOR])) for r in runs)
+        print(f"{FLOOR:12s} {floor:8.1f} {'':8s} tick = {tick / floor:.2f}x the floor")
 
 
 if __name__ == "__main__":

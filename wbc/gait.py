@@ -153,19 +153,24 @@ class SwingTrajectory:
     duration: float
     step_height: float
 
+    def __post_init__(self) -> None:
+        start = np.asarray(self.start, float)
+        object.__setattr__(self, "_start", start)
+        object.__setattr__(self, "_delta", np.asarray(self.end, float) - start)
+        object.__setattr__(self, "_up", np.array([0.0, 0.0, self.step_height]))
+
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position [m], velocity [m/s] and acceleration [m/s^2] at time t since lift-off
         (clamped to the swing)."""
         s = min(max(t / self.duration, 0.0), 1.0)
         d = self.duration
-        blend = (10 * s**3 - 15 * s**4 + 6 * s**5,
-                 (30 * s**2 - 60 * s**3 + 30 * s**4) / d,
-                 (60 * s - 180 * s**2 + 120 * s**3) / d**2)
-        bump = (64 * s**3 * (1 - s) ** 3,
-                64 * (3 * s**2 * (1 - s) ** 3 - 3 * s**3 * (1 - s) ** 2) / d,
-                64 * (6 * s * (1 - s) ** 3 - 18 * s**2 * (1 - s) ** 2
-                      + 6 * s**3 * (1 - s)) / d**2)
-        delta = np.asarray(self.end, float) - np.asarray(self.start, float)
-        up = np.array([0.0, 0.0, self.step_height])
-        position = np.asarray(self.start, float) + delta * blend[0] + up * bump[0]
-        return position, delta * blend[1] + up * bump[1], delta * blend[2] + up * bump[2]
+        r = 1.0 - s
+        blend = (s**3 * (10.0 - 15.0 * s + 6.0 * s * s),
+                 30.0 * s * s * r * r / d,
+                 60.0 * s * r * (1.0 - 2.0 * s) / (d * d))
+        bump = (64.0 * s**3 * r**3,
+                192.0 * s * s * r * r * (1.0 - 2.0 * s) / d,
+                384.0 * s * r * (1.0 - 5.0 * s + 5.0 * s * s) / (d * d))
+        delta, up = self._delta, self._up
+        return (self._start + delta * blend[0] + up * bump[0],
+                delta * blend[1] + up * bump[1], delta * blend[2] + up * bump[2])
