@@ -308,6 +308,7 @@ class QPFormulation:
         self._w = np.concatenate([weights[i] for i in order]) if order else np.zeros(0)
         self._wa = np.zeros((self._moving_rows, n))  # scratch: W A of the moving rows
         self._wb = np.zeros(start)
+        self._bound_entries: dict[int, slice | np.ndarray] = {}
         self._checked = False
 
     def build(self, ctx: TickContext) -> DenseQP:
@@ -388,9 +389,24 @@ class QPFormulation:
         size = (len(bound.indices),)
         check(bound.name, "lb", lo, size)
         check(bound.name, "ub", hi, size)
-        idx, qp = bound.indices, self.qp
-        qp.lb[idx] = np.maximum(qp.lb[idx], lo)
-        qp.ub[idx] = np.minimum(qp.ub[idx], hi)
+        idx, qp = self._entries(bound), self.qp
+        if isinstance(idx, slice):  # in place on a view (most bounds cover a block)
+            np.maximum(qp.lb[idx], lo, out=qp.lb[idx])
+            np.minimum(qp.ub[idx], hi, out=qp.ub[idx])
+        else:
+            qp.lb[idx] = np.maximum(qp.lb[idx], lo)
+            qp.ub[idx] = np.minimum(qp.ub[idx], hi)
+
+    def _entries(self, bound: Bound) -> slice | np.ndarray:
+        """The bound's entries of x: a slice when they are consecutive (kept per bound)."""
+        key = id(bound)
+        entries = self._bound_entries.get(key)
+        if entries is None:
+            idx = np.asarray(bound.indices, dtype=int)
+            consecutive = idx.size > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size))
+            entries = slice(int(idx[0]), int(idx[0]) + idx.size) if consecutive else idx
+            self._bound_entries[key] = entries
+        return entries
 
 
 def _skip(term: str, what: str, array: np.ndarray, shape: tuple[int, ...]) -> None:

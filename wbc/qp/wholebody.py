@@ -242,7 +242,9 @@ class WholeBodyAllocator(QPAllocator):
             assert self._trunk0 is not None
             height, angles, rates, accels = self.trunk.at(kin.t)
             start = self._trunk0
-            rot_ref = start.rotation @ pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0)
+            still = self.trunk.still  # the start pose: no rotation, rate or acceleration
+            rot_ref = (start.rotation if still
+                       else start.rotation @ pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0))
             drift, drift_rate = (self.stepper.trunk_drift(kin.t) if self.stepper is not None
                                  else (0.0, 0.0))
             p_ref = start.translation + np.array([drift, 0.0, height[0]])
@@ -252,8 +254,8 @@ class WholeBodyAllocator(QPAllocator):
             acc_world = (g.trunk_kp * (p_ref - pose.translation)
                          + g.trunk_kd * (np.array([drift_rate, 0.0, height[1]]) - rot @ v_lin)
                          + np.array([0.0, 0.0, height[2]]))
-            omega_ref = start.rotation @ np.array([rates[0], rates[1], 0.0])
-            alpha_ref = start.rotation @ np.array([accels[0], accels[1], 0.0])
+            omega_ref = _ZERO3 if still else start.rotation @ np.array([rates[0], rates[1], 0.0])
+            alpha_ref = _ZERO3 if still else start.rotation @ np.array([accels[0], accels[1], 0.0])
             w, u = omega, v_lin  # classical -> spatial: subtract omega x v (no np.cross: slow)
             coriolis = np.array([w[1] * u[2] - w[2] * u[1], w[2] * u[0] - w[0] * u[2],
                                  w[0] * u[1] - w[1] * u[0]])
@@ -307,6 +309,10 @@ class WholeBodyAllocator(QPAllocator):
             tau = self._last_tau if self._last_tau is not None else np.zeros(self.limit.shape)
         tau = np.clip(tau, -self.limit, self.limit)
         return self._result(ctx.task, tau, result, fallback=True, status=reason)
+
+
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
 
 
 def _trunk_state(pose: pin.SE3, v: np.ndarray) -> np.ndarray:

@@ -60,13 +60,26 @@ class TrunkSway:
     pitch_amplitude_deg: float = 0.0
     frequency: float = 0.0
 
+    @property
+    def still(self) -> bool:
+        """True when the reference is the start pose at every instant."""
+        return self.frequency == 0.0 or not (self.height_amplitude or self.roll_amplitude_deg
+                                             or self.pitch_amplitude_deg)
+
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(dz, ddz, dddz) [m, m/s, m/s^2] and (roll, pitch, their rates, accels) [rad]."""
+        if self.still:
+            return _STILL
         w = 2.0 * math.pi * self.frequency
         s, c = math.sin(w * t), math.cos(w * t)
         height = self.height_amplitude * np.array([s, w * c, -w * w * s])
         angles = np.radians([self.roll_amplitude_deg, self.pitch_amplitude_deg])
         return height, angles * s, angles * (w * c), angles * (-w * w * s)
+
+
+_STILL = (np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2))
+for _array in _STILL:
+    _array.setflags(write=False)
 
 
 class EquationsOfMotion:
