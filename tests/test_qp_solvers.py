@@ -11,6 +11,7 @@ from robots.kinematics import TaskKinematics
 from robots.planar_arm import configuration, planar_arm
 from tests.qp_helpers import random_states, state
 from wbc.qp import ProxsuiteSolver, QPForceAllocator, available_solvers, make_qp_allocator
+from wbc.qp.problem import DenseQP
 from wbc.registry import AllocatorSpecError, make_allocator
 
 ROBOT = planar_arm()
@@ -62,6 +63,28 @@ def test_persistent_warm_start_matches_cold_solves(name) -> None:
         saturated += a.saturated
     assert warm.solver.initializations == 1  # one init, then update + warm start
     assert 50 < saturated < 350
+
+
+def _box_qp(lower: float) -> DenseQP:
+    """min |x - (1, 1)|^2 s.t. x_0 + x_1 = 1 and x >= lower (infeasible for lower > 0.5)."""
+    qp = DenseQP.zeros(2, 1, 0)
+    qp.H[:] = 2.0 * np.eye(2)
+    qp.g[:] = -2.0
+    qp.A[:] = 1.0
+    qp.b[:] = 1.0
+    qp.lb[:] = lower
+    return qp
+
+
+def test_a_failed_warm_start_is_retried_cold_once_and_a_true_failure_stands() -> None:
+    solver = ProxsuiteSolver()
+    assert solver.solve(_box_qp(0.0)).success
+    failed = solver.solve(_box_qp(0.8))  # truly infeasible: the cold retry fails too
+    assert not failed.success and solver.cold_retries == 1
+    assert solver.initializations == 2  # the first tick and the cold retry
+    recovered = solver.solve(_box_qp(0.2))  # after a failure: a cold start, no retry
+    assert recovered.success and solver.cold_retries == 1
+    np.testing.assert_allclose(recovered.x, [0.5, 0.5], atol=1e-6)
 
 
 def test_nan_command_falls_back_to_a_finite_command(caplog) -> None:

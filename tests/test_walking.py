@@ -54,6 +54,7 @@ def test_trotting_in_place_keeps_the_robot_up_and_steps_every_foot(controller: s
     assert log.slip[-1].max() < SLIP_LIMIT_M
     trunk_drift = np.linalg.norm(log.trunk[-1, :2] - log.trunk[0, :2])
     assert trunk_drift < 0.05  # stepping in place stays in place
+    assert not any(info["fallback"] for info in log.qp_info)
 
 
 def test_l1_holds_the_world_point_closer_than_pd_while_trotting() -> None:
@@ -73,6 +74,8 @@ def test_trotting_forward_at_the_commanded_speed(controller: str) -> None:
     assert walked == pytest.approx(commanded, rel=0.05)
     assert log.slip[-1].max() < SLIP_LIMIT_M
     assert abs(log.trunk[-1, 1] - log.trunk[0, 1]) < 0.05  # straight ahead
+    # every tick's QP solves, touchdowns included (a failed warm start is retried cold)
+    assert not any(info["fallback"] for info in log.qp_info)
 
 
 def _height_rms(log) -> float:

@@ -9,7 +9,11 @@ Every backend solves a :class:`~wbc.qp.problem.DenseQP` and returns a
   previous result (``WARM_START_WITH_PREVIOUS_RESULT``); native box constraints;
   ``eps_abs = 1e-6``, ``eps_rel = 0`` and ``check_duality_gap = True`` (ProxQP's default
   eps_abs = 1e-3 lets warm starts stop ~1e-3 off an active bound). The status is
-  checked every tick; after a failure the next tick re-initializes from scratch.
+  checked every tick. A warm-started solve that fails is retried once from scratch in
+  the same tick (``init`` without the previous result): far from the new optimum, e.g.
+  when a foot touches down and its forces jump from zero to carrying weight, ProxQP's
+  infeasibility test can fire on a feasible QP. A failure that survives the cold retry
+  stands, and the next tick starts from scratch too.
 * ``"qpsolvers:<name>"`` -- a one-shot call of ``qpsolvers.solve_problem`` for any
   installed qpsolvers backend (daqp, quadprog, osqp, proxqp, ...), warm-started with
   the previous solution where the backend uses one. Two-sided inequalities become
@@ -139,6 +143,8 @@ class ProxsuiteSolver:
         self._dims: tuple[int, int, int] | None = None
         self.initializations = 0
         """How many times the persistent QP was (re)built; 1 for a clean run."""
+        self.cold_retries = 0
+        """How many failed warm starts were retried from scratch."""
 
     def reset(self) -> None:
         """Drop the persistent QP; the next solve calls ``init`` again."""
@@ -158,11 +164,21 @@ class ProxsuiteSolver:
         return solver
 
     def solve(self, qp: DenseQP) -> SolveResult:
-        """``init`` (first tick or after a failure) or ``update``, then ``solve``."""
+        """``init`` (first tick or after a failure) or ``update``, then ``solve``; a failed
+        warm start is retried once cold (see the module docstring)."""
+        start = time.perf_counter()
+        warm = self._solver is not None and self._dims == (qp.g.shape[0], qp.b.shape[0],
+                                                            qp.l.shape[0])
+        result = self._solve(qp, start)
+        if not result.success and warm:
+            self.cold_retries += 1
+            result = self._solve(qp, start)  # _solve reset the solver: this one is cold
+        return result
+
+    def _solve(self, qp: DenseQP, start: float) -> SolveResult:
         n_eq, n_in = qp.b.shape[0], qp.l.shape[0]
         eq = (qp.A, qp.b) if n_eq else (None, None)
         ineq = (qp.C, qp.l, qp.u) if n_in else (None, None, None)
-        start = time.perf_counter()
         try:
             if self._solver is None or self._dims != (qp.g.shape[0], n_eq, n_in):
                 self._solver = self._create(qp)
