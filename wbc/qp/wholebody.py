@@ -160,6 +160,8 @@ class WholeBodyAllocator(QPAllocator):
         self._projection_inverse_weight = 1.0 / weight
         self._q_nominal: np.ndarray | None = None
         self._trunk0: pin.SE3 | None = None
+        self._trunk0_rpy = np.zeros(3)
+        self._trunk_now: pin.SE3 | None = None  # the measured trunk pose of this tick
         self.trunk_l1 = None
         self._last_tau: np.ndarray | None = None
         inequalities = [EffortLimitInequality(self.dynamics, self.limit)]
@@ -181,10 +183,12 @@ class WholeBodyAllocator(QPAllocator):
             self._q_nominal = kin.q.copy()
             if robot.floating_base:
                 self._trunk0 = _pose(kin.q)
+                self._trunk0_rpy = pin.rpy.matrixToRpy(self._trunk0.rotation)
                 if self.trunk_loop is not None:  # composite inertias along z, roll, pitch
                     g = self.gains
                     self.trunk_l1 = TrunkL1(np.diag(m)[2:5], g.trunk_kp, g.trunk_kd,
                                             self.trunk_loop, self.control_period)
+        self._trunk_now = _pose(kin.q) if robot.floating_base else None
         h = ctx.nonlinear_effects = kin.nonlinear_effects()
         cols = robot.manipulator_rows
         j_m = task.jacobian[:, cols]
@@ -225,7 +229,7 @@ class WholeBodyAllocator(QPAllocator):
         if self.stepper is None:
             return {}
         kin = ctx.kin
-        rot = _pose(kin.q).rotation
+        rot = self._trunk_now.rotation
         stance, swing = self.stepper.update(kin, kin.t, kin.q[:2], (rot @ kin.v[:3])[:2])
         for contact, down in zip(self.contacts, stance, strict=True):
             contact.active = bool(down)
@@ -248,7 +252,7 @@ class WholeBodyAllocator(QPAllocator):
             drift, drift_rate = (self.stepper.trunk_drift(kin.t) if self.stepper is not None
                                  else (0.0, 0.0))
             p_ref = start.translation + np.array([drift, 0.0, height[0]])
-            pose = _pose(kin.q)
+            pose = self._trunk_now
             rot = pose.rotation
             v_lin, omega = kin.v[:3], kin.v[3:6]
             acc_world = (g.trunk_kp * (p_ref - pose.translation)
@@ -275,7 +279,7 @@ class WholeBodyAllocator(QPAllocator):
         """The L1 loop's accelerations (z, roll, pitch) at the measured trunk state."""
         assert self.trunk_l1 is not None
         state = _trunk_state(pose, v)
-        start_rpy = pin.rpy.matrixToRpy(start.rotation)
+        start_rpy = self._trunk0_rpy
         reference = Reference(
             np.array([start.translation[2] + height[0], start_rpy[0] + angles[0],
                       start_rpy[1] + angles[1]]),
@@ -293,7 +297,8 @@ class WholeBodyAllocator(QPAllocator):
             a = result.x[self._form.layout.slice("a")] if self._form else None
             self._last_tau = self.efforts(result.x).copy()
         if self.trunk_l1 is not None and a is not None and np.isfinite(a).all():
-            self.trunk_l1.observe(_trunk_acceleration(self._ctx.kin.q, self._ctx.kin.v, a))
+            trunk = self._trunk_now if not fallback else _pose(self._ctx.kin.q)  # this tick's
+            self.trunk_l1.observe(_trunk_acceleration(trunk.rotation, self._ctx.kin.v, a))
         if a is None or not np.isfinite(a).all() or not hasattr(self, "_inv_lambda"):
             return np.zeros(kin.jacobian.shape[0])
         return spd_solve(self._inv_lambda, kin.jacobian.dot(a) + self._drift)
@@ -325,11 +330,11 @@ def _trunk_state(pose: pin.SE3, v: np.ndarray) -> np.ndarray:
     return np.array([pose.translation[2], velocity[2], rpy[0], omega[0], rpy[1], omega[1]])
 
 
-def _trunk_acceleration(q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """(z, roll, pitch) accelerations of the trunk for generalized accelerations ``a``:
+def _trunk_acceleration(rot: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(z, roll, pitch) accelerations of the trunk (world_R_base ``rot``) for generalized
+    accelerations ``a``:
     the world vertical (classical) acceleration [m/s^2] and the base-frame angular
     accelerations about x and y [rad/s^2]."""
-    rot = _pose(q).rotation
     omega, lin = v[3:6], v[:3]
     classical = a[:3] + np.array([omega[1] * lin[2] - omega[2] * lin[1],
                                   omega[2] * lin[0] - omega[0] * lin[2],
