@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -90,6 +91,7 @@ class Plant:
         self._push_rotation = _constant_rotation_t(robot.model, robot.base_joint_id)
         self._rk_acc = np.empty((4, nv))
         self._rk_vel = np.empty((4, nv))
+        self._integrate = partial(pin.integrate, robot.model)
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float) -> np.ndarray:
         """Joint acceleration a = ABA(q, v, tau, f_push(t)) (nv,)."""
@@ -135,34 +137,33 @@ class Plant:
 
     def _rk4(self, q, v, tau, t, h):
         """One RK4 step on the configuration manifold (``pin.integrate``), efforts held."""
-        f, model, half = self.acceleration, self._model, 0.5 * h
-        times = (t, t + half, t + half, t + h)
-        return rk4_step(q, v, h, lambda q, v, stage: f(q, v, tau, times[stage]),
-                        lambda q, dq: pin.integrate(model, q, dq), self._rk_vel, self._rk_acc)
+        return rk4_step(self.acceleration, q, v, tau, h, (t, t + 0.5 * h, t + h),
+                        self._integrate, self._rk_vel, self._rk_acc)
 
 
-StageAcceleration = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
-"""acceleration(q, v, stage) at RK4 stage 0 (t), 1 and 2 (t + h/2) or 3 (t + h)."""
-
-
-def rk4_step(q: np.ndarray, v: np.ndarray, h: float, acceleration: StageAcceleration,
-             integrate: Callable[[np.ndarray, np.ndarray], np.ndarray],
+def rk4_step(acceleration: Callable[..., np.ndarray], q: np.ndarray, v: np.ndarray,
+             effort: np.ndarray, h: float, stages: tuple, integrate: Callable[..., np.ndarray],
              vel: np.ndarray, acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One classical RK4 step of q' = v, v' = acceleration over ``h`` [s].
+    """One classical RK4 step of q' = v, v' = ``acceleration(q, v, effort, stage)`` over
+    ``h`` [s], the efforts held.
 
-    ``integrate(q, dq)`` moves a configuration by a velocity times a time (``pin.integrate``
-    on a manifold, ``q + dq`` on a vector space; arrays of any shape, e.g. (B, nv) for a
-    batch). The stage velocities and accelerations go to the rows of the (4, *v.shape)
-    buffers ``vel`` and ``acc``; the weighted sums (h/6) [1, 2, 2, 1] are one dot each."""
+    ``stages`` is what the acceleration needs at t, t + h/2 and t + h (the plant's clock,
+    or a batch's pushes at those times). ``integrate(q, dq)`` moves a configuration by a
+    velocity times a time (``pin.integrate`` on a manifold, ``np.add`` on a vector space;
+    arrays of any shape, e.g. (B, nv) for a batch). The stage velocities and accelerations
+    go to the rows of the (4, *v.shape) buffers ``vel`` and ``acc``; the weighted sums
+    (h/6) [1, 2, 2, 1] are one dot each. Both callables are called directly, without
+    wrappers: this runs twice a control tick."""
+    start, middle, end = stages
     half = 0.5 * h
     vel[0] = v
-    acc[0] = a = acceleration(q, v, 0)
+    acc[0] = a = acceleration(q, v, effort, start)
     vel[1] = v2 = v + half * a
-    acc[1] = a = acceleration(integrate(q, half * v), v2, 1)
+    acc[1] = a = acceleration(integrate(q, half * v), v2, effort, middle)
     vel[2] = v3 = v + half * a
-    acc[2] = a = acceleration(integrate(q, half * v2), v3, 2)
+    acc[2] = a = acceleration(integrate(q, half * v2), v3, effort, middle)
     vel[3] = v4 = v + h * a
-    acc[3] = acceleration(integrate(q, h * v3), v4, 3)
+    acc[3] = acceleration(integrate(q, h * v3), v4, effort, end)
     weights = _RK4_WEIGHTS * (h / 6.0)
     if v.ndim == 1:
         return integrate(q, weights.dot(vel)), v + weights.dot(acc)

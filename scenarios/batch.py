@@ -257,10 +257,9 @@ class _Batch:
     def _rk4(self, q, v, tau, h, push):
         """One RK4 step of every case (:func:`robots.plant.rk4_step`, the plant's own), the
         push at the stage times t, t + h/2, t + h (rows of ``push``)."""
-        accel = self.plant.acceleration
-        pushes = (None,) * 4 if push is None else (push[0], push[1], push[1], push[2])
-        return rk4_step(q, v, h, lambda q, v, stage: accel(q, v, tau, pushes[stage]),
-                        _add, self._rk_vel, self._rk_acc)
+        stages = (None, None, None) if push is None else (push[0], push[1], push[2])
+        return rk4_step(self.plant.acceleration, q, v, tau, h, stages, np.add, self._rk_vel,
+                        self._rk_acc)
 
     # --- inputs drawn up front, outputs cut per case -----------------------------------
 
@@ -299,8 +298,3 @@ def _interleave(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     out = np.empty((position.shape[0], 2 * position.shape[1]))
     out[:, 0::2], out[:, 1::2] = position, velocity
     return out
-
-
-def _add(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-    """The batch plant's configuration update: its coordinates are a vector space."""
-    return q + dq
