@@ -82,8 +82,6 @@ class TaskKinematics:
         return self._force_map
 
 
-
-
 def interleave(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     """[p_1, v_1, p_2, v_2, ...] from positions and velocities."""
     x = np.empty(2 * len(position))

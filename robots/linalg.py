@@ -23,13 +23,14 @@ def lapack() -> Any:
 
 
 def spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x with ``a x = b`` for a symmetric positive definite ``a`` (n, n); ``b`` (n,) or
-    (n, k).
+    """x with ``a x = b`` for a SYMMETRIC ``a`` (n, n), normally positive definite; ``b``
+    (n,) or (n, k).
 
-    One Cholesky solve (LAPACK ``dposv``, which reads the lower triangle). When ``a`` is
-    not numerically positive definite the LU solve of ``numpy.linalg.solve`` answers
-    instead (and raises ``LinAlgError`` for a singular ``a``), so the result is that of
-    ``numpy.linalg.solve`` up to rounding whatever ``a`` is.
+    One Cholesky solve (LAPACK ``dposv``, which reads only the lower triangle: a
+    non-symmetric ``a`` gets a wrong answer). When ``a`` is not numerically positive
+    definite the LU solve of ``numpy.linalg.solve`` answers instead (and raises
+    ``LinAlgError`` for a singular ``a``), so for any symmetric ``a`` the result is that of
+    ``numpy.linalg.solve`` up to rounding.
     """
     _, x, info = lapack().dposv(a, b, lower=1)
     if info != 0:

@@ -152,8 +152,9 @@ def rk4_step(acceleration: Callable[..., np.ndarray], q: np.ndarray, v: np.ndarr
     velocity times a time (``pin.integrate`` on a manifold, ``np.add`` on a vector space;
     arrays of any shape, e.g. (B, nv) for a batch). The stage velocities and accelerations
     go to the rows of the (4, *v.shape) buffers ``vel`` and ``acc``; the weighted sums
-    (h/6) [1, 2, 2, 1] are one dot each. Both callables are called directly, without
-    wrappers: this runs twice a control tick."""
+    (h/6) [1, 2, 2, 1] are one dot each. The callables are passed as they are (the plant's
+    own method, ``pin.integrate`` bound once to the model), with no closure per call: this
+    runs twice a control tick."""
     start, middle, end = stages
     half = 0.5 * h
     vel[0] = v

@@ -72,7 +72,7 @@ class Robot:
         self.base_joint_id = self.model.getJointId(self.base_joint)
         self.contact_frame_ids = tuple(self.frame_id(f) for f in self.contact_frames)
         self.axes_index = list(self.task_axes)
-        self.axes_rows = _rows(self.axes_index)
+        self.axes_rows = index_rows(self.axes_index)
         """``axes_index`` as a basic slice when the axes are evenly spaced (x, z -> 0:3:2),
         which numpy selects without a copy; else the list."""
         self.zero_v = np.zeros(self.model.nv)
@@ -82,11 +82,10 @@ class Robot:
         self.actuated = np.arange(start, self.model.nv)
         self.selection = np.eye(self.model.nv)[self.actuated]
         self.manipulator = self._manipulator_columns()
-        self.manipulator_rows = _rows(self.manipulator.tolist())
-        """``manipulator`` as a slice when its entries are evenly spaced (they are for a
-        serial arm), for cheap per-tick indexing; else the index list."""
         """Entries of v of the joints that carry the tool (a free-flyer root excluded):
         rail + arm, or the arm on a legged trunk."""
+        self.manipulator_rows = index_rows(self.manipulator.tolist())
+        """``manipulator`` as a slice where it can be (:func:`index_rows`)."""
         if self.effort_limit_override is not None:
             limit = np.asarray(self.effort_limit_override, float)
             if limit.shape != (self.na,):
@@ -197,7 +196,9 @@ class Robot:
         return float(sum(inertia.mass for inertia in self.model.inertias))
 
 
-def _rows(index: list[int]) -> slice | list[int]:
+def index_rows(index: list[int]) -> slice | list[int]:
+    """``index`` as a slice when its entries are evenly spaced and increasing (indexing
+    with a slice is a view and several times cheaper than with a list), else the list."""
     if not index:
         return slice(0, 0)
     if len(index) == 1:

@@ -333,7 +333,7 @@ def check_robot(s: Scenario) -> None:
         raise ScenarioError("plant.trunk_load", s.plant.trunk_load,
                             f"needs a legged robot's trunk: {robot.name!r} has no free-flyer root")
     if s.controller.trunk.adaptive:
-        trunk_loop(s, robot, q0)
+        trunk_loop(s, controller_robot(s), q0)  # the model the QP runs it on
     if s.gait.walking and not robot.contact_frames:
         raise ScenarioError("gait.kind", s.gait.kind, f"needs a legged robot: {robot.name!r} "
                             "has no contact frames")

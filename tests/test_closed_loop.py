@@ -193,3 +193,5 @@ def test_per_axis_pd_places_each_axis_gains_on_its_own_state_pair() -> None:
     assert k_pd.shape == (3, 6)
     x = np.array([1.0, 0.0, 0.0, 2.0, 3.0, 0.0])  # e_1 = 1, edot_2 = 2, e_3 = 3
     np.testing.assert_allclose(k_pd @ x, [60 * 4.0, 2 * 0.5 * 2.0, 9 * 4.0 * 3.0])
+    with pytest.raises(ValueError, match="number of axes"):
+        per_axis_pd(1000.0, 100.0)

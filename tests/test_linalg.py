@@ -36,7 +36,8 @@ def test_least_squares_is_numpys_least_norm_solution(shape: tuple[int, int], ran
     a = RNG.standard_normal((m, rank)) @ RNG.standard_normal((rank, n))
     b = RNG.standard_normal(m)
     x = least_squares(a, b)
-    np.testing.assert_array_equal(x, np.linalg.lstsq(a, b, rcond=None)[0])
+    # numpy and scipy may link different LAPACK builds: equal to rounding, not bit for bit
+    np.testing.assert_allclose(x, np.linalg.lstsq(a, b, rcond=None)[0], rtol=1e-10, atol=1e-12)
     # least squares: the residual is orthogonal to the range of a; least norm: x in a's rows
     np.testing.assert_allclose(a.T @ (a @ x - b), 0.0, atol=1e-10)
     if rank < n:

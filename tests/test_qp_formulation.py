@@ -67,3 +67,51 @@ def test_layout_slices() -> None:
     assert layout.size == 5 and layout.slice("tau") == slice(2, 5)
     with pytest.raises(KeyError):
         layout.slice("f")
+
+
+class MovingBound:
+    """A plug-in bound whose entries change between ticks (new index array)."""
+
+    def __init__(self, indices: list[int], limit: float) -> None:
+        self.name, self.indices, self.limit = "moving", np.asarray(indices), limit
+
+    def bounds(self, ctx):
+        n = len(self.indices)
+        return np.full(n, -self.limit), np.full(n, self.limit)
+
+
+def test_bounds_follow_their_indices_strided_and_reassigned() -> None:
+    layout = VariableLayout((("tau", 5),))
+    bound = MovingBound([0, 2, 4], 1.0)  # evenly spaced: applied on a strided view
+    form = QPFormulation(layout, [BlockTargetTask(layout, "tau", "t5")], bounds=[bound])
+    ctx = context()
+    ctx.extras["t5"] = np.zeros(5)
+    np.testing.assert_array_equal(form.build(ctx).ub, [1.0, np.inf, 1.0, np.inf, 1.0])
+    bound.indices = np.array([3, 1])  # another array, not evenly increasing
+    np.testing.assert_array_equal(form.build(ctx).ub, [np.inf, 1.0, np.inf, 1.0, np.inf])
+
+
+class RecordingTask(ConstantTask):
+    def __init__(self, name: str, fixed: bool, calls: list[str]) -> None:
+        super().__init__(np.eye(2), np.zeros(2), 1.0)
+        self.name, self.fixed_matrix, self.calls = name, fixed, calls
+
+    def residual(self, ctx):
+        self.calls.append(self.name)
+        return self.a, self.b
+
+
+def test_tasks_are_evaluated_in_the_order_given() -> None:
+    """Fixed-matrix tasks are stacked after the moving ones, but each tick still calls the
+    tasks in the user's order (one may leave a value in ctx.extras for the next)."""
+    calls: list[str] = []
+    layout = VariableLayout((("a", 2),))
+    tasks = [RecordingTask("fixed first", True, calls), RecordingTask("moving", False, calls),
+             RecordingTask("fixed last", True, calls)]
+    form = QPFormulation(layout, tasks)
+    ctx = context()
+    form.build(ctx)
+    calls.clear()
+    form.build(ctx)
+    assert calls == ["fixed first", "moving", "fixed last"]
+    np.testing.assert_allclose(form.qp.H, 2 * 3 * np.eye(2))  # three identity tasks

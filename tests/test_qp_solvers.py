@@ -87,6 +87,29 @@ def test_a_failed_warm_start_is_retried_cold_once_and_a_true_failure_stands() ->
     np.testing.assert_allclose(recovered.x, [0.5, 0.5], atol=1e-6)
 
 
+def test_a_warm_start_that_fails_is_answered_by_the_cold_retry_in_the_same_tick() -> None:
+    """As at a touchdown: the warm-started attempt reports failure, the same QP solved from
+    scratch succeeds, and the tick gets that solution (iterations of both counted)."""
+    solver = ProxsuiteSolver()
+    assert solver.solve(_box_qp(0.0)).success
+    real = solver._solve
+    attempts: list[bool] = []
+
+    def warm_fails(qp, start):  # the warm attempt fails as ProxQP's false alarm would
+        attempts.append(solver._solver is not None)
+        result = real(qp, start)
+        if len(attempts) == 1:
+            solver.reset()
+            result.success, result.status = False, "PROXQP_PRIMAL_INFEASIBLE"
+        return result
+
+    solver._solve = warm_fails
+    result = solver.solve(_box_qp(0.2))
+    assert attempts == [True, False]  # warm first, then cold
+    assert result.success and solver.cold_retries == 1 and result.iterations >= 2
+    np.testing.assert_allclose(result.x, [0.5, 0.5], atol=1e-6)
+
+
 def test_nan_command_falls_back_to_a_finite_command(caplog) -> None:
     allocator = make_qp_allocator("qp_dynamics", effort_limit=LIMIT)
     allocator.reset(ROBOT)

@@ -129,6 +129,15 @@ def test_qp_wbc_efforts_at_their_limits_still_satisfy_every_row_of_the_dynamics(
     assert bound[r.manipulator - 6].any()  # an arm joint is at its limit
 
 
+def test_the_effort_terms_refuse_equations_of_motion_of_another_tick() -> None:
+    r, kin, alloc, _ = _allocate("b1z1", np.array([3.0, -2.0, 16.0]))
+    ctx = alloc.context
+    later = r.kinematics(kin.q, kin.v)  # a new tick whose prepare has not run
+    ctx.kin = later
+    with pytest.raises(RuntimeError, match="not updated for this tick"):
+        alloc._form.build(ctx)
+
+
 def test_bad_robot_input_is_one_error_naming_the_key() -> None:
     with pytest.raises(ScenarioError, match="robot.tool_frame.*did you mean 'gripperStator'"):
         load_scenario("z1-rail-reach", ["robot.tool_frame=gripperStatr"])

@@ -39,7 +39,12 @@ def per_axis_pd(kp: float, kd: float, scale: np.ndarray | float = 1.0, axes: int
             for all.
         axes: k, needed when ``scale`` is a scalar.
     """
-    scale = np.broadcast_to(np.asarray(scale, float), (axes,) if axes else np.shape(scale))
+    scale = np.asarray(scale, float)
+    if scale.ndim == 0 and axes is None:
+        raise ValueError("per_axis_pd needs the number of axes when scale is one number")
+    if axes is not None and axes < 1:
+        raise ValueError(f"per_axis_pd needs at least one axis, got axes={axes!r}")
+    scale = np.broadcast_to(scale, (axes,) if axes is not None else scale.shape)
     return np.kron(np.diag(scale), [[kp, kd]])
 
 

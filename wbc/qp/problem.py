@@ -35,7 +35,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from robots.kinematics import Kinematics, TaskKinematics
-from robots.robot import Robot
+from robots.robot import Robot, index_rows
 
 
 @dataclass(frozen=True)
@@ -297,18 +297,19 @@ class QPFormulation:
         fixed = [bool(getattr(t, "fixed_matrix", False)) for t in self.tasks]
         order = [i for i in range(len(self.tasks)) if not fixed[i]] + \
                 [i for i in range(len(self.tasks)) if fixed[i]]
-        self._stacked, start = [], 0
+        rows, start = {}, 0
         for i in order:
-            self._stacked.append((self.tasks[i], slice(start, start + self.tasks[i].dim),
-                                  fixed[i]))
+            rows[i] = slice(start, start + self.tasks[i].dim)
             start += self.tasks[i].dim
+        # evaluated in the user's order (a task may leave something in ctx for a later one)
+        self._stacked = [(task, rows[i], fixed[i]) for i, task in enumerate(self.tasks)]
         self._moving_rows = sum(self.tasks[i].dim for i in order if not fixed[i])
         self._a = np.zeros((start, n))
         self._b = np.zeros(start)
         self._w = np.concatenate([weights[i] for i in order]) if order else np.zeros(0)
         self._wa = np.zeros((self._moving_rows, n))  # scratch: W A of the moving rows
         self._wb = np.zeros(start)
-        self._bound_entries: dict[int, slice | np.ndarray] = {}
+        self._bound_entries: dict[int, tuple[Any, slice | np.ndarray]] = {}
         self._checked = False
 
     def build(self, ctx: TickContext) -> DenseQP:
@@ -398,15 +399,15 @@ class QPFormulation:
             qp.ub[idx] = np.minimum(qp.ub[idx], hi)
 
     def _entries(self, bound: Bound) -> slice | np.ndarray:
-        """The bound's entries of x: a slice when they are consecutive (kept per bound)."""
-        key = id(bound)
-        entries = self._bound_entries.get(key)
-        if entries is None:
-            idx = np.asarray(bound.indices, dtype=int)
-            consecutive = idx.size > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size))
-            entries = slice(int(idx[0]), int(idx[0]) + idx.size) if consecutive else idx
-            self._bound_entries[key] = entries
-        return entries
+        """The bound's entries of x, a slice when they are evenly spaced; kept per bound and
+        recomputed when the bound's ``indices`` is another array."""
+        indices = bound.indices
+        cached = self._bound_entries.get(id(bound))
+        if cached is None or cached[0] is not indices:
+            rows = index_rows(np.asarray(indices, dtype=int).tolist())
+            cached = (indices, rows if isinstance(rows, slice) else np.asarray(rows, dtype=int))
+            self._bound_entries[id(bound)] = cached
+        return cached[1]
 
 
 def _skip(term: str, what: str, array: np.ndarray, shape: tuple[int, ...]) -> None:

@@ -167,12 +167,14 @@ class ProxsuiteSolver:
         """``init`` (first tick or after a failure) or ``update``, then ``solve``; a failed
         warm start is retried once cold (see the module docstring)."""
         start = time.perf_counter()
-        warm = self._solver is not None and self._dims == (qp.g.shape[0], qp.b.shape[0],
-                                                            qp.l.shape[0])
+        warm = self.warm_start and self._solver is not None and self._dims == (
+            qp.g.shape[0], qp.b.shape[0], qp.l.shape[0])
         result = self._solve(qp, start)
         if not result.success and warm:
             self.cold_retries += 1
+            first = result.iterations
             result = self._solve(qp, start)  # _solve reset the solver: this one is cold
+            result.iterations += max(first, 0)  # both attempts' iterations; the time spans both
         return result
 
     def _solve(self, qp: DenseQP, start: float) -> SolveResult:

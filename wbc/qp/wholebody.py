@@ -14,7 +14,7 @@ of the equations of motion, tau(x) = S (M a + h - sum_c J_c^T f_c)
 
 with the controller's model (its expected object mass). It is the QP on
 [a; tau; f] with the full dynamics as equality, with tau eliminated: the same optimum on a
-third fewer variables and half the equality rows (the solve costs about a third). The
+third fewer variables and half the equality rows (the solve costs about two thirds). The
 contacts are :class:`~wbc.qp.contacts.PointContact` objects; every term has fixed
 dimensions.
 
@@ -30,8 +30,9 @@ with it: a PD reference a_post (trunk pose, joint posture) is projected onto
 {a : J_c a = -Jdot_c v, J a = a_des - Jdot v} in the metric of the task weights
 (a_ref = a_post + W^-1 A^T (A W^-1 A^T)^-1 (b - A a_post), W = trunk_weight on the
 free-flyer rows and posture_weight elsewhere, so the arm rather than the trunk reaches), and the
-force and effort references are the least-norm forces that carry a_ref. So
-x_ref = (a_ref, tau_ref, f_ref) zeroes every task and meets every equality: with no bound
+force reference is the least-norm split of the trunk's wrench over the stance feet, and
+tau_ref = tau(a_ref, f_ref). So x_ref = (a_ref, f_ref) zeroes every task (tau_ref's
+included) and meets every equality: with no bound
 active it IS the QP's solution, and the tool acceleration equals a_des exactly (a test).
 When a bound binds, the weights decide the compromise.
 

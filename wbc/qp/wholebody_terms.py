@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robots.robot import index_rows
 from wbc.qp.contacts import FORCE_BLOCK, PointContact
 from wbc.qp.problem import TickContext, VariableLayout
 
@@ -102,13 +103,14 @@ class EquationsOfMotion:
 
     def __init__(self, layout: VariableLayout, actuated: np.ndarray,
                  contacts: Sequence[PointContact]) -> None:
-        actuated = np.asarray(actuated, dtype=int)
         self._acc, self._f = layout.slice("a"), layout.slice(FORCE_BLOCK)
         nv = self._acc.stop - self._acc.start
-        first = int(actuated[0]) if actuated.size else nv
-        if not np.array_equal(actuated, np.arange(first, nv)):
+        rows = index_rows(np.asarray(actuated, dtype=int).tolist())
+        first = rows.start if isinstance(rows, slice) and rows.step in (None, 1) else -1
+        if len(actuated) and (first < 0 or rows.stop != nv):
             raise ValueError(f"the actuated joints must be the last entries of v, got "
-                             f"{actuated.tolist()} of {nv}")
+                             f"{list(actuated)} of {nv}")
+        first = first if len(actuated) else nv
         self.contacts = tuple(contacts)
         self.matrix = np.zeros((nv, layout.size))
         """D = [M, -J_c^T] (nv, n)."""
@@ -120,10 +122,13 @@ class EquationsOfMotion:
         self.effort_offset = self.offset[self.actuated]
         """e (na,): the efforts at x = 0, i.e. S h [N, N m] (a view)."""
         self.na = nv - first
+        self._kin: object = None  # the kinematics of the latest update
 
     def update(self, ctx: TickContext) -> None:
         """D and d at this tick (``ctx.mass_matrix``, ``ctx.nonlinear_effects`` and the
-        contact Jacobians of the controller's model)."""
+        contact Jacobians of the controller's model). The allocator calls it in its
+        ``prepare``; the terms refuse a map that was not updated for their tick."""
+        self._kin = ctx.kin
         self.matrix[:, self._acc] = ctx.mass_matrix
         start = self._f.start
         for c in self.contacts:
@@ -134,6 +139,13 @@ class EquationsOfMotion:
     def efforts(self, x: np.ndarray) -> np.ndarray:
         """tau = E x + e (na,) for a decision vector x."""
         return self.effort_matrix.dot(x) + self.effort_offset
+
+    def check_current(self, ctx: TickContext, term: str) -> None:
+        """RuntimeError unless :meth:`update` ran for ``ctx``'s kinematics."""
+        if self._kin is not ctx.kin:
+            raise RuntimeError(f"QP term {term!r} reads the equations of motion, which were "
+                               "not updated for this tick: call EquationsOfMotion.update(ctx) "
+                               "in the allocator's prepare")
 
 
 class UnactuatedDynamicsEquality:
@@ -148,6 +160,7 @@ class UnactuatedDynamicsEquality:
 
     def equality(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
         """The unactuated rows of the equations of motion (a view; b = -h_u)."""
+        self.dynamics.check_current(ctx, self.name)
         np.negative(self.dynamics.offset[self.dynamics.unactuated], out=self._b)
         return self._a, self._b
 
@@ -163,6 +176,7 @@ class EffortLimitInequality:
 
     def inequality(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """C = E, l = -limit - e, u = limit - e."""
+        self.dynamics.check_current(ctx, self.name)
         offset = self.dynamics.effort_offset
         np.subtract(-self._limit, offset, out=self._lo)
         np.subtract(self._limit, offset, out=self._hi)
@@ -180,6 +194,7 @@ class EffortTargetTask:
 
     def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
         """A = E, b = tau_target - e."""
+        self.dynamics.check_current(ctx, self.name)
         np.subtract(ctx.extras[self.key], self.dynamics.effort_offset, out=self._b)
         return self.dynamics.effort_matrix, self._b
 
