@@ -128,11 +128,11 @@ class Robot:
         A name shared by several frames (URDF links and their fixed joints) resolves to
         the BODY frame.
         """
-        if isinstance(frame, int | np.integer):
-            return int(frame)
-        cached = self._frame_ids.get(frame)
+        cached = self._frame_ids.get(frame)  # names only: the per-tick path, looked up first
         if cached is not None:
             return cached
+        if isinstance(frame, int | np.integer):
+            return int(frame)
         self._frame_ids[frame] = found = self._find_frame(frame)
         return found
 
