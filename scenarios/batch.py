@@ -257,7 +257,7 @@ class _Batch:
     def _rk4(self, q, v, tau, h, push):
         """One RK4 step of every case (:func:`robots.plant.rk4_step`, the plant's own), the
         push at the stage times t, t + h/2, t + h (rows of ``push``)."""
-        stages = (None, None, None) if push is None else (push[0], push[1], push[2])
+        stages = (None, None, None) if push is None else tuple(push)
         return rk4_step(self.plant.acceleration, q, v, tau, h, stages, np.add, self._rk_vel,
                         self._rk_acc)
 

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robots.robot import index_rows
 from wbc.qp.contacts import FORCE_BLOCK, PointContact
 from wbc.qp.problem import TickContext, VariableLayout
 
@@ -105,12 +104,11 @@ class EquationsOfMotion:
                  contacts: Sequence[PointContact]) -> None:
         self._acc, self._f = layout.slice("a"), layout.slice(FORCE_BLOCK)
         nv = self._acc.stop - self._acc.start
-        rows = index_rows(np.asarray(actuated, dtype=int).tolist())
-        first = rows.start if isinstance(rows, slice) and rows.step in (None, 1) else -1
-        if len(actuated) and (first < 0 or rows.stop != nv):
+        actuated = np.asarray(actuated, dtype=int)
+        first = nv - len(actuated)
+        if not np.array_equal(actuated, np.arange(first, nv)):
             raise ValueError(f"the actuated joints must be the last entries of v, got "
-                             f"{list(actuated)} of {nv}")
-        first = first if len(actuated) else nv
+                             f"{actuated.tolist()} of {nv}")
         self.contacts = tuple(contacts)
         self.matrix = np.zeros((nv, layout.size))
         """D = [M, -J_c^T] (nv, n)."""
