@@ -110,7 +110,9 @@ def _wait(predicate, timeout: float) -> None:
 
 @pytest.mark.skipif(browser.missing() is not None, reason=str(browser.missing()))
 def test_live_replay_moves_the_robot(meshcat_server):
-    logs = demo_logs(duration=4.0)
+    # the ramp is over 1-3 s; 5 s after it keep the replay running while a loaded machine
+    # takes the screenshots (at 4 s it had once ended before the mid-run check)
+    logs = demo_logs(duration=8.0)
     with browser.page(meshcat_server.web_url) as tab:
         tab.wait_for_function("typeof viewer !== 'undefined' && viewer.connection"
                               " && viewer.connection.readyState === 1", timeout=15000)
