@@ -347,8 +347,17 @@ def check_robot(s: Scenario) -> None:
         # relative to where the trunk reference has moved by then
         walked = s.gait.speed * max(s.command.t_end - s.gait.start_time, 0.0) \
             if s.gait.walking and robot.floating_base else 0.0
-        check_reach(robot, q0, np.asarray(s.command.delta, float) - [walked, 0.0, 0.0],
-                    reported=np.asarray(s.command.delta, float))
+        delta = np.asarray(s.command.delta, float)
+        check_reach(robot, q0, delta - _along_x(robot, walked), reported=delta)
+
+
+def _along_x(robot: Robot, distance: float) -> np.ndarray:
+    """A task vector (k entries, one per task axis) with ``distance`` [m] on the world x
+    axis and zero on the others (all zero when x is not a task axis)."""
+    offset = np.zeros(robot.task_dim)
+    if 0 in robot.task_axes:
+        offset[list(robot.task_axes).index(0)] = distance
+    return offset
 
 
 def trunk_loop(s: Scenario, robot: Robot, q0: np.ndarray) -> TrunkL1:

@@ -253,3 +253,27 @@ def test_fuzzed_overrides_end_in_0_1_or_2_without_traceback_or_stray_files(
         assert err.startswith("l1wbc: error: ") and err.count("\n") == 1, err
     if code == 0:
         assert (out / MARKER).is_file()  # a run that succeeded published its folder whole
+
+
+# --- review findings: defects a user hit ------------------------------------------------------
+
+
+def _installed(*args: str, cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess:
+    """The installed ``l1wbc`` (the console script), run from ``cwd``."""
+    exe = Path(sys.executable).parent / "l1wbc"
+    return subprocess.run([str(exe), *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout)
+
+
+TWO_AXES = ["--set", 'robot.task_axes=["x","z"]', "--set", "command.delta=[0.1,0.05]"]
+
+
+def test_a_urdf_robot_with_two_task_axes_checks_and_runs(tmp_path: Path) -> None:
+    checked = _installed("check", "z1-rail-reach", *TWO_AXES, cwd=tmp_path)
+    assert checked.returncode == 0, checked.stderr
+    assert "Traceback" not in checked.stderr and "internal error" not in checked.stderr
+    ran = _installed("run", "z1-rail-reach", "--controller", "pd", *TWO_AXES, "--set",
+                     "duration=0.2", "--out", "res", cwd=tmp_path)
+    assert ran.returncode == 0, ran.stderr
+    metrics = json.loads((tmp_path / "res" / "metrics.json").read_text())["pd"]
+    assert metrics["status"] == "ok" and metrics["axes"] == ["x", "z"]
