@@ -4,7 +4,8 @@ Exit codes: 0 success; 1 a run diverged or fell (its partial results are still w
 or, for ``sweep``, some cases ended in error or timeout; 2 bad input (one message naming
 the key and the value, no traceback, nothing run); 3 the run succeeded and was written,
 but the visualization failed; 4 an internal error (a bug: one line, the traceback with
-``L1WBC_DEBUG=1``); 130 interrupted.
+``L1WBC_DEBUG=1``); 130 interrupted; 141 the reader of stdout closed the pipe
+(``l1wbc list | head -1``: the rest of the output is discarded quietly).
 """
 
 from __future__ import annotations
@@ -30,8 +31,12 @@ ROBOT_SCENARIOS = ("z1-rail-reach", "z1-rail-mass", "z1-rail-push", "b1z1-reach"
 CROSSCHECK_SCENARIOS = ("b1z1-reach", "b1z1-mass", "b1z1-walk", "b1z1-walk-carry")
 """Rerun on the other contact plant (MuJoCo) by ``l1wbc robots``."""
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VIEWER, EXIT_INTERNAL = 0, 1, 2, 3, 4
-"""Exit codes: ok; a run diverged or fell (results written); bad input (nothing run);
-the viewer failed (results written); an internal error (a bug). 130: interrupted."""
+"""Exit codes: ok; a run diverged, fell or raised in a plug-in (results written); bad
+input (nothing run); the viewer failed (results written); an internal error (a bug).
+130: interrupted; 141: stdout's reader closed the pipe."""
+EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
+"""The reader of stdout closed it early (``l1wbc list | head -1``): 141, as a shell reports
+a tool that SIGPIPE ended."""
 BAD_INPUT = (ConfigError,)
 """Every configuration error (scenario keys, L1 design, allocators) derives from this."""
 
@@ -105,7 +110,55 @@ def _port(text: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit code."""
+    """Entry point; returns the exit code.
+
+    A reader that stops early (``l1wbc list | head -1``) closes the pipe: the command then
+    ends quietly with :data:`EXIT_BROKEN_PIPE`, as a Unix tool killed by SIGPIPE does; the
+    rest of its output goes to /dev/null (the pattern of the CPython docs' note on
+    SIGPIPE), so nothing is reported at exit."""
+    try:
+        code = _main(argv)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return code
+    except BrokenPipeError:
+        if not _stdout_gone():
+            return _internal_error(BrokenPipeError("a pipe other than stdout was closed"))
+        _discard_stdout()
+        return EXIT_BROKEN_PIPE
+
+
+def _stdout_gone() -> bool:
+    """True when stdout is a pipe whose reader has closed it (or cannot be polled)."""
+    import select
+
+    try:
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poll.poll(0))
+    except (OSError, ValueError, AttributeError):
+        return True
+
+
+def _discard_stdout() -> None:
+    """Point stdout's file descriptor at /dev/null (what is still buffered goes there)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _internal_error(exc: BaseException) -> int:
+    """Report a bug in one line (the traceback with ``L1WBC_DEBUG=1``)."""
+    if os.environ.get("L1WBC_DEBUG"):
+        traceback.print_exception(exc)
+    print(f"l1wbc: internal error: {type(exc).__name__}: {exc} (this is a bug in l1wbc; "
+          "rerun with L1WBC_DEBUG=1 for the traceback and report it)", file=sys.stderr)
+    return EXIT_INTERNAL
+
+
+def _main(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "list":
@@ -131,12 +184,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("l1wbc: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        raise  # the reader of stdout has gone: main ends quietly
     except Exception as exc:  # noqa: BLE001 - a bug: one line, its own exit code
-        if os.environ.get("L1WBC_DEBUG"):
-            traceback.print_exc()
-        print(f"l1wbc: internal error: {type(exc).__name__}: {exc} (this is a bug in l1wbc; "
-              "rerun with L1WBC_DEBUG=1 for the traceback and report it)", file=sys.stderr)
-        return EXIT_INTERNAL
+        return _internal_error(exc)
 
 
 def _list() -> int:

@@ -277,3 +277,21 @@ def test_a_urdf_robot_with_two_task_axes_checks_and_runs(tmp_path: Path) -> None
     assert ran.returncode == 0, ran.stderr
     metrics = json.loads((tmp_path / "res" / "metrics.json").read_text())["pd"]
     assert metrics["status"] == "ok" and metrics["axes"] == ["x", "z"]
+
+
+@pytest.mark.parametrize("unbuffered", ["1", ""])
+@pytest.mark.parametrize("args", [["list"], ["check", "paper-fig4"]])
+def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(args: list[str],
+                                                                unbuffered: str,
+                                                                tmp_path: Path) -> None:
+    read, write = os.pipe()  # stdout's reader is gone before the command prints a line
+    os.close(read)
+    exe = Path(sys.executable).parent / "l1wbc"
+    try:
+        result = subprocess.run([str(exe), *args], stdout=write, stderr=subprocess.PIPE,
+                                text=True, cwd=tmp_path, timeout=120,
+                                env={**os.environ, "PYTHONUNBUFFERED": unbuffered})
+    finally:
+        os.close(write)
+    assert result.stderr == ""  # no "internal error", no "Exception ignored", no traceback
+    assert result.returncode == cli.EXIT_BROKEN_PIPE == 141
