@@ -13,7 +13,11 @@ give zero). The plant saturates the efforts at its actuator limits.
 A run that leaves the plausible envelope (non-finite state, tool error above
 ``DIVERGENCE_ERROR_M``, a joint speed above ``DIVERGENCE_SPEED``, or a legged robot that
 falls or whose foot slips beyond ``SLIP_LIMIT_M``: status ``"fell"``) stops there; the
-log keeps everything computed up to that step and says when and why.
+log keeps everything computed up to that step and says when and why. So does a run whose
+controller or allocator (a plug-in's code, say) raises an exception: status ``"error"``,
+the message naming the time, the method and the exception; its last row holds the state
+measured at that step and no effort. A plug-in's ``allocate`` result is checked for the
+shapes of ``tau`` (one per actuator) and ``applied_force`` (one per task axis).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from scenarios import build
 from scenarios.config import Scenario, split_controller_spec
 from scenarios.log import RunLog
 from scenarios.plots import qp_arrays
+from scenarios.sweep.worker import CaseTimeout
 from wbc.task_space import Reference
 
 DIVERGENCE_ERROR_M = 1.0
@@ -69,7 +74,16 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     name, allocator_name = split_controller_spec(controller_name)
     controller = build.task_controller(name, s)
     allocator = build.allocator(s, allocator_name, controller=name)
-    allocator.reset(ctrl_robot)
+    alloc_label = allocator_name or s.controller.allocator
+    plugin = ":" in alloc_label  # user code: its results are checked, its errors reported
+    failure: Exception | None = None  # raised before the first tick, reported at t = 0
+    stage = "allocator.reset"
+    try:
+        allocator.reset(ctrl_robot)
+    except Exception as exc:  # noqa: BLE001 - reported as the run's error, see below
+        if isinstance(exc, CaseTimeout):
+            raise
+        failure = exc
     k = ctrl_robot.task_dim
     faults = s.faults
     na, nc = ctrl_robot.na, len(ctrl_robot.contact_frames)
@@ -117,12 +131,36 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
         if dropout == 0.0 or dropout_rng.random() >= dropout:
             held = sample
         ref = Reference(r_log[i], r_dot[i], rpd_log[i])
-        cmd = controller.command(held, ref)
-        result = allocator.allocate(cmd.force, kin)
-        controller.observe_applied(result.applied_force)
-        if result.info:
-            qp_info.append(result.info)
-            if first_failure is None and result.info.get("fallback"):
+        q_log[i], v_log[i], x_log[i], xm_log[i] = q, v, x_true, held
+        ee_log[i] = kin.position(tool)
+        try:  # the controller and the allocator (a plug-in's code, perhaps)
+            if failure is not None:
+                raise failure
+            stage = "controller.command"
+            cmd = controller.command(held, ref)
+            stage = "allocator.allocate"
+            result = allocator.allocate(cmd.force, kin)
+            if plugin:
+                _check_result(result, na, k)
+            stage = "controller.observe_applied"
+            controller.observe_applied(result.applied_force)
+            info = result.info
+        except Exception as exc:  # noqa: BLE001 - the run stops here and keeps its log
+            if isinstance(exc, CaseTimeout):
+                raise
+            status, done = "error", i + 1  # row i: the state measured, no effort applied
+            who = f"the allocator {alloc_label!r}" if stage.startswith("allocator") \
+                else f"the {name} controller"
+            why = " ".join(str(exc).split()) or "no message"
+            kept = f"the log keeps the {i} control steps before" if i else \
+                "before the first control step"
+            message = (f"{controller_name} failed at t = {t:.3f} s: {who} raised "
+                       f"{type(exc).__name__} in {stage.split('.')[1]}() ({why}); stopped "
+                       f"({kept})")
+            break
+        if info:
+            qp_info.append(info)
+            if first_failure is None and info.get("fallback"):
                 first_failure = t
         if actuator_line:
             actuator_line.append((result.tau, result.applied_force))
@@ -130,9 +168,7 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
         else:
             tau, applied = result.tau, result.applied_force
 
-        q_log[i], v_log[i], x_log[i], xm_log[i] = q, v, x_true, held
         u_log[i], ua_log[i], tau_log[i], sigma_log[i] = cmd.force, applied, tau, cmd.sigma
-        ee_log[i] = kin.position(tool)
         fell = _contacts(plant, ctrl_robot, kin, log, i, trunk0) if nc else ""
         error = task.position - ref.position
         if fell or not _plausible(error, v, tau):
@@ -153,6 +189,19 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     return RunLog(controller=controller_name, scenario=s.to_dict(), arrays=log,
                   status=status, message=message, qp_info=qp_info,
                   meta=run_meta(s, ctrl_robot, plant_robot))
+
+
+def _check_result(result: object, na: int, k: int) -> None:
+    """Raise TypeError / ValueError unless a plug-in's ``allocate`` returned an
+    AllocationResult-like object with ``tau`` of shape (na,) and ``applied_force`` (k,)."""
+    for attr, shape in (("tau", (na,)), ("applied_force", (k,))):
+        value = getattr(result, attr, None)
+        if value is None:
+            raise TypeError(f"allocate() returned {type(result).__name__}, which has no "
+                            f"{attr!r} (return a wbc.allocation.AllocationResult)")
+        if np.shape(value) != shape:
+            raise ValueError(f"allocate() returned {attr} of shape {np.shape(value)}, "
+                             f"expected {shape}")
 
 
 def run_meta(s: Scenario, ctrl_robot, plant_robot) -> dict:
