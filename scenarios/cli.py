@@ -22,7 +22,12 @@ from robots.errors import ConfigError
 from scenarios import build, figures
 from scenarios.build import load_scenario
 from scenarios.config import builtin_names, check_controller_spec, read_raw
-from scenarios.output import OutputFolder, safe_stem
+from scenarios.output import (
+    OutputFolder,
+    check_file_destination,
+    check_folder_destination,
+    safe_stem,
+)
 from scenarios.sweep import cli as sweep_cli
 
 PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7")
@@ -201,15 +206,10 @@ def _run(args: argparse.Namespace) -> int:
     from scenarios import report  # the simulation stack: loaded by the commands that run
 
     scenario = load_scenario(args.scenario, args.set)
-    if args.viz:  # a viewer address that cannot work is bad input, found before any run
-        from robots.viz.errors import ViewerAddressError
-        from robots.viz.server import check_address
-
-        try:
-            check_address(args.viz_host, args.viz_port)
-        except ViewerAddressError as exc:
-            raise ConfigError("--viz-host/--viz-port", f"{args.viz_host}:{args.viz_port}",
-                              str(exc)) from None
+    if args.html:  # a replay that cannot be written is bad input, found before any run
+        check_file_destination(args.html, "--html")
+    if args.viz:
+        _check_viewer_address(args.viz_host, args.viz_port)
     controllers = args.controller or scenario.controllers
     for i, spec in enumerate(controllers):
         check_controller_spec(f"--controller[{i}]", spec)
@@ -232,6 +232,23 @@ def _run(args: argparse.Namespace) -> int:
     if result.messages:
         return 1
     return 0 if viz_ok else 3
+
+
+def _check_viewer_address(host: str, port: int) -> None:
+    """A viewer address that cannot work is bad input, found before any run: a host that
+    is not this machine's, or a web port another program holds (bound once and released;
+    the live viewer picks its own free command port)."""
+    from robots.viz.errors import BadHostError, PortInUseError, ViewerAddressError, VizError
+    from robots.viz.server import check_address
+
+    try:
+        check_address(host, port, None, bind=True)
+    except BadHostError as exc:
+        raise ConfigError("--viz-host", host, str(exc)) from None
+    except (PortInUseError, ViewerAddressError) as exc:
+        raise ConfigError("--viz-port", port, str(exc)) from None
+    except VizError as exc:
+        raise ConfigError("--viz-host/--viz-port", f"{host}:{port}", str(exc)) from None
 
 
 def _visualize(action) -> bool:
@@ -292,6 +309,8 @@ def _paper(args: argparse.Namespace) -> int:
     scenarios = [load_scenario(name, args.set) for name in PAPER_SCENARIOS]  # bad input first
     for scenario in scenarios:
         build.check_runnable(scenario, scenario.controllers)
+    if args.html:
+        check_folder_destination(args.html, "--html")
     summary, failed = {}, False
     with OutputFolder(out, {"command": "paper", "scenarios": list(PAPER_SCENARIOS)}) as folder:
         for scenario in scenarios:

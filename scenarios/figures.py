@@ -36,6 +36,7 @@ import numpy as np
 
 from scenarios.figures_gait import gait_figure
 from scenarios.log import RunLog
+from scenarios.output import check_folder_destination
 from scenarios.plots import (
     LEGEND,
     actuator_groups,
@@ -375,8 +376,15 @@ def _controllers_run(run_dir: Path) -> list[str]:
 
 def plot_run_dir(run_dir: Path, out_dir: Path | None = None) -> list[Path]:
     """Load every ``<controller>.npz`` in ``run_dir`` and write the figures of
-    :func:`run_figures` into ``out_dir`` (default: ``run_dir``); returns their paths."""
+    :func:`run_figures` into ``out_dir`` (default: ``run_dir``); returns their paths.
+
+    A destination that cannot take the figures (a file, a read-only place) is a
+    :class:`ScenarioError` on ``--out`` (or ``RUN_DIR``) before anything is drawn."""
     logs, stems = load_run_dir(run_dir)
+    if out_dir is not None:
+        check_folder_destination(Path(out_dir), "--out")
+    else:
+        check_folder_destination(Path(run_dir), "RUN_DIR")
     labels = [controller_label(log) for log in logs]
     if len(set(labels)) < len(labels):  # e.g. the noise study: one controller, two filters
         labels = [f"{label} [{stem}]" for label, stem in zip(labels, stems, strict=True)]

@@ -18,6 +18,7 @@ import json
 import os
 import shutil
 import sys
+import tempfile
 import time
 import uuid
 from pathlib import Path
@@ -119,6 +120,59 @@ def check_writable(out: Path) -> None:
         raise ScenarioError("--out", str(out), f"cannot be created: {exc.strerror}") from None
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ScenarioError("--out", str(out), f"its folder {parent} is not writable")
+
+
+MAX_NAME = 255
+"""Longest name of one path component most file systems take [bytes]."""
+
+
+def check_file_destination(path: Path, flag: str) -> Path:
+    """Raise ScenarioError naming ``flag`` and ``path`` unless a file can be written at
+    ``path``: not a folder, in an existing folder where a file can be created (tried by
+    creating and removing a probe file, so read-only file systems and /proc count too).
+    Returns ``path``. Called before any simulation, for every file a command will write."""
+    path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(flag, str(path), "is a folder; give a file name")
+    if len(path.name.encode()) > MAX_NAME:
+        raise ScenarioError(flag, str(path), f"has a name longer than {MAX_NAME} bytes")
+    folder = path.absolute().parent
+    if not folder.is_dir():
+        reason = "is not a folder" if folder.exists() else "does not exist"
+        raise ScenarioError(flag, str(path), f"cannot be written: its folder {folder} "
+                            f"{reason}")
+    _probe(folder, flag, path)
+    return path
+
+
+def check_folder_destination(path: Path, flag: str) -> Path:
+    """Raise ScenarioError naming ``flag`` and ``path`` unless ``path`` is a folder files
+    can be written into, or one that can be created (its nearest existing parent takes a
+    probe file). Nothing is created. Returns ``path``."""
+    path = Path(path)
+    absolute = path.absolute()
+    if absolute.exists() and not absolute.is_dir():
+        raise ScenarioError(flag, str(path), "exists and is not a folder")
+    existing = absolute
+    while not existing.exists():
+        if len(existing.name.encode()) > MAX_NAME:
+            raise ScenarioError(flag, str(path), f"has a name longer than {MAX_NAME} bytes")
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ScenarioError(flag, str(path), f"cannot be created: {existing} is not a folder")
+    _probe(existing, flag, path)
+    return path
+
+
+def _probe(folder: Path, flag: str, path: Path) -> None:
+    """Create and remove an empty file in ``folder``; ScenarioError if that fails."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".l1wbc-probe-", dir=folder)
+    except OSError as exc:
+        raise ScenarioError(flag, str(path), f"cannot be written: no file can be created "
+                            f"in {folder} ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(name)
 
 
 def write_atomic(path: Path, text: str) -> None:

@@ -375,3 +375,76 @@ def test_a_plugin_that_fails_at_the_start_or_returns_the_wrong_shape_is_one_line
     assert sum(needle in line for line in result.stderr.splitlines()) == 1, result.stderr
     metrics = json.loads((tmp_path / "r1" / "metrics.json").read_text())
     assert metrics[f"l1pd@raiser.py:{plugin}"]["status"] == "error"
+
+
+def _one_error_line(result: subprocess.CompletedProcess, needle: str) -> None:
+    assert result.returncode == cli.EXIT_BAD_INPUT, result.stderr
+    assert "Traceback" not in result.stderr and "internal error" not in result.stderr
+    assert result.stderr.count("\n") == 1 and result.stderr.startswith("l1wbc: error: ")
+    assert needle in result.stderr, result.stderr
+
+
+RUN = ["run", "paper-fig4", "--controller", "pd", "--set", "duration=0.2", "--out", "res"]
+
+
+@pytest.mark.parametrize(("flags", "needle"), [
+    (["--html", "/proc/nope/x.html"], "--html = '/proc/nope/x.html': cannot be written: its "
+                                      "folder /proc/nope does not exist"),
+    (["--html", "/proc/x.html"], "--html = '/proc/x.html': cannot be written: no file can be "
+                                 "created in /proc"),
+    (["--html", "."], "--html = '.': is a folder"),
+    (["--viz", "--viz-host", "192.0.2.1"], "--viz-host = '192.0.2.1': viewer host "
+                                           "'192.0.2.1' is not an address of this machine"),
+])
+def test_a_run_destination_or_viewer_address_that_cannot_work_is_refused_before_the_run(
+        flags: list[str], needle: str, tmp_path: Path) -> None:
+    result = _installed(*RUN, *flags, cwd=tmp_path)
+    _one_error_line(result, needle)
+    assert result.stdout == "" and tree(tmp_path) == set()  # nothing ran, nothing written
+
+
+def test_a_busy_viewer_port_is_refused_before_the_run(tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        result = _installed(*RUN, "--viz", "--viz-once", "--viz-port", str(port),
+                            cwd=tmp_path)
+    _one_error_line(result, f"--viz-port = {port}: ")
+    assert f"port {port} is already in use" in result.stderr
+    assert result.stdout == "" and tree(tmp_path) == set()
+
+
+def test_plot_destinations_that_cannot_be_written_are_bad_input(tmp_path: Path) -> None:
+    assert _installed(*RUN, cwd=tmp_path).returncode == 0
+    (tmp_path / "a-file").write_text("mine")
+    before = tree(tmp_path)
+    for flags, needle in [
+        (["--out", "a-file"], "--out = 'a-file': exists and is not a folder"),
+        (["--out", "/proc/x"], "--out = '/proc/x': cannot be written: no file can be created "
+                               "in /proc"),
+    ]:
+        _one_error_line(_installed("plot", "res", *flags, cwd=tmp_path), needle)
+    assert tree(tmp_path) == before and (tmp_path / "a-file").read_text() == "mine"
+
+
+def test_sweep_flags_and_destinations_are_checked_before_anything_is_printed(
+        tmp_path: Path) -> None:
+    (tmp_path / "tiny.toml").write_text(
+        'name = "tiny"\nbase = "paper-fig4"\ncontrollers = ["pd"]\n[set]\nduration = 0.2\n'
+        '[[axis]]\nkey = "plant.object_mass"\nvalues = [2.5]\n')
+    for flags, needle in [(["--workers", "0"], "--workers = 0: must be at least 1"),
+                          (["--out", "/proc/sw"], "--out = '/proc/sw'")]:
+        result = _installed("sweep", "tiny.toml", "--out", "sw", *flags, cwd=tmp_path)
+        _one_error_line(result, needle)
+        assert result.stdout == ""  # not even the "N cases x M controllers" header
+    ran = _installed("sweep", "tiny.toml", "--out", "sw", "--workers", "1", "--no-progress",
+                     cwd=tmp_path)
+    assert ran.returncode == 0 and ran.stdout.startswith("sweep tiny: 1 cases"), ran.stderr
+    before = tree(tmp_path)
+    for png, needle in [("/proc/x.png", "--png = '/proc/x.png': cannot be written"),
+                        ("sw", "--png = 'sw': is a folder")]:
+        _one_error_line(_installed("sweep-plot", "sw", "--png", png, cwd=tmp_path), needle)
+    assert tree(tmp_path) == before

@@ -14,6 +14,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import os
 import threading
 import time
 from pathlib import Path
@@ -180,7 +181,8 @@ def export_html(logs, path: str | Path, fps: float = DEFAULT_FPS, layout: str = 
     The file holds meshcat's viewer script and the scene's commands (objects, camera,
     one ``set_animation`` with ``fps`` keyframes per simulated second); no server, no
     network. The page's ``viewer.num_messages_received`` counts the applied commands and
-    ``window.l1wbc_ready`` turns true once all of them are applied.
+    ``window.l1wbc_ready`` turns true once all of them are applied. The file is written
+    through a temporary file next to it and a rename (never half-written).
     """
     meshcat = require_meshcat()
     logs = logs if isinstance(logs, list | tuple) else [logs]
@@ -190,7 +192,14 @@ def export_html(logs, path: str | Path, fps: float = DEFAULT_FPS, layout: str = 
     scene.setup(vis)
     vis.set_animation(animation_of(scene), play=play, repetitions=1)
     path = Path(path)
-    path.write_text(page(window.commands, scene.legend(), title=_title(logs)), encoding="utf-8")
+    text = page(window.commands, scene.legend(), title=_title(logs))
+    # through a temporary file and a rename: the page appears whole or not at all
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{threading.get_ident()}")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -7,14 +7,17 @@ the web port is bound to ``host`` (127.0.0.1 unless a host is given explicitly) 
 ZMQ command port always to 127.0.0.1.
 
 The host and ports are checked before the server starts (:func:`check_address`: a port in
-1..65535, a host that resolves), and the server dies with the process that started it,
-however that process dies (``_serve --parent-pid``: a kernel parent-death signal and a
-watchdog), so a killed ``l1wbc run --viz`` never leaves a server holding its ports.
+1..65535, a host that resolves; for ``l1wbc run --viz`` also a host of this machine and a
+free port, by binding them once before the simulation), and the server dies with the
+process that started it, however that process dies (``_serve --parent-pid``: a kernel
+parent-death signal and a watchdog), so a killed ``l1wbc run --viz`` never leaves a
+server holding its ports.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import os
 import socket
@@ -46,12 +49,21 @@ ALL_INTERFACES = ("", "0.0.0.0", "::")
 
 
 def check_address(host: str = DEFAULT_HOST, port: int | None = DEFAULT_PORT,
-                  zmq_port: int | None = DEFAULT_ZMQ_PORT) -> None:
+                  zmq_port: int | None = DEFAULT_ZMQ_PORT, *, bind: bool = False) -> None:
     """Check the viewer's host and ports as given, before anything starts.
+
+    With ``bind`` a socket is bound to ``host:port`` (and the zmq port on 127.0.0.1) and
+    closed again, as the server will bind them: an address that is not this machine's,
+    or a port another program holds, is found here (``l1wbc run --viz`` does this before
+    its simulation) rather than once the server starts. Without it only the values are
+    checked (a server to be reused holds its ports).
 
     Raises:
         InvalidPortError: a port that is not an integer in 1..65535 (None: pick one).
-        BadHostError: a host that is not a string or does not resolve.
+        BadHostError: a host that is not a string, does not resolve, or (``bind``) is not
+            an address of this machine.
+        PortInUseError: (``bind``) a port that is already taken.
+        VizError: (``bind``) any other failure to bind (e.g. a privileged port).
     """
     for what, value in (("port", port), ("zmq port", zmq_port)):
         if value is None:
@@ -62,14 +74,42 @@ def check_address(host: str = DEFAULT_HOST, port: int | None = DEFAULT_PORT,
                                    f"in {PORT_RANGE[0]}..{PORT_RANGE[1]})")
     if not isinstance(host, str):
         raise BadHostError(f"viewer host {host!r} is not a host name or address")
-    if host in ALL_INTERFACES:
-        return
+    if host not in ALL_INTERFACES:
+        try:
+            socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
+        except (socket.gaierror, UnicodeError, ValueError) as err:
+            reason = getattr(err, "strerror", None) or str(err)
+            raise BadHostError(f"viewer host {host!r} does not resolve ({reason}); give an "
+                               "address of this machine, e.g. 127.0.0.1") from None
+    if bind:
+        _try_bind(host, port, "web")
+        if zmq_port is not None:
+            _try_bind("127.0.0.1", zmq_port, "zmq")
+
+
+def _try_bind(host: str, port: int | None, which: str) -> None:
+    """Bind a TCP socket to ``host:port`` (any free port for None) and close it, the way
+    the server's web (tornado) or zmq socket binds; the viewer error for a failure."""
     try:
-        socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
+        infos = socket.getaddrinfo(host or None, port or 0, type=socket.SOCK_STREAM,
+                                   flags=socket.AI_PASSIVE)
     except (socket.gaierror, UnicodeError, ValueError) as err:
-        reason = getattr(err, "strerror", None) or str(err)
-        raise BadHostError(f"viewer host {host!r} does not resolve ({reason}); give an "
+        raise BadHostError(f"viewer host {host!r} does not resolve ({err}); give an "
                            "address of this machine, e.g. 127.0.0.1") from None
+    family, kind, proto, _, address = infos[0]
+    try:
+        with socket.socket(family, kind, proto) as sock:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as tornado does
+            sock.bind(address)
+    except OSError as err:
+        if err.errno == errno.EADDRINUSE:
+            raise PortInUseError.taken(which, port) from None
+        if err.errno == errno.EADDRNOTAVAIL:
+            raise BadHostError(f"viewer host {host!r} is not an address of this machine "
+                               f"({err.strerror}); give one of its addresses, e.g. "
+                               "127.0.0.1, or 0.0.0.0 for all of them") from None
+        raise VizError(f"cannot bind the viewer's {which} port {port} on {host!r} "
+                       f"({err.strerror})") from None
 
 
 @dataclass
@@ -156,7 +196,7 @@ def start_server(
         InvalidPortError, BadHostError (both ValueError: bad input, checked first),
         MeshcatNotInstalledError, PortInUseError, ServerStartTimeout, VizError.
     """
-    check_address(host, port, zmq_port)
+    check_address(host, port, zmq_port)  # the server itself reports what it cannot bind
     require_meshcat()
     if reuse and zmq_port is not None:
         zmq_url = f"tcp://127.0.0.1:{zmq_port}"

@@ -65,12 +65,15 @@ def run(args: argparse.Namespace) -> int:
     sweep = load_sweep(args.sweep)
     out = args.out or Path("results") / "sweeps" / sweep.name
     n_rows = len(sweep.cases) * len(sweep.controllers)
-    print(f"sweep {sweep.name}: {len(sweep.cases)} cases x {len(sweep.controllers)} "
-          f"controllers = {n_rows} runs -> {out}/", flush=True)
+
+    def announce() -> None:  # once every flag and --out are checked: bad input prints one line
+        print(f"sweep {sweep.name}: {len(sweep.cases)} cases x {len(sweep.controllers)} "
+              f"controllers = {n_rows} runs -> {out}/", flush=True)
+
     summary = run_sweep(sweep, out, engine=args.engine, workers=args.workers,
                         scheduler=args.scheduler, resume=args.resume,
                         progress=False if args.no_progress else None,
-                        batch=not args.per_case)
+                        batch=not args.per_case, announce=announce)
     frame = read_results(out)
     counts = frame["status"].value_counts().to_dict() if len(frame) else {}
     print(f"ran {summary.computed} runs in {summary.wall_s:.1f} s "

@@ -153,11 +153,15 @@ def _rows_of(unit: Task | BatchTask) -> list[Task]:
 
 def run_sweep(sweep: Sweep, out: Path, *, engine: str = "local", workers: int | None = None,
               scheduler: str | None = None, resume: bool = False,
-              progress: bool | None = None, batch: bool = True) -> Summary:
+              progress: bool | None = None, batch: bool = True,
+              announce: Callable[[], None] | None = None) -> Summary:
     """Run the rows of ``sweep`` missing from ``out`` and compact the results.
 
     ``batch``: step the rows that allow it together (:func:`plan`); False runs every row
-    on its own (the reference path; the rows are the same to rounding)."""
+    on its own (the reference path; the rows are the same to rounding). ``announce`` is
+    called once every option and ``out`` have been checked (the engine, the workers, the
+    scheduler, the folder's lock and its earlier results), just before the first row
+    runs: a caller prints its header there, so bad input prints nothing else."""
     if engine not in ENGINES:
         raise ScenarioError("--engine", engine, f"must be one of {ENGINES}")
     if workers is not None and workers < 1:
@@ -165,16 +169,20 @@ def run_sweep(sweep: Sweep, out: Path, *, engine: str = "local", workers: int | 
     client = _connect(scheduler) if engine == "dask" else None
     try:
         with store.lock(Path(out)):
-            return _run_locked(sweep, Path(out), client, workers, resume, progress, batch)
+            return _run_locked(sweep, Path(out), client, workers, resume, progress, batch,
+                               announce)
     finally:
         if client is not None:
             client.close()
 
 
 def _run_locked(sweep: Sweep, out: Path, client, workers: int | None, resume: bool,
-                progress: bool | None, batch: bool) -> Summary:
+                progress: bool | None, batch: bool,
+                announce: Callable[[], None] | None = None) -> Summary:
     """:func:`run_sweep` once ``out`` is locked."""
     done = store.prepare(out, sweep, resume)
+    if announce is not None:
+        announce()
     tasks = pending_tasks(sweep, done)
     workers = workers or os.cpu_count() or 1
     units = plan(tasks, workers if client is None else _cluster_size(client)) if batch \

@@ -31,6 +31,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
 from scenarios.config import Scenario  # noqa: E402
+from scenarios.output import check_file_destination  # noqa: E402
 from scenarios.schema import ScenarioError  # noqa: E402
 from scenarios.sweep.store import read_manifest, read_results  # noqa: E402
 from scenarios.sweep.worker import TASK_AXIS_NAMES  # noqa: E402
@@ -48,8 +49,10 @@ def plot_sweep(out: Path, metric: str = "rms_error_mm", x: str | None = None,
     frame = read_results(out)
     if frame.empty:
         raise ScenarioError("DIR", str(out), "holds no result rows yet")
+    given = path is not None
+    path = Path(path) if given else out / f"sweep_{metric}.png"
+    check_file_destination(path, "--png" if given else "DIR")  # before any drawing
     fig = sweep_figure(frame, manifest, metric, x, y)
-    path = Path(path) if path else out / f"sweep_{metric}.png"
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
