@@ -18,7 +18,10 @@ dynamic then comes from the Pinocchio model built here:
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,13 +105,36 @@ def load_model(spec: UrdfRobotSpec) -> pin.Model:
     urdf = resolve(spec.urdf, "robot.urdf")
     root = _root(spec.root_joint)
     try:
-        if root is None:
-            model = pin.buildModelFromUrdf(str(urdf))
-        else:
-            model = pin.buildModelFromUrdf(str(urdf), root, ROOT_JOINT_NAME)
+        with quiet_stderr():  # urdfdom prints its parse errors itself: ours says it once
+            if root is None:
+                model = pin.buildModelFromUrdf(str(urdf))
+            else:
+                model = pin.buildModelFromUrdf(str(urdf), root, ROOT_JOINT_NAME)
     except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare RuntimeErrors
         raise ConfigError("robot.urdf", spec.urdf, f"is not a loadable URDF: {exc}") from None
     return model
+
+
+@contextlib.contextmanager
+def quiet_stderr() -> Iterator[None]:
+    """Send file descriptor 2 to /dev/null for the block (restored however it ends).
+
+    The C++ parsers under Pinocchio (urdfdom, its XML reader) write their own error lines
+    straight to fd 2 before raising; the caller turns the exception into one message."""
+    try:
+        saved = os.dup(2)
+    except OSError:  # no fd 2 to silence
+        yield
+        return
+    sys.stderr.flush()
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
 
 
 def keyframe(model: pin.Model, spec: UrdfRobotSpec) -> np.ndarray:
@@ -119,7 +145,12 @@ def keyframe(model: pin.Model, spec: UrdfRobotSpec) -> np.ndarray:
     if spec.srdf is None:
         raise ConfigError("robot.keyframe", spec.keyframe, "needs robot.srdf")
     srdf = resolve(spec.srdf, "robot.srdf")
-    pin.loadReferenceConfigurations(model, str(srdf), False)
+    try:
+        with quiet_stderr():
+            pin.loadReferenceConfigurations(model, str(srdf), False)
+    except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare RuntimeErrors
+        raise ConfigError("robot.srdf", spec.srdf, f"is not a loadable SRDF: "
+                          f"{' '.join(str(exc).split())}") from None
     names = [entry.key() for entry in model.referenceConfigurations]
     if spec.keyframe not in names:
         raise ConfigError("robot.keyframe", spec.keyframe, f"is not in {srdf.name} "

@@ -448,3 +448,18 @@ def test_sweep_flags_and_destinations_are_checked_before_anything_is_printed(
                         ("sw", "--png = 'sw': is a folder")]:
         _one_error_line(_installed("sweep-plot", "sw", "--png", png, cwd=tmp_path), needle)
     assert tree(tmp_path) == before
+
+
+@pytest.mark.parametrize(("key", "text", "needle"), [
+    ("robot.urdf", '<robot name="x"><link name="a"></robot', "robot.urdf = 'bad.xml': is not "
+                                                              "a loadable URDF"),
+    ("robot.srdf", '<?xml version="1.0"?><robot name="x"><group_state', "robot.srdf = "
+                                                                        "'bad.xml': is not "
+                                                                        "a loadable SRDF"),
+])
+def test_a_malformed_robot_file_is_our_one_message_without_the_parser_s_own_lines(
+        key: str, text: str, needle: str, tmp_path: Path) -> None:
+    (tmp_path / "bad.xml").write_text(text)
+    scenario = "z1-rail-reach" if key == "robot.urdf" else "b1z1-reach"
+    _one_error_line(_installed("check", scenario, "--set", f'{key}="bad.xml"', cwd=tmp_path),
+                    needle)
