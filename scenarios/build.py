@@ -304,8 +304,12 @@ def check_robot(s: Scenario) -> None:
         raise ScenarioError("command.delta", s.command.delta, f"needs {k} entries, one per "
                             f"task axis {robot.axis_names} [m]")
     if c.kpd is not None and (len(c.kpd) != k or any(len(row) != 2 * k for row in c.kpd)):
-        raise ScenarioError("controller.kpd", c.kpd, f"must be a {k} x {2 * k} matrix on the "
-                            f"interleaved error of axes {robot.axis_names}")
+        lengths = sorted({len(row) for row in c.kpd})
+        got = "no rows" if not c.kpd else f"{len(c.kpd)} x {lengths[0]}" if len(
+            lengths) == 1 else f"{len(c.kpd)} rows of {' and '.join(map(str, lengths))} numbers"
+        raise ScenarioError("controller.kpd", c.kpd, f"must be a {k} x {2 * k} matrix "
+                            f"({k} rows of {2 * k} numbers) on the interleaved error of axes "
+                            f"{robot.axis_names}; got {got}")
     if s.plant.effort_limit is not None:
         if len(s.plant.effort_limit) != na:
             names = ", ".join(robot.actuated_joint_names)

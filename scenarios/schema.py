@@ -69,6 +69,8 @@ def _convert(hint: Any, value: Any, key: str) -> Any:
         args = [a for a in typing.get_args(hint) if a is not type(None)]
         if value is None and len(args) < len(typing.get_args(hint)):
             return None
+        if len(args) == 1:  # X | None: X's own error, which names the entry (key[i][j])
+            return _convert(args[0], value, key)
         errors = []
         for arg in args:
             try:
@@ -81,7 +83,12 @@ def _convert(hint: Any, value: Any, key: str) -> Any:
     if origin is list:
         (item,) = typing.get_args(hint)
         if not isinstance(value, list):
-            raise ScenarioError(key, value, f"must be a list of {_name(item)}")
+            raise ScenarioError(key, value, f"must be {_described(hint)}")
+        if typing.get_origin(item) is list:  # a matrix: say so when a row is not a list
+            for i, v in enumerate(value):
+                if not isinstance(v, list):
+                    raise ScenarioError(key, value, f"must be {_described(hint)}; its entry "
+                                        f"[{i}] = {v!r} is not a row (a list)")
         return [_convert(item, v, f"{key}[{i}]") for i, v in enumerate(value)]
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -100,6 +107,17 @@ def _convert(hint: Any, value: Any, key: str) -> Any:
             raise ScenarioError(key, value, "must be a string")
         return value
     raise TypeError(f"unsupported schema type {hint!r} for {key}")  # programming error
+
+
+def _described(hint: Any) -> str:
+    """What a list type expects, for a message: ``a list of numbers``; a list of lists
+    is a matrix (``a matrix: a list of rows, each a list of numbers, e.g. ...``)."""
+    (item,) = typing.get_args(hint)
+    if typing.get_origin(item) is list:
+        example = "[[1.0, 2.0], [3.0, 4.0]]" if typing.get_args(item)[0] is float else \
+            "[[...], [...]]"
+        return f"a matrix: a list of rows, each {_described(item)} (e.g. {example})"
+    return f"a list of {_name(item)}"
 
 
 def _name(hint: Any) -> str:

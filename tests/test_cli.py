@@ -143,3 +143,28 @@ def test_class_that_is_not_an_allocator_is_one_error(tmp_path):
                   "--out", str(tmp_path))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert "does not satisfy the Allocator protocol" in result.stderr
+
+
+def _installed(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """The installed ``l1wbc`` console script, run from ``cwd``."""
+    return subprocess.run([str(Path(sys.executable).parent / "l1wbc"), *args],
+                          capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.mark.parametrize(("override", "line"), [
+    ("controller.kpd=[1,2]", "controller.kpd = [1, 2]: must be a matrix: a list of rows, each "
+                             "a list of numbers (e.g. [[1.0, 2.0], [3.0, 4.0]]); its entry "
+                             "[0] = 1 is not a row (a list)"),
+    ('controller.kpd=[[1,2,3,4],[1,2,3,"a"]]', "controller.kpd[1][3] = 'a': must be a number"),
+    ("controller.kpd=[[1.0]]", "controller.kpd = [[1.0]]: must be a 2 x 4 matrix (2 rows of 4 "
+                               "numbers) on the interleaved error of axes ('x', 'z'); got "
+                               "1 x 1"),
+    ('plant.effort_limit=[100,"a"]', "plant.effort_limit[1] = 'a': must be a number"),
+    ("controller.l1.a_m_block=[0,1]", "controller.l1.a_m_block = [0, 1]: must be a matrix"),
+])
+def test_a_wrong_shape_or_entry_is_named_exactly(override: str, line: str,
+                                                 tmp_path: Path) -> None:
+    result = _installed("check", "paper-fig4", "--set", override, cwd=tmp_path)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.count("\n") == 1
+    assert result.stderr.startswith(f"l1wbc: error: {line}"), result.stderr
