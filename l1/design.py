@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TypedDict, Unpack
 
 import numpy as np
 
@@ -157,9 +158,31 @@ class L1Design:
         return control.c2d(law, self.control_period, method="zoh")
 
 
+class DesignOverrides(TypedDict, total=False):
+    """The :class:`L1Design` fields :func:`cartesian_design` passes on (see there)."""
+
+    a_m: np.ndarray
+    b_m: np.ndarray
+    b_um: np.ndarray
+    c: np.ndarray
+    d: control.TransferFunction | control.StateSpace
+    omega0: np.ndarray | None
+    adaptation_period: float
+    control_period: float
+    use_eta2m: bool
+
+
+class PaperDesignOverrides(DesignOverrides, total=False):
+    """What :func:`paper_design` accepts: :class:`DesignOverrides` and the two structure
+    parameters of :func:`cartesian_design`."""
+
+    a_m_block: np.ndarray | None
+    k: float | np.ndarray
+
+
 def cartesian_design(expected_mass: float | Sequence[float] = 5.0, axes: int = 2,
                      a_m_block: np.ndarray | None = None, k: float | np.ndarray = 50.0,
-                     **overrides) -> L1Design:
+                     **overrides: Unpack[DesignOverrides]) -> L1Design:
     """The paper's structure (eqs. 27-31) on ``axes`` Cartesian axes of a point mass.
 
     Per axis i, the state is (p_i, pdot_i) and the input the force on that axis [N]:
@@ -193,7 +216,8 @@ def cartesian_design(expected_mass: float | Sequence[float] = 5.0, axes: int = 2
     return L1Design(**params)
 
 
-def paper_design(expected_mass: float = 5.0, **overrides) -> L1Design:
+def paper_design(expected_mass: float = 5.0,
+                 **overrides: Unpack[PaperDesignOverrides]) -> L1Design:
     """The paper's constants (eqs. 27-31) for an expected object mass [kg].
 
     A_m = blockdiag(A1, A1), A1 = [[0, 1], [-1, -1.4]]; B_m = 1/m_hat on the velocity

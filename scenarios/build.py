@@ -9,9 +9,10 @@ and the sweeps agree. :func:`load_scenario` is the public entry point: it reads 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import lru_cache
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -201,7 +202,7 @@ def command(s: Scenario, start: np.ndarray) -> RampCommand:
     return RampCommand(np.asarray(start, float), np.asarray(c.delta, float), c.t_start, c.t_end)
 
 
-def push(s: Scenario):
+def push(s: Scenario) -> Callable[[float], np.ndarray] | None:
     """World-frame force on the base [N] as a function of time, or None."""
     d = s.disturbance
     amp, omega = d.amplitude, 2.0 * math.pi * d.frequency
@@ -457,7 +458,7 @@ def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
         built.add(triple)
 
 
-def mujoco_options(s: Scenario) -> dict:
+def mujoco_options(s: Scenario) -> dict[str, Any]:
     """What the MuJoCo contact plant needs beyond the Pinocchio model: the URDF it loads
     and the angles [rad] of the joints locked in the Pinocchio model."""
     from robots.urdf import keyframe, load_model, resolve, root_body

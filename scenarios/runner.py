@@ -25,16 +25,24 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import asdict
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from robots.kinematics import Kinematics
 from robots.plant import Plant
+from robots.robot import Robot
 from scenarios import build
 from scenarios.config import Scenario, split_controller_spec
 from scenarios.log import RunLog
 from scenarios.plots import qp_arrays
 from scenarios.sweep.worker import CaseTimeout
 from wbc.task_space import Reference
+
+if TYPE_CHECKING:
+    from pinocchio import Model
+
+    from robots.contact_plant import ContactPlantProtocol
 
 DIVERGENCE_ERROR_M = 1.0
 """A tool error above this [m] stops the run as diverged."""
@@ -48,7 +56,7 @@ SLIP_LIMIT_M = 0.05
 """A foot that has slipped more than this [m] has lost its footing: the run stops."""
 
 
-def make_plant(s: Scenario, robot, q0: np.ndarray):
+def make_plant(s: Scenario, robot: Robot, q0: np.ndarray) -> Plant | ContactPlantProtocol:
     """The scenario's plant: ABA + RK4 without contacts, a contact plant with them."""
     if not robot.contact_frames:
         return Plant(robot, q0, integrator=s.plant.integrator, substeps=s.plant.substeps,
@@ -204,7 +212,7 @@ def _check_result(result: object, na: int, k: int) -> None:
                              f"expected {shape}")
 
 
-def run_meta(s: Scenario, ctrl_robot, plant_robot) -> dict:
+def run_meta(s: Scenario, ctrl_robot: Robot, plant_robot: Robot) -> dict[str, Any]:
     """The log's ``meta``: task axes, robot, actuators, effort limits, contacts (and for a
     URDF robot the spec a viewer rebuilds it from, see robots.viz)."""
     meta = {"axes": list(ctrl_robot.axis_names), "robot": ctrl_robot.name,
@@ -216,7 +224,7 @@ def run_meta(s: Scenario, ctrl_robot, plant_robot) -> dict:
     return meta
 
 
-def _allocate_log(steps: int, model, k: int, na: int, n_sigma: int,
+def _allocate_log(steps: int, model: Model, k: int, na: int, n_sigma: int,
                   nc: int) -> dict[str, np.ndarray]:
     """The log's arrays (see :mod:`scenarios.log`), one row per control step."""
     log = {"t": np.zeros(steps), "q": np.zeros((steps, model.nq)),
@@ -254,7 +262,8 @@ def _plausible(error: np.ndarray, v: np.ndarray, tau: np.ndarray) -> bool:
     return v.dot(v) <= DIVERGENCE_SPEED ** 2 or bool(np.max(np.abs(v)) <= DIVERGENCE_SPEED)
 
 
-def _contacts(plant, robot, kin, log: dict, i: int, trunk0: np.ndarray | None) -> str:
+def _contacts(plant: ContactPlantProtocol, robot: Robot, kin: Kinematics,
+              log: dict[str, np.ndarray], i: int, trunk0: np.ndarray | None) -> str:
     """Log the feet's contact report and the trunk pose at step i; why the robot fell
     (a fall or a slip beyond SLIP_LIMIT_M), or ""."""
     report = plant.contact_report()
@@ -269,7 +278,7 @@ def _contacts(plant, robot, kin, log: dict, i: int, trunk0: np.ndarray | None) -
     return fell
 
 
-def _trunk(kin) -> np.ndarray:
+def _trunk(kin: Kinematics) -> np.ndarray:
     """Trunk pose [x, y, z (m), roll, pitch, yaw (rad)] of a free-flyer robot, world frame."""
     import pinocchio as pin
 

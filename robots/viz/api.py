@@ -17,14 +17,25 @@ import json
 import os
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from robots.viz.drawable import drawable_for
+from robots.planar_arm import PlanarArmParams
+from robots.robot import Robot
+from robots.viz.drawable import Drawable, drawable_for
 from robots.viz.errors import ServerGoneError, require_meshcat
 from robots.viz.scene import Scene, color_int
-from robots.viz.server import connect, start_server
+from robots.viz.server import MeshcatServer, connect, start_server
+
+if TYPE_CHECKING:
+    from meshcat.animation import Animation
+    from meshcat.visualizer import Visualizer
+
+    from scenarios.log import RunLog  # read only (any object with its attributes works)
 
 DEFAULT_FPS = 30.0
 """Frames per simulated second of replays and exported animations [1/s]."""
@@ -34,7 +45,7 @@ does too) are dropped: linear interpolation between kept keys redraws them withi
 [m for positions, unit quaternion components, scale factors]."""
 
 
-def _viewer(viewer):
+def _viewer(viewer: Visualizer | MeshcatServer | str | None) -> Visualizer:
     """A Visualizer: ``viewer`` itself, one on a server / zmq URL, or a reused/new server.
 
     With None, a server already answering on 127.0.0.1:6000 is reused; otherwise one is
@@ -49,7 +60,9 @@ def _viewer(viewer):
     return connect(viewer)
 
 
-def show(robot, q, viewer=None, color: str | int = "C0", name: str = "robot"):
+def show(robot: PlanarArmParams | Robot | dict[str, Any] | Drawable, q: ArrayLike,
+         viewer: Visualizer | MeshcatServer | str | None = None, color: str | int = "C0",
+         name: str = "robot") -> Visualizer:
     """Draw one configuration ``q`` of ``robot`` and return the Visualizer.
 
     Args:
@@ -81,8 +94,10 @@ def show(robot, q, viewer=None, color: str | int = "C0", name: str = "robot"):
     return vis
 
 
-def replay(logs, viewer=None, realtime: bool = False, fps: float = DEFAULT_FPS,
-           layout: str = "offset", stop: threading.Event | None = None):
+def replay(logs: RunLog | Sequence[RunLog],
+           viewer: Visualizer | MeshcatServer | str | None = None, realtime: bool = False,
+           fps: float = DEFAULT_FPS, layout: str = "offset",
+           stop: threading.Event | None = None) -> Visualizer:
     """Stream rollouts into a live viewer; returns the Visualizer.
 
     Args:
@@ -124,7 +139,7 @@ def replay(logs, viewer=None, realtime: bool = False, fps: float = DEFAULT_FPS,
     return vis
 
 
-def animation_of(scene: Scene):
+def animation_of(scene: Scene) -> Animation:
     """A ``meshcat.animation.Animation`` of ``scene`` at ``scene.fps``."""
     meshcat = require_meshcat()
     tf = meshcat.transformations
@@ -174,8 +189,8 @@ def _thin(track, tol: float) -> None:
     track.values = [track.values[j] for j in keep]
 
 
-def export_html(logs, path: str | Path, fps: float = DEFAULT_FPS, layout: str = "offset",
-                play: bool = True) -> Path:
+def export_html(logs: RunLog | Sequence[RunLog], path: str | Path, fps: float = DEFAULT_FPS,
+                layout: str = "offset", play: bool = True) -> Path:
     """Write a self-contained HTML replay (opens offline) of the rollouts; returns its path.
 
     The file holds meshcat's viewer script and the scene's commands (objects, camera,
