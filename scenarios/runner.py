@@ -84,11 +84,11 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     allocator = build.allocator(s, allocator_name, controller=name)
     alloc_label = allocator_name or s.controller.allocator
     plugin = ":" in alloc_label  # user code: its results are checked, its errors reported
-    failure: Exception | None = None  # raised before the first tick, reported at t = 0
+    failure: BaseException | None = None  # raised before the first tick, reported at t = 0
     stage = "allocator.reset"
     try:
         allocator.reset(ctrl_robot)
-    except Exception as exc:  # noqa: BLE001 - reported as the run's error, see below
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - the run's error, see below
         if isinstance(exc, CaseTimeout):
             raise
         failure = exc
@@ -153,7 +153,7 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
             stage = "controller.observe_applied"
             controller.observe_applied(result.applied_force)
             info = result.info
-        except Exception as exc:  # noqa: BLE001 - the run stops here and keeps its log
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a plug-in may not end l1wbc
             if isinstance(exc, CaseTimeout):
                 raise
             status, done = "error", i + 1  # row i: the state measured, no effort applied

@@ -323,6 +323,16 @@ class BadReset(JacobianTranspose):
         raise KeyError("no reset")
 
 
+class Exiter(JacobianTranspose):
+    def __init__(self, effort_limit=None, solver=None):
+        super().__init__(effort_limit)
+
+    def allocate(self, force, kin):
+        import sys
+
+        sys.exit(0)
+
+
 class WrongShape(JacobianTranspose):
     def __init__(self, effort_limit=None, solver=None):
         super().__init__(effort_limit)
@@ -365,6 +375,8 @@ def test_a_plugin_that_raises_part_way_stops_its_run_and_keeps_every_result(
                  "in reset() ('no reset'); stopped (before the first control step)"),
     ("WrongShape", "raised ValueError in allocate() (allocate() returned tau of shape (1,), "
                    "expected (2,))"),
+    ("Exiter", "failed at t = 0.000 s: the allocator 'raiser.py:Exiter' raised SystemExit in "
+               "allocate() (0); stopped (before the first control step)"),
 ])
 def test_a_plugin_that_fails_at_the_start_or_returns_the_wrong_shape_is_one_line(
         plugin: str, needle: str, tmp_path: Path) -> None:
