@@ -1,10 +1,11 @@
 """The ``l1wbc`` command line (also ``python -m scenarios``).
 
-Exit codes: 0 success; 1 a run diverged or fell (its partial results are still written)
-or, for ``sweep``, some cases ended in error or timeout; 2 bad input (one message naming
-the key and the value, no traceback, nothing run); 3 the run succeeded and was written,
-but the visualization failed; 4 an internal error (a bug: one line, the traceback with
-``L1WBC_DEBUG=1``); 130 interrupted; 141 the reader of stdout closed the pipe
+Exit codes: 0 success; 1 a run diverged, fell, or stopped because its controller or a
+plug-in allocator raised (its partial results are still written) or, for ``sweep``, some
+cases ended in error or timeout; 2 bad input (one message naming the key and the value,
+no traceback, nothing run); 3 the run succeeded and was written, but the visualization
+failed; 4 an internal error (a bug: one line, the traceback with ``L1WBC_DEBUG=1``);
+130 interrupted; 141 the reader of stdout closed the pipe
 (``l1wbc list | head -1``: the rest of the output is discarded quietly).
 """
 

@@ -29,7 +29,8 @@ class ScenarioResult:
         metrics: controller name -> metrics dict (as in ``metrics.json``).
         logs: controller name -> its log.
         figure: path of the PNG.
-        messages: one line per run that stopped early (diverged or fell).
+        messages: one line per run that stopped early (diverged, fell, or ``error``: its
+            controller or allocator raised).
         warnings: metrics left empty because they would mislead (not a failure).
     """
 
