@@ -7,10 +7,10 @@ A tick is what runs at 1 kHz on the robot: state in -> one Pinocchio kinematics 
 allocator (per-tick quantities: M, h, the paper-mapping target and the consistent
 references; QP assembly; the ProxSuite solve) -> efforts out. States are replayed from a
 real closed-loop run of ``b1z1-reach`` (and ``z1-rail-reach``) through the ramp, and of
-``b1z1-walk-carry`` from its start (the walking tick: gait, the tool's and the trunk's L1
-loops, the QP with switching contacts), so the warm starts and active sets are those of a
-run. Times are per tick [us]; the table gives
-the median and the 99th percentile of each phase over ``--ticks`` ticks, the median over
+``b1z1-walk-carry`` from its start (the walking tick: gait, the MPC force plan every
+25 ms, the tool's and the trunk's L1 loops, the QP with switching contacts), so the warm
+starts and active sets are those of a run. Times are per tick [us]; the table gives the
+median and the 99th percentile of each phase over ``--ticks`` ticks, the median over
 ``--repeats`` repeats, and each phase's share of the median tick. The last row is the
 tick's compiled floor, timed in the same loop: Pinocchio's kinematics pass, CRBA and RNEA
 at the tick's state plus ProxSuite's update + solve of the tick's QP; the tick's ratio to
@@ -32,6 +32,9 @@ from scenarios.build import load_scenario
 from scenarios.runner import simulate
 
 PHASES = ("kinematics", "controller", "prepare", "assembly", "solve", "rest", "tick")
+MPC = "MPC solve"
+"""Ticks that replan the stance forces (walking with ``[gait.mpc]``): the convex MPC's
+assembly + solve, part of ``prepare`` on those ticks."""
 FLOOR = "C++ floor"
 """The compiled work a tick cannot avoid: Pinocchio's kinematics pass, CRBA and RNEA at
 the tick's state, plus ProxSuite's update + solve of the tick's QP (the ``solve`` phase)."""
@@ -49,6 +52,8 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
     reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
     ctrl.reset(log.X[0])
     out = {name: np.empty(ticks) for name in (*PHASES, FLOOR)}
+    planner = getattr(alloc, "force_planner", None)
+    mpc_times: list[float] = []
     model, data = robot.model, robot.model.createData()
     for i in range(ticks):
         k = offset + i
@@ -69,6 +74,8 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
         out["assembly"][i] = info["build_time_s"]
         out["solve"][i] = info["solve_time_s"]
         out["tick"][i] = end - start
+        if planner is not None and planner.last_solve_time_s > 0.0:
+            mpc_times.append(planner.last_solve_time_s)
         out["rest"][i] = (end - after_ctrl) - info["prepare_time_s"] - info["build_time_s"] \
             - info["solve_time_s"]
         start = time.perf_counter()
@@ -77,7 +84,10 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
         pin.crba(model, data, q)
         pin.nonLinearEffects(model, data, q, v)
         out[FLOOR][i] = time.perf_counter() - start + info["solve_time_s"]
-    return {name: 1e6 * values for name, values in out.items()}
+    result = {name: 1e6 * values for name, values in out.items()}
+    if mpc_times:
+        result[MPC] = 1e6 * np.array(mpc_times)
+    return result
 
 
 def main() -> None:
@@ -97,6 +107,10 @@ def main() -> None:
             median = statistics.median(float(np.median(r[name])) for r in runs)
             p99 = statistics.median(float(np.percentile(r[name], 99)) for r in runs)
             print(f"{name:12s} {median:8.1f} {p99:8.1f} {100 * median / tick:6.0f}%")
+        if MPC in runs[0]:
+            solves = np.concatenate([r[MPC] for r in runs])
+            print(f"{MPC:12s} {np.median(solves):8.1f} {np.percentile(solves, 99):8.1f} "
+                  f"{len(solves) // len(runs)} solves in {args.ticks} ticks")
         floor = statistics.median(float(np.median(r[FLOOR])) for r in runs)
         print(f"{FLOOR:12s} {floor:8.1f} {'':8s} tick = {tick / floor:.2f}x the floor")
 

@@ -1,6 +1,8 @@
 """Stepping B1 + Z1 (locomanipulation, first working step): the gait layer inside qp_wbc.
 
-Measured on the Pinocchio contact plant, with the same gains as the standing scenarios:
+All three trot with duty factor 0.5 (two diagonal feet down at a time), the stance forces
+planned by the convex MPC (``[gait.mpc]``). Measured on the Pinocchio contact plant, with
+the same gains as the standing scenarios:
 
 * ``b1z1-walk-world``: trotting in place, both controllers stay up for the whole run, each
   foot is in stance for its duty factor of the cycle and touches down cycle after cycle,
@@ -10,7 +12,8 @@ Measured on the Pinocchio contact plant, with the same gains as the standing sce
   distance (within 5 %) without a fall or a 2 cm slip;
 * ``b1z1-walk-carry`` (an unknown 30 kg load on the trunk, a 3 kg object expected 1.5 kg):
   with L1 on the trunk the trunk height error is at least 3x smaller than the trunk PD's
-  and under 2 cm, and the tool error stays within 2x of its ``b1z1-walk`` value;
+  and under 2 cm, and the tool error stays within 2x of its ``b1z1-walk`` value; without
+  the MPC's force plan (the least-norm split at each tick) the same trot falls;
 * standing with that load, the trunk loop removes the sag the trunk PD leaves;
 * gait settings outside what the layer supports are refused before the run, key named.
 """
@@ -90,6 +93,15 @@ def test_l1_on_the_trunk_carries_an_unknown_load_while_walking() -> None:
     unloaded = _tool_error(_run("b1z1-walk", "l1pd"))
     assert np.sqrt(np.mean(_tool_error(l1pd) ** 2)) < 2.0 * np.sqrt(np.mean(unloaded ** 2))
     assert l1pd.slip[-1].max() < SLIP_LIMIT_M
+
+
+def test_without_the_force_mpc_the_pure_trot_falls_under_the_load() -> None:
+    # the same scenario with the least-norm split of the trunk's wrench instead of the MPC:
+    # two diagonal feet cannot hold the trunk's moments tick by tick, the legs saturate
+    s = load_scenario("b1z1-walk-carry", ["duration=3.0", "gait.mpc.enabled=false"])
+    log = simulate(s, "l1pd")
+    assert log.status == "fell", log.message
+    assert "fell at t = " in log.message and log.t[-1] < 3.0
 
 
 def test_standing_the_trunk_loop_removes_the_sag_of_an_unknown_load() -> None:

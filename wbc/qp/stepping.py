@@ -16,11 +16,12 @@ Before ``start_time`` all feet stand; the schedule's clock starts then.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from wbc.gait import Gait, SwingTrajectory, check_gait, gait, raibert_touchdown
+from wbc.mpc import MPCSettings
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,8 @@ class GaitPlan:
         step_height: swing apex above the ground line [m].
         start_time: when stepping starts [s] (standing before).
         swing_kp, swing_kd: swing-foot tracking gains [1/s^2, 1/s].
+        mpc: the stance forces' planner (:class:`~wbc.mpc.MPCSettings`; off: the
+            least-norm split of the trunk's wrench at each tick).
     """
 
     kind: str = "stand"
@@ -45,6 +48,7 @@ class GaitPlan:
     start_time: float = 0.5
     swing_kp: float = 900.0
     swing_kd: float = 60.0
+    mpc: MPCSettings = field(default_factory=MPCSettings)
 
     @property
     def schedule(self) -> Gait:
@@ -55,6 +59,7 @@ class GaitPlan:
         """Refuse settings the gait layer does not support (ConfigError naming the key)."""
         check_gait(self.kind, self.period, self.schedule.duty_factor, self.speed,
                    self.step_height)
+        self.mpc.check()
 
     @property
     def walking(self) -> bool:
@@ -120,3 +125,51 @@ class Stepper:
             targets[int(i)] = (a_ref + self.plan.swing_kp * (p_ref - position)
                                + self.plan.swing_kd * (v_ref - velocity))
         return stance, targets
+
+    def horizon(self, kin, t: float, steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(stance (steps, nf) bool, foot positions (steps, nf, 3) [m, world]) at the
+        middle of each of ``steps`` steps of ``dt`` [s] from t, for a force planner.
+
+        A foot standing now stays where it is until it lifts off; a swinging foot lands on
+        its planned touchdown point; a foot that lifts off and lands again within the
+        horizon lands where Raibert's heuristic would put it for a trunk on its reference
+        (under its nominal position at mid-stance). Positions during a swing are the
+        current ones (the planner gives swing feet no force). Call after :meth:`update`
+        at the same tick."""
+        schedule, nf = self.schedule, len(self.feet)
+        start, period, duty = self.plan.start_time, schedule.period, schedule.duty_factor
+        now = [kin.position(f) for f in self.feet]
+        clock_now = t - start
+        mid = t + (np.arange(steps) + 0.5) * dt
+        clocks = mid - start
+        stance = np.ones((steps, nf), dtype=bool)
+        walking = self.plan.walking and duty < 1.0
+        if walking:
+            for k in np.flatnonzero(clocks >= 0.0):
+                stance[k] = schedule.in_stance(clocks[k])
+        positions = np.empty((steps, nf, 3))
+        offsets = np.asarray(schedule.offsets)
+        for i in range(nf):
+            positions[:, i] = now[i]
+            if not walking:
+                continue
+            phase_now = (max(clock_now, 0.0) / period + offsets[i]) % 1.0
+            if self._stance[i]:  # the current stance ends at the next lift-off
+                lift_off = t + ((duty - phase_now) % 1.0) * period if clock_now >= 0.0 else \
+                    start + ((duty - offsets[i]) % 1.0) * period
+                if clock_now < 0.0 and offsets[i] % 1.0 >= duty:
+                    lift_off = start
+                first_landing = np.inf
+            else:
+                lift_off = t
+                first_landing = t + (1.0 - phase_now) * period
+            for k in np.flatnonzero(stance[:, i] & (mid > lift_off)):
+                landing = mid[k] - ((clocks[k] / period + offsets[i]) % 1.0) * period
+                swing = self._swings.get(i)
+                if abs(landing - first_landing) < 0.5 * dt and swing is not None:
+                    positions[k, i] = swing.end
+                else:  # under the nominal foot position of a trunk on its reference
+                    middle = landing + 0.5 * schedule.stance_time
+                    xy = self._trunk0 + [self.trunk_drift(middle)[0], 0.0] + self._offsets[i]
+                    positions[k, i] = (xy[0], xy[1], self._ground[i])
+        return stance, positions

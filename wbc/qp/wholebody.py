@@ -59,6 +59,7 @@ from robots.robot import Robot
 from wbc.allocation import AllocationResult
 from wbc.qp.allocators import QPAllocator
 from wbc.qp.contacts import FORCE_BLOCK, PointContact
+from wbc.qp.force_plan import ForcePlanner
 from wbc.qp.problem import QPFormulation, TickContext, VariableLayout
 from wbc.qp.solvers import DEFAULT_SOLVER, SolveResult
 from wbc.qp.stepping import GaitPlan, Stepper
@@ -123,8 +124,10 @@ class WholeBodyAllocator(QPAllocator):
         if not np.array_equal(self.selection, np.eye(nv)[robot.actuated]):
             raise ValueError("qp_wbc takes the robot's own actuation (S picks the actuated "
                              "joints): its efforts are rows of the equations of motion")
+        planned = self.gait is not None and self.gait.mpc.enabled and robot.floating_base
+        force_weight = self.gait.mpc.tracking_weight if planned else g.force_weight
         self.contacts = [PointContact(frame, g.friction, g.min_normal_force,
-                                      g.max_normal_force, g.force_weight)
+                                      g.max_normal_force, force_weight)
                          for frame in robot.contact_frames]
         layout = VariableLayout((("a", nv), (FORCE_BLOCK, 3 * len(self.contacts))))
         for i, contact in enumerate(self.contacts):
@@ -143,6 +146,9 @@ class WholeBodyAllocator(QPAllocator):
         if self.gait is not None and self.contacts:
             self.stepper = Stepper(self.gait, tuple(robot.contact_frames))
             tasks += [SwingFootTask(layout, c, g.swing_weight) for c in self.contacts]
+        self.force_planner = (ForcePlanner(self.gait.mpc, robot.model, self.contacts,
+                                           self.stepper)
+                              if planned and self.stepper is not None else None)
         equalities = [UnactuatedDynamicsEquality(self.dynamics)]
         equalities += [c.motion for c in self.contacts]
         bounds: list = [c.normal for c in self.contacts]
@@ -212,17 +218,40 @@ class WholeBodyAllocator(QPAllocator):
         winv_at = self._projection_inverse_weight[:, None] * a_mat.T
         a_ref = a_post + winv_at.dot(spd_solve(a_mat.dot(winv_at), b_vec - a_mat.dot(a_post)))
         ctx.extras["a_ref"] = a_ref
+        f_ref = None
+        if self.force_planner is not None:  # the MPC's forces of this step
+            wrench = None
+            if self.trunk_l1 is not None:  # the loop's command, as a wrench on the body
+                u = self.trunk_l1.wrench
+                wrench = -np.array([0.0, 0.0, u[0], u[1], u[2], 0.0])
+            f_ref = self.force_planner.forces(kin, kin.t, self._trunk_reference, wrench)
+        if f_ref is None:
+            f_ref = self._least_norm_forces(m, h, a_ref, kin, active)
+        ctx.extras["force_reference"] = f_ref
+        dynamics = self.dynamics
+        dynamics.update(ctx)  # tau_ref: the actuated rows of the dynamics at (a_ref, f_ref)
+        ctx.extras["tau_ref"] = dynamics.efforts(np.concatenate([a_ref, f_ref]))
+
+    def _least_norm_forces(self, m: np.ndarray, h: np.ndarray, a_ref: np.ndarray, kin,
+                           active: list[PointContact]) -> np.ndarray:
+        """The least-norm stance forces that carry the trunk rows of M a_ref + h (3 nc,)."""
         f_ref = np.zeros(3 * len(self.contacts))
-        if active and robot.floating_base:  # least-norm forces that carry the trunk rows
+        if active and kin.robot.floating_base:
             wrench = m[:6].dot(a_ref) + h[:6]
             jc_t = np.column_stack([kin.jacobian(c.frame)[:, :6].T for c in active])  # 6 x 3na
             forces = least_squares(jc_t, wrench)
             for i, c in enumerate(active):
                 f_ref[3 * c.index:3 * c.index + 3] = forces[3 * i:3 * i + 3]
-        ctx.extras["force_reference"] = f_ref
-        dynamics = self.dynamics
-        dynamics.update(ctx)  # tau_ref: the actuated rows of the dynamics at (a_ref, f_ref)
-        ctx.extras["tau_ref"] = dynamics.efforts(np.concatenate([a_ref, f_ref]))
+        return f_ref
+
+    def _trunk_reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The trunk reference at time t for the force planner: (roll, pitch, yaw) [rad],
+        displacement from the start [m] and velocity [m/s], world frame."""
+        height, angles, _, _ = self.trunk.at(t)
+        drift, drift_rate = (self.stepper.trunk_drift(t) if self.stepper is not None
+                             else (0.0, 0.0))
+        rpy = self._trunk0_rpy + np.array([angles[0], angles[1], 0.0])
+        return (rpy, np.array([drift, 0.0, height[0]]), np.array([drift_rate, 0.0, height[1]]))
 
     def _step(self, ctx: TickContext) -> dict[int, np.ndarray]:
         """Switch the contacts to the gait's stance; the swing feet's desired accelerations

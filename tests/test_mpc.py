@@ -1,0 +1,173 @@
+"""The convex force MPC (wbc.mpc) and the gait horizon it is planned on.
+
+* the condensed prediction X = Gamma U + x_free equals stepping the single-rigid-body
+  dynamics one step at a time (the exact discretization of its double integrators);
+* standing on four feet at the reference, the plan carries the weight with no net moment,
+  and an extra wrench on the body is carried as well;
+* every planned force lies in its friction pyramid and normal bounds, swing feet get none;
+* bad settings are refused with the key named;
+* the gait's horizon gives the schedule, keeps standing feet where they are and lands a
+  swinging foot on its planned touchdown point.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from robots.errors import ConfigError
+from wbc.mpc import GRAVITY, ConvexMPC, MPCSettings, cross_matrix
+from wbc.qp.stepping import GaitPlan, Stepper
+
+MASS = 62.0
+INERTIA = np.array([[2.0, 0.1, 0.05], [0.1, 5.0, 0.0], [0.05, 0.0, 6.0]])
+FEET = np.array([[0.35, 0.2, -0.48], [0.35, -0.2, -0.48], [-0.35, 0.2, -0.48],
+                 [-0.35, -0.2, -0.48]])  # relative to the CoM [m]
+
+
+def _mpc(**changes) -> ConvexMPC:
+    return ConvexMPC(MPCSettings(enabled=True, **changes), 4, friction=0.6,
+                     min_normal_force=10.0, max_normal_force=1500.0)
+
+
+def _step(x: np.ndarray, forces: np.ndarray, feet: np.ndarray, dt: float,
+          wrench: np.ndarray, yaw: float) -> np.ndarray:
+    """One step of the single-rigid-body model, written out (the reference); ``yaw`` is
+    the one held over the horizon."""
+    moment = sum(np.cross(r, f) for r, f in zip(feet, forces, strict=True)) + wrench[3:]
+    alpha = np.linalg.solve(INERTIA, moment)
+    acc = forces.sum(axis=0) / MASS + GRAVITY + wrench[:3] / MASS
+    rz_t = np.array([[math.cos(yaw), math.sin(yaw), 0.0], [-math.sin(yaw), math.cos(yaw), 0.0],
+                     [0.0, 0.0, 1.0]])
+    out = x.copy()
+    out[0:3] = x[0:3] + dt * rz_t @ x[6:9] + 0.5 * dt * dt * rz_t @ alpha
+    out[3:6] = x[3:6] + dt * x[9:12] + 0.5 * dt * dt * acc
+    out[6:9] = x[6:9] + dt * alpha
+    out[9:12] = x[9:12] + dt * acc
+    return out
+
+
+def test_cross_matrix_is_the_cross_product() -> None:
+    rng = np.random.default_rng(0)
+    r, f = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    np.testing.assert_allclose(np.einsum("kab,kb->ka", cross_matrix(r), f), np.cross(r, f),
+                               atol=1e-15)
+
+
+def test_condensed_prediction_equals_stepping_the_dynamics() -> None:
+    mpc = _mpc(horizon=8, step=0.03)
+    rng = np.random.default_rng(1)
+    x0 = np.concatenate([[0.02, -0.01, 0.3], [0.1, 0.0, 0.45], rng.normal(size=3) * 0.2,
+                         rng.normal(size=3) * 0.3])
+    feet = FEET[None] + rng.normal(size=(8, 4, 3)) * 0.02  # the feet move along the horizon
+    forces = rng.uniform(0.0, 300.0, size=(8, 4, 3))
+    wrench = np.array([5.0, -3.0, -150.0, 2.0, -4.0, 1.0])
+    gamma, free = mpc.prediction(x0, feet, MASS, INERTIA, wrench)
+    predicted = (gamma @ forces.reshape(-1) + free).reshape(8, 12)
+    x = x0
+    for k in range(8):
+        x = _step(x, forces[k], feet[k], 0.03, wrench, x0[2])
+        np.testing.assert_allclose(predicted[k], x, rtol=1e-12, atol=1e-12)
+
+
+def test_standing_at_the_reference_the_plan_carries_the_weight_without_moment() -> None:
+    mpc = _mpc()
+    n = mpc.settings.horizon
+    x0 = np.zeros(12)
+    x0[5] = 0.48
+    reference = np.tile(x0, (n, 1))
+    plan = mpc.plan(x0, reference, np.tile(FEET, (n, 1, 1)), np.ones((n, 4), bool), MASS,
+                    INERTIA)
+    assert plan.success, plan.status
+    first = plan.forces[0]
+    np.testing.assert_allclose(first.sum(axis=0), -MASS * GRAVITY, atol=0.5)  # [N]
+    moment = sum(np.cross(r, f) for r, f in zip(FEET, first, strict=True))
+    np.testing.assert_allclose(moment, 0.0, atol=0.2)  # [N m]
+    np.testing.assert_allclose(plan.states[-1], x0, atol=1e-3)  # it stays there
+
+
+def test_an_extra_wrench_on_the_body_is_carried_by_the_feet() -> None:
+    mpc = _mpc()
+    n = mpc.settings.horizon
+    x0 = np.zeros(12)
+    x0[5] = 0.48
+    load = np.array([0.0, 0.0, -300.0, 0.0, 0.0, 0.0])  # 30 kg the body model does not have
+    plan = mpc.plan(x0, np.tile(x0, (n, 1)), np.tile(FEET, (n, 1, 1)),
+                    np.ones((n, 4), bool), MASS, INERTIA, load)
+    assert plan.success
+    np.testing.assert_allclose(plan.forces[0].sum(axis=0)[2], MASS * 9.81 + 300.0, atol=1.0)
+
+
+def test_planned_forces_respect_the_cone_the_bounds_and_the_swing() -> None:
+    mpc = _mpc()
+    n = mpc.settings.horizon
+    x0 = np.zeros(12)
+    x0[5], x0[9], x0[1] = 0.48, 0.4, 0.05  # moving, rolled: the plan has work to do
+    reference = np.tile(x0, (n, 1))
+    reference[:, 9], reference[:, 1], reference[:, 3] = 0.0, 0.0, 0.1
+    stance = np.zeros((n, 4), bool)
+    stance[:, [0, 3]] = True  # a trot phase: FL + RR down
+    stance[n // 2:] = ~stance[n // 2:]
+    plan = mpc.plan(x0, reference, np.tile(FEET, (n, 1, 1)), stance, MASS, INERTIA)
+    assert plan.success, plan.status
+    f = plan.forces
+    assert np.array_equal(f[~stance], np.zeros_like(f[~stance]))
+    down = f[stance]
+    mu = 0.6 / math.sqrt(2.0)
+    tol = 1e-4
+    assert (down[:, 2] >= 10.0 - tol).all() and (down[:, 2] <= 1500.0 + tol).all()
+    assert (np.abs(down[:, 0]) <= mu * down[:, 2] + tol).all()
+    assert (np.abs(down[:, 1]) <= mu * down[:, 2] + tol).all()
+    assert np.array_equal(plan.stance, stance)
+
+
+@pytest.mark.parametrize(("changes", "key"), [
+    ({"horizon": 0}, "gait.mpc.horizon"), ({"step": 0.5}, "gait.mpc.step"),
+    ({"tracking_weight": -1.0}, "gait.mpc.tracking_weight"),
+    ({"force_weight": math.nan}, "gait.mpc.force_weight"),
+    ({"position_weight": [1.0, 2.0]}, "gait.mpc.position_weight"),
+    ({"velocity_weight": [1.0, -2.0, 0.0]}, "gait.mpc.velocity_weight")])
+def test_bad_settings_are_refused_with_the_key_named(changes: dict, key: str) -> None:
+    with pytest.raises(ConfigError) as err:
+        MPCSettings(enabled=True, **changes).check()
+    assert err.value.key == key
+
+
+class _Feet:
+    """Kinematics stand-in: fixed foot positions by frame name."""
+
+    def __init__(self, positions: dict[str, np.ndarray]) -> None:
+        self.positions = positions
+
+    def position(self, frame: str) -> np.ndarray:
+        return self.positions[frame]
+
+    def velocity(self, frame: str) -> np.ndarray:
+        return np.zeros(3)
+
+
+def test_the_horizon_follows_the_schedule_and_lands_a_swing_on_its_touchdown() -> None:
+    names = ("FL", "FR", "RL", "RR")
+    plan = GaitPlan(kind="trot", period=0.5, duty_factor=0.5, speed=0.2, start_time=0.0)
+    stepper = Stepper(plan, names)
+    kin = _Feet({n: np.array([x, y, 0.0]) for n, (x, y) in
+                 zip(names, [(0.35, 0.2), (0.35, -0.2), (-0.35, 0.2), (-0.35, -0.2)],
+                     strict=True)})
+    t = 0.1  # FL + RR stand, FR + RL swing (lifted off at t = 0)
+    stepper.update(kin, 0.0, np.zeros(2), np.zeros(2))
+    stance_now, _ = stepper.update(kin, t, np.zeros(2), np.zeros(2))
+    stance, positions = stepper.horizon(kin, t, 10, 0.025)
+    mids = t + (np.arange(10) + 0.5) * 0.025
+    expected = np.array([plan.schedule.in_stance(m) for m in mids])
+    assert np.array_equal(stance, expected)
+    assert np.array_equal(stance[0], stance_now)
+    for i in (0, 3):  # standing until t = 0.25: where they are now
+        np.testing.assert_array_equal(positions[mids < 0.25, i],
+                                      np.broadcast_to(kin.positions[names[i]], (6, 3)))
+    for i in (1, 2):  # landing at t = 0.25 on the touchdown planned at lift-off
+        landed = stance[:, i]
+        assert landed.any()
+        np.testing.assert_allclose(positions[landed, i],
+                                   np.broadcast_to(stepper._swings[i].end, (landed.sum(), 3)))

@@ -1,0 +1,282 @@
+"""Convex MPC of a legged robot's ground reaction forces on a single rigid body.
+
+The trunk and everything it carries is one rigid body of mass m and centroidal inertia I
+(world axes), pushed by point-foot forces f_i at positions r_i relative to its centre of
+mass. With small roll and pitch and the yaw psi held over the horizon (the convex model of
+Di Carlo et al., "Dynamic locomotion in the MIT Cheetah 3 through convex model-predictive
+control", IROS 2018), the state::
+
+    x = [Theta (roll, pitch, yaw) [rad]; p (CoM, world) [m]; omega (world) [rad/s];
+         pdot [m/s]]                                                   (12,)
+
+evolves linearly in the forces u = [f_1; ...; f_nf] (world frame [N]) over a step of
+length dt with the forces held::
+
+    omega+ = omega + dt I^-1 (sum r_i x f_i + M_d)
+    Theta+ = Theta + dt Rz^T omega + dt^2 / 2 Rz^T I^-1 (sum r_i x f_i + M_d)
+    pdot+  = pdot + dt (sum f_i / m + g + F_d / m)
+    p+     = p + dt pdot + dt^2 / 2 (sum f_i / m + g + F_d / m)
+
+(the exact discretization of these double integrators; ``(F_d, M_d)`` is a known constant
+wrench on the body, e.g. an adaptive loop's estimate of an unknown load). Over N steps
+the predicted states are affine in the stacked forces, X = Gamma U + x_free, and
+:class:`ConvexMPC` solves, with ProxSuite (dense, warm-started)::
+
+    min_U  sum_k (x_k - x_ref,k)^T Q (x_k - x_ref,k) + alpha |U - U_nom|^2
+    s.t.   |f_x|, |f_y| <= mu / sqrt(2) f_z,  f_min <= f_z <= f_max   (stance at step k)
+           f = 0                                                      (swing at step k)
+
+where U_nom shares the body's weight equally among each step's stance feet (so that
+standing at the reference, the plan is exactly the static split). The contact schedule
+and the foot positions over the horizon are inputs: the gait layer
+knows them (:mod:`wbc.qp.force_plan` builds them for ``qp_wbc``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robots.errors import ConfigError
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+"""[m/s^2], world frame."""
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """``[gait.mpc]``: the force planner of a walking ``qp_wbc``.
+
+    Attributes:
+        enabled: plan the stance forces with the convex MPC (false: the least-norm split
+            of the trunk's wrench over the stance feet, at each tick).
+        horizon: N, number of steps [-].
+        step: dt of one step, also the replanning period [s].
+        tracking_weight: weight of the whole-body QP's force task towards the plan
+            [1/N^2] (replaces ``controller.wbc.force_weight`` while the MPC is on).
+        orientation_weight: Q on roll, pitch, yaw [1/rad^2].
+        position_weight: Q on the CoM position x, y, z [1/m^2].
+        angular_velocity_weight: Q on omega [s^2/rad^2].
+        velocity_weight: Q on the CoM velocity [s^2/m^2].
+        force_weight: alpha, on every planned force's distance to the equal share of
+            the weight [1/N^2].
+    """
+
+    enabled: bool = False
+    horizon: int = 10
+    step: float = 0.025
+    tracking_weight: float = 1e-3
+    orientation_weight: list[float] = field(default_factory=lambda: [20.0, 20.0, 5.0])
+    position_weight: list[float] = field(default_factory=lambda: [0.0, 50.0, 100.0])
+    angular_velocity_weight: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.2])
+    velocity_weight: list[float] = field(default_factory=lambda: [2.0, 2.0, 0.5])
+    force_weight: float = 1e-6
+
+    def check(self) -> None:
+        """Refuse settings the planner cannot use (ConfigError naming the key)."""
+        if not 1 <= self.horizon <= 40:
+            raise ConfigError("gait.mpc.horizon", self.horizon, "must lie in [1, 40] steps")
+        if not 0.005 <= self.step <= 0.1:
+            raise ConfigError("gait.mpc.step", self.step, "must lie in [0.005, 0.1] s")
+        for name in ("tracking_weight", "force_weight"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"gait.mpc.{name}", value, "must be a finite number > 0")
+        for name in ("orientation_weight", "position_weight", "angular_velocity_weight",
+                     "velocity_weight"):
+            value = getattr(self, name)
+            array = np.asarray(value, dtype=float)
+            if array.shape != (3,) or not np.isfinite(array).all() or (array < 0.0).any():
+                raise ConfigError(f"gait.mpc.{name}", value,
+                                  "must be 3 finite numbers >= 0 (x, y, z or roll, pitch, yaw)")
+
+    @property
+    def state_weight(self) -> np.ndarray:
+        """Q's diagonal (12,) in the state order [Theta, p, omega, pdot]."""
+        return np.concatenate([np.asarray(w, float) for w in (
+            self.orientation_weight, self.position_weight, self.angular_velocity_weight,
+            self.velocity_weight)])
+
+
+@dataclass(slots=True)
+class MPCPlan:
+    """One solve's result.
+
+    Attributes:
+        forces: planned forces (N, nf, 3) [N], world frame (zero for swing steps).
+        stance: the schedule the plan was made for (N, nf) bool.
+        states: predicted states x_1..x_N (N, 12) under those forces.
+        success: the QP was solved and its solution is finite.
+        status: the backend's status name.
+        iterations: the backend's iteration count.
+        solve_time_s: wall time of assembly + solve [s].
+    """
+
+    forces: np.ndarray
+    stance: np.ndarray
+    states: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+
+
+def cross_matrix(r: np.ndarray) -> np.ndarray:
+    """[r]_x for r of shape (..., 3): [r]_x f = r x f, shape (..., 3, 3)."""
+    out = np.zeros(r.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -r[..., 2], r[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = r[..., 2], -r[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -r[..., 1], r[..., 0]
+    return out
+
+
+class ConvexMPC:
+    """The single-rigid-body force MPC (see the module docstring).
+
+    Args:
+        settings: horizon, step and weights.
+        feet: number of feet nf.
+        friction: mu of the inscribed friction pyramid [-].
+        min_normal_force, max_normal_force: f_z bounds of a stance foot [N].
+    """
+
+    def __init__(self, settings: MPCSettings, feet: int, friction: float,
+                 min_normal_force: float, max_normal_force: float) -> None:
+        from proxsuite import proxqp
+
+        self.settings, self.feet = settings, feet
+        n_steps, dt = settings.horizon, settings.step
+        self._proxqp = proxqp
+        self._n = n_steps * 3 * feet
+        k = np.arange(n_steps)
+        lag = k[:, None] - k[None, :]  # steps from the force's step j to the state's k - 1
+        causal = lag >= 0
+        self._pos_gain = np.where(causal, (lag + 0.5) * dt * dt, 0.0)  # (N, N)
+        self._vel_gain = np.where(causal, dt, 0.0)
+        self._q = np.tile(settings.state_weight, n_steps)
+        mu = friction / math.sqrt(2.0)
+        pyramid = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu],
+                            [0.0, -1.0, -mu]])
+        self._c = np.kron(np.eye(n_steps * feet), pyramid)
+        self._c_lo = np.full(self._c.shape[0], -np.inf)
+        self._c_hi = np.zeros(self._c.shape[0])
+        self._stance_lb = np.array([-np.inf, -np.inf, min_normal_force])
+        self._stance_ub = np.array([np.inf, np.inf, max_normal_force])
+        self._regularization = 2.0 * settings.force_weight * np.eye(self._n)
+        self._solver = None
+        self.failures = 0
+        """Solves that did not succeed since construction."""
+
+    def prediction(self, x0: np.ndarray, feet: np.ndarray, mass: float, inertia: np.ndarray,
+                   wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(Gamma (12 N, 3 nf N), x_free (12 N,)): X = Gamma U + x_free for x0 (12,), feet
+        positions relative to the CoM (N, nf, 3) [m], mass [kg], world inertia (3, 3)
+        [kg m^2] and a constant extra wrench (F_d, M_d) (6,) [N, N m] on the body."""
+        n_steps, nf = self.settings.horizon, self.feet
+        dt = self.settings.step
+        inv_inertia = np.linalg.inv(inertia)
+        yaw = x0[2]
+        rz_t = np.array([[math.cos(yaw), math.sin(yaw), 0.0],
+                         [-math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+        angular = inv_inertia @ cross_matrix(feet)  # (N, nf, 3, 3): I^-1 [r]_x
+        gamma = np.zeros((n_steps, 12, n_steps, nf, 3))
+        gamma[:, 0:3] = np.einsum("kj,ab,jibc->kajic", self._pos_gain, rz_t, angular)
+        gamma[:, 6:9] = np.einsum("kj,jiac->kajic", self._vel_gain, angular)
+        linear = np.einsum("kj,ac->kajc", self._pos_gain, np.eye(3) / mass)
+        gamma[:, 3:6] = linear[:, :, :, None, :]
+        gamma[:, 9:12] = (np.einsum("kj,ac->kajc", self._vel_gain, np.eye(3) / mass)
+                          [:, :, :, None, :])
+        extra = np.zeros(6) if wrench is None else np.asarray(wrench, float)
+        lin_acc = GRAVITY + extra[:3] / mass
+        ang_acc = inv_inertia @ extra[3:]
+        steps = (np.arange(n_steps) + 1.0) * dt  # time of x_k
+        theta0, p0, omega0, v0 = x0[0:3], x0[3:6], x0[6:9], x0[9:12]
+        free = np.empty((n_steps, 12))
+        free[:, 0:3] = theta0 + np.outer(steps, rz_t @ omega0) \
+            + np.outer(0.5 * steps**2, rz_t @ ang_acc)
+        free[:, 3:6] = p0 + np.outer(steps, v0) + np.outer(0.5 * steps**2, lin_acc)
+        free[:, 6:9] = omega0 + np.outer(steps, ang_acc)
+        free[:, 9:12] = v0 + np.outer(steps, lin_acc)
+        return gamma.reshape(12 * n_steps, self._n), free.reshape(-1)
+
+    def plan(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray,
+             stance: np.ndarray, mass: float, inertia: np.ndarray,
+             wrench: np.ndarray | None = None) -> MPCPlan:
+        """Solve for the forces over the horizon.
+
+        Args:
+            x0: current state (12,).
+            reference: x_ref,1..N (N, 12).
+            feet: foot positions relative to the CoM at each step (N, nf, 3) [m], world.
+            stance: whether each foot stands during each step (N, nf) bool.
+            mass, inertia, wrench: see :meth:`prediction`.
+        """
+        start = time.perf_counter()
+        gamma, free = self.prediction(x0, feet, mass, inertia, wrench)
+        weighted = self._q[:, None] * gamma
+        hessian = 2.0 * gamma.T @ weighted + self._regularization
+        down = np.asarray(stance, bool).reshape(-1)
+        gradient = (2.0 * weighted.T @ (free - np.asarray(reference, float).reshape(-1))
+                    - self._regularization @ self._nominal(stance, mass, wrench))
+        scale = 1.0 / float(np.max(np.diag(hessian)))  # the same minimizer, better scaled
+        hessian *= scale
+        gradient *= scale
+        lb = np.where(down[:, None], self._stance_lb, 0.0).reshape(-1)
+        ub = np.where(down[:, None], self._stance_ub, 0.0).reshape(-1)
+        warm = self._solver is not None
+        u, success, name, iterations = self._solve(hessian, gradient, lb, ub)
+        if not success and warm:  # a warm start can stall where a cold start solves
+            self._solver = None
+            u, success, name, cold = self._solve(hessian, gradient, lb, ub)
+            iterations += max(cold, 0)
+        if success:  # exactly inside the box (swing feet: exactly zero), as a solver's
+            u = np.minimum(np.maximum(u, lb), ub)  # tolerance may leave it just outside
+        else:
+            self.failures += 1
+            self._solver = None  # start the next solve cold
+        n_steps = self.settings.horizon
+        return MPCPlan(forces=u.reshape(n_steps, self.feet, 3), stance=down.reshape(n_steps, -1),
+                       states=(gamma @ u + free).reshape(n_steps, 12), success=success,
+                       status=name, iterations=iterations,
+                       solve_time_s=time.perf_counter() - start)
+
+    def _nominal(self, stance: np.ndarray, mass: float,
+                 wrench: np.ndarray | None) -> np.ndarray:
+        """The forces the regularization pulls towards (3 nf N,): the body's weight (and
+        the extra wrench's vertical force) shared equally by the stance feet of each step."""
+        stance = np.asarray(stance, bool)
+        lift = mass * -GRAVITY[2] - (0.0 if wrench is None else float(wrench[2]))
+        nominal = np.zeros(stance.shape + (3,))
+        counts = np.maximum(stance.sum(axis=1, keepdims=True), 1)
+        nominal[..., 2] = stance * lift / counts
+        return nominal.reshape(-1)
+
+    def _solve(self, hessian: np.ndarray, gradient: np.ndarray, lb: np.ndarray,
+               ub: np.ndarray) -> tuple[np.ndarray, bool, str, int]:
+        """(u, success, status name, iterations) of one ProxSuite solve."""
+        proxqp = self._proxqp
+        try:
+            if self._solver is None:
+                solver = proxqp.dense.QP(self._n, 0, self._c.shape[0], True)
+                solver.settings.eps_abs = 1e-6
+                solver.settings.eps_rel = 0.0
+                solver.settings.verbose = False
+                solver.settings.initial_guess = \
+                    proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                solver.init(hessian, gradient, None, None, self._c, self._c_lo, self._c_hi,
+                            lb, ub)
+                self._solver = solver
+            else:
+                self._solver.update(hessian, gradient, None, None, self._c, self._c_lo,
+                                    self._c_hi, lb, ub)
+            self._solver.solve()
+            results = self._solver.results
+            u = results.x.copy()
+            status = results.info.status
+            success = bool(np.isfinite(u).all()) and status == proxqp.QPSolverOutput.PROXQP_SOLVED
+            return u, success, status.name, int(results.info.iter)
+        except Exception as exc:  # malformed data: report, never raise into the tick
+            return np.full(self._n, np.nan), False, f"exception: {exc}", -1
