@@ -51,7 +51,8 @@ class RunLog:
         controller: controller name (``pd``, ``l1``, ``l1pd``, ``l1pd_ff``).
         scenario: the fully resolved scenario (a plain dict, as loaded and validated).
         arrays: the named arrays of the module docstring.
-        status: ``"ok"``, ``"diverged"`` or ``"fell"``.
+        status: ``"ok"``, ``"diverged"``, ``"fell"`` or ``"error"`` (the controller or a
+            plug-in raised).
         message: why a run stopped early (empty when it did not).
         qp_info: per-step allocator diagnostics (status, iterations, solve_time_s, ...).
         meta: names and limits: ``axes`` (task axis names), ``robot``, ``actuators``,

@@ -36,7 +36,6 @@ from scenarios import build
 from scenarios.config import Scenario, split_controller_spec
 from scenarios.log import RunLog
 from scenarios.plots import qp_arrays
-from scenarios.sweep.worker import CaseTimeout
 from wbc.task_space import Reference
 
 if TYPE_CHECKING:
@@ -89,9 +88,7 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
     try:
         allocator.reset(ctrl_robot)
     except (Exception, SystemExit) as exc:  # noqa: BLE001 - the run's error, see below
-        if isinstance(exc, CaseTimeout):
-            raise
-        failure = exc
+        failure = exc  # (a sweep's CaseTimeout is a BaseException: it passes)
     k = ctrl_robot.task_dim
     faults = s.faults
     na, nc = ctrl_robot.na, len(ctrl_robot.contact_frames)
@@ -154,8 +151,6 @@ def simulate(s: Scenario, controller_name: str) -> RunLog:
             controller.observe_applied(result.applied_force)
             info = result.info
         except (Exception, SystemExit) as exc:  # noqa: BLE001 - a plug-in may not end l1wbc
-            if isinstance(exc, CaseTimeout):
-                raise
             status, done = "error", i + 1  # row i: the state measured, no effort applied
             who = f"the allocator {alloc_label!r}" if stage.startswith("allocator") \
                 else f"the {name} controller"

@@ -37,7 +37,7 @@ from scenarios.config import Scenario
 from scenarios.schema import ScenarioError
 from scenarios.sweep import lifeline, store
 from scenarios.sweep.spec import Sweep
-from scenarios.sweep.worker import column_value, run_batch, run_row
+from scenarios.sweep.worker import CaseTimeout, column_value, run_batch, run_row
 
 ENGINES = ("local", "dask")
 CONNECT_TIMEOUT_S = 5.0
@@ -99,7 +99,7 @@ class BatchTask:
         try:
             return run_batch([(t.case_id, t.params, t.scenario) for t in self.tasks],
                              first.controller, sum(t.timeout_s for t in self.tasks))
-        except Exception:  # noqa: BLE001 - CaseTimeout included: the per-case path decides
+        except (Exception, CaseTimeout):  # noqa: BLE001 - the per-case path decides
             return [task.run() for task in self.tasks]
 
 

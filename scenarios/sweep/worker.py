@@ -35,8 +35,12 @@ SKIPPED_METRICS = ("status", "message")
 STATUSES = ("ok", "diverged", "error", "timeout")
 
 
-class CaseTimeout(Exception):  # noqa: N818 - reads better at the raise site
-    """A case ran longer than its time limit."""
+class CaseTimeout(BaseException):  # noqa: N818 - reads better at the raise site
+    """A case ran longer than its time limit.
+
+    A BaseException, like KeyboardInterrupt: it is raised asynchronously inside whatever
+    the case is running, and the ``except Exception`` of a controller, an allocator's
+    fallback or the runner's plug-in guard must not take it for their own failure."""
 
 
 def run_row(case_id: str, params: dict[str, Any], scenario: Scenario, controller: str,
