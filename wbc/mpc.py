@@ -158,14 +158,12 @@ class ConvexMPC:
         self._vel_gain = np.where(causal, dt, 0.0)
         self._q = np.tile(settings.state_weight, n_steps)
         mu = friction / math.sqrt(2.0)
-        pyramid = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu],
-                            [0.0, -1.0, -mu]])
-        self._c = np.kron(np.eye(n_steps * feet), pyramid)
-        self._c_lo = np.full(self._c.shape[0], -np.inf)
-        self._c_hi = np.zeros(self._c.shape[0])
+        self._pyramid = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu],
+                                  [0.0, -1.0, -mu]])
+        self._cone: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._solver_feet = -1
         self._stance_lb = np.array([-np.inf, -np.inf, min_normal_force])
         self._stance_ub = np.array([np.inf, np.inf, max_normal_force])
-        self._regularization = 2.0 * settings.force_weight * np.eye(self._n)
         self._solver = None
         self.failures = 0
         """Solves that did not succeed since construction."""
@@ -216,25 +214,35 @@ class ConvexMPC:
         """
         start = time.perf_counter()
         gamma, free = self.prediction(x0, feet, mass, inertia, wrench)
-        weighted = self._q[:, None] * gamma
-        hessian = 2.0 * gamma.T @ weighted + self._regularization
         down = np.asarray(stance, bool).reshape(-1)
+        # only the stance feet's forces are variables (a swing foot's are zero): half the
+        # size for a trot, and a solve about 4x cheaper than bounding them to zero
+        cols = np.flatnonzero(np.repeat(down, 3))
+        active = gamma[:, cols]
+        weighted = self._q[:, None] * active
+        hessian = 2.0 * active.T @ weighted
+        hessian[np.diag_indices_from(hessian)] += 2.0 * self.settings.force_weight
+        nominal = self._nominal(stance, mass, wrench)[cols]
         gradient = (2.0 * weighted.T @ (free - np.asarray(reference, float).reshape(-1))
-                    - self._regularization @ self._nominal(stance, mass, wrench))
+                    - 2.0 * self.settings.force_weight * nominal)
         scale = 1.0 / float(np.max(np.diag(hessian)))  # the same minimizer, better scaled
         hessian *= scale
         gradient *= scale
-        lb = np.where(down[:, None], self._stance_lb, 0.0).reshape(-1)
-        ub = np.where(down[:, None], self._stance_ub, 0.0).reshape(-1)
-        warm = self._solver is not None
-        u, success, name, iterations = self._solve(hessian, gradient, lb, ub)
+        feet_down = int(down.sum())
+        lb, ub = np.tile(self._stance_lb, feet_down), np.tile(self._stance_ub, feet_down)
+        warm = self._solver is not None and self._solver_feet == feet_down
+        if not warm:
+            self._solver = None
+        x, success, name, iterations = self._solve(hessian, gradient, lb, ub, feet_down)
         if not success and warm:  # a warm start can stall where a cold start solves
             self._solver = None
-            u, success, name, cold = self._solve(hessian, gradient, lb, ub)
+            x, success, name, cold = self._solve(hessian, gradient, lb, ub, feet_down)
             iterations += max(cold, 0)
-        if success:  # exactly inside the box (swing feet: exactly zero), as a solver's
-            u = np.minimum(np.maximum(u, lb), ub)  # tolerance may leave it just outside
+        u = np.zeros(self._n)
+        if success:  # exactly inside the bounds, as a solver's tolerance may leave it
+            u[cols] = np.minimum(np.maximum(x, lb), ub)  # just outside; swing feet: zero
         else:
+            u.fill(np.nan)
             self.failures += 1
             self._solver = None  # start the next solve cold
         n_steps = self.settings.horizon
@@ -255,28 +263,30 @@ class ConvexMPC:
         return nominal.reshape(-1)
 
     def _solve(self, hessian: np.ndarray, gradient: np.ndarray, lb: np.ndarray,
-               ub: np.ndarray) -> tuple[np.ndarray, bool, str, int]:
-        """(u, success, status name, iterations) of one ProxSuite solve."""
+               ub: np.ndarray, feet_down: int) -> tuple[np.ndarray, bool, str, int]:
+        """(x, success, status name, iterations) of one ProxSuite solve on the forces of
+        ``feet_down`` (step, foot) stances."""
         proxqp = self._proxqp
+        n = 3 * feet_down
         try:
             if self._solver is None:
-                solver = proxqp.dense.QP(self._n, 0, self._c.shape[0], True)
+                cone = np.kron(np.eye(feet_down), self._pyramid)
+                self._cone = (cone, np.full(cone.shape[0], -np.inf), np.zeros(cone.shape[0]))
+                solver = proxqp.dense.QP(n, 0, cone.shape[0], True)
                 solver.settings.eps_abs = 1e-6
                 solver.settings.eps_rel = 0.0
                 solver.settings.verbose = False
                 solver.settings.initial_guess = \
                     proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-                solver.init(hessian, gradient, None, None, self._c, self._c_lo, self._c_hi,
-                            lb, ub)
-                self._solver = solver
+                solver.init(hessian, gradient, None, None, *self._cone, lb, ub)
+                self._solver, self._solver_feet = solver, feet_down
             else:
-                self._solver.update(hessian, gradient, None, None, self._c, self._c_lo,
-                                    self._c_hi, lb, ub)
+                self._solver.update(hessian, gradient, None, None, *self._cone, lb, ub)
             self._solver.solve()
             results = self._solver.results
-            u = results.x.copy()
+            x = results.x.copy()
             status = results.info.status
-            success = bool(np.isfinite(u).all()) and status == proxqp.QPSolverOutput.PROXQP_SOLVED
-            return u, success, status.name, int(results.info.iter)
+            success = bool(np.isfinite(x).all()) and status == proxqp.QPSolverOutput.PROXQP_SOLVED
+            return x, success, status.name, int(results.info.iter)
         except Exception as exc:  # malformed data: report, never raise into the tick
-            return np.full(self._n, np.nan), False, f"exception: {exc}", -1
+            return np.full(n, np.nan), False, f"exception: {exc}", -1
