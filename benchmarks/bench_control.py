@@ -33,8 +33,8 @@ from floor import check_against, floor_run  # noqa: E402
 
 from scenarios import build  # noqa: E402
 from scenarios.build import load_scenario  # noqa: E402
-from scenarios.config import split_controller_spec  # noqa: E402
 from scenarios.runner import simulate  # noqa: E402
+from scenarios.validation import split_controller_spec  # noqa: E402
 
 RUNS = ("pd", "l1pd", "l1pd@qp_force", "l1pd@qp_dynamics")
 

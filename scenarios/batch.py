@@ -28,9 +28,10 @@ from l1.batch import L1Batch, batched_dot
 from robots.planar_arm_batch import PlanarArmBatch
 from robots.plant import rk4_step
 from scenarios import build
-from scenarios.config import Scenario, split_controller_spec
+from scenarios.config import Scenario
 from scenarios.log import RunLog
 from scenarios.runner import DIVERGENCE_ERROR_M, DIVERGENCE_SPEED, run_meta
+from scenarios.validation import split_controller_spec
 
 BATCH_CONTROLLERS = ("pd", "l1", "l1pd", "l1pd_ff")
 """Controllers the batched path implements (the rest run case by case)."""

@@ -24,9 +24,10 @@ from robots.library import PRESETS
 from robots.planar_arm import PlanarArmParams, configuration, planar_arm
 from robots.robot import AXIS_NAMES, Robot
 from robots.urdf import UrdfRobotSpec, build_urdf_robot
-from scenarios.config import Scenario, read_scenario, split_controller_spec, value_at
+from scenarios.config import Scenario, read_scenario
 from scenarios.reach import check_reach
 from scenarios.schema import ScenarioError
+from scenarios.validation import split_controller_spec, value_at
 from wbc.allocation import Allocator
 from wbc.errors import AllocatorSpecError
 from wbc.registry import make_allocator

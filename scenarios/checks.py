@@ -21,7 +21,8 @@ from l1.checks import CheckResult, DesignReport, design_report
 from robots.errors import ConfigError
 from robots.linearize import linearize
 from scenarios import build
-from scenarios.config import Scenario, split_controller_spec
+from scenarios.config import Scenario
+from scenarios.validation import split_controller_spec
 
 
 def controller_reports(s: Scenario, controllers: list[str] | None = None

@@ -22,7 +22,7 @@ from pathlib import Path
 from robots.errors import ConfigError
 from scenarios import build, figures
 from scenarios.build import load_scenario
-from scenarios.config import builtin_names, check_controller_spec, read_raw
+from scenarios.config import builtin_names, read_raw
 from scenarios.output import (
     OutputFolder,
     check_file_destination,
@@ -30,6 +30,7 @@ from scenarios.output import (
     safe_stem,
 )
 from scenarios.sweep import cli as sweep_cli
+from scenarios.validation import check_controller_spec
 
 PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7")
 ROBOT_SCENARIOS = ("z1-rail-reach", "z1-rail-mass", "z1-rail-push", "b1z1-reach", "b1z1-mass",

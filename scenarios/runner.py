@@ -33,9 +33,10 @@ from robots.kinematics import Kinematics
 from robots.plant import Plant
 from robots.robot import Robot
 from scenarios import build
-from scenarios.config import Scenario, split_controller_spec
+from scenarios.config import Scenario
 from scenarios.log import RunLog
 from scenarios.plots import qp_arrays
+from scenarios.validation import split_controller_spec
 from wbc.task_space import Reference
 
 if TYPE_CHECKING:

@@ -28,7 +28,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from scenarios import config
+from scenarios import config, validation
 from scenarios.build import load_scenario
 from scenarios.config import (
     L1Config,
@@ -254,9 +254,9 @@ def test_reference_types_and_defaults_match_the_schema() -> None:
 
 
 def test_reference_quotes_the_validated_bounds() -> None:
-    """Every closed range of ``scenarios.config.BOUNDS`` is quoted in its key's row."""
+    """Every closed range of ``scenarios.validation.BOUNDS`` is quoted in its key's row."""
     rows = reference_rows()
-    bounds = getattr(config, "BOUNDS", {})
+    bounds = validation.BOUNDS
     for key, (low, high) in bounds.items():
         allowed = rows[key]["allowed"]
         for end in (low, high):

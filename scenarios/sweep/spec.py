@@ -56,15 +56,7 @@ from pathlib import Path
 from typing import Any
 
 from l1.errors import L1DesignError
-from scenarios.config import (
-    NAME_PATTERN,
-    Scenario,
-    apply_override,
-    builtin_names,
-    check_controller_spec,
-    read_raw,
-    validate,
-)
+from scenarios.config import Scenario, apply_override, builtin_names, read_raw
 from scenarios.schema import ScenarioError, from_dict
 from scenarios.sweep.axes import (
     Axis,
@@ -88,6 +80,7 @@ from scenarios.sweep.limits import (
     check_timeout,
     check_value,
 )
+from scenarios.validation import NAME_PATTERN, check_controller_spec, validate
 from wbc.errors import AllocatorSpecError
 
 TOP_KEYS = ("name", "description", "base", "controllers", "timeout_s", "set", "axis",
