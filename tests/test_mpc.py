@@ -171,3 +171,29 @@ def test_the_horizon_follows_the_schedule_and_lands_a_swing_on_its_touchdown() -
         assert landed.any()
         np.testing.assert_allclose(positions[landed, i],
                                    np.broadcast_to(stepper._swings[i].end, (landed.sum(), 3)))
+
+
+def test_a_foot_that_lands_late_in_its_swing_stands_from_then_on() -> None:
+    names = ("FL", "FR", "RL", "RR")
+    plan = GaitPlan(kind="trot", period=0.5, duty_factor=0.5, speed=0.0, start_time=0.0)
+    stepper = Stepper(plan, names)
+    ground = {n: np.array([x, y, 0.0]) for n, (x, y) in
+              zip(names, [(0.35, 0.2), (0.35, -0.2), (-0.35, 0.2), (-0.35, -0.2)], strict=True)}
+    kin = _Feet(dict(ground))
+    stepper.update(kin, 0.0, np.zeros(2), np.zeros(2))  # FR + RL lift off at t = 0
+    kin.positions["FR"] = ground["FR"] + [0.0, 0.0, 0.03]  # in the air mid-swing
+    kin.positions["RL"] = ground["RL"].copy()  # on the ground mid-swing: not a landing
+    stance, _ = stepper.update(kin, 0.1, np.zeros(2), np.zeros(2))
+    assert list(stance) == [True, False, False, True]
+    kin.positions["FR"] = ground["FR"] + [0.0, 0.0, 1e-4]  # on the ground at 90 % of its swing
+    kin.positions["RL"] = ground["RL"] + [0.0, 0.0, 0.003]  # still 3 mm up
+    stance, targets = stepper.update(kin, 0.225, np.zeros(2), np.zeros(2))
+    assert list(stance) == [True, True, False, True] and 1 not in targets
+    assert stepper.early_touchdowns == 1
+    kin.positions["FR"] = ground["FR"] + [0.0, 0.0, 0.002]  # it stays down: no second swing
+    stance, _ = stepper.update(kin, 0.235, np.zeros(2), np.zeros(2))
+    assert stance[1] and stepper._lift_off[1] == 0.0
+    horizon, _ = stepper.horizon(kin, 0.235, 10, 0.025)
+    assert horizon[:, 1].all()  # the planner sees it standing through its next stance
+    stance, _ = stepper.update(kin, 0.26, np.zeros(2), np.zeros(2))  # the schedule's stance
+    assert list(stance) == [False, True, True, False] and stepper.early_touchdowns == 1

@@ -5,7 +5,7 @@ planned by the convex MPC (``[gait.mpc]``). Measured on the Pinocchio contact pl
 the same gains as the standing scenarios:
 
 * ``b1z1-walk-world``: trotting in place, both controllers stay up for the whole run, each
-  foot is in stance for its duty factor of the cycle and touches down cycle after cycle,
+  foot is in stance for its duty factor of the cycle and touches down once a cycle,
   no foot slips 2 cm, and L1 + PD holds the world-fixed tool point at least 2x closer than
   PD;
 * ``b1z1-walk``: trotting forward at 0.3 m/s, both controllers walk the commanded
@@ -54,6 +54,7 @@ def test_trotting_in_place_keeps_the_robot_up_and_steps_every_foot(controller: s
     touchdowns = (~log.in_contact[:-1] & log.in_contact[1:]).sum(axis=0)
     cycles = (s.duration - s.gait.start_time) / s.gait.period
     assert (touchdowns >= cycles - 1).all()
+    assert (touchdowns <= cycles + 1).all()  # once a cycle (and the start): no double touch
     assert log.slip[-1].max() < SLIP_LIMIT_M
     trunk_drift = np.linalg.norm(log.trunk[-1, :2] - log.trunk[0, :2])
     assert trunk_drift < 0.05  # stepping in place stays in place

@@ -67,8 +67,20 @@ class GaitPlan:
         return self.kind != "stand"
 
 
+TOUCHDOWN_PROGRESS = 0.8
+"""A swing foot this far through its swing [fraction] that is already on the ground has
+landed early: it stands from then on (flat ground, known from the standing footprint)."""
+TOUCHDOWN_HEIGHT_M = 5e-4
+"""On the ground: the foot within this of its ground line [m]."""
+
+
 class Stepper:
-    """The gait's state along one run (built by ``qp_wbc`` for a robot's feet)."""
+    """The gait's state along one run (built by ``qp_wbc`` for a robot's feet).
+
+    The schedule decides when a foot lifts off. It also decides when it lands, except that
+    a foot which reaches the ground late in its swing (``TOUCHDOWN_PROGRESS``), a little
+    ahead of the clock, stands from that tick on: otherwise the swing task lifts it off
+    again for the few milliseconds left, and it touches down twice."""
 
     def __init__(self, plan: GaitPlan, feet: tuple[str, ...]) -> None:
         self.plan, self.feet = plan, feet
@@ -77,6 +89,9 @@ class Stepper:
         self._swings: dict[int, SwingTrajectory] = {}
         self._lift_off: dict[int, float] = {}
         self._stance = np.ones(len(feet), dtype=bool)
+        self._early = np.zeros(len(feet), dtype=bool)  # landed before the schedule said so
+        self.early_touchdowns = 0
+        """Touchdowns that came before the schedule's (the foot stood from then on)."""
 
     def trunk_drift(self, t: float) -> tuple[float, float]:
         """Displacement [m] and velocity [m/s] of the trunk reference along world x."""
@@ -102,6 +117,8 @@ class Stepper:
         clock = t - self.plan.start_time
         stance = (np.ones(len(self.feet), dtype=bool) if clock < 0.0 or not self.plan.walking
                   else self.schedule.in_stance(clock))
+        if clock >= 0.0 and self.plan.walking:
+            stance = self._with_early_touchdowns(kin, clock, stance)
         command = np.array([self.plan.speed, 0.0])
         for i in np.flatnonzero(self._stance & ~stance):  # lift-off now: plan the swing
             landing = raibert_touchdown(reference_xy + self._offsets[i], trunk_velocity_xy,
@@ -125,6 +142,17 @@ class Stepper:
             targets[int(i)] = (a_ref + self.plan.swing_kp * (p_ref - position)
                                + self.plan.swing_kd * (v_ref - velocity))
         return stance, targets
+
+    def _with_early_touchdowns(self, kin, clock: float, stance: np.ndarray) -> np.ndarray:
+        """The schedule's stance, plus the swing feet that have landed early (kept down
+        until the schedule's own stance begins)."""
+        self._early &= ~stance  # the schedule has caught up
+        progress = self.schedule.swing_progress(clock)
+        for i in np.flatnonzero(~stance & ~self._early & (progress >= TOUCHDOWN_PROGRESS)):
+            if kin.position(self.feet[i])[2] <= self._ground[i] + TOUCHDOWN_HEIGHT_M:
+                self._early[i] = True
+                self.early_touchdowns += 1
+        return stance | self._early
 
     def horizon(self, kin, t: float, steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(stance (steps, nf) bool, foot positions (steps, nf, 3) [m, world]) at the
@@ -159,6 +187,7 @@ class Stepper:
                     start + ((duty - offsets[i]) % 1.0) * period
                 if clock_now < 0.0 and offsets[i] % 1.0 >= duty:
                     lift_off = start
+                stance[mid < lift_off, i] = True  # a foot that landed early stands on
                 first_landing = np.inf
             else:
                 lift_off = t
