@@ -159,12 +159,12 @@ def test_the_horizon_follows_the_schedule_and_lands_a_swing_on_its_touchdown() -
     stepper.update(kin, 0.0, np.zeros(2), np.zeros(2))
     stance_now, _ = stepper.update(kin, t, np.zeros(2), np.zeros(2))
     stance, positions = stepper.horizon(kin, t, 10, 0.025)
-    mids = t + (np.arange(10) + 0.5) * 0.025
-    expected = np.array([plan.schedule.in_stance(m) for m in mids])
+    starts = t + np.arange(10) * 0.025
+    expected = np.array([plan.schedule.in_stance(m) for m in starts])
     assert np.array_equal(stance, expected)
     assert np.array_equal(stance[0], stance_now)
     for i in (0, 3):  # standing until t = 0.25: where they are now
-        np.testing.assert_array_equal(positions[mids < 0.25, i],
+        np.testing.assert_array_equal(positions[starts < 0.25, i],
                                       np.broadcast_to(kin.positions[names[i]], (6, 3)))
     for i in (1, 2):  # landing at t = 0.25 on the touchdown planned at lift-off
         landed = stance[:, i]
@@ -197,3 +197,57 @@ def test_a_foot_that_lands_late_in_its_swing_stands_from_then_on() -> None:
     assert horizon[:, 1].all()  # the planner sees it standing through its next stance
     stance, _ = stepper.update(kin, 0.26, np.zeros(2), np.zeros(2))  # the schedule's stance
     assert list(stance) == [False, True, True, False] and stepper.early_touchdowns == 1
+
+
+def _planner_at_rest():
+    """The force planner of b1z1-walk's qp_wbc, on the controller's model at its start."""
+    from scenarios import build
+    from scenarios.build import load_scenario
+    from wbc.qp.force_plan import ForcePlanner
+    from wbc.qp.wholebody import WholeBodyAllocator
+
+    s = load_scenario("b1z1-walk")
+    robot = build.controller_robot(s)
+    alloc = build.allocator(s, controller="l1pd")
+    assert isinstance(alloc, WholeBodyAllocator)
+    alloc.reset(robot)
+    q0 = build.initial_configuration(s)
+    kin = robot.kinematics(q0, np.zeros(robot.model.nv), 0.0)
+    assert isinstance(alloc.force_planner, ForcePlanner)
+    return alloc, kin
+
+
+def test_the_force_planner_carries_the_robot_standing_off_centre() -> None:
+    import pinocchio as pin
+
+    alloc, kin = _planner_at_rest()
+    planner, robot = alloc.force_planner, kin.robot
+    alloc.allocate(np.zeros(3), kin)  # one tick: the stepper, the references, the plan
+    assert planner.solves == 1 and planner.failures == 0
+    forces = alloc.context.extras["force_reference"].reshape(4, 3)
+    weight = pin.computeTotalMass(robot.model) * 9.81
+    np.testing.assert_allclose(forces.sum(axis=0), [0.0, 0.0, weight], atol=2.0)
+    # the B1 + Z1's CoM is not above the middle of its feet: a static split, not an equal one
+    com = pin.centerOfMass(robot.model, robot.model.createData(), kin.q)
+    feet = np.array([kin.position(f) for f in robot.contact_frames])
+    moment = sum(np.cross(p - com, f) for p, f in zip(feet, forces, strict=True))
+    np.testing.assert_allclose(moment, 0.0, atol=2.0)  # [N m]
+    assert np.ptp(forces[:, 2]) > 10.0  # the feet do not share the weight equally
+    alloc.allocate(np.zeros(3), robot.kinematics(kin.q, kin.v, 0.001))
+    assert planner.solves == 1  # same stance, within the step: the plan serves
+
+
+def test_the_force_planner_replans_when_the_stance_changes_and_carries_a_wrench() -> None:
+    alloc, kin = _planner_at_rest()
+    planner = alloc.force_planner
+    alloc.allocate(np.zeros(3), kin)  # the first tick sets the trunk reference up
+    t, reference = 0.0, alloc._trunk_reference
+    assert planner.solves == 1
+    alloc.contacts[1].active = False  # FR leaves the ground
+    forces = planner.forces(kin, t, reference).reshape(4, 3)
+    assert planner.solves == 2 and np.array_equal(forces[1], np.zeros(3))
+    alloc.contacts[1].active = True
+    load = np.array([0.0, 0.0, -300.0, 0.0, 0.0, 0.0])  # 30 kg the model does not have
+    base = planner.forces(kin, t + 0.03, reference).reshape(4, 3)[:, 2].sum()
+    loaded = planner.forces(kin, t + 0.06, reference, load).reshape(4, 3)[:, 2].sum()
+    assert loaded - base == pytest.approx(300.0, abs=5.0)

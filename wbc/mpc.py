@@ -18,7 +18,7 @@ length dt with the forces held::
     p+     = p + dt pdot + dt^2 / 2 (sum f_i / m + g + F_d / m)
 
 (the exact discretization of these double integrators; ``(F_d, M_d)`` is a known constant
-wrench on the body, e.g. an adaptive loop's estimate of an unknown load). Over N steps
+wrench on the body, e.g. an adaptive loop's command against an unknown load). Over N steps
 the predicted states are affine in the stacked forces, X = Gamma U + x_free, and
 :class:`ConvexMPC` solves, with ProxSuite (dense, warm-started)::
 
@@ -165,8 +165,6 @@ class ConvexMPC:
         self._stance_lb = np.array([-np.inf, -np.inf, min_normal_force])
         self._stance_ub = np.array([np.inf, np.inf, max_normal_force])
         self._solver = None
-        self.failures = 0
-        """Solves that did not succeed since construction."""
 
     def prediction(self, x0: np.ndarray, feet: np.ndarray, mass: float, inertia: np.ndarray,
                    wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -243,7 +241,6 @@ class ConvexMPC:
             u[cols] = np.minimum(np.maximum(x, lb), ub)  # just outside; swing feet: zero
         else:
             u.fill(np.nan)
-            self.failures += 1
             self._solver = None  # start the next solve cold
         n_steps = self.settings.horizon
         return MPCPlan(forces=u.reshape(n_steps, self.feet, 3), stance=down.reshape(n_steps, -1),

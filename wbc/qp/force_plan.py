@@ -1,7 +1,7 @@
 """The stance forces of a walking ``qp_wbc`` planned by the convex MPC.
 
-:class:`ForcePlanner` runs :class:`~wbc.mpc.ConvexMPC` every ``step`` seconds (and at once
-when the stance pattern no longer matches the plan) on the controller's model:
+:class:`ForcePlanner` runs :class:`~wbc.mpc.ConvexMPC` every ``step`` seconds, and at once
+when the set of stance feet changes, on the controller's model:
 
 * the body is the whole robot: its total mass, its centroidal inertia (world axes) and its
   centre of mass at the measured state (Pinocchio's ``ccrba`` and ``centerOfMass`` on a
@@ -9,21 +9,25 @@ when the stance pattern no longer matches the plan) on the controller's model:
 * the state is the trunk's roll, pitch and yaw, the CoM position and velocity and the
   trunk's angular velocity (world frame);
 * the reference is the trunk reference of ``qp_wbc`` along the horizon (start pose, the
-  gait's drift along x, the trunk sway), carried by the CoM;
+  gait's drift along x, the trunk sway), carried by the CoM at its current offset from the
+  trunk;
 * the schedule and the foot positions over the horizon come from the gait
-  (:meth:`~wbc.qp.stepping.Stepper.horizon`);
-* an extra wrench on the body (the trunk's L1 estimate of what the model misses) enters
-  the prediction as a known disturbance.
+  (:meth:`~wbc.qp.stepping.Stepper.horizon`, whose first step is the current stance);
+* an extra wrench on the body (from the trunk's L1 loop) enters the prediction as a known
+  constant wrench.
 
 The plan's forces of the current step are the whole-body QP's force reference
-``f_ref``; its force task then weighs ``tracking_weight``. A failed solve keeps the last
-good plan (counted in :attr:`ForcePlanner.failures`); without one the caller's least-norm
+``f_ref``; its force task then weighs ``tracking_weight``. A failed solve is logged and
+counted (:attr:`ForcePlanner.failures`) and retried at the next step; meanwhile the last
+plan serves while its stance is the current one, and otherwise the caller's least-norm
 split stands in.
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -32,9 +36,14 @@ from wbc.mpc import ConvexMPC, MPCPlan, MPCSettings
 from wbc.qp.contacts import PointContact
 from wbc.qp.stepping import Stepper
 
-TrunkReference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
-"""t [s] -> (roll, pitch, yaw [rad], CoM displacement from the start [m], CoM velocity
-[m/s]), world frame."""
+if TYPE_CHECKING:
+    from robots.kinematics import Kinematics
+
+logger = logging.getLogger(__name__)
+
+TrunkReference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+"""t [s] -> the trunk reference at t: (roll, pitch, yaw) [rad], their rates [rad/s], the
+trunk's position [m] and its velocity [m/s], world frame."""
 
 
 class ForcePlanner:
@@ -57,11 +66,12 @@ class ForcePlanner:
         self._data = model.createData()
         self._plan: MPCPlan | None = None
         self._plan_time = -np.inf
-        self._com0: np.ndarray | None = None
+        self._plan_stance: tuple[bool, ...] = ()  # the stance feet the plan was made for
+        self._retry_time = -np.inf  # after a failed solve, the next attempt
         self.solves = 0
         """MPC solves of the run."""
         self.failures = 0
-        """Solves that failed (the previous plan was kept)."""
+        """Solves that failed (logged; the next attempt comes a step later)."""
         self.last_solve_time_s = 0.0
         """Wall time of the latest solve [s] (0 on ticks that did not replan)."""
 
@@ -70,64 +80,58 @@ class ForcePlanner:
         """The plan in use."""
         return self._plan
 
-    def forces(self, kin, t: float, trunk_reference: TrunkReference,
+    def forces(self, kin: Kinematics, t: float, trunk_reference: TrunkReference,
                wrench: np.ndarray | None = None) -> np.ndarray | None:
         """This tick's force reference (3 nc,) [N, world] for the active contacts (zero
-        for the others), or None when no plan exists yet."""
-        step = self.settings.step
+        for the others), or None when no plan fits the current stance."""
         self.last_solve_time_s = 0.0
-        due = self._plan is None or t - self._plan_time >= step - 1e-9
-        if not due:
-            index = self._index(t)
-            planned = self._plan.stance[index]
-            due = any(bool(c.active) != bool(planned[c.index]) for c in self.contacts)
-        if due:
-            self._replan(kin, t, trunk_reference, wrench)
-        if self._plan is None:
+        stance = tuple(bool(c.active) for c in self.contacts)
+        due = (self._plan is None or stance != self._plan_stance
+               or t - self._plan_time >= self.settings.step - 1e-9)
+        if due and t >= self._retry_time - 1e-9:
+            self._replan(kin, t, trunk_reference, wrench, stance)
+        plan = self._plan
+        if plan is None or stance != self._plan_stance:
             return None
+        index = min(int((t - self._plan_time) / self.settings.step + 1e-9),
+                    self.settings.horizon - 1)
+        if t - self._plan_time >= self.settings.horizon * self.settings.step:
+            return None  # the plan has run out
         out = np.zeros(3 * len(self.contacts))
-        forces = self._plan.forces[self._index(t)]
         for c in self.contacts:
-            if c.active:
-                out[3 * c.index:3 * c.index + 3] = forces[c.index]
+            if c.active and plan.stance[index, c.index]:
+                out[3 * c.index:3 * c.index + 3] = plan.forces[index, c.index]
         return out
 
-    def _index(self, t: float) -> int:
-        return min(int((t - self._plan_time) / self.settings.step + 1e-9),
-                   self.settings.horizon - 1)
-
-    def _replan(self, kin, t: float, trunk_reference: TrunkReference,
-                wrench: np.ndarray | None) -> None:
+    def _replan(self, kin: Kinematics, t: float, trunk_reference: TrunkReference,
+                wrench: np.ndarray | None, stance_now: tuple[bool, ...]) -> None:
         model, data, s = self.model, self._data, self.settings
         q, v = kin.q, kin.v
         pin.ccrba(model, data, q, v)  # data.Ig: centroidal inertia (world axes), mass
         pin.centerOfMass(model, data, q, v)
         com, com_velocity = data.com[0].copy(), data.vcom[0].copy()
-        if self._com0 is None:
-            self._com0 = com.copy()
         rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
         x0 = np.concatenate([pin.rpy.matrixToRpy(rot), com, rot @ v[3:6], com_velocity])
+        offset = com - q[:3]  # the CoM rides with the trunk at its current offset
         n = s.horizon
-        times = t + (np.arange(n) + 1.0) * s.step
         reference = np.zeros((n, 12))
-        for k, tk in enumerate(times):
-            angles, displacement, velocity = trunk_reference(tk)
-            reference[k, 0:3] = angles
-            reference[k, 3:6] = self._com0 + displacement
-            reference[k, 9:12] = velocity
+        for k, tk in enumerate(t + (np.arange(n) + 1.0) * s.step):
+            angles, rates, position, velocity = trunk_reference(tk)
+            reference[k] = np.concatenate([angles, position + offset, rates, velocity])
         stance, feet = self.stepper.horizon(kin, t, n, s.step)
-        # feet relative to the CoM as it will be: the reference's motion from now on
-        _, now_displacement, _ = trunk_reference(t)
-        mids = t + (np.arange(n) + 0.5) * s.step
-        com_path = np.array([com + trunk_reference(tm)[1] - now_displacement for tm in mids])
-        relative = feet - com_path[:, None, :]
-        plan = self.mpc.plan(x0, reference, relative, stance, float(data.Ig.mass),
-                             data.Ig.inertia.copy(), wrench)
+        # feet relative to the CoM as it will be when each step starts
+        com_path = np.array([trunk_reference(tk)[2] + offset
+                             for tk in t + np.arange(n) * s.step])
+        com_path += com - com_path[0]  # from where the CoM is now
+        plan = self.mpc.plan(x0, reference, feet - com_path[:, None, :], stance,
+                             float(data.Ig.mass), data.Ig.inertia.copy(), wrench)
         self.solves += 1
         self.last_solve_time_s = plan.solve_time_s
         if plan.success:
-            self._plan, self._plan_time = plan, t
+            self._plan, self._plan_time, self._plan_stance = plan, t, stance_now
+            self._retry_time = -np.inf
         else:
             self.failures += 1
-            if self._plan is not None and t - self._plan_time >= s.horizon * s.step:
-                self._plan = None  # the old plan has run out
+            self._retry_time = t + s.step
+            logger.warning("qp_wbc force MPC failed at t = %.3f s (%s); next attempt at "
+                           "%.3f s", t, plan.status, self._retry_time)

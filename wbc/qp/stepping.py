@@ -155,8 +155,9 @@ class Stepper:
         return stance | self._early
 
     def horizon(self, kin, t: float, steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """(stance (steps, nf) bool, foot positions (steps, nf, 3) [m, world]) at the
-        middle of each of ``steps`` steps of ``dt`` [s] from t, for a force planner.
+        """(stance (steps, nf) bool, foot positions (steps, nf, 3) [m, world]) over
+        ``steps`` steps of ``dt`` [s] from t, for a force planner: the first step is the
+        current stance (early landings included), step k the schedule's at t + k dt.
 
         A foot standing now stays where it is until it lifts off; a swinging foot lands on
         its planned touchdown point; a foot that lifts off and lands again within the
@@ -168,13 +169,14 @@ class Stepper:
         start, period, duty = self.plan.start_time, schedule.period, schedule.duty_factor
         now = [kin.position(f) for f in self.feet]
         clock_now = t - start
-        mid = t + (np.arange(steps) + 0.5) * dt
-        clocks = mid - start
+        starts = t + np.arange(steps) * dt  # when each step starts
+        clocks = starts - start
         stance = np.ones((steps, nf), dtype=bool)
         walking = self.plan.walking and duty < 1.0
         if walking:
             for k in np.flatnonzero(clocks >= 0.0):
                 stance[k] = schedule.in_stance(clocks[k])
+        stance[0] = self._stance
         positions = np.empty((steps, nf, 3))
         offsets = np.asarray(schedule.offsets)
         for i in range(nf):
@@ -187,13 +189,13 @@ class Stepper:
                     start + ((duty - offsets[i]) % 1.0) * period
                 if clock_now < 0.0 and offsets[i] % 1.0 >= duty:
                     lift_off = start
-                stance[mid < lift_off, i] = True  # a foot that landed early stands on
+                stance[starts < lift_off, i] = True  # a foot that landed early stands on
                 first_landing = np.inf
             else:
                 lift_off = t
                 first_landing = t + (1.0 - phase_now) * period
-            for k in np.flatnonzero(stance[:, i] & (mid > lift_off)):
-                landing = mid[k] - ((clocks[k] / period + offsets[i]) % 1.0) * period
+            for k in np.flatnonzero(stance[:, i] & (starts > lift_off)):
+                landing = starts[k] - ((clocks[k] / period + offsets[i]) % 1.0) * period
                 swing = self._swings.get(i)
                 if abs(landing - first_landing) < 0.5 * dt and swing is not None:
                     positions[k, i] = swing.end

@@ -244,14 +244,18 @@ class WholeBodyAllocator(QPAllocator):
                 f_ref[3 * c.index:3 * c.index + 3] = forces[3 * i:3 * i + 3]
         return f_ref
 
-    def _trunk_reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _trunk_reference(self, t: float
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The trunk reference at time t for the force planner: (roll, pitch, yaw) [rad],
-        displacement from the start [m] and velocity [m/s], world frame."""
-        height, angles, _, _ = self.trunk.at(t)
+        their rates [rad/s], position [m] and velocity [m/s], world frame."""
+        assert self._trunk0 is not None
+        height, angles, rates, _ = self.trunk.at(t)
         drift, drift_rate = (self.stepper.trunk_drift(t) if self.stepper is not None
                              else (0.0, 0.0))
         rpy = self._trunk0_rpy + np.array([angles[0], angles[1], 0.0])
-        return (rpy, np.array([drift, 0.0, height[0]]), np.array([drift_rate, 0.0, height[1]]))
+        position = self._trunk0.translation + np.array([drift, 0.0, height[0]])
+        return (rpy, np.array([rates[0], rates[1], 0.0]), position,
+                np.array([drift_rate, 0.0, height[1]]))
 
     def _step(self, ctx: TickContext) -> dict[int, np.ndarray]:
         """Switch the contacts to the gait's stance; the swing feet's desired accelerations
