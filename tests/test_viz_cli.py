@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import subprocess
@@ -105,18 +106,24 @@ def test_live_viz_streams_a_moving_robot_on_loopback(tmp_path):
 
 
 def test_viewer_failure_keeps_the_results(tmp_path):
-    with socket.socket() as taken:
-        taken.bind(("127.0.0.1", 0))
-        taken.listen()
-        port = taken.getsockname()[1]
-        result = subprocess.run(
-            [sys.executable, "-m", "scenarios", "run", "paper-fig4", "--controller", "pd",
-             "--viz", "--viz-port", str(port), "--out", str(tmp_path), "--set", "duration=1.0"],
-            cwd=ROOT, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
-    assert result.returncode == 3
+    # a taken port or a foreign host is bad input before the run (tests/test_hardening.py);
+    # a viewer that fails after the run -- here a meshcat that does not import -- keeps
+    # what the run wrote and says so, exit 3
+    broken = tmp_path / "broken"
+    (broken / "meshcat").mkdir(parents=True)
+    (broken / "meshcat" / "__init__.py").write_text('raise ImportError("meshcat is broken")')
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(broken), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    out = tmp_path / "out"
+    result = subprocess.run(
+        [sys.executable, "-m", "scenarios", "run", "paper-fig4", "--controller", "pd",
+         "--viz", "--viz-port", str(_free_port()), "--out", str(out), "--set", "duration=1.0"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL,
+        env=env)
+    assert result.returncode == 3, result.stderr
     assert "visualization failed" in result.stderr and "Traceback" not in result.stderr
-    assert str(port) in result.stderr
-    assert (tmp_path / "pd.npz").exists() and (tmp_path / "metrics.json").exists()
+    assert "meshcat is broken" in result.stderr
+    assert (out / "pd.npz").exists() and (out / "metrics.json").exists()
 
 
 @needs_browser
