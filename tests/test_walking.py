@@ -117,6 +117,8 @@ def test_standing_the_trunk_loop_removes_the_sag_of_an_unknown_load() -> None:
                                               ("gait.duty_factor=0.3", "gait.duty_factor"),
                                               ("gait.speed=0.9", "gait.speed"),
                                               ('gait.kind="gallop"', "gait.kind"),
+                                              ("gait.mpc.horizon=0", "gait.mpc.horizon"),
+                                              ("gait.mpc.step=0.5", "gait.mpc.step"),
                                               ("controller.trunk.k=-1", "controller.trunk.k")])
 def test_unsupported_gaits_are_refused_before_the_run(setting: str, key: str) -> None:
     done = subprocess.run([sys.executable, "-m", "scenarios", "check", "b1z1-walk", "--set",
