@@ -19,6 +19,7 @@ import pytest
 
 from robots.errors import ConfigError
 from wbc.mpc import GRAVITY, ConvexMPC, MPCSettings, cross_matrix
+from wbc.qp.contacts import PointContact
 from wbc.qp.stepping import GaitPlan, Stepper
 
 MASS = 62.0
@@ -28,8 +29,8 @@ FEET = np.array([[0.35, 0.2, -0.48], [0.35, -0.2, -0.48], [-0.35, 0.2, -0.48],
 
 
 def _mpc(**changes) -> ConvexMPC:
-    return ConvexMPC(MPCSettings(enabled=True, **changes), 4, friction=0.6,
-                     min_normal_force=10.0, max_normal_force=1500.0)
+    foot = PointContact("foot", friction=0.6, min_normal_force=10.0, max_normal_force=1500.0)
+    return ConvexMPC(MPCSettings(enabled=True, **changes), 4, foot.pyramid, foot.stance_bounds)
 
 
 def _step(x: np.ndarray, forces: np.ndarray, feet: np.ndarray, dt: float,

@@ -139,12 +139,14 @@ class ConvexMPC:
     Args:
         settings: horizon, step and weights.
         feet: number of feet nf.
-        friction: mu of the inscribed friction pyramid [-].
-        min_normal_force, max_normal_force: f_z bounds of a stance foot [N].
+        pyramid: a stance foot's friction pyramid, ``pyramid @ f <= 0`` (rows, 3) [-]
+            (``PointContact.pyramid``).
+        stance_bounds: (lower, upper) of a stance foot's force (3,) [N]
+            (``PointContact.stance_bounds``).
     """
 
-    def __init__(self, settings: MPCSettings, feet: int, friction: float,
-                 min_normal_force: float, max_normal_force: float) -> None:
+    def __init__(self, settings: MPCSettings, feet: int, pyramid: np.ndarray,
+                 stance_bounds: tuple[np.ndarray, np.ndarray]) -> None:
         from proxsuite import proxqp
 
         self.settings, self.feet = settings, feet
@@ -157,13 +159,10 @@ class ConvexMPC:
         self._pos_gain = np.where(causal, (lag + 0.5) * dt * dt, 0.0)  # (N, N)
         self._vel_gain = np.where(causal, dt, 0.0)
         self._q = np.tile(settings.state_weight, n_steps)
-        mu = friction / math.sqrt(2.0)
-        self._pyramid = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu],
-                                  [0.0, -1.0, -mu]])
+        self._pyramid = np.asarray(pyramid, float)
         self._cone: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._solver_feet = -1
-        self._stance_lb = np.array([-np.inf, -np.inf, min_normal_force])
-        self._stance_ub = np.array([np.inf, np.inf, max_normal_force])
+        self._stance_lb, self._stance_ub = (np.asarray(b, float) for b in stance_bounds)
         self._solver = None
 
     def prediction(self, x0: np.ndarray, feet: np.ndarray, mass: float, inertia: np.ndarray,

@@ -47,6 +47,14 @@ class PointContact:
         self.force_weight = float(force_weight)
         self.active = True
         """Whether the foot is in stance (switch it; the QP keeps its dimensions)."""
+        mu = self.friction / math.sqrt(2.0)
+        self.pyramid = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu],
+                                 [0.0, -1.0, -mu]])
+        """The inscribed friction pyramid: ``pyramid @ f <= 0`` (4, 3) for the contact's
+        force f (world frame) [-]."""
+        self.stance_bounds = (np.array([-np.inf, -np.inf, self.min_normal_force]),
+                              np.array([np.inf, np.inf, self.max_normal_force]))
+        """(lower, upper) bounds of the force (3,) in stance [N]."""
 
     def bind(self, layout: VariableLayout, index: int) -> None:
         """Attach to the layout: this contact's forces are entries 3 index..3 index + 2 of
@@ -94,10 +102,8 @@ class _Friction:
     def __init__(self, contact: PointContact, layout: VariableLayout) -> None:
         self.contact, self.dim = contact, 4
         self.name = f"friction_cone[{contact.frame}]"
-        mu = contact.friction / math.sqrt(2.0)
-        rows = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
         self._c = np.zeros((4, layout.size))
-        self._c[:, contact.force_slice] = rows
+        self._c[:, contact.force_slice] = contact.pyramid
         self._lo = np.full(4, -np.inf)
         self._hi = np.zeros(4)
 
@@ -113,8 +119,7 @@ class _NormalBound:
         self.contact = contact
         self.name = f"normal_force[{contact.frame}]"
         self.indices = contact.force_indices
-        self._stance = (np.array([-np.inf, -np.inf, contact.min_normal_force]),
-                        np.array([np.inf, np.inf, contact.max_normal_force]))
+        self._stance = contact.stance_bounds
         self._swing = (np.zeros(3), np.zeros(3))
 
     def bounds(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:

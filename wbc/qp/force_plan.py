@@ -61,8 +61,7 @@ class ForcePlanner:
         first = contacts[0]
         self.settings, self.model, self.contacts, self.stepper = (settings, model, contacts,
                                                                    stepper)
-        self.mpc = ConvexMPC(settings, len(contacts), first.friction,
-                             first.min_normal_force, first.max_normal_force)
+        self.mpc = ConvexMPC(settings, len(contacts), first.pyramid, first.stance_bounds)
         self._data = model.createData()
         self._plan: MPCPlan | None = None
         self._plan_time = -np.inf
@@ -114,15 +113,14 @@ class ForcePlanner:
         x0 = np.concatenate([pin.rpy.matrixToRpy(rot), com, rot @ v[3:6], com_velocity])
         offset = com - q[:3]  # the CoM rides with the trunk at its current offset
         n = s.horizon
-        reference = np.zeros((n, 12))
-        for k, tk in enumerate(t + (np.arange(n) + 1.0) * s.step):
-            angles, rates, position, velocity = trunk_reference(tk)
-            reference[k] = np.concatenate([angles, position + offset, rates, velocity])
+        # the trunk reference at the start of each step and at the end of the last (n + 1)
+        path = [trunk_reference(tk) for tk in t + np.arange(n + 1) * s.step]
+        reference = np.array([np.concatenate([angles, position + offset, rates, velocity])
+                              for angles, rates, position, velocity in path[1:]])
         stance, feet = self.stepper.horizon(kin, t, n, s.step)
-        # feet relative to the CoM as it will be when each step starts
-        com_path = np.array([trunk_reference(tk)[2] + offset
-                             for tk in t + np.arange(n) * s.step])
-        com_path += com - com_path[0]  # from where the CoM is now
+        # feet relative to the CoM as it will be when each step starts, from where it is now
+        com_path = np.array([position + offset for _, _, position, _ in path[:-1]])
+        com_path += com - com_path[0]
         plan = self.mpc.plan(x0, reference, feet - com_path[:, None, :], stance,
                              float(data.Ig.mass), data.Ig.inertia.copy(), wrench)
         self.solves += 1
