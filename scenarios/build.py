@@ -24,7 +24,8 @@ from robots.library import PRESETS
 from robots.planar_arm import PlanarArmParams, configuration, planar_arm
 from robots.robot import AXIS_NAMES, Robot
 from robots.urdf import UrdfRobotSpec, build_urdf_robot
-from scenarios.config import Scenario, read_scenario
+from scenarios.config import Scenario
+from scenarios.files import read_scenario
 from scenarios.reach import check_reach
 from scenarios.schema import ScenarioError
 from scenarios.validation import split_controller_spec, value_at

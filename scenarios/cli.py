@@ -22,7 +22,7 @@ from pathlib import Path
 from robots.errors import ConfigError
 from scenarios import build, figures
 from scenarios.build import load_scenario
-from scenarios.config import builtin_names, read_raw
+from scenarios.files import builtin_names, read_raw
 from scenarios.output import (
     OutputFolder,
     check_file_destination,

@@ -10,8 +10,9 @@ from pathlib import Path
 from scenarios import build
 from scenarios.build import load_scenario
 from scenarios.checks import controller_reports
-from scenarios.config import Scenario, resolve_plugin_paths
+from scenarios.config import Scenario
 from scenarios.figures import run_figures
+from scenarios.files import resolve_plugin_paths
 from scenarios.log import RunLog
 from scenarios.metrics import compute_metrics
 from scenarios.output import OutputFolder, safe_stem

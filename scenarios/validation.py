@@ -1,6 +1,6 @@
 """Semantic checks of a scenario: ranges and consistency beyond the schema's types.
 
-:func:`validate` runs on every loaded scenario (``scenarios.config.read_scenario``);
+:func:`validate` runs on every loaded scenario (``scenarios.files.read_scenario``);
 :func:`check_controller_spec` and :func:`split_controller_spec` read ``NAME@ALLOCATOR``
 run specs. Each failure is one :class:`~scenarios.schema.ScenarioError` naming the key.
 """

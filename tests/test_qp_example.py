@@ -43,7 +43,7 @@ def test_the_rate_task_filters_a_step() -> None:
 
 def test_runs_from_a_scenario_file(tmp_path) -> None:
     from scenarios.build import load_scenario
-    from scenarios.config import read_raw
+    from scenarios.files import read_raw
     from scenarios.runner import simulate
 
     _, source = read_raw("paper-fig4")

@@ -28,15 +28,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from scenarios import config, validation
+from scenarios import files, validation
 from scenarios.build import load_scenario
-from scenarios.config import (
-    L1Config,
-    RobotConfig,
-    Scenario,
-    builtin_names,
-    read_scenario,
-)
+from scenarios.config import L1Config, RobotConfig, Scenario
+from scenarios.files import builtin_names, read_scenario
 from scenarios.schema import from_dict
 from scenarios.toml_out import scenario_to_toml
 
@@ -261,9 +256,7 @@ def test_reference_quotes_the_validated_bounds() -> None:
         allowed = rows[key]["allowed"]
         for end in (low, high):
             assert f"{end:g}" in allowed, f"{key}: bound {end:g} is not in '{allowed}'"
-    substeps = getattr(config, "MAX_SUBSTEPS", None)
-    if substeps is not None:
-        assert f"1 to {substeps}" in rows["plant.substeps"]["allowed"]
+    assert f"1 to {validation.MAX_SUBSTEPS}" in rows["plant.substeps"]["allowed"]
 
 
 def test_reference_parser_catches_drift() -> None:
@@ -304,7 +297,7 @@ def test_relative_plugin_file_resolves_against_the_scenario_folder(tmp_path: Pat
     ('robot.urdf="my/robot.urdf"', "my/robot.urdf"),
 ])
 def test_set_examples_of_the_document(assignment: str, value: Any) -> None:
-    assert config.parse_override(assignment) == (assignment.partition("=")[0], value)
+    assert files.parse_override(assignment) == (assignment.partition("=")[0], value)
 
 
 # --- (d) the annotated example ------------------------------------------------------------

@@ -8,7 +8,7 @@ A scenario file selects the allocation step with ``controller.allocator``:
 * ``"package.module:ClassName"`` or ``"path/to/file.py:ClassName"`` -- any class whose
   instances satisfy :class:`wbc.allocation.Allocator`, constructed with keyword arguments
   ``effort_limit`` and ``solver``. A relative file path in a scenario file is resolved
-  against that file's folder (:func:`scenarios.config.read_scenario` does it). Loading a
+  against that file's folder (:func:`scenarios.files.read_scenario` does it). Loading a
   plug-in runs its code.
 """
 

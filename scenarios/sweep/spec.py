@@ -56,7 +56,8 @@ from pathlib import Path
 from typing import Any
 
 from l1.errors import L1DesignError
-from scenarios.config import Scenario, apply_override, builtin_names, read_raw
+from scenarios.config import Scenario
+from scenarios.files import apply_override, builtin_names, read_raw
 from scenarios.schema import ScenarioError, from_dict
 from scenarios.sweep.axes import (
     Axis,
