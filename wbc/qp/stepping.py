@@ -178,16 +178,15 @@ class Stepper:
                 stance[k] = schedule.in_stance(clocks[k])
         stance[0] = self._stance
         positions = np.empty((steps, nf, 3))
-        offsets = np.asarray(schedule.offsets)
+        phases_now = schedule.phase(max(clock_now, 0.0))  # before the start: at the start
         for i in range(nf):
             positions[:, i] = now[i]
             if not walking:
                 continue
-            phase_now = (max(clock_now, 0.0) / period + offsets[i]) % 1.0
+            phase_now = phases_now[i]
             if self._stance[i]:  # the current stance ends at the next lift-off
-                lift_off = t + ((duty - phase_now) % 1.0) * period if clock_now >= 0.0 else \
-                    start + ((duty - offsets[i]) % 1.0) * period
-                if clock_now < 0.0 and offsets[i] % 1.0 >= duty:
+                lift_off = max(t, start) + ((duty - phase_now) % 1.0) * period
+                if clock_now < 0.0 and phase_now >= duty:  # swings from the start
                     lift_off = start
                 stance[starts < lift_off, i] = True  # a foot that landed early stands on
                 first_landing = np.inf
@@ -195,7 +194,7 @@ class Stepper:
                 lift_off = t
                 first_landing = t + (1.0 - phase_now) * period
             for k in np.flatnonzero(stance[:, i] & (starts > lift_off)):
-                landing = starts[k] - ((clocks[k] / period + offsets[i]) % 1.0) * period
+                landing = starts[k] - schedule.phase(clocks[k])[i] * period
                 swing = self._swings.get(i)
                 if abs(landing - first_landing) < 0.5 * dt and swing is not None:
                     positions[k, i] = swing.end
