@@ -38,12 +38,32 @@ def spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
+NORMAL_EQUATIONS_RCOND = 1e-6
+"""Least-norm solves of a wide ``a`` use the normal equations ``a a^T`` only when LAPACK
+estimates their reciprocal condition number at least this (the answer then differs from
+the SVD's by about eps / rcond, 1e-10 relative at worst); below it, and for a rank
+deficient ``a``, the SVD solve answers."""
+
+
 def least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The least-norm least-squares x of ``a x = b`` for ``a`` (m, n) and ``b`` (m,): what
-    ``numpy.linalg.lstsq(a, b, rcond=None)[0]`` returns (the same LAPACK ``dgelsd``
-    routine and cut-off eps max(m, n), with its workspace sized once per shape), rank
-    deficient ``a`` included."""
+    ``numpy.linalg.lstsq(a, b, rcond=None)[0]`` returns, rank deficient ``a`` included.
+
+    A wide ``a`` (m <= n) of full row rank, well conditioned (a stance of three or more
+    feet carrying a wrench), is solved as ``a^T (a a^T)^-1 b``: one Cholesky solve and a
+    condition estimate, a few microseconds. Otherwise (tall, rank deficient, or
+    ``a a^T`` worse conditioned than :data:`NORMAL_EQUATIONS_RCOND`) the SVD routine of
+    numpy's lstsq, LAPACK ``dgelsd`` with its cut-off eps max(m, n), answers, its
+    workspace sized once per shape."""
     m, n = a.shape
+    if m <= n:
+        gram = a.dot(a.T)
+        factor, y, info = lapack().dposv(gram, b)
+        if info == 0:
+            # the trace stands in for the 1-norm (within sqrt(m) of it: an estimate anyway)
+            rcond, info = lapack().dpocon(factor, gram.trace())
+            if info == 0 and rcond >= NORMAL_EQUATIONS_RCOND:
+                return a.T.dot(y)
     work, iwork = _gelsd_workspace(m, n)
     rhs = np.zeros((max(m, n), 1))
     rhs[:m, 0] = b

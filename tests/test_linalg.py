@@ -43,3 +43,23 @@ def test_least_squares_is_numpys_least_norm_solution(shape: tuple[int, int], ran
     if rank < n:
         null = np.linalg.svd(a)[2][rank:]
         np.testing.assert_allclose(null @ x, 0.0, atol=1e-10)
+
+
+def test_least_squares_takes_the_svd_near_rank_loss() -> None:
+    """Two point feet cannot carry a moment about the line through them: the 6 x 6 map of
+    their forces to the trunk's wrench has rank 5, and a nearly collinear third foot makes
+    a a^T badly conditioned. The Cholesky path must not answer there (it would return
+    rounding noise amplified by 1 / rcond); the answer stays numpy's least-norm one."""
+    def stance(feet: np.ndarray) -> np.ndarray:  # -J_c,base^T columns of point feet
+        cols = []
+        for p in feet:
+            skew = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+            cols.append(np.vstack([np.eye(3), skew]))
+        return np.hstack(cols)
+    b = RNG.standard_normal(6)
+    two = stance(np.array([[0.3, 0.2, -0.5], [-0.3, -0.2, -0.5]]))
+    nearly = stance(np.array([[0.3, 0.2, -0.5], [-0.3, -0.2, -0.5], [0.0, 1e-7, -0.5]]))
+    for a in (two, nearly):
+        x = least_squares(a, b)
+        np.testing.assert_allclose(x, np.linalg.lstsq(a, b, rcond=None)[0], rtol=1e-8,
+                                   atol=1e-10)

@@ -218,6 +218,8 @@ class WholeBodyAllocator(QPAllocator):
         winv_at = self._projection_inverse_weight[:, None] * a_mat.T
         a_ref = a_post + winv_at.dot(spd_solve(a_mat.dot(winv_at), b_vec - a_mat.dot(a_post)))
         ctx.extras["a_ref"] = a_ref
+        dynamics = self.dynamics
+        dynamics.update(ctx)  # M, h and the contact Jacobians of this tick
         f_ref = None
         if self.force_planner is not None:  # the MPC's forces of this step
             wrench = None
@@ -226,23 +228,26 @@ class WholeBodyAllocator(QPAllocator):
                 wrench = -np.array([0.0, 0.0, u[0], u[1], u[2], 0.0])
             f_ref = self.force_planner.forces(kin, kin.t, self._trunk_reference, wrench)
         if f_ref is None:
-            f_ref = self._least_norm_forces(m, h, a_ref, kin, active)
+            f_ref = self._least_norm_forces(m, h, a_ref, active)
         ctx.extras["force_reference"] = f_ref
-        dynamics = self.dynamics
-        dynamics.update(ctx)  # tau_ref: the actuated rows of the dynamics at (a_ref, f_ref)
+        # tau_ref: the actuated rows of the dynamics at (a_ref, f_ref)
         ctx.extras["tau_ref"] = dynamics.efforts(np.concatenate([a_ref, f_ref]))
 
-    def _least_norm_forces(self, m: np.ndarray, h: np.ndarray, a_ref: np.ndarray, kin,
+    def _least_norm_forces(self, m: np.ndarray, h: np.ndarray, a_ref: np.ndarray,
                            active: list[PointContact]) -> np.ndarray:
-        """The least-norm stance forces that carry the trunk rows of M a_ref + h (3 nc,)."""
-        f_ref = np.zeros(3 * len(self.contacts))
-        if active and kin.robot.floating_base:
-            wrench = m[:6].dot(a_ref) + h[:6]
-            jc_t = np.column_stack([kin.jacobian(c.frame)[:, :6].T for c in active])  # 6 x 3na
-            forces = least_squares(jc_t, wrench)
-            for i, c in enumerate(active):
-                f_ref[3 * c.index:3 * c.index + 3] = forces[3 * i:3 * i + 3]
-        return f_ref
+        """The least-norm stance forces that carry the trunk rows of M a_ref + h (3 nc,).
+
+        The trunk rows of the equations of motion already hold -J_c,base^T of every foot
+        (:class:`EquationsOfMotion`, updated for this tick); a swing foot's columns are
+        zeroed, which leaves its forces at zero in the least-norm solution."""
+        dynamics = self.dynamics
+        if not active or not self.robot.floating_base:
+            return np.zeros(dynamics.force_columns.stop - dynamics.force_columns.start)
+        wrench = m[:6].dot(a_ref) + h[:6]
+        carried = dynamics.matrix[:6, dynamics.force_columns]  # -J_c,base^T
+        if len(active) < len(self.contacts):
+            carried = carried * np.repeat([c.active for c in self.contacts], 3)
+        return -least_squares(carried, wrench)
 
     def _trunk_reference(self, t: float
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

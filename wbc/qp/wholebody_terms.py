@@ -102,7 +102,9 @@ class EquationsOfMotion:
 
     def __init__(self, layout: VariableLayout, actuated: np.ndarray,
                  contacts: Sequence[PointContact]) -> None:
-        self._acc, self._f = layout.slice("a"), layout.slice(FORCE_BLOCK)
+        self._acc = layout.slice("a")
+        self.force_columns = layout.slice(FORCE_BLOCK)
+        """The columns of D (and entries of x) that hold the contact forces."""
         nv = self._acc.stop - self._acc.start
         actuated = np.asarray(actuated, dtype=int)
         first = nv - len(actuated)
@@ -128,7 +130,7 @@ class EquationsOfMotion:
         ``prepare``; the terms refuse a map that was not updated for their tick."""
         self._kin = ctx.kin
         self.matrix[:, self._acc] = ctx.mass_matrix
-        start = self._f.start
+        start = self.force_columns.start
         for c in self.contacts:
             column = start + 3 * c.index
             np.negative(ctx.kin.jacobian(c.frame).T, out=self.matrix[:, column:column + 3])
