@@ -115,3 +115,29 @@ def test_tasks_are_evaluated_in_the_order_given() -> None:
     form.build(ctx)
     assert calls == ["fixed first", "moving", "fixed last"]
     np.testing.assert_allclose(form.qp.H, 2 * 3 * np.eye(2))  # three identity tasks
+
+
+@pytest.mark.parametrize("n_eq, n_in", [(0, 0), (2, 0), (0, 3), (2, 3)])
+def test_max_violation_is_the_largest_residual_or_excess(n_eq: int, n_in: int) -> None:
+    """The preallocated QP (its bounds in contiguous blocks) and one built from the
+    caller's arrays report the same violation: max |A x - b|, the excess of C x over
+    [l, u] and of x over [lb, ub], and 0 for a feasible x."""
+    from wbc.qp.problem import DenseQP
+
+    rng = np.random.default_rng(3)
+    n = 4
+    fast = DenseQP.zeros(n, n_eq, n_in)
+    fast.A[:], fast.b[:] = rng.standard_normal((n_eq, n)), rng.standard_normal(n_eq)
+    fast.C[:] = rng.standard_normal((n_in, n))
+    fast.l[:], fast.u[:] = -0.5 - rng.random(n_in), 0.5 + rng.random(n_in)
+    fast.lb[:], fast.ub[:] = -1.0, np.inf
+    plain = DenseQP(*(np.array(getattr(fast, k)) for k in "H g A b C l u lb ub".split()))
+    for _ in range(20):
+        x = 2.0 * rng.standard_normal(n)
+        expected = max([0.0, *np.abs(fast.A @ x - fast.b), *(fast.l - fast.C @ x),
+                        *(fast.C @ x - fast.u), *(-1.0 - x)])
+        assert fast.max_violation(x) == pytest.approx(expected, abs=1e-15)
+        assert plain.max_violation(x) == pytest.approx(expected, abs=1e-15)
+    if n_eq == 0:
+        inside = np.zeros(n)  # 0 is inside every [l, u] and [lb, ub] drawn above
+        assert fast.max_violation(inside) == plain.max_violation(inside) == 0.0

@@ -156,21 +156,22 @@ class SwingTrajectory:
     def __post_init__(self) -> None:
         start = np.asarray(self.start, float)
         object.__setattr__(self, "_start", start)
-        object.__setattr__(self, "_delta", np.asarray(self.end, float) - start)
-        object.__setattr__(self, "_up", np.array([0.0, 0.0, self.step_height]))
+        # the two directions the profile moves along: end - start, and up
+        object.__setattr__(self, "_directions", np.array(
+            [np.asarray(self.end, float) - start, [0.0, 0.0, self.step_height]]))
 
-    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def at(self, t: float) -> np.ndarray:
         """Position [m], velocity [m/s] and acceleration [m/s^2] at time t since lift-off
-        (clamped to the swing)."""
+        (clamped to the swing): the rows of a (3, 3) array, so ``p, v, a = swing.at(t)``."""
         s = min(max(t / self.duration, 0.0), 1.0)
         d = self.duration
         r = 1.0 - s
-        blend = (s**3 * (10.0 - 15.0 * s + 6.0 * s * s),
-                 30.0 * s * s * r * r / d,
-                 60.0 * s * r * (1.0 - 2.0 * s) / (d * d))
-        bump = (64.0 * s**3 * r**3,
-                192.0 * s * s * r * r * (1.0 - 2.0 * s) / d,
-                384.0 * s * r * (1.0 - 5.0 * s + 5.0 * s * s) / (d * d))
-        delta, up = self._delta, self._up
-        return (self._start + delta * blend[0] + up * bump[0],
-                delta * blend[1] + up * bump[1], delta * blend[2] + up * bump[2])
+        # per row (p, v, a): the minimum-jerk blend's and the bump's derivative
+        profile = np.array([
+            [s**3 * (10.0 - 15.0 * s + 6.0 * s * s), 64.0 * s**3 * r**3],
+            [30.0 * s * s * r * r / d, 192.0 * s * s * r * r * (1.0 - 2.0 * s) / d],
+            [60.0 * s * r * (1.0 - 2.0 * s) / (d * d),
+             384.0 * s * r * (1.0 - 5.0 * s + 5.0 * s * s) / (d * d)]])
+        out = profile.dot(self._directions)
+        out[0] += self._start
+        return out

@@ -191,6 +191,7 @@ class DenseQP:
     ub: np.ndarray
     constant: float = 0.0
     _blocks: tuple[np.ndarray, ...] | None = field(default=None, repr=False, compare=False)
+    _scratch: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @classmethod
     def zeros(cls, n: int, n_eq: int, n_in: int) -> DenseQP:
@@ -205,6 +206,7 @@ class DenseQP:
         qp = cls(H=h.reshape(n, n), g=g, A=a.reshape(n_eq, n), b=b, C=c.reshape(n_in, n),
                  l=lower[:n_in], u=upper[:n_in], lb=lower[n_in:], ub=upper[n_in:])
         qp._blocks = (data, lower, upper)
+        qp._scratch = np.zeros(n_in + n)
         return qp
 
     @property
@@ -245,14 +247,24 @@ class DenseQP:
 
     def max_violation(self, x: np.ndarray) -> float:
         """Largest constraint violation at x (equality residual, inequality and box excess)."""
+        n_eq, n_in = self.b.shape[0], self.l.shape[0]
         worst = 0.0
-        if self.b.shape[0]:
-            worst = max(worst, float(np.abs(self.A @ x - self.b).max()))
-        if self.l.shape[0]:
-            cx = self.C @ x
-            worst = max(worst, float(np.maximum(self.l - cx, cx - self.u).max()))
-        if self.g.shape[0]:
-            worst = max(worst, float((self.lb - x).max()), float((x - self.ub).max()))
+        if n_eq:
+            residual = self.A.dot(x)
+            residual -= self.b
+            worst = float(np.maximum.reduce(np.abs(residual, out=residual)))
+        if self._blocks is None:  # arrays of the caller's: one test per kind
+            cx = self.C.dot(x)
+            excess = np.concatenate([np.maximum(self.l - cx, cx - self.u),
+                                     np.maximum(self.lb - x, x - self.ub)])
+        else:  # [C x; x] against the contiguous lower [l; lb] and upper [u; ub]
+            lower, upper = self._blocks[1], self._blocks[2]
+            values = self._scratch
+            np.dot(self.C, x, out=values[:n_in])
+            values[n_in:] = x
+            excess = np.maximum(lower - values, values - upper)
+        if excess.shape[0]:
+            worst = max(worst, float(np.maximum.reduce(excess)))
         return max(worst, 0.0)
 
 

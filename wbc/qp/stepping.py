@@ -113,14 +113,17 @@ class Stepper:
             self._trunk0 = np.asarray(trunk_xy, float).copy()
             self._offsets = np.array([p[:2] - trunk_xy for p in positions])
             self._ground = np.array([p[2] for p in positions])
-        reference_xy = self._trunk0 + [self.trunk_drift(t)[0], 0.0]
         clock = t - self.plan.start_time
-        stance = (np.ones(len(self.feet), dtype=bool) if clock < 0.0 or not self.plan.walking
-                  else self.schedule.in_stance(clock))
         if clock >= 0.0 and self.plan.walking:
-            stance = self._with_early_touchdowns(kin, clock, stance)
-        command = np.array([self.plan.speed, 0.0])
-        for i in np.flatnonzero(self._stance & ~stance):  # lift-off now: plan the swing
+            phase = self.schedule.phase(clock)
+            stance = self._with_early_touchdowns(kin, phase, phase < self.schedule.duty_factor)
+        else:
+            stance = np.ones(len(self.feet), dtype=bool)
+        lifting = np.flatnonzero(self._stance & ~stance)
+        if lifting.size:  # lift-off now: plan the swing
+            reference_xy = self._trunk0 + [self.trunk_drift(t)[0], 0.0]
+            command = np.array([self.plan.speed, 0.0])
+        for i in lifting:
             landing = raibert_touchdown(reference_xy + self._offsets[i], trunk_velocity_xy,
                                         command, self.schedule.swing_time,
                                         self.schedule.stance_time)
@@ -130,6 +133,7 @@ class Stepper:
             self._lift_off[i] = t
         self._stance = stance
         targets: dict[int, np.ndarray] = {}
+        kp, kd = self.plan.swing_kp, self.plan.swing_kd
         for i in np.flatnonzero(~stance):  # only swing feet are looked up after the first tick
             position = kin.position(self.feet[i])
             swing = self._swings.get(i)
@@ -138,18 +142,19 @@ class Stepper:
                     position, position, self.schedule.swing_time, self.plan.step_height)
                 self._lift_off[i] = t
             p_ref, v_ref, a_ref = swing.at(t - self._lift_off[i])
-            velocity = kin.velocity(self.feet[i])
-            targets[int(i)] = (a_ref + self.plan.swing_kp * (p_ref - position)
-                               + self.plan.swing_kd * (v_ref - velocity))
+            p_ref -= position
+            v_ref -= kin.velocity(self.feet[i])
+            targets[int(i)] = a_ref + kp * p_ref + kd * v_ref
         return stance, targets
 
-    def _with_early_touchdowns(self, kin, clock: float, stance: np.ndarray) -> np.ndarray:
-        """The schedule's stance, plus the swing feet that have landed early (kept down
-        until the schedule's own stance begins)."""
+    def _with_early_touchdowns(self, kin, phase: np.ndarray, stance: np.ndarray) -> np.ndarray:
+        """The schedule's stance (feet at ``phase``), plus the swing feet that have landed
+        early (kept down until the schedule's own stance begins)."""
         self._early &= ~stance  # the schedule has caught up
-        progress = self.schedule.swing_progress(clock)
-        for i in np.flatnonzero(~stance & ~self._early & (progress >= TOUCHDOWN_PROGRESS)):
-            if kin.position(self.feet[i])[2] <= self._ground[i] + TOUCHDOWN_HEIGHT_M:
+        duty = self.schedule.duty_factor
+        for i in np.flatnonzero(~stance & ~self._early):  # Gait.swing_progress, per foot
+            if ((phase[i] - duty) / (1.0 - duty) >= TOUCHDOWN_PROGRESS
+                    and kin.position(self.feet[i])[2] <= self._ground[i] + TOUCHDOWN_HEIGHT_M):
                 self._early[i] = True
                 self.early_touchdowns += 1
         return stance | self._early
