@@ -177,13 +177,16 @@ class ConvexMPC:
         rz_t = np.array([[math.cos(yaw), math.sin(yaw), 0.0],
                          [-math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
         angular = inv_inertia @ cross_matrix(feet)  # (N, nf, 3, 3): I^-1 [r]_x
+        # Gamma[k, row, j, i, col]: the gain of step j's force on state k (no sum over j),
+        # times the row of the body's response to foot i's force; as broadcast products
+        pos_gain = self._pos_gain[:, None, :, None, None]  # (N, 1, N, 1, 1)
+        vel_gain = self._vel_gain[:, None, :, None, None]
         gamma = np.zeros((n_steps, 12, n_steps, nf, 3))
-        gamma[:, 0:3] = np.einsum("kj,ab,jibc->kajic", self._pos_gain, rz_t, angular)
-        gamma[:, 6:9] = np.einsum("kj,jiac->kajic", self._vel_gain, angular)
-        linear = np.einsum("kj,ac->kajc", self._pos_gain, np.eye(3) / mass)
-        gamma[:, 3:6] = linear[:, :, :, None, :]
-        gamma[:, 9:12] = (np.einsum("kj,ac->kajc", self._vel_gain, np.eye(3) / mass)
-                          [:, :, :, None, :])
+        gamma[:, 0:3] = pos_gain * (rz_t @ angular).transpose(2, 0, 1, 3)  # (a, j, i, c)
+        gamma[:, 6:9] = vel_gain * angular.transpose(2, 0, 1, 3)
+        per_mass = (np.eye(3) / mass)[:, None, None, :]  # (a, 1, 1, c): any foot alike
+        gamma[:, 3:6] = pos_gain * per_mass
+        gamma[:, 9:12] = vel_gain * per_mass
         extra = np.zeros(6) if wrench is None else np.asarray(wrench, float)
         lin_acc = GRAVITY + extra[:3] / mass
         ang_acc = inv_inertia @ extra[3:]
