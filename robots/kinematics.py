@@ -21,15 +21,46 @@ second ``pin.Data`` (Pinocchio's dynamics algorithms overwrite the kinematic buf
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
 
 from robots.linalg import lapack
 
-if TYPE_CHECKING:
-    from robots.robot import Robot
+
+@runtime_checkable
+class KinematicModel(Protocol):
+    """What :class:`Kinematics` reads of a robot (:class:`robots.robot.Robot` is one).
+
+    Attributes:
+        model, data: the Pinocchio model and the ``pin.Data`` each pass writes.
+        zero_v: zeros (nv,): the joint acceleration of the pass (bias accelerations).
+        kinematics_pass: counter of passes on ``data`` (a pass increments it; an object of
+            an older pass refuses lookups).
+        ee_frame_id: the task point's frame index; axes_rows: the rows of its task axes
+            in a world 3-vector (a slice or a list of indices).
+    """
+
+    model: pin.Model
+    data: pin.Data
+    zero_v: np.ndarray
+    kinematics_pass: int
+    ee_frame_id: int
+    axes_rows: slice | list[int]
+
+    def frame_id(self, frame: str | int) -> int:
+        """Index of a frame given by name or index."""
+        ...
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) (nv, nv), symmetric."""
+        ...
+
+    def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """h(q, v) (nv,)."""
+        ...
+
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.ReferenceFrame.WORLD
@@ -104,7 +135,7 @@ class Kinematics:
     __slots__ = ("robot", "q", "v", "t", "_pass", "_frames", "_jacobians", "_biases", "_task",
                  "_mass", "_nle")
 
-    def __init__(self, robot: Robot, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> None:
+    def __init__(self, robot: KinematicModel, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> None:
         self.robot, self.q, self.v, self.t = robot, q, v, t
         robot.kinematics_pass += 1
         self._pass = robot.kinematics_pass

@@ -72,3 +72,18 @@ def test_inverse_kinematics_round_trip(params):
 def test_non_positive_mass_is_rejected():
     with pytest.raises(ValueError, match="object_mass"):
         PlanarArmParams(object_mass=-1.0)
+
+
+def test_robots_provide_what_a_kinematics_pass_reads() -> None:
+    """Kinematics depends on the KinematicModel protocol, not on Robot (no import
+    circle); every robot of the library must satisfy it, and a pass must run on one."""
+    from robots.kinematics import KinematicModel, Kinematics
+    from robots.library import PRESETS
+    from robots.planar_arm import planar_arm
+    from robots.urdf import build_urdf_robot
+
+    for robot in (planar_arm(), build_urdf_robot(PRESETS["z1-rail"], 1.5)[0]):
+        assert isinstance(robot, KinematicModel)
+        q = pin.neutral(robot.model)
+        task = Kinematics(robot, q, np.zeros(robot.model.nv)).task
+        assert task.jacobian.shape == (robot.task_dim, robot.model.nv)
