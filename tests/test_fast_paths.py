@@ -1,7 +1,7 @@
 """The per-tick fast paths compute what the general code computes.
 
 * ``qp_force``'s direct assembly (:mod:`wbc.qp.realized_force`) against the generic
-  stacking of its three terms in a :class:`~wbc.qp.problem.QPFormulation`;
+  stacking of its three terms in a :class:`~wbc.qp.formulation.QPFormulation`;
 * ``TaskKinematics.force_map`` (one Cholesky solve) against the least-squares solve it
   replaces, on the planar arm and on the Z1's 3 x 7 Jacobian;
 * the plant's push with a constant joint rotation against the general path;
@@ -25,7 +25,8 @@ from scenarios.build import load_scenario
 from scenarios.runner import simulate
 from tests.qp_helpers import state
 from wbc.allocation import force_from_efforts
-from wbc.qp.problem import QPFormulation, TickContext
+from wbc.qp.formulation import QPFormulation
+from wbc.qp.problem import TickContext
 from wbc.qp.realized_force import RealizedForceQP
 from wbc.qp.terms import BlockTargetTask, EffortBound, RealizedForceTask
 

@@ -3,8 +3,10 @@
 Quick map (see each module's docstring for the details):
 
 * :mod:`wbc.qp.problem` -- :class:`VariableLayout`, :class:`TickContext`, the term
-  protocols :class:`Task`, :class:`Equality`, :class:`Inequality`, :class:`Bound`,
-  and :class:`QPFormulation`, which stacks them into one preallocated :class:`DenseQP`;
+  protocols :class:`Task`, :class:`Equality`, :class:`Inequality`, :class:`Bound`, and
+  :class:`DenseQP`, one dense QP in preallocated buffers;
+* :mod:`wbc.qp.formulation` -- :class:`QPFormulation`, which stacks the terms into one
+  :class:`DenseQP`;
 * :mod:`wbc.qp.terms` -- built-in terms (end-effector acceleration, realized force,
   dynamics, effort and joint-limit bounds, regularization);
 * :mod:`wbc.qp.solvers` -- backends by name (``"proxsuite"``, ``"qpsolvers:<name>"``)
@@ -17,12 +19,12 @@ Quick map (see each module's docstring for the details):
 
 from wbc.qp.allocators import QPAllocator, QPDynamicsAllocator, QPForceAllocator
 from wbc.qp.factory import QP_ALLOCATORS, make_qp_allocator
+from wbc.qp.formulation import QPFormulation
 from wbc.qp.problem import (
     Bound,
     DenseQP,
     Equality,
     Inequality,
-    QPFormulation,
     Task,
     TickContext,
     VariableLayout,

@@ -35,7 +35,8 @@ import numpy as np
 from robots.kinematics import Kinematics, TaskKinematics
 from robots.robot import Robot
 from wbc.allocation import AllocationResult, force_from_efforts
-from wbc.qp.problem import QPFormulation, TickContext, VariableLayout
+from wbc.qp.formulation import QPFormulation
+from wbc.qp.problem import TickContext, VariableLayout
 from wbc.qp.realized_force import RealizedForceQP
 from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
 from wbc.qp.terms import (

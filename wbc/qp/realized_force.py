@@ -13,7 +13,7 @@ so, in the :class:`~wbc.qp.problem.DenseQP` convention (1/2 x^T H x + g^T x + co
 
 It is the same problem as stacking :class:`~wbc.qp.terms.RealizedForceTask`,
 :class:`~wbc.qp.terms.BlockTargetTask` and :class:`~wbc.qp.terms.EffortBound` in a
-:class:`~wbc.qp.problem.QPFormulation` (a test checks H, g and the constant against that
+:class:`~wbc.qp.formulation.QPFormulation` (a test checks H, g and the constant against that
 stack), written out because it runs every control tick: the generic stacking costs about
 twenty small numpy calls more per tick than these formulas.
 """

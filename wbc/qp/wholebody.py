@@ -60,7 +60,8 @@ from wbc.allocation import AllocationResult
 from wbc.qp.allocators import QPAllocator
 from wbc.qp.contacts import FORCE_BLOCK, PointContact
 from wbc.qp.force_plan import ForcePlanner
-from wbc.qp.problem import QPFormulation, TickContext, VariableLayout
+from wbc.qp.formulation import QPFormulation
+from wbc.qp.problem import TickContext, VariableLayout
 from wbc.qp.solvers import DEFAULT_SOLVER, SolveResult
 from wbc.qp.stepping import GaitPlan, Stepper
 from wbc.qp.terms import EndEffectorAccelerationTask, JointLimitAccelerationBound
