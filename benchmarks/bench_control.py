@@ -31,7 +31,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from floor import check_against, floor_run  # noqa: E402
 
-from scenarios import build  # noqa: E402
+from scenarios import (
+    build,  # noqa: E402
+    models,  # noqa: E402
+)
 from scenarios.build import load_scenario  # noqa: E402
 from scenarios.runner import simulate  # noqa: E402
 from scenarios.validation import split_controller_spec  # noqa: E402
@@ -42,7 +45,7 @@ RUNS = ("pd", "l1pd", "l1pd@qp_force", "l1pd@qp_dynamics")
 def control_step_us(s, spec: str, log, ticks: int = 3000) -> float:
     """Median time of kinematics + controller + allocation along ``log`` [us]."""
     name, allocator_name = split_controller_spec(spec)
-    robot = build.controller_robot(s)
+    robot = models.controller_robot(s)
     ctrl = build.task_controller(name, s)
     alloc = build.allocator(s, allocator_name)
     alloc.reset(robot)

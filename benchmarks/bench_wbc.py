@@ -27,7 +27,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from scenarios import build
+from scenarios import build, models
 from scenarios.build import load_scenario
 from scenarios.runner import simulate
 
@@ -45,7 +45,7 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
     tick ``offset`` on."""
     s = load_scenario(scenario, [f"duration={(ticks + offset) / 1000 + 0.01}"])
     log = simulate(s, "l1pd")
-    robot = build.controller_robot(s)
+    robot = models.controller_robot(s)
     ctrl = build.task_controller("l1pd", s)
     alloc = build.allocator(s, controller="l1pd")
     alloc.reset(robot)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from scenarios import build
+from scenarios import build, models
 from scenarios.config import Scenario
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -26,12 +26,12 @@ def floor_run(s: Scenario, controller: str) -> dict[str, np.ndarray]:
     """q, v and the force command of one run of ``controller`` ("pd" or "l1pd") on ``s``."""
     if controller not in ("pd", "l1pd"):
         raise ValueError(f"the floor covers pd and l1pd, not {controller!r}")
-    plant = build.plant_robot(s)
-    robot = build.controller_robot(s)
+    plant = models.plant_robot(s)
+    robot = models.controller_robot(s)
     pm, pd_ = plant.model, plant.data
     cm, cd = robot.model, robot.data
     fid, axes = robot.ee_frame_id, robot.axes_rows
-    q = build.initial_configuration(s).copy()
+    q = models.initial_configuration(s).copy()
     v = np.zeros(pm.nv)
     dt = s.controller.control_period
     steps = int(round(s.duration / dt))

@@ -27,7 +27,7 @@ import numpy as np
 from l1.batch import L1Batch, batched_dot
 from robots.planar_arm_batch import PlanarArmBatch
 from robots.plant import rk4_step
-from scenarios import build
+from scenarios import build, models
 from scenarios.config import Scenario
 from scenarios.log import RunLog
 from scenarios.runner import DIVERGENCE_ERROR_M, DIVERGENCE_SPEED, run_meta
@@ -78,8 +78,8 @@ class _Batch:
         self.b = b = len(scenarios)
         self.dt = s0.controller.control_period
         self.steps = int(round(s0.duration / self.dt))
-        self.plant = PlanarArmBatch([build.plant_params(s) for s in scenarios])
-        self.model = PlanarArmBatch([build.controller_params(s) for s in scenarios])
+        self.plant = PlanarArmBatch([models.plant_params(s) for s in scenarios])
+        self.model = PlanarArmBatch([models.controller_params(s) for s in scenarios])
         name = split_controller_spec(controller)[0]
         self.drive = None if name == "pd" else build.DRIVE_OF[name]
         self.kpd = np.stack([build.kpd(s, 2) for s in scenarios])
@@ -88,7 +88,7 @@ class _Batch:
         self.k_g = None if self.l1 is None else np.stack([d.k_g for d in self.l1.designs])
         self.limit = np.stack([np.full(2, np.inf) if s.plant.effort_limit is None
                                else np.asarray(s.plant.effort_limit, float) for s in scenarios])
-        self.q0 = np.stack([build.initial_configuration(s) for s in scenarios])
+        self.q0 = np.stack([models.initial_configuration(s) for s in scenarios])
         self.sensor_delay = np.array([s.faults.sensor_delay_steps for s in scenarios])
         self.actuator_delay = np.array([s.faults.actuator_delay_steps for s in scenarios])
         self.dropout = np.array([s.faults.dropout_probability for s in scenarios])
@@ -287,7 +287,7 @@ class _Batch:
             n = int(done[j])
             arrays = {"t": t[:n].copy(), "r": r[j, :n].copy(), "r_pd": r_pd[j, :n].copy()}
             arrays |= {name: a[j, :n].copy() for name, a in log.items()}
-            meta = run_meta(s, build.controller_robot(s), build.plant_robot(s))
+            meta = run_meta(s, models.controller_robot(s), models.plant_robot(s))
             out.append(RunLog(controller=self.controller, scenario=s.to_dict(), arrays=arrays,
                               status="diverged" if messages[j] else "ok",
                               message=messages[j], meta=meta))

@@ -1,18 +1,19 @@
 """From a :class:`~scenarios.config.Scenario` to the objects a run needs.
 
-One place turns configuration into robots, the plant, the command, the push, the L1
-design, the task-space controllers and the allocator, so the runner, the design checks
-and the sweeps agree. :func:`load_scenario` is the public entry point: it reads a file
-(or a built-in name), applies overrides and runs every check that needs the robot model.
+One place turns configuration into the command, the push, the L1 design, the task-space
+controllers and the allocator (the robots come from :mod:`scenarios.models`), so the
+runner, the design checks and the sweeps agree. :func:`load_scenario` is the public entry
+point: it reads a file (or a built-in name), applies overrides and runs every check that
+needs the robot model.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,12 +21,19 @@ from l1.design import L1Design, cartesian_design
 from l1.errors import L1DesignError
 from l1.filters import integrator_filter, second_order_filter
 from robots.errors import ConfigError
-from robots.library import PRESETS
-from robots.planar_arm import PlanarArmParams, configuration, planar_arm
-from robots.robot import AXIS_NAMES, Robot
-from robots.urdf import UrdfRobotSpec, build_urdf_robot
+from robots.planar_arm import configuration, planar_arm
+from robots.robot import Robot
 from scenarios.config import Scenario
 from scenarios.files import read_scenario
+from scenarios.models import (
+    controller_robot,
+    initial_configuration,
+    limit_tuple,
+    plant_params,
+    plant_robot,
+    task_dim,
+    urdf_effort_limit,
+)
 from scenarios.reach import check_reach
 from scenarios.schema import ScenarioError
 from scenarios.validation import split_controller_spec, value_at
@@ -56,115 +64,11 @@ def load_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()
     return s
 
 
-# --- robots ----------------------------------------------------------------------------
-
-
-def plant_params(s: Scenario) -> PlanarArmParams:
-    """The true planar robot's parameters."""
-    p = s.plant
-    return PlanarArmParams(base_mass=p.base_mass, arm_mass=p.arm_mass, arm_length=p.arm_length,
-                           arm_com_ratio=p.arm_com_ratio, object_mass=p.object_mass,
-                           gravity=p.gravity)
-
-
-def controller_params(s: Scenario) -> PlanarArmParams:
-    """The controllers' planar model: the plant's kinematics with the expected object mass
-    and the configured base/arm mass and gravity errors."""
-    p, c = plant_params(s), s.controller
-    scale = 1.0 + c.model_mass_error
-    return PlanarArmParams(base_mass=p.base_mass * scale, arm_mass=p.arm_mass * scale,
-                           arm_length=p.arm_length, arm_com_ratio=p.arm_com_ratio,
-                           object_mass=c.expected_mass,
-                           gravity=p.gravity * (1.0 + c.model_gravity_error))
-
-
-def robot_spec(s: Scenario) -> UrdfRobotSpec:
-    """The URDF description: the preset (if any) with every key the file gives replaced."""
-    r = s.robot
-    base = PRESETS[r.preset] if r.preset is not None else UrdfRobotSpec(
-        name=r.urdf or "urdf", urdf=r.urdf or "")
-    changes = {}
-    for key in ("urdf", "srdf", "keyframe", "root_joint", "tool_frame"):
-        if getattr(r, key) is not None:
-            changes[key] = getattr(r, key)
-    for key in ("tool_offset", "contact_frames", "locked_joints"):
-        if getattr(r, key) is not None:
-            changes[key] = tuple(getattr(r, key))
-    if r.task_axes is not None:
-        changes["task_axes"] = tuple(AXIS_NAMES.index(a) for a in r.task_axes)
-    return replace(base, **changes)
-
-
-@lru_cache(maxsize=16)
-def _urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float, gravity: float,
-                effort_limit: tuple[float, ...] | None, trunk_load: float = 0.0
-                ) -> tuple[Robot, np.ndarray]:
-    limit = None if effort_limit is None else np.asarray(effort_limit, float)
-    return build_urdf_robot(spec, object_mass, mass_scale, gravity, limit, trunk_load)
-
-
-def _fresh(robot: Robot) -> Robot:
-    """A copy of a cached robot with its own pin.Data (runs never share buffers)."""
-    return Robot(model=robot.model, ee_frame=robot.ee_frame, task_axes=robot.task_axes,
-                 base_joint=robot.base_joint, contact_frames=robot.contact_frames,
-                 name=robot.name, effort_limit_override=robot.effort_limit_override)
-
-
-def _limit_tuple(s: Scenario) -> tuple[float, ...] | None:
-    return None if s.plant.effort_limit is None else tuple(s.plant.effort_limit)
-
-
-def plant_robot(s: Scenario) -> Robot:
-    """The true robot (its object mass is ``plant.object_mass``)."""
-    if s.robot.kind == "planar_arm":
-        robot = planar_arm(plant_params(s))
-        if s.plant.effort_limit is not None:
-            robot = replace_limits(robot, s.plant.effort_limit)
-        return robot
-    robot, _ = _urdf_robot(robot_spec(s), s.plant.object_mass, 1.0, s.plant.gravity,
-                           _limit_tuple(s), s.plant.trunk_load)
-    return _fresh(robot)
-
-
-def controller_robot(s: Scenario) -> Robot:
-    """The controllers' own model: ``controller.expected_mass`` at the tool, the body
-    masses and gravity off by ``controller.model_mass_error`` / ``model_gravity_error``."""
-    if s.robot.kind == "planar_arm":
-        return planar_arm(controller_params(s))
-    c = s.controller
-    robot, _ = _urdf_robot(robot_spec(s), c.expected_mass, 1.0 + c.model_mass_error,
-                           s.plant.gravity * (1.0 + c.model_gravity_error), _limit_tuple(s))
-    return _fresh(robot)
-
-
-def replace_limits(robot: Robot, limit: list[float]) -> Robot:
-    """``robot`` with actuator limits ``limit`` (one per actuated joint) [N, N m]."""
-    return Robot(model=robot.model, ee_frame=robot.ee_frame, task_axes=robot.task_axes,
-                 base_joint=robot.base_joint, contact_frames=robot.contact_frames,
-                 name=robot.name, effort_limit_override=np.asarray(limit, float))
-
-
-def initial_configuration(s: Scenario) -> np.ndarray:
-    """q0: [x_b, theta] [m, rad] for the planar robot; the (settled) keyframe otherwise."""
-    if s.robot.kind == "planar_arm":
-        return configuration(s.initial.base_x, math.radians(s.initial.theta_deg))
-    _, q0 = _urdf_robot(robot_spec(s), s.plant.object_mass, 1.0, s.plant.gravity,
-                        _limit_tuple(s), s.plant.trunk_load)
-    return q0.copy()
-
-
 def kpd(s: Scenario, task_dim: int) -> np.ndarray:
     """K_PD (k, 2k): the file's matrix, or the paper's [1000, 100] on every axis."""
     if s.controller.kpd is not None:
         return np.asarray(s.controller.kpd, float)
     return per_axis_pd(PAPER_KP, PAPER_KD, axes=task_dim)
-
-
-def task_dim(s: Scenario) -> int:
-    """Number of task axes k of the scenario's robot."""
-    if s.robot.kind == "planar_arm":
-        return 2
-    return len(robot_spec(s).task_axes)
 
 
 # --- command and disturbances ----------------------------------------------------------
@@ -319,8 +223,7 @@ def check_robot(s: Scenario) -> None:
             raise ScenarioError("plant.effort_limit", s.plant.effort_limit,
                                 f"needs {na} entries, one per actuated joint ({names})")
         if s.robot.kind == "urdf":
-            urdf = _urdf_robot(robot_spec(s), s.plant.object_mass, 1.0, s.plant.gravity,
-                               None)[0].effort_limit
+            urdf = urdf_effort_limit(s)
             above = np.nonzero(np.asarray(s.plant.effort_limit) > urdf + 1e-9)[0]
             if above.size:
                 i = int(above[0])
@@ -444,7 +347,7 @@ def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
     names = [split_controller_spec(spec) for spec in controllers]
     if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
         l1_design(s)
-    limit = _limit_tuple(s)
+    limit = limit_tuple(s)
     for i, (spec, (_, spec_allocator)) in enumerate(zip(controllers, names, strict=True)):
         triple = (spec_allocator or s.controller.allocator, limit, s.controller.qp_solver,
                   repr(s.robot))
@@ -458,19 +361,3 @@ def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
             raise ScenarioError(f"{key}[{i}]" if key == "controllers" else key, spec,
                                 f"{exc.field} = {exc.value!r}: {exc.reason}") from None
         built.add(triple)
-
-
-def mujoco_options(s: Scenario) -> dict[str, Any]:
-    """What the MuJoCo contact plant needs beyond the Pinocchio model: the URDF it loads
-    and the angles [rad] of the joints locked in the Pinocchio model."""
-    from robots.urdf import keyframe, load_model, resolve, root_body
-
-    spec = robot_spec(s)
-    full = load_model(spec)
-    q = keyframe(full, spec)
-    locked = {name: float(q[full.idx_qs[full.getJointId(name)]]) for name in spec.locked_joints}
-    masses = {spec.tool_frame: (spec.tool_offset, s.plant.object_mass)}
-    if s.plant.trunk_load > 0.0:
-        masses[root_body(full)] = ((0.0, 0.0, 0.0), s.plant.trunk_load)
-    return {"urdf": resolve(spec.urdf, "robot.urdf"), "locked_joints": locked,
-            "point_masses": masses}

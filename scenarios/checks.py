@@ -20,7 +20,7 @@ import numpy as np
 from l1.checks import CheckResult, DesignReport, design_report
 from robots.errors import ConfigError
 from robots.linearize import linearize
-from scenarios import build
+from scenarios import build, models
 from scenarios.config import Scenario
 from scenarios.validation import split_controller_spec
 
@@ -29,8 +29,8 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None
                        ) -> dict[str, DesignReport]:
     """One :class:`DesignReport` per controller of ``s``."""
     planar = s.robot.kind == "planar_arm"
-    plant = linearize(build.plant_robot(s), build.initial_configuration(s)) if planar else None
-    k_pd = build.kpd(s, build.task_dim(s))
+    plant = linearize(models.plant_robot(s), models.initial_configuration(s)) if planar else None
+    k_pd = build.kpd(s, models.task_dim(s))
     design = build.l1_design(s)
     skipped = {} if planar else {
         name: ("the closed loop is linearized for tau = J^T F on a fully actuated, "
@@ -69,7 +69,7 @@ def trunk_loop_report(s: Scenario) -> DesignReport | None:
     the scenario runs no trunk loop. Closed-loop checks do not apply (the QP runs it)."""
     if not s.controller.trunk.adaptive or s.robot.kind == "planar_arm":
         return None
-    loop = build.trunk_loop(s, build.controller_robot(s), build.initial_configuration(s))
+    loop = build.trunk_loop(s, models.controller_robot(s), models.initial_configuration(s))
     report = design_report(loop.design, loop.controller.k_pd, "pd", None,
                            tuple(s.controller.l1.omega_range))
     report.not_applicable.update({
@@ -81,7 +81,7 @@ def trunk_loop_report(s: Scenario) -> DesignReport | None:
 def design_report_text(s: Scenario, controllers: list[str] | None = None) -> str:
     """The reports as printable text, one block per controller."""
     where = (f"linearized at theta = {s.initial.theta_deg} deg" if s.robot.kind == "planar_arm"
-             else f"robot {build.robot_spec(s).name}")
+             else f"robot {models.robot_spec(s).name}")
     header = (f"design checks for {s.name} (plant object mass {s.plant.object_mass} kg, "
               f"controllers assume {s.controller.expected_mass} kg, {where})")
     blocks = [header]

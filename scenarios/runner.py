@@ -32,7 +32,7 @@ import numpy as np
 from robots.kinematics import Kinematics
 from robots.plant import Plant
 from robots.robot import Robot
-from scenarios import build
+from scenarios import build, models
 from scenarios.config import Scenario
 from scenarios.log import RunLog
 from scenarios.plots import qp_arrays
@@ -67,7 +67,7 @@ def make_plant(s: Scenario, robot: Robot, q0: np.ndarray) -> Plant | ContactPlan
     if s.plant.contact_model == "mujoco":
         from robots.mujoco_plant import MujocoContactPlant
 
-        return MujocoContactPlant(**common, **build.mujoco_options(s))
+        return MujocoContactPlant(**common, **models.mujoco_options(s))
     from robots.contact_plant import ContactPlant
 
     return ContactPlant(**common)
@@ -75,9 +75,9 @@ def make_plant(s: Scenario, robot: Robot, q0: np.ndarray) -> Plant | ContactPlan
 
 def simulate(s: Scenario, controller_name: str) -> RunLog:
     """Run ``controller_name`` (``NAME`` or ``NAME@ALLOCATOR``) on ``s``; return its log."""
-    plant_robot = build.plant_robot(s)
-    ctrl_robot = build.controller_robot(s)
-    q0 = build.initial_configuration(s)
+    plant_robot = models.plant_robot(s)
+    ctrl_robot = models.controller_robot(s)
+    q0 = models.initial_configuration(s)
     plant = make_plant(s, plant_robot, q0)
     name, allocator_name = split_controller_spec(controller_name)
     controller = build.task_controller(name, s)
@@ -216,7 +216,7 @@ def run_meta(s: Scenario, ctrl_robot: Robot, plant_robot: Robot) -> dict[str, An
             "effort_limit": [float(x) for x in plant_robot.effort_limit],
             "contacts": list(ctrl_robot.contact_frames)}
     if s.robot.kind == "urdf":
-        meta["urdf_spec"] = asdict(build.robot_spec(s)) | {"object_mass": s.plant.object_mass}
+        meta["urdf_spec"] = asdict(models.robot_spec(s)) | {"object_mass": s.plant.object_mass}
     return meta
 
 

@@ -57,10 +57,10 @@ def test_realized_force_qp_equals_the_stacked_terms(theta, fx, fz, weight, reg) 
 
 
 def test_force_map_is_the_least_squares_force_of_the_efforts() -> None:
-    from scenarios import build
+    from scenarios import models
 
     rng = np.random.default_rng(3)
-    z1 = build.controller_robot(load_scenario("z1-rail-reach"))
+    z1 = models.controller_robot(load_scenario("z1-rail-reach"))
     for robot in (ROBOT, z1):
         for _ in range(20):
             q = robot.model.referenceConfigurations["arm_up"] + 0.3 * rng.normal(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scenarios import build
+from scenarios import build, models
 from scenarios.build import load_scenario
 from scenarios.checks import controller_reports
 from scenarios.runner import simulate
@@ -61,6 +61,6 @@ def test_step_push_and_model_errors():
                                      "controller.model_gravity_error=-0.1"])
     push = build.push(s)
     assert push(0.5)[0] == 0.0 and push(1.5)[0] == pytest.approx(10.0)
-    p = build.controller_params(s)
+    p = models.controller_params(s)
     assert p.base_mass == pytest.approx(0.85 * 1.2) and p.gravity == pytest.approx(9.81 * 0.9)
-    assert build.plant_params(s).base_mass == pytest.approx(0.85)
+    assert models.plant_params(s).base_mass == pytest.approx(0.85)

@@ -202,17 +202,17 @@ def test_a_foot_that_lands_late_in_its_swing_stands_from_then_on() -> None:
 
 def _planner_at_rest():
     """The force planner of b1z1-walk's qp_wbc, on the controller's model at its start."""
-    from scenarios import build
+    from scenarios import build, models
     from scenarios.build import load_scenario
     from wbc.qp.force_plan import ForcePlanner
     from wbc.qp.wholebody import WholeBodyAllocator
 
     s = load_scenario("b1z1-walk")
-    robot = build.controller_robot(s)
+    robot = models.controller_robot(s)
     alloc = build.allocator(s, controller="l1pd")
     assert isinstance(alloc, WholeBodyAllocator)
     alloc.reset(robot)
-    q0 = build.initial_configuration(s)
+    q0 = models.initial_configuration(s)
     kin = robot.kinematics(q0, np.zeros(robot.model.nv), 0.0)
     assert isinstance(alloc.force_planner, ForcePlanner)
     return alloc, kin
