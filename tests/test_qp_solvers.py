@@ -186,3 +186,32 @@ def test_registry_builds_the_qp_allocators() -> None:
     for name, cls in (("qp_force", "QPForceAllocator"), ("qp_dynamics", "QPDynamicsAllocator")):
         allocator = make_allocator(name, LIMIT, "qpsolvers:daqp")
         assert type(allocator).__name__ == cls and allocator.solver.name == "qpsolvers:daqp"
+
+
+def test_proxsuite_objective_is_the_formulations_task_cost() -> None:
+    """ProxsuiteSolver reports ProxQP's objValue plus the QP's constant: it must equal
+    DenseQP.objective (1/2 x^T H x + g^T x + constant) at the returned x, over a
+    warm-started sequence of QPs with equalities, inequalities and a box, some active."""
+    rng = np.random.default_rng(11)
+    n, n_eq, n_in = 6, 2, 4
+    solver = ProxsuiteSolver()
+    root = rng.standard_normal((n, n))
+    active = 0
+    for _ in range(30):
+        qp = DenseQP.zeros(n, n_eq, n_in)
+        qp.H[:] = root @ root.T + np.eye(n) + 0.1 * np.diag(rng.random(n))
+        qp.g[:] = 10.0 * rng.standard_normal(n)
+        inside = rng.uniform(-0.5, 0.5, n)  # feasible by construction
+        qp.A[:] = rng.standard_normal((n_eq, n))
+        qp.b[:] = qp.A @ inside
+        qp.C[:] = rng.standard_normal((n_in, n))
+        qp.l[:], qp.u[:] = qp.C @ inside - 0.3, qp.C @ inside + 0.3
+        qp.lb[:], qp.ub[:] = -2.0, 2.0
+        qp.constant = 7.5
+        result = solver.solve(qp)
+        assert result.success
+        active += int(np.any(np.abs(qp.C @ result.x - qp.u) < 1e-5)
+                      or np.any(np.abs(qp.C @ result.x - qp.l) < 1e-5))
+        expected = qp.objective(result.x)
+        assert result.objective == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    assert active >= 10  # the solutions do sit on inequality bounds

@@ -46,28 +46,30 @@ class RealizedForceQP:
         weight = np.broadcast_to(np.asarray(force_weight, float), (task_dim,)).copy()
         if (weight < 0).any() or not np.isfinite(weight).all():
             raise ValueError(f"force_weight must be finite and >= 0, got {force_weight!r}")
-        self._weight = weight[:, None]
+        self._weight2 = 2.0 * weight[:, None]  # 2 W: H and g carry the factor 2
         self._reg_hessian = 2.0 * self.regularization * np.eye(na)
         self.qp = DenseQP.zeros(na, 0, 0)
         self.qp.lb[:], self.qp.ub[:] = -limit, limit
         self._weighted = np.zeros((task_dim, na))  # W A
 
     def efforts_for(self, ctx: TickContext) -> np.ndarray:
-        """tau_jt = S J^T F [N, N m], the paper's efforts (the regularization target)."""
-        tau_jt = ctx.force.dot(ctx.task.jacobian)
-        return tau_jt if self._full_actuation else self.selection.dot(tau_jt)
+        """tau_jt = S J^T F [N, N m], the paper's efforts (the regularization target); J^T F
+        is left in ``ctx.extras["generalized_jt"]`` for :meth:`build`."""
+        generalized = ctx.extras["generalized_jt"] = ctx.force.dot(ctx.task.jacobian)
+        return generalized if self._full_actuation else self.selection.dot(generalized)
 
     def build(self, ctx: TickContext) -> DenseQP:
         """Write H, g and the constant of this tick (the box is fixed)."""
         qp, task, r = self.qp, ctx.task, self.regularization
         p_map = task.force_map()
         a_mat = p_map if self._full_actuation else p_map.dot(self.selection.T)
-        b_vec = p_map.dot(ctx.force.dot(task.jacobian))
+        b_vec = p_map.dot(ctx.extras["generalized_jt"])  # P J^T F
         tau_jt = ctx.extras["tau_jt"]
-        weighted = np.multiply(a_mat, self._weight, out=self._weighted)
+        weighted = np.multiply(a_mat, self._weight2, out=self._weighted)  # 2 W A
         np.dot(a_mat.T, weighted, out=qp.H)
-        qp.H *= 2.0
         qp.H += self._reg_hessian
-        np.multiply(b_vec.dot(weighted) + r * tau_jt, -2.0, out=qp.g)
-        qp.constant = float(b_vec.dot(self._weight[:, 0] * b_vec) + r * tau_jt.dot(tau_jt))
+        np.add(b_vec.dot(weighted), 2.0 * r * tau_jt, out=qp.g)
+        np.negative(qp.g, out=qp.g)
+        qp.constant = float(0.5 * b_vec.dot(self._weight2[:, 0] * b_vec)
+                            + r * tau_jt.dot(tau_jt))
         return qp

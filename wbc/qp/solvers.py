@@ -202,8 +202,10 @@ class ProxsuiteSolver:
         ok = finite and status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
         if not ok:
             self.reset()  # never warm start from a failed result
+        # ProxQP's objValue is 1/2 x^T H x + g^T x of the unscaled problem at x (tested
+        # against DenseQP.objective): the formulation's constant completes the task cost
         return SolveResult(x, ok, status.name, info.iter, elapsed,
-                           qp.objective(x) if finite else float("nan"))
+                           info.objValue + qp.constant if finite else float("nan"))
 
 
 class QpsolversSolver:
