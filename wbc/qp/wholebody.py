@@ -250,18 +250,25 @@ class WholeBodyAllocator(QPAllocator):
             carried = carried * np.repeat([c.active for c in self.contacts], 3)
         return -least_squares(carried, wrench)
 
+    def _trunk_path(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                             np.ndarray, np.ndarray]:
+        """The trunk reference at time t: the sway's (height, angles, rates, accels)
+        (:meth:`TrunkSway.at`) and the trunk's position [m] and velocity [m/s] (world),
+        its start plus the gait's drift along x and the sway's height."""
+        assert self._trunk0 is not None
+        height, angles, rates, accels = self.trunk.at(t)
+        drift, drift_rate = (self.stepper.trunk_drift(t) if self.stepper is not None
+                             else (0.0, 0.0))
+        position = self._trunk0.translation + np.array([drift, 0.0, height[0]])
+        return height, angles, rates, accels, position, np.array([drift_rate, 0.0, height[1]])
+
     def _trunk_reference(self, t: float
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The trunk reference at time t for the force planner: (roll, pitch, yaw) [rad],
         their rates [rad/s], position [m] and velocity [m/s], world frame."""
-        assert self._trunk0 is not None
-        height, angles, rates, _ = self.trunk.at(t)
-        drift, drift_rate = (self.stepper.trunk_drift(t) if self.stepper is not None
-                             else (0.0, 0.0))
+        _, angles, rates, _, position, velocity = self._trunk_path(t)
         rpy = self._trunk0_rpy + np.array([angles[0], angles[1], 0.0])
-        position = self._trunk0.translation + np.array([drift, 0.0, height[0]])
-        return (rpy, np.array([rates[0], rates[1], 0.0]), position,
-                np.array([drift_rate, 0.0, height[1]]))
+        return rpy, np.array([rates[0], rates[1], 0.0]), position, velocity
 
     def _step(self, ctx: TickContext) -> dict[int, np.ndarray]:
         """Switch the contacts to the gait's stance; the swing feet's desired accelerations
@@ -284,19 +291,16 @@ class WholeBodyAllocator(QPAllocator):
         a = g.posture_kp * dq - g.posture_kd * kin.v
         if robot.floating_base:
             assert self._trunk0 is not None
-            height, angles, rates, accels = self.trunk.at(kin.t)
+            height, angles, rates, accels, p_ref, v_ref = self._trunk_path(kin.t)
             start = self._trunk0
             still = self.trunk.still  # the start pose: no rotation, rate or acceleration
             rot_ref = (start.rotation if still
                        else start.rotation @ pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0))
-            drift, drift_rate = (self.stepper.trunk_drift(kin.t) if self.stepper is not None
-                                 else (0.0, 0.0))
-            p_ref = start.translation + np.array([drift, 0.0, height[0]])
             pose = self._trunk_now
             rot = pose.rotation
             v_lin, omega = kin.v[:3], kin.v[3:6]
             acc_world = (g.trunk_kp * (p_ref - pose.translation)
-                         + g.trunk_kd * (np.array([drift_rate, 0.0, height[1]]) - rot @ v_lin)
+                         + g.trunk_kd * (v_ref - rot @ v_lin)
                          + np.array([0.0, 0.0, height[2]]))
             omega_ref = _ZERO3 if still else start.rotation @ np.array([rates[0], rates[1], 0.0])
             alpha_ref = _ZERO3 if still else start.rotation @ np.array([accels[0], accels[1], 0.0])
