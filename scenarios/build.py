@@ -34,6 +34,7 @@ from scenarios.models import (
     task_dim,
     urdf_effort_limit,
 )
+from scenarios.output import safe_stem
 from scenarios.reach import check_reach
 from scenarios.schema import ScenarioError
 from scenarios.validation import split_controller_spec, value_at
@@ -231,14 +232,7 @@ def check_robot(s: Scenario) -> None:
                                     f"exceeds the URDF's limit {urdf[i]:g} of "
                                     f"{robot.actuated_joint_names[i]} (it may only lower it)")
     check_log_size(s, robot)
-    if robot.floating_base:
-        for i, spec in enumerate(s.controllers):
-            alloc = split_controller_spec(spec)[1] or c.allocator
-            if alloc in ("jt", "qp_force", "qp_dynamics"):
-                raise ScenarioError(f"controllers[{i}]" if split_controller_spec(spec)[1]
-                                    else "controller.allocator", alloc,
-                                    f"cannot balance the floating-base robot {robot.name!r} on "
-                                    "its feet; use 'qp_wbc' (the whole-body QP with contacts)")
+    check_allocators(s, robot, s.controllers)  # the file's own list (a run's: check_runnable)
     if s.plant.trunk_load > 0.0 and not robot.floating_base:
         raise ScenarioError("plant.trunk_load", s.plant.trunk_load,
                             f"needs a legged robot's trunk: {robot.name!r} has no free-flyer root")
@@ -247,9 +241,6 @@ def check_robot(s: Scenario) -> None:
     if s.gait.walking and not robot.contact_frames:
         raise ScenarioError("gait.kind", s.gait.kind, f"needs a legged robot: {robot.name!r} "
                             "has no contact frames")
-    if s.gait.walking and s.controller.allocator != "qp_wbc":
-        raise ScenarioError("controller.allocator", s.controller.allocator,
-                            "must be 'qp_wbc' for a walking gait (it owns the contact switching)")
     if s.robot.kind == "planar_arm":
         check_effort_limits(s)
     else:
@@ -332,6 +323,49 @@ def check_effort_limits(s: Scenario) -> None:
                 f"{load[1]:.1f} N m] with the {params.object_mass} kg object)")
 
 
+def check_unique(controllers: list[str] | tuple[str, ...], key: str = "controllers") -> None:
+    """Every controller of a run must be named once, and their log files
+    (:func:`~scenarios.output.safe_stem`) must differ: two plug-ins of the same class in
+    files of the same name in two folders would write one file over the other."""
+    stems: dict[str, str] = {}
+    for i, spec in enumerate(controllers):
+        where = f"{key}[{i}]" if key == "controllers" else key
+        stem = safe_stem(spec)
+        if spec in stems.values():
+            raise ScenarioError(where, spec, "is named twice (a run simulates each "
+                                "controller once)")
+        if stem in stems:
+            raise ScenarioError(where, spec, f"would write its log {stem}.npz over that of "
+                                f"{stems[stem]!r}: rename the plug-in's file or class")
+        stems[stem] = spec
+
+
+FIXED_BASE_ALLOCATORS = ("jt", "qp_force", "qp_dynamics")
+"""Allocators that cannot balance a floating base on its feet (they have no contacts)."""
+
+
+def check_allocators(s: Scenario, robot: Robot, controllers: list[str] | tuple[str, ...],
+                     key: str = "controllers") -> None:
+    """Each controller's allocator (its ``@ALLOCATOR`` or ``controller.allocator``) must
+    suit the robot: no fixed-base allocator on a floating base, and ``qp_wbc`` (which owns
+    the contact switching) for a walking gait. Only the controllers that run are checked,
+    :func:`check_robot` checks the file's ``controllers`` (a scenario must run as written);
+    :func:`check_runnable` checks the controllers of the run (``--controller`` specs)."""
+    for i, spec in enumerate(controllers):
+        own = split_controller_spec(spec)[1]
+        alloc = own or s.controller.allocator
+        where = (f"{key}[{i}]" if key == "controllers" else key) if own \
+            else "controller.allocator"
+        if robot.floating_base and alloc in FIXED_BASE_ALLOCATORS:
+            raise ScenarioError(where, spec if own else alloc,
+                                f"cannot balance the floating-base robot {robot.name!r} on "
+                                "its feet; use 'qp_wbc' (the whole-body QP with contacts)")
+        if s.gait.walking and alloc != "qp_wbc":
+            raise ScenarioError(where, spec if own else alloc,
+                                "must use 'qp_wbc' for a walking gait (it owns the contact "
+                                "switching)")
+
+
 def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
                    built: set[tuple] | None = None, key: str = "controllers") -> None:
     """Everything a run of ``controllers`` on ``s`` would only find out once running:
@@ -344,6 +378,8 @@ def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
     """
     built = set() if built is None else built
     check_robot(s)
+    check_unique(controllers, key)
+    check_allocators(s, plant_robot(s), controllers, key)
     names = [split_controller_spec(spec) for spec in controllers]
     if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
         l1_design(s)

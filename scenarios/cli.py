@@ -172,6 +172,7 @@ def _main(argv: list[str] | None) -> int:
             return _list()
         if args.command == "check":
             scenario = load_scenario(args.scenario, args.set)
+            build.check_runnable(scenario, scenario.controllers)  # allocators and solvers too
             from scenarios.checks import design_report_text  # the design stack, on demand
 
             print(design_report_text(scenario))

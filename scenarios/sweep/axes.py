@@ -11,6 +11,7 @@ import dataclasses
 import difflib
 import json
 import math
+import types
 import typing
 from dataclasses import dataclass
 from typing import Any
@@ -66,8 +67,9 @@ def schema_leaf(key: str, where: str, value: Any = None) -> type:
         node = hints[part]
     if dataclasses.is_dataclass(node):
         raise ScenarioError(where, key, "is a table, not a value")
-    args = [a for a in typing.get_args(node) if a is not type(None)] or [node]
-    kind = typing.get_origin(args[0]) or args[0]
+    if typing.get_origin(node) in (typing.Union, types.UnionType):  # X | None -> X
+        node = next(a for a in typing.get_args(node) if a is not type(None))
+    kind = typing.get_origin(node) or node  # list[float] -> list (not its element type)
     return list if kind is list else kind
 
 
