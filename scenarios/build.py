@@ -208,6 +208,11 @@ def check_robot(s: Scenario) -> None:
         raise ScenarioError(key, exc.value, exc.reason) from None
     k, na = robot.task_dim, robot.na
     c = s.controller
+    if len(robot.manipulator) < k:
+        raise ScenarioError("robot.locked_joints", s.robot.locked_joints,
+                            f"leave {robot.name!r} {len(robot.manipulator)} joints to move its "
+                            f"tool along {k} task axes {robot.axis_names}: unlock joints or "
+                            "track fewer axes (robot.task_axes)")
     if len(s.command.delta) != k:
         raise ScenarioError("command.delta", s.command.delta, f"needs {k} entries, one per "
                             f"task axis {robot.axis_names} [m]")
@@ -241,6 +246,10 @@ def check_robot(s: Scenario) -> None:
     if s.gait.walking and not robot.contact_frames:
         raise ScenarioError("gait.kind", s.gait.kind, f"needs a legged robot: {robot.name!r} "
                             "has no contact frames")
+    if s.gait.walking and len(robot.contact_frames) != 4:
+        raise ScenarioError("robot.contact_frames", list(robot.contact_frames),
+                            f"a {s.gait.kind} steps 4 feet (FL, FR, RL, RR order), not "
+                            f"{len(robot.contact_frames)}")
     if s.robot.kind == "planar_arm":
         check_effort_limits(s)
     else:

@@ -48,6 +48,7 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 BOUNDS: dict[str, tuple[float, float]] = {
     "duration": (0.0, 1e5),
     "initial.base_x": (-100.0, 100.0),
+    "initial.theta_deg": (-360.0, 360.0),
     "plant.object_mass": (0.0, 1e4),
     "plant.base_mass": (0.0, 1e4),
     "plant.arm_mass": (0.0, 1e4),
@@ -67,13 +68,40 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "noise.velocity_std": (0.0, 100.0),
     "command.t_start": (0.0, 1e5),
     "command.t_end": (0.0, 1e5),
+    "controller.model_mass_error": (-1.0, 10.0),
+    "controller.model_gravity_error": (-1.0, 10.0),
+    "controller.wbc.tool_weight": (0.0, 1e6),
+    "controller.wbc.trunk_weight": (0.0, 1e6),
+    "controller.wbc.posture_weight": (0.0, 1e6),
+    "controller.wbc.force_weight": (0.0, 1e6),
+    "controller.wbc.effort_weight": (0.0, 1e6),
+    "controller.wbc.swing_weight": (0.0, 1e6),
+    "controller.wbc.trunk_kp": (0.0, 1e5),
+    "controller.wbc.trunk_kd": (0.0, 1e4),
+    "controller.wbc.posture_kp": (0.0, 1e5),
+    "controller.wbc.posture_kd": (0.0, 1e4),
+    "controller.wbc.friction": (0.0, 10.0),
+    "controller.wbc.min_normal_force": (0.0, 1e5),
+    "controller.wbc.max_normal_force": (0.0, 1e5),
+    "controller.trunk.k": (0.0, 1e6),
+    "controller.trunk.adaptation_period": (1e-6, 10.0),
+    "trunk.frequency": (0.0, 100.0),
+    "gait.start_time": (0.0, 1e5),
+    "gait.swing_kp": (0.0, 1e5),
+    "gait.swing_kd": (0.0, 1e4),
 }
 """Closed ranges of numeric keys (units as in the key's docstring): beyond them a double
-cannot resolve the task, or the value is not physical for these robots."""
+cannot resolve the task, the QP's weights span more than its solver resolves (a weight
+of 1e50 left ProxSuite iterating for minutes), or the value is not physical for these
+robots. Every float key has an upper bound here or in its table's own check (a test)."""
+MAX_TOOL_OFFSET_M = 2.0
+"""|robot.tool_offset| entries above this [m] are refused (a tool point, not a boom)."""
 MAX_DELTA_M = 10.0
 """|command.delta| entries above this [m] are refused (no robot here reaches that far)."""
 MAX_OMEGA = 1e3
 """Upper end allowed for ``controller.l1.omega_range``."""
+MAX_FILTER_BANDWIDTH = 1e4
+"""Largest ``controller.l1.filter_bandwidth`` [rad/s] (far above any control rate here)."""
 
 
 def value_at(s: Scenario, key: str) -> Any:
@@ -188,6 +216,9 @@ def validate(s: Scenario) -> None:
         raise ScenarioError("controller.l1.filter", l1.filter, f"must be one of {FILTERS}")
     if l1.filter_bandwidth is not None:
         _positive("controller.l1.filter_bandwidth", l1.filter_bandwidth)
+        if l1.filter_bandwidth > MAX_FILTER_BANDWIDTH:
+            raise ScenarioError("controller.l1.filter_bandwidth", l1.filter_bandwidth,
+                                f"must be at most {MAX_FILTER_BANDWIDTH:g} rad/s")
     if len(l1.omega_range) != 2 or not 0.0 < l1.omega_range[0] <= l1.omega_range[1] \
             or l1.omega_range[1] > MAX_OMEGA:
         raise ScenarioError("controller.l1.omega_range", l1.omega_range,
@@ -244,6 +275,15 @@ def _validate_robot_table(r: RobotConfig) -> None:
                                 "must be distinct names among 'x', 'y', 'z'")
     if r.tool_offset is not None and len(r.tool_offset) != 3:
         raise ScenarioError("robot.tool_offset", r.tool_offset, "must be [x, y, z] in m")
+    for i, x in enumerate(r.tool_offset or ()):
+        if abs(x) > MAX_TOOL_OFFSET_M:
+            raise ScenarioError(f"robot.tool_offset[{i}]", x,
+                                f"must satisfy |offset| <= {MAX_TOOL_OFFSET_M:g} m")
+    for key in ("contact_frames", "locked_joints"):
+        names = getattr(r, key) or []
+        for i, name in enumerate(names):
+            if name in names[:i]:
+                raise ScenarioError(f"robot.{key}[{i}]", name, "is listed twice")
 
 
 def split_controller_spec(spec: str) -> tuple[str, str | None]:

@@ -120,7 +120,7 @@ def check_gait(kind: str, period: float, duty_factor: float, speed: float,
                           f"with a {period} s cycle makes steps of {abs(speed) * period:.2f} m,"
                           f" more than {MAX_STEP_LENGTH_M} m (shorten gait.period)")
     lo, hi = STEP_HEIGHT_RANGE_M
-    if kind != "stand" and not lo <= step_height <= hi:
+    if not lo <= step_height <= hi:  # a stand's is unused, but it must still make sense
         raise ConfigError("gait.step_height", step_height, f"must lie in [{lo}, {hi}] m")
 
 

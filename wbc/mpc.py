@@ -44,6 +44,8 @@ from robots.errors import ConfigError
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 """[m/s^2], world frame."""
+MAX_WEIGHT = 1e6
+"""Largest weight of the MPC's cost [its unit]: beyond it the QP's scaling is lost."""
 
 
 @dataclass(frozen=True)
@@ -83,15 +85,18 @@ class MPCSettings:
             raise ConfigError("gait.mpc.step", self.step, "must lie in [0.005, 0.1] s")
         for name in ("tracking_weight", "force_weight"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f"gait.mpc.{name}", value, "must be a finite number > 0")
+            if not (math.isfinite(value) and 0.0 < value <= MAX_WEIGHT):
+                raise ConfigError(f"gait.mpc.{name}", value,
+                                  f"must lie in (0, {MAX_WEIGHT:g}]")
         for name in ("orientation_weight", "position_weight", "angular_velocity_weight",
                      "velocity_weight"):
             value = getattr(self, name)
             array = np.asarray(value, dtype=float)
-            if array.shape != (3,) or not np.isfinite(array).all() or (array < 0.0).any():
+            if array.shape != (3,) or not np.isfinite(array).all() or (array < 0.0).any() \
+                    or (array > MAX_WEIGHT).any():
                 raise ConfigError(f"gait.mpc.{name}", value,
-                                  "must be 3 finite numbers >= 0 (x, y, z or roll, pitch, yaw)")
+                                  f"must be 3 numbers in [0, {MAX_WEIGHT:g}] (x, y, z or "
+                                  "roll, pitch, yaw)")
 
     @property
     def state_weight(self) -> np.ndarray:

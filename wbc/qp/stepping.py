@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robots.errors import ConfigError
 from wbc.gait import Gait, SwingTrajectory, check_gait, gait, raibert_touchdown
 from wbc.mpc import MPCSettings
 
@@ -57,6 +58,14 @@ class GaitPlan:
 
     def check(self) -> None:
         """Refuse settings the gait layer does not support (ConfigError naming the key)."""
+        if self.kind == "stand" and self.speed != 0.0:
+            raise ConfigError("gait.speed", self.speed,
+                              "has no effect on kind = 'stand' (the trunk stays over its "
+                              "feet): choose a trot or a crawl to walk")
+        if self.kind == "stand" and self.duty_factor not in (None, 1.0):
+            raise ConfigError("gait.duty_factor", self.duty_factor,
+                              "has no effect on kind = 'stand' (every foot stands): leave it "
+                              "out, or choose a trot or a crawl")
         check_gait(self.kind, self.period, self.schedule.duty_factor, self.speed,
                    self.step_height)
         self.mpc.check()
