@@ -52,7 +52,7 @@ def compute_metrics(log: RunLog) -> dict:
     steady = t >= duration - STEADY_WINDOW_S
     t_end = log.scenario["command"]["t_end"]
     warnings = []
-    if len(t) and t[-1] < duration - STEADY_WINDOW_S:
+    if log.status != "ok" or (len(t) and t[-1] < duration - STEADY_WINDOW_S):
         steady = np.zeros_like(t, dtype=bool)  # stopped early: no steady window
     elif duration - STEADY_WINDOW_S < t_end:
         steady = np.zeros_like(t, dtype=bool)
@@ -80,6 +80,13 @@ def compute_metrics(log: RunLog) -> dict:
     }
     if log.qp_info:
         out.update(_qp_metrics(log.qp_info))
+        failed = [i for i, info in enumerate(log.qp_info) if info.get("fallback", False)]
+        if failed:
+            first = float(t[failed[0]]) if failed[0] < len(t) else float("nan")
+            reason = log.qp_info[failed[0]].get("status", "?")
+            warnings.append(f"the QP failed on {len(failed)} of {len(log.qp_info)} control "
+                            f"ticks (first at t = {first:.3f} s: {reason}); those ticks "
+                            "applied the allocator's fallback efforts")
     out["axes"] = log.axes
     out["ss_error_norm_mm"] = (1e3 * float(np.mean(norm[steady])) if steady.any()
                                else float("nan"))

@@ -84,3 +84,45 @@ def test_a_sweep_over_a_list_key_runs_each_list(tmp_path: Path) -> None:
     # list values are stored as their JSON text (as plant.effort_limit's are)
     assert sorted(json.loads(v) for v in rows["command.delta"]) == [[0.1, 0.0], [0.2, 0.05]]
     assert set(rows["status"]) == {"ok"}
+
+
+def test_qp_fallbacks_are_reported_as_a_warning_of_the_run(monkeypatch) -> None:
+    """A run whose QP fails on some ticks still finishes (the fallback efforts are safe),
+    but its metrics say so: how many ticks, when first, and why."""
+    from scenarios.build import load_scenario
+    from scenarios.metrics import compute_metrics
+    from scenarios.runner import simulate
+    from wbc.qp.solvers import ProxsuiteSolver, SolveResult
+
+    real = ProxsuiteSolver.solve
+    calls = {"n": 0}
+
+    def sometimes_failing(self, qp):
+        calls["n"] += 1
+        result = real(self, qp)
+        if calls["n"] % 4 == 0:  # every fourth tick: the backend says it did not converge
+            return SolveResult(result.x, False, "PROXQP_MAX_ITER_REACHED", 1000,
+                               result.solve_time_s, result.objective)
+        return result
+
+    monkeypatch.setattr(ProxsuiteSolver, "solve", sometimes_failing)
+    log = simulate(load_scenario("paper-fig4", ["duration=0.04"]), "l1pd@qp_force")
+    metrics = compute_metrics(log)
+    assert log.status == "ok" and metrics["qp_failures"] == 10
+    assert any("the QP failed on 10 of 40 control ticks (first at t = 0.003 s: "
+               "PROXQP_MAX_ITER_REACHED)" in w for w in metrics["warnings"])
+
+
+def test_a_run_that_stopped_gets_no_steady_window_warning() -> None:
+    """The steady-state window is about a run that reached its end; a run that fell or
+    diverged says so in its message, not in a warning about the window."""
+    import dataclasses
+
+    from scenarios.build import load_scenario
+    from scenarios.metrics import compute_metrics
+    from scenarios.runner import simulate
+
+    log = simulate(load_scenario("paper-fig4", ["duration=0.05"]), "pd")
+    assert any("window" in w for w in compute_metrics(log)["warnings"])
+    stopped = dataclasses.replace(log, status="fell", message="pd fell at t = 0.049 s")
+    assert not any("window" in w for w in compute_metrics(stopped)["warnings"])
