@@ -64,13 +64,14 @@ class Robot:
         self.kinematics_pass = 0
         """Counts kinematics passes on ``data`` (a :class:`Kinematics` of an older pass is
         stale and refuses lookups)."""
-        self.ee_frame_id = self.frame_id(self.ee_frame)
+        self.ee_frame_id = self._named_frame("tool_frame", self.ee_frame)
         if not self.model.existJointName(self.base_joint):
             raise ConfigError("robot.base_joint", self.base_joint, "is not a joint of "
                               f"{self.name!r}" + close_matches(self.base_joint,
                                                               list(self.model.names)))
         self.base_joint_id = self.model.getJointId(self.base_joint)
-        self.contact_frame_ids = tuple(self.frame_id(f) for f in self.contact_frames)
+        self.contact_frame_ids = tuple(self._named_frame(f"contact_frames[{i}]", f)
+                                       for i, f in enumerate(self.contact_frames))
         self.axes_index = list(self.task_axes)
         self.axes_rows = index_rows(self.axes_index)
         """``axes_index`` as a basic slice when the axes are evenly spaced (x, z -> 0:3:2),
@@ -135,6 +136,14 @@ class Robot:
             return int(frame)
         self._frame_ids[frame] = found = self._find_frame(frame)
         return found
+
+    def _named_frame(self, key: str, frame: str) -> int:
+        """:meth:`frame_id` of a frame the robot's description names under ``key`` (an
+        unknown name is reported under that key, e.g. ``contact_frames[0]``)."""
+        try:
+            return self.frame_id(frame)
+        except ConfigError as exc:
+            raise ConfigError(key, exc.value, exc.reason) from None
 
     def _find_frame(self, frame: str) -> int:
         model = self.model

@@ -164,6 +164,10 @@ def _l1_design(expected_mass: float, axes: int, a_m_block: tuple, k: float, filt
 _DESIGN_KEYS = {"a_m": "controller.l1.a_m_block", "expected_mass": "controller.expected_mass",
                 "adaptation_period": "controller.l1.adaptation_period",
                 "control_period": "controller.control_period"}
+_TRUNK_DESIGN_KEYS = {"a_m": "controller.trunk.a_m_block", "k": "controller.trunk.k",
+                      "expected_mass": "controller.model_mass_error",
+                      "adaptation_period": "controller.trunk.adaptation_period",
+                      "control_period": "controller.control_period"}
 
 
 def task_controller(name: str, s: Scenario, design: L1Design | None = None
@@ -283,10 +287,16 @@ def trunk_loop(s: Scenario, robot: Robot, q0: np.ndarray) -> TrunkL1:
     try:
         return TrunkL1(inertia, s.controller.wbc.trunk_kp, s.controller.wbc.trunk_kd,
                        s.controller.trunk, s.controller.control_period)
-    except L1DesignError as exc:
-        key = {"a_m": "controller.trunk.a_m_block", "k": "controller.trunk.k"}.get(
-            exc.key, f"controller.trunk.{exc.key}")
-        raise ScenarioError(key, exc.value, exc.reason) from None
+    except L1DesignError as exc:  # name the key the user set, and the value they gave
+        key = _TRUNK_DESIGN_KEYS.get(exc.key)
+        if key is None:
+            raise
+        reason = exc.reason.replace("all eigenvalues",
+                                    "every eigenvalue of A_m = blockdiag(a_m_block, ...)")
+        if exc.key == "expected_mass":  # the loop's "masses" are the trunk's inertias
+            reason = (f"makes the trunk loop's inertias (z, roll, pitch) {exc.value!r} "
+                      f"[kg, kg m^2]: {reason}")
+        raise ScenarioError(key, value_at(s, key), reason) from None
 
 
 MAX_LOG_BYTES = 2 << 30

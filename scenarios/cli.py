@@ -93,7 +93,7 @@ def _parser() -> argparse.ArgumentParser:
     robots.add_argument("--only", action="append", metavar="NAME",
                         help="run only these scenarios (repeatable)")
     robots.add_argument("--no-crosscheck", action="store_true",
-                        help="skip the MuJoCo rerun of b1z1-reach and b1z1-mass")
+                        help="skip the MuJoCo rerun of " + ", ".join(CROSSCHECK_SCENARIOS))
 
     check = sub.add_parser("check", help="print the design checks without simulating")
     check.add_argument("scenario")

@@ -61,7 +61,7 @@ def check_reach(robot: Robot, q0: np.ndarray, delta: np.ndarray,
     if residual > REACH_TOLERANCE_M:
         raise ScenarioError("command.delta", reported.tolist(),
                             f"ends at {np.round(target, 4).tolist()} m, out of reach of "
-                            f"{robot.name!r}'s tool with its base held (closest "
+                            f"the tool of {robot.name!r} with its base held (closest "
                             f"{1e3 * residual:.0f} mm away)")
     end = robot.task_kinematics(q_end, robot.zero_v)
     _check_singular(robot, end.jacobian, "the end of the command", "command.delta",

@@ -71,3 +71,38 @@ def test_legged_settings_that_cannot_work_are_refused(scenario: str, override: s
     with pytest.raises(ConfigError) as caught:
         load_scenario(scenario, [override])
     assert says in str(caught.value)
+
+
+@pytest.mark.parametrize("scenario, override, says", [
+    ("b1z1-walk-carry", "controller.trunk.a_m_block=[[0.0, 1.0], [1.0, 1.0]]",
+     "controller.trunk.a_m_block = [[0.0, 1.0], [1.0, 1.0]]: must be Hurwitz"),
+    ("z1-rail-reach", 'robot.contact_frames=["nope"]',
+     "robot.contact_frames[0] = 'nope': is not a frame"),
+    ("z1-rail-reach", "command.delta=[0.0, 0.0, 1.5]", "out of reach of the tool of 'z1-rail'"),
+])
+def test_errors_name_the_key_and_the_value_the_user_gave(scenario: str, override: str,
+                                                         says: str) -> None:
+    from scenarios.build import check_runnable
+
+    with pytest.raises(ConfigError) as caught:
+        check_runnable(load_scenario(scenario, [override]), ["l1pd"])
+    assert says in str(caught.value), str(caught.value)
+
+
+def test_sweep_plot_refuses_a_destination_that_is_not_a_png_and_one_axis_twice(
+        tmp_path) -> None:
+    from scenarios import cli
+
+    spec = tmp_path / "masses.toml"
+    spec.write_text('base = "paper-fig4"\ncontrollers = ["pd"]\n[set]\nduration = 0.02\n'
+                    '[[axis]]\nkey = "plant.object_mass"\nvalues = [1.0, 2.0]\n')
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--workers", "1", "--out", str(out),
+                     "--no-progress"]) == 0
+    for png in ("plot.txt", "plot"):
+        assert cli.main(["sweep-plot", str(out), "--png", str(tmp_path / png)]) == 2
+        assert not (tmp_path / png).exists() and not (tmp_path / f"{png}.png").exists()
+    assert cli.main(["sweep-plot", str(out), "--x", "plant.object_mass", "--y",
+                     "plant.object_mass"]) == 2
+    assert cli.main(["sweep-plot", str(out), "--png", str(tmp_path / "ok.png")]) == 0
+    assert (tmp_path / "ok.png").stat().st_size > 1000

@@ -51,6 +51,8 @@ def plot_sweep(out: Path, metric: str = "rms_error_mm", x: str | None = None,
         raise ScenarioError("DIR", str(out), "holds no result rows yet")
     given = path is not None
     path = Path(path) if given else out / f"sweep_{metric}.png"
+    if path.suffix.lower() != ".png":  # savefig would pick a format from it, or add .png
+        raise ScenarioError("--png", str(path), "must name a .png file")
     check_file_destination(path, "--png" if given else "DIR")  # before any drawing
     fig = sweep_figure(frame, manifest, metric, x, y)
     fig.savefig(path, dpi=90)
@@ -75,6 +77,8 @@ def sweep_figure(frame: pd.DataFrame, manifest: dict, metric: str = "rms_error_m
         if key is not None and key not in axes:
             raise ScenarioError(flag, key, f"is not an axis of this sweep (axes: "
                                 f"{', '.join(axes) or 'none'})")
+    if x is not None and x == y:
+        raise ScenarioError("--y", y, "is the --x axis too: a heatmap needs two axes")
     x, y, group = _choose(axes, x, y)
     folded = [k for k in axes if k not in (x, y, group)]
     controllers = [c for c in manifest["controllers"] if c in set(frame["controller"])]
