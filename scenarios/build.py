@@ -242,6 +242,11 @@ def check_robot(s: Scenario) -> None:
                                     f"{robot.actuated_joint_names[i]} (it may only lower it)")
     check_log_size(s, robot)
     check_allocators(s, robot, s.controllers)  # the file's own list (a run's: check_runnable)
+    sway = [k for k in ("height_amplitude", "roll_amplitude_deg", "pitch_amplitude_deg",
+                        "frequency") if getattr(s.trunk, k)]
+    if sway and not robot.floating_base:
+        raise ScenarioError(f"trunk.{sway[0]}", getattr(s.trunk, sway[0]),
+                            f"sways a legged robot's trunk: {robot.name!r} has none")
     if s.plant.trunk_load > 0.0 and not robot.floating_base:
         raise ScenarioError("plant.trunk_load", s.plant.trunk_load,
                             f"needs a legged robot's trunk: {robot.name!r} has no free-flyer root")

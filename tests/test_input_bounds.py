@@ -106,3 +106,24 @@ def test_sweep_plot_refuses_a_destination_that_is_not_a_png_and_one_axis_twice(
                      "plant.object_mass"]) == 2
     assert cli.main(["sweep-plot", str(out), "--png", str(tmp_path / "ok.png")]) == 0
     assert (tmp_path / "ok.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("scenario, override, says", [
+    ("paper-fig4", "trunk.height_amplitude=0.05", "sways a legged robot's trunk"),
+    ("z1-rail-reach", "trunk.roll_amplitude_deg=5.0", "sways a legged robot's trunk"),
+    ("b1z1-reach", "gait.mpc.enabled=true", "gait.mpc.enabled = True: plans the stance"),
+])
+def test_keys_that_would_be_ignored_are_refused(scenario: str, override: str,
+                                                says: str) -> None:
+    with pytest.raises(ConfigError) as caught:
+        load_scenario(scenario, [override])
+    assert says in str(caught.value)
+
+
+def test_a_sweep_may_not_set_its_own_top_level_keys_under_set(tmp_path) -> None:
+    from scenarios.sweep.spec import load_sweep
+
+    spec = tmp_path / "s.toml"
+    spec.write_text('base = "paper-fig4"\n[set]\ncontrollers = ["l1pd"]\n')
+    with pytest.raises(ConfigError, match="set.controllers.*write controllers = "):
+        load_sweep(str(spec))

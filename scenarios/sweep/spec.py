@@ -60,6 +60,7 @@ from scenarios.config import Scenario
 from scenarios.files import apply_override, builtin_names, read_raw
 from scenarios.schema import ScenarioError, from_dict
 from scenarios.sweep.axes import (
+    NOT_SWEEPABLE,
     Axis,
     known_keys,
     parse_axis,
@@ -175,6 +176,9 @@ def parse_sweep(raw: dict, source: str = "<dict>", folder: Path | None = None) -
     overrides = tuple(_flatten(typed(raw, "set", dict, {}), "set"))
     check_count("set", len(overrides), MAX_OVERRIDES, "overrides")
     for key, value in overrides:
+        if key in NOT_SWEEPABLE:  # the sweep's own top-level key would silently win
+            raise ScenarioError(f"set.{key}", value, "is the sweep's own top-level key: "
+                                f"write {key} = [...] above [set]")
         schema_leaf(key, f"set.{key}", value)
         check_value(f"set.{key}", value)
         apply_override(base_raw, key, value)

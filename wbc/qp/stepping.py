@@ -62,6 +62,10 @@ class GaitPlan:
             raise ConfigError("gait.speed", self.speed,
                               "has no effect on kind = 'stand' (the trunk stays over its "
                               "feet): choose a trot or a crawl to walk")
+        if self.kind == "stand" and self.mpc.enabled:
+            raise ConfigError("gait.mpc.enabled", True,
+                              "plans the stance forces of a walking gait; kind = 'stand' "
+                              "splits the trunk's wrench over its feet at each tick")
         if self.kind == "stand" and self.duty_factor not in (None, 1.0):
             raise ConfigError("gait.duty_factor", self.duty_factor,
                               "has no effect on kind = 'stand' (every foot stands): leave it "
