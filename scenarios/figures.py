@@ -52,6 +52,7 @@ from scenarios.plots import (
     qp_series,
     running_median,
     runs,
+    tracking_figure,
 )
 from scenarios.schema import ScenarioError
 
@@ -385,12 +386,21 @@ def plot_run_dir(run_dir: Path, out_dir: Path | None = None) -> list[Path]:
         check_folder_destination(Path(out_dir), "--out")
     else:
         check_folder_destination(Path(run_dir), "RUN_DIR")
+    robots = {json.dumps(log.scenario.get("robot"), sort_keys=True) for log in logs}
+    if len(robots) > 1 or len({tuple(log.axes) for log in logs}) > 1:
+        raise ScenarioError("RUN_DIR", str(run_dir), "holds runs of different robots or task "
+                            f"axes ({', '.join(f'{st}.npz' for st in stems)}): plot one "
+                            "scenario's runs at a time")
     labels = [controller_label(log) for log in logs]
     if len(set(labels)) < len(labels):  # e.g. the noise study: one controller, two filters
         labels = [f"{label} [{stem}]" for label, stem in zip(labels, stems, strict=True)]
     s = logs[0].scenario
+    name = str(s.get("name") or "run")
     title = f"{s.get('name', Path(run_dir).name)}: {s.get('description', '')}"
-    return run_figures(logs, Path(out_dir or run_dir), title, labels)
+    out = Path(out_dir or run_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tracking = tracking_figure(logs, title, out / f"{name}.png")  # as `l1wbc run` draws it
+    return [tracking, *run_figures(logs, out, title, labels)]
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -197,9 +197,10 @@ def test_plot_run_dir_and_the_cli(tmp_path, capsys):
     args = parser.parse_args(["plot", str(tmp_path), "--out", str(tmp_path / "png")])
     assert figures.run(args) == 0
     written = sorted(p.name for p in (tmp_path / "png").iterdir())
-    assert written == sorted(f"paper-limits-{k}.png"
-                             for k in ("error", "efforts", "sigma", "qp"))
-    assert capsys.readouterr().out.count("wrote ") == 4
+    assert written == sorted(["paper-limits.png", *(f"paper-limits-{k}.png"  # as `run` draws
+                                                   for k in ("error", "efforts", "sigma",
+                                                             "qp"))])
+    assert capsys.readouterr().out.count("wrote ") == 5
 
 
 def test_plot_run_dir_errors(tmp_path):
@@ -211,3 +212,14 @@ def test_plot_run_dir_errors(tmp_path):
     (tmp_path / "pd.npz").write_bytes(b"not an npz")
     with pytest.raises(ScenarioError, match="pd.npz is not a run log"):
         figures.plot_run_dir(tmp_path)
+
+
+def test_plot_refuses_a_folder_that_mixes_robots(tmp_path):
+    log = paper_logs()[0]
+    log.save(tmp_path / "pd.npz")
+    other = {**log.scenario, "robot": {**log.scenario.get("robot", {}), "kind": "urdf",
+                                       "preset": "z1-rail"}}
+    RunLog(log.controller, other, log.arrays, meta=log.meta).save(tmp_path / "l1pd.npz")
+    with pytest.raises(ScenarioError, match="holds runs of different robots"):
+        figures.plot_run_dir(tmp_path, tmp_path / "png")
+    assert not (tmp_path / "png").exists()
