@@ -241,7 +241,6 @@ def check_robot(s: Scenario) -> None:
                                     f"exceeds the URDF's limit {urdf[i]:g} of "
                                     f"{robot.actuated_joint_names[i]} (it may only lower it)")
     check_log_size(s, robot)
-    check_allocators(s, robot, s.controllers)  # the file's own list (a run's: check_runnable)
     sway = [k for k in ("height_amplitude", "roll_amplitude_deg", "pitch_amplitude_deg",
                         "frequency") if getattr(s.trunk, k)]
     if sway and not robot.floating_base:
@@ -259,6 +258,7 @@ def check_robot(s: Scenario) -> None:
         raise ScenarioError("robot.contact_frames", list(robot.contact_frames),
                             f"a {s.gait.kind} steps 4 feet (FL, FR, RL, RR order), not "
                             f"{len(robot.contact_frames)}")
+    check_allocators(s, robot, s.controllers)  # the file's own list (a run's: check_runnable)
     if s.robot.kind == "planar_arm":
         check_effort_limits(s)
     else:

@@ -392,14 +392,16 @@ def plot_run_dir(run_dir: Path, out_dir: Path | None = None) -> list[Path]:
                             f"axes ({', '.join(f'{st}.npz' for st in stems)}): plot one "
                             "scenario's runs at a time")
     labels = [controller_label(log) for log in logs]
+    panels = None  # the tracking figure's own titles, unless two runs would share one
     if len(set(labels)) < len(labels):  # e.g. the noise study: one controller, two filters
-        labels = [f"{label} [{stem}]" for label, stem in zip(labels, stems, strict=True)]
+        labels = panels = [f"{label} [{stem}]"
+                           for label, stem in zip(labels, stems, strict=True)]
     s = logs[0].scenario
     name = str(s.get("name") or "run")
     title = f"{s.get('name', Path(run_dir).name)}: {s.get('description', '')}"
     out = Path(out_dir or run_dir)
     out.mkdir(parents=True, exist_ok=True)
-    tracking = tracking_figure(logs, title, out / f"{name}.png")  # as `l1wbc run` draws it
+    tracking = tracking_figure(logs, title, out / f"{name}.png", panels)  # as `run` draws it
     return [tracking, *run_figures(logs, out, title, labels)]
 
 

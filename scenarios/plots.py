@@ -179,11 +179,13 @@ def running_median(x: np.ndarray, window: int) -> np.ndarray:
         return np.nanmedian(windows, axis=1)
 
 
-def tracking_figure(logs: list[RunLog], title: str, path: str | Path) -> Path:
-    """Write a PNG with x_e(t), z_e(t) and their commands for each controller."""
+def tracking_figure(logs: list[RunLog], title: str, path: str | Path,
+                    names: list[str] | None = None) -> Path:
+    """Write a PNG with x_e(t), z_e(t) and their commands for each controller (panel
+    titles: ``names``, else each controller's name)."""
     fig = new_figure(figsize=(4.6 * len(logs), 3.6))
     axes = fig.subplots(1, len(logs), sharey=True, squeeze=False)
-    for ax, log in zip(axes[0], logs, strict=True):
+    for k, (ax, log) in enumerate(zip(axes[0], logs, strict=True)):
         t, ee, r = log.t, log.ee, log.r
         for i, (axis, world) in enumerate(zip(log.axes, log.axes_index, strict=True)):
             color = AXIS_COLORS[axis]
@@ -191,6 +193,8 @@ def tracking_figure(logs: list[RunLog], title: str, path: str | Path) -> Path:
             ax.plot(t, r[:, i], color=color, ls="--", lw=1.0, label=f"$r_{axis}$")
         base, _, allocator = log.controller.partition("@")
         name = TITLES.get(base, base) + (f" ({allocator})" if allocator else "")
+        if names is not None:
+            name = names[k]
         if log.status != "ok":
             name += f" ({log.status})"
         ax.set_title(name)

@@ -104,6 +104,29 @@ MAX_FILTER_BANDWIDTH = 1e4
 """Largest ``controller.l1.filter_bandwidth`` [rad/s] (far above any control rate here)."""
 
 
+ENTRY_BOUNDS: dict[str, float] = {
+    "plant.effort_limit": 1e6,
+    "disturbance.direction": 1e6,
+    "controller.kpd": 1e8,
+    "controller.l1.a_m_block": 1e6,
+    "controller.trunk.a_m_block": 1e6,
+}
+"""Largest |entry| of list-valued keys [their units] (the other list keys have ranges of
+their own: command.delta, omega_range, tool_offset, the MPC weights)."""
+
+
+def _check_entries(s: Scenario) -> None:
+    """Every entry of the keys in :data:`ENTRY_BOUNDS` within its bound."""
+    for key, bound in ENTRY_BOUNDS.items():
+        value = value_at(s, key)
+        rows = value if value and isinstance(value[0], list) else [value or []]
+        for i, row in enumerate(rows):
+            for j, x in enumerate(row):
+                if isinstance(x, int | float) and not abs(x) <= bound:
+                    where = f"{key}[{i}][{j}]" if rows is value else f"{key}[{j}]"
+                    raise ScenarioError(where, x, f"must satisfy |entry| <= {bound:g}")
+
+
 def value_at(s: Scenario, key: str) -> Any:
     """The value of dotted ``key`` (e.g. ``"controller.l1.k"``) in scenario ``s``."""
     node: Any = s
@@ -170,6 +193,7 @@ def validate(s: Scenario) -> None:
         node = value_at(s, key)
         if not low <= node <= high:
             raise ScenarioError(key, node, f"must lie in [{low:g}, {high:g}]")
+    _check_entries(s)
     for i, d in enumerate(s.command.delta):
         if abs(d) > MAX_DELTA_M:
             raise ScenarioError(f"command.delta[{i}]", d, f"must satisfy |delta| <= "

@@ -31,6 +31,31 @@ def float_keys(node: type = Scenario, prefix: str = "") -> list[str]:
 FLOAT_KEYS = float_keys()
 
 
+def number_list_keys(node: type = Scenario, prefix: str = "") -> list[str]:
+    """Keys typed list[float] or list[list[float]] (optional or not)."""
+    keys = []
+    for name, hint in typing.get_type_hints(node).items():
+        if dataclasses.is_dataclass(hint):
+            keys += number_list_keys(hint, f"{prefix}{name}.")
+            continue
+        if typing.get_origin(hint) in (typing.Union, types.UnionType):
+            hint = next(a for a in typing.get_args(hint) if a is not type(None))
+        if hint in (list[float], list[list[float]]):
+            keys.append(f"{prefix}{name}")
+    return keys
+
+
+LIST_KEYS = number_list_keys()
+SHAPED = {  # a valid value of each optional list key, for the scenarios where it is unset
+    "plant.effort_limit": {"paper-fig4": [100.0, 100.0], "b1z1-walk-carry": [100.0] * 18},
+    "controller.kpd": {"paper-fig4": [[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0]],
+                       "b1z1-walk-carry": [[1.0 if j // 2 == i else 0.0 for j in range(6)]
+                                           for i in range(3)]},
+    "controller.trunk.a_m_block": [[0.0, 1.0], [-1.0, -1.4]],
+    "robot.tool_offset": [0.1, 0.0, 0.0],
+}
+
+
 def test_the_schema_has_the_float_keys_this_test_walks() -> None:
     assert {"controller.wbc.tool_weight", "gait.mpc.force_weight", "trunk.frequency",
             "controller.trunk.k", "duration"} <= set(FLOAT_KEYS)
@@ -63,8 +88,6 @@ def test_robot_lists_that_cannot_work_are_refused(override: str, says: str) -> N
      "robot.contact_frames[1] = 'FL_foot': is listed twice"),
     ("b1z1-walk-world", 'robot.contact_frames=["FL_foot", "FR_foot", "RL_foot"]',
      "a trot steps 4 feet"),
-    ("b1z1-reach", "gait.speed=0.5", "gait.speed = 0.5: has no effect on kind = 'stand'"),
-    ("b1z1-reach", "gait.duty_factor=0.6", "gait.duty_factor = 0.6: has no effect"),
 ])
 def test_legged_settings_that_cannot_work_are_refused(scenario: str, override: str,
                                                       says: str) -> None:
@@ -111,7 +134,6 @@ def test_sweep_plot_refuses_a_destination_that_is_not_a_png_and_one_axis_twice(
 @pytest.mark.parametrize("scenario, override, says", [
     ("paper-fig4", "trunk.height_amplitude=0.05", "sways a legged robot's trunk"),
     ("z1-rail-reach", "trunk.roll_amplitude_deg=5.0", "sways a legged robot's trunk"),
-    ("b1z1-reach", "gait.mpc.enabled=true", "gait.mpc.enabled = True: plans the stance"),
 ])
 def test_keys_that_would_be_ignored_are_refused(scenario: str, override: str,
                                                 says: str) -> None:
@@ -127,3 +149,25 @@ def test_a_sweep_may_not_set_its_own_top_level_keys_under_set(tmp_path) -> None:
     spec.write_text('base = "paper-fig4"\n[set]\ncontrollers = ["l1pd"]\n')
     with pytest.raises(ConfigError, match="set.controllers.*write controllers = "):
         load_sweep(str(spec))
+
+
+@pytest.mark.parametrize("key", LIST_KEYS)
+@pytest.mark.parametrize("scenario", ["paper-fig4", "b1z1-walk-carry"])
+def test_a_huge_entry_of_any_number_list_key_is_refused_naming_the_key(key: str,
+                                                                       scenario: str) -> None:
+    import json
+
+    from scenarios.validation import value_at
+
+    value = value_at(load_scenario(scenario), key)
+    if value is None:
+        shaped = SHAPED[key]
+        value = shaped[scenario] if isinstance(shaped, dict) else shaped
+    value = json.loads(json.dumps(value))
+    if isinstance(value[0], list):
+        value[-1][0] = -1e300
+    else:
+        value[0] = 1e300
+    with pytest.raises(ConfigError) as caught:
+        load_scenario(scenario, [f"{key}={json.dumps(value)}"])
+    assert str(caught.value).startswith(key), str(caught.value)

@@ -51,9 +51,9 @@ def plot_sweep(out: Path, metric: str = "rms_error_mm", x: str | None = None,
         raise ScenarioError("DIR", str(out), "holds no result rows yet")
     given = path is not None
     path = Path(path) if given else out / f"sweep_{metric}.png"
+    check_file_destination(path, "--png" if given else "DIR")  # before any drawing
     if path.suffix.lower() != ".png":  # savefig would pick a format from it, or add .png
         raise ScenarioError("--png", str(path), "must name a .png file")
-    check_file_destination(path, "--png" if given else "DIR")  # before any drawing
     fig = sweep_figure(frame, manifest, metric, x, y)
     fig.savefig(path, dpi=90)
     plt.close(fig)

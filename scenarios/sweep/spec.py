@@ -178,7 +178,7 @@ def parse_sweep(raw: dict, source: str = "<dict>", folder: Path | None = None) -
     for key, value in overrides:
         if key in NOT_SWEEPABLE:  # the sweep's own top-level key would silently win
             raise ScenarioError(f"set.{key}", value, "is the sweep's own top-level key: "
-                                f"write {key} = [...] above [set]")
+                                f"write {key} = ... above [set]")
         schema_leaf(key, f"set.{key}", value)
         check_value(f"set.{key}", value)
         apply_override(base_raw, key, value)

@@ -58,18 +58,9 @@ class GaitPlan:
 
     def check(self) -> None:
         """Refuse settings the gait layer does not support (ConfigError naming the key)."""
-        if self.kind == "stand" and self.speed != 0.0:
-            raise ConfigError("gait.speed", self.speed,
-                              "has no effect on kind = 'stand' (the trunk stays over its "
-                              "feet): choose a trot or a crawl to walk")
-        if self.kind == "stand" and self.mpc.enabled:
-            raise ConfigError("gait.mpc.enabled", True,
-                              "plans the stance forces of a walking gait; kind = 'stand' "
-                              "splits the trunk's wrench over its feet at each tick")
-        if self.kind == "stand" and self.duty_factor not in (None, 1.0):
+        if self.duty_factor is not None and not 0.0 < self.duty_factor <= 1.0:
             raise ConfigError("gait.duty_factor", self.duty_factor,
-                              "has no effect on kind = 'stand' (every foot stands): leave it "
-                              "out, or choose a trot or a crawl")
+                              "must lie in (0, 1] (a stand ignores it)")
         check_gait(self.kind, self.period, self.schedule.duty_factor, self.speed,
                    self.step_height)
         self.mpc.check()
