@@ -4,48 +4,15 @@ ended in internal errors, duplicate or missing frames failed every QP tick)."""
 
 from __future__ import annotations
 
-import dataclasses
-import types
-import typing
-
 import pytest
 
 from robots.errors import ConfigError
 from scenarios.build import load_scenario
-from scenarios.config import Scenario
+from tests.schema_helpers import schema_leaves
 
-
-def float_keys(node: type = Scenario, prefix: str = "") -> list[str]:
-    keys = []
-    for name, hint in typing.get_type_hints(node).items():
-        if dataclasses.is_dataclass(hint):
-            keys += float_keys(hint, f"{prefix}{name}.")
-            continue
-        if typing.get_origin(hint) in (typing.Union, types.UnionType):
-            hint = next(a for a in typing.get_args(hint) if a is not type(None))
-        if hint is float:
-            keys.append(f"{prefix}{name}")
-    return keys
-
-
-FLOAT_KEYS = float_keys()
-
-
-def number_list_keys(node: type = Scenario, prefix: str = "") -> list[str]:
-    """Keys typed list[float] or list[list[float]] (optional or not)."""
-    keys = []
-    for name, hint in typing.get_type_hints(node).items():
-        if dataclasses.is_dataclass(hint):
-            keys += number_list_keys(hint, f"{prefix}{name}.")
-            continue
-        if typing.get_origin(hint) in (typing.Union, types.UnionType):
-            hint = next(a for a in typing.get_args(hint) if a is not type(None))
-        if hint in (list[float], list[list[float]]):
-            keys.append(f"{prefix}{name}")
-    return keys
-
-
-LIST_KEYS = number_list_keys()
+FLOAT_KEYS = [key for key, (hint, _) in schema_leaves().items() if hint is float]
+LIST_KEYS = [key for key, (hint, _) in schema_leaves().items()
+             if hint in (list[float], list[list[float]])]
 SHAPED = {  # a valid value of each optional list key, for the scenarios where it is unset
     "plant.effort_limit": {"paper-fig4": [100.0, 100.0], "b1z1-walk-carry": [100.0] * 18},
     "controller.kpd": {"paper-fig4": [[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0]],

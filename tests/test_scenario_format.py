@@ -18,7 +18,6 @@ import shutil
 import subprocess
 import sys
 import tomllib
-import types
 import typing
 from dataclasses import replace
 from pathlib import Path
@@ -34,6 +33,7 @@ from scenarios.config import L1Config, RobotConfig, Scenario
 from scenarios.files import builtin_names, read_scenario
 from scenarios.schema import from_dict
 from scenarios.toml_out import scenario_to_toml
+from tests.schema_helpers import schema_leaves
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "scenario-format.md"
@@ -41,33 +41,6 @@ EXAMPLE = ROOT / "examples" / "annotated_scenario.toml"
 
 
 # --- the schema, walked ------------------------------------------------------------------
-
-
-def _unwrap_optional(hint: Any) -> Any:
-    """``X | None`` -> X; anything else unchanged."""
-    if typing.get_origin(hint) in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(hint) if a is not type(None)]
-        if len(args) == 1:
-            return args[0]
-    return hint
-
-
-def schema_leaves(cls: type = Scenario, prefix: str = "") -> dict[str, tuple[Any, Any]]:
-    """Dotted leaf key -> (type hint without ``| None``, default value) of the schema."""
-    leaves: dict[str, tuple[Any, Any]] = {}
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        key = f"{prefix}{f.name}"
-        hint = _unwrap_optional(hints[f.name])
-        if dataclasses.is_dataclass(hint):
-            leaves |= schema_leaves(hint, f"{key}.")
-            continue
-        if f.default is not dataclasses.MISSING:
-            default = f.default
-        else:
-            default = f.default_factory()  # type: ignore[misc]
-        leaves[key] = (hint, default)
-    return leaves
 
 
 def schema_tables(cls: type = Scenario, prefix: str = "") -> list[str]:

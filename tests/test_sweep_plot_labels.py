@@ -8,12 +8,8 @@ with the flag (``--viz-port``) and API argument (``port=``) to use instead.
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import socket
-import types
-import typing
-from collections.abc import Iterator
 
 import matplotlib.pyplot as plt
 import pandas as pd
@@ -21,7 +17,6 @@ import pytest
 
 from robots.viz.errors import PortInUseError
 from robots.viz.server import _raise_start_error
-from scenarios.config import Scenario
 from scenarios.sweep import plot
 from scenarios.sweep.plot import (
     AXIS_LABELS,
@@ -31,23 +26,15 @@ from scenarios.sweep.plot import (
     sweep_figure,
 )
 from scenarios.sweep.worker import flatten_metrics
+from tests.schema_helpers import schema_leaves
 
 UNIT = re.compile(r"\S.* \[[^\[\]]+\]$")
 """A label: a name, then its unit in brackets at the end."""
 
 
-def _numeric_keys(node: type = Scenario, prefix: str = "") -> Iterator[str]:
+def _numeric_keys() -> list[str]:
     """Every dotted key of the schema whose value is a number (int or float, not bool)."""
-    for name, hint in typing.get_type_hints(node).items():
-        key = f"{prefix}{name}"
-        if dataclasses.is_dataclass(hint):
-            yield from _numeric_keys(hint, f"{key}.")
-            continue
-        if typing.get_origin(hint) in (typing.Union, types.UnionType):
-            args = [a for a in typing.get_args(hint) if a is not type(None)]
-            hint = args[0] if len(args) == 1 else hint
-        if hint in (int, float):
-            yield key
+    return [key for key, (hint, _) in schema_leaves().items() if hint in (int, float)]
 
 
 def _manifest(*keys: str) -> dict:
