@@ -58,9 +58,13 @@ class Gait:
 
     def in_stance(self, t: float) -> np.ndarray:
         """Which feet are in stance at time t (bool, one per foot)."""
+        return self.stance_of(self.phase(t))
+
+    def stance_of(self, phase: np.ndarray) -> np.ndarray:
+        """Which feet are in stance at the phases ``phase`` (:meth:`phase`; bool)."""
         if self.duty_factor >= 1.0:
             return np.ones(len(self.offsets), dtype=bool)
-        return self.phase(t) < self.duty_factor
+        return phase < self.duty_factor
 
     @property
     def stance_time(self) -> float:
@@ -74,7 +78,10 @@ class Gait:
 
     def swing_progress(self, t: float) -> np.ndarray:
         """For each foot: the fraction of its current swing done, in [0, 1) (NaN in stance)."""
-        phase = self.phase(t)
+        return self.progress_of(self.phase(t))
+
+    def progress_of(self, phase: np.ndarray) -> np.ndarray:
+        """:meth:`swing_progress` at the phases ``phase`` (:meth:`phase`)."""
         if self.duty_factor >= 1.0:
             return np.full(len(self.offsets), np.nan)
         progress = (phase - self.duty_factor) / (1.0 - self.duty_factor)

@@ -119,8 +119,8 @@ class Stepper:
             self._ground = np.array([p[2] for p in positions])
         clock = t - self.plan.start_time
         if clock >= 0.0 and self.plan.walking:
-            phase = self.schedule.phase(clock)
-            stance = self._with_early_touchdowns(kin, phase, phase < self.schedule.duty_factor)
+            phase = self.schedule.phase(clock)  # once per tick, for stance and progress
+            stance = self._with_early_touchdowns(kin, phase, self.schedule.stance_of(phase))
         else:
             stance = np.ones(len(self.feet), dtype=bool)
         lifting = np.flatnonzero(self._stance & ~stance)
@@ -155,10 +155,9 @@ class Stepper:
         """The schedule's stance (feet at ``phase``), plus the swing feet that have landed
         early (kept down until the schedule's own stance begins)."""
         self._early &= ~stance  # the schedule has caught up
-        duty = self.schedule.duty_factor
-        for i in np.flatnonzero(~stance & ~self._early):  # Gait.swing_progress, per foot
-            if ((phase[i] - duty) / (1.0 - duty) >= TOUCHDOWN_PROGRESS
-                    and kin.position(self.feet[i])[2] <= self._ground[i] + TOUCHDOWN_HEIGHT_M):
+        progress = self.schedule.progress_of(phase)
+        for i in np.flatnonzero(~stance & ~self._early & (progress >= TOUCHDOWN_PROGRESS)):
+            if kin.position(self.feet[i])[2] <= self._ground[i] + TOUCHDOWN_HEIGHT_M:
                 self._early[i] = True
                 self.early_touchdowns += 1
         return stance | self._early
