@@ -200,8 +200,9 @@ def allocator(s: Scenario, name: str | None = None, controller: str = "pd") -> A
 # --- checks that need the robot ---------------------------------------------------------
 
 
-def check_robot(s: Scenario) -> None:
-    """Shapes per task axis and actuator, effort limits, reach; raises ScenarioError."""
+def check_robot(s: Scenario) -> Robot:
+    """Shapes per task axis and actuator, effort limits, reach; raises ScenarioError.
+    Returns the plant's robot it checked."""
     try:
         robot = plant_robot(s)
         q0 = initial_configuration(s)
@@ -268,6 +269,7 @@ def check_robot(s: Scenario) -> None:
             if s.gait.walking and robot.floating_base else 0.0
         delta = np.asarray(s.command.delta, float)
         check_reach(robot, q0, delta - _along_x(robot, walked), reported=delta)
+    return robot
 
 
 def _along_x(robot: Robot, distance: float) -> np.ndarray:
@@ -347,13 +349,19 @@ def check_effort_limits(s: Scenario) -> None:
                 f"{load[1]:.1f} N m] with the {params.object_mass} kg object)")
 
 
+def _spec_key(key: str, i: int) -> str:
+    """Where the i-th controller spec came from, for messages: ``controllers[i]`` in a
+    scenario or sweep file, the flag itself (``--controller``) on the command line."""
+    return f"{key}[{i}]" if key == "controllers" else key
+
+
 def check_unique(controllers: list[str] | tuple[str, ...], key: str = "controllers") -> None:
     """Every controller of a run must be named once, and their log files
     (:func:`~scenarios.output.safe_stem`) must differ: two plug-ins of the same class in
     files of the same name in two folders would write one file over the other."""
     stems: dict[str, str] = {}
     for i, spec in enumerate(controllers):
-        where = f"{key}[{i}]" if key == "controllers" else key
+        where = _spec_key(key, i)
         stem = safe_stem(spec)
         if spec in stems.values():
             raise ScenarioError(where, spec, "is named twice (a run simulates each "
@@ -372,14 +380,13 @@ def check_allocators(s: Scenario, robot: Robot, controllers: list[str] | tuple[s
                      key: str = "controllers") -> None:
     """Each controller's allocator (its ``@ALLOCATOR`` or ``controller.allocator``) must
     suit the robot: no fixed-base allocator on a floating base, and ``qp_wbc`` (which owns
-    the contact switching) for a walking gait. Only the controllers that run are checked,
-    :func:`check_robot` checks the file's ``controllers`` (a scenario must run as written);
-    :func:`check_runnable` checks the controllers of the run (``--controller`` specs)."""
+    the contact switching) for a walking gait. :func:`check_robot` checks the file's
+    ``controllers`` (a scenario must run as written), :func:`check_runnable` those of the
+    run (``--controller`` specs)."""
     for i, spec in enumerate(controllers):
         own = split_controller_spec(spec)[1]
         alloc = own or s.controller.allocator
-        where = (f"{key}[{i}]" if key == "controllers" else key) if own \
-            else "controller.allocator"
+        where = _spec_key(key, i) if own else "controller.allocator"
         if robot.floating_base and alloc in FIXED_BASE_ALLOCATORS:
             raise ScenarioError(where, spec if own else alloc,
                                 f"cannot balance the floating-base robot {robot.name!r} on "
@@ -401,9 +408,9 @@ def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
     where the controller specs came from in messages (``"--controller"`` on the CLI).
     """
     built = set() if built is None else built
-    check_robot(s)
+    robot = check_robot(s)
     check_unique(controllers, key)
-    check_allocators(s, plant_robot(s), controllers, key)
+    check_allocators(s, robot, controllers, key)
     names = [split_controller_spec(spec) for spec in controllers]
     if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
         l1_design(s)
@@ -418,6 +425,6 @@ def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
         except AllocatorSpecError as exc:
             if spec_allocator is None:  # the scenario's controller.allocator: key says so
                 raise
-            raise ScenarioError(f"{key}[{i}]" if key == "controllers" else key, spec,
+            raise ScenarioError(_spec_key(key, i), spec,
                                 f"{exc.field} = {exc.value!r}: {exc.reason}") from None
         built.add(triple)
