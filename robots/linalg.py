@@ -60,7 +60,8 @@ def least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         gram = a.dot(a.T)
         factor, y, info = lapack().dposv(gram, b)
         if info == 0:
-            # the trace stands in for the 1-norm (within sqrt(m) of it: an estimate anyway)
+            # the trace stands in for the 1-norm (between 1/sqrt(m) and m times it; the
+            # condition estimate is only compared with a threshold far from the cases met)
             rcond, info = lapack().dpocon(factor, gram.trace())
             if info == 0 and rcond >= NORMAL_EQUATIONS_RCOND:
                 return a.T.dot(y)

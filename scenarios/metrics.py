@@ -79,14 +79,10 @@ def compute_metrics(log: RunLog) -> dict:
         "warnings": warnings,
     }
     if log.qp_info:
-        out.update(_qp_metrics(log.qp_info))
-        failed = [i for i, info in enumerate(log.qp_info) if info.get("fallback", False)]
-        if failed:
-            first = float(t[failed[0]]) if failed[0] < len(t) else float("nan")
-            reason = log.qp_info[failed[0]].get("status", "?")
-            warnings.append(f"the QP failed on {len(failed)} of {len(log.qp_info)} control "
-                            f"ticks (first at t = {first:.3f} s: {reason}); those ticks "
-                            "applied the allocator's fallback efforts")
+        qp, failure_note = _qp_metrics(log.qp_info, t)
+        out.update(qp)
+        if failure_note:
+            warnings.append(failure_note)
     out["axes"] = log.axes
     out["ss_error_norm_mm"] = (1e3 * float(np.mean(norm[steady])) if steady.any()
                                else float("nan"))
@@ -144,14 +140,21 @@ def _settle_time(t: np.ndarray, norm: np.ndarray, t_end: float, duration: float
     return entered - t_end, ""
 
 
-def _qp_metrics(info: list[dict]) -> dict:
+def _qp_metrics(info: list[dict], t: np.ndarray) -> tuple[dict, str]:
+    """The QP metrics of a run, and a warning when some ticks fell back (else "")."""
     times = np.array([i.get("solve_time_s", np.nan) for i in info], float) * 1e6
     iters = np.array([i.get("iterations", 0) for i in info], float)
-    failures = sum(1 for i in info if i.get("fallback", False))
+    failed = [k for k, i in enumerate(info) if i.get("fallback", False)]
     finite = times[np.isfinite(times)]
+    note = ""
+    if failed:
+        first = float(t[failed[0]]) if failed[0] < len(t) else float("nan")
+        note = (f"the QP failed on {len(failed)} of {len(info)} control ticks (first at "
+                f"t = {first:.3f} s: {info[failed[0]].get('status', '?')}); those ticks "
+                "applied the allocator's fallback efforts")
     return {
-        "qp_failures": int(failures),
+        "qp_failures": len(failed),
         "qp_solve_us": [float(np.median(finite)), float(np.percentile(finite, 99))]
         if len(finite) else [None, None],
         "qp_iterations": float(np.median(iters)) if len(iters) else None,
-    }
+    }, note

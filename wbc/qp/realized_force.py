@@ -50,7 +50,7 @@ class RealizedForceQP:
         self._reg_hessian = 2.0 * self.regularization * np.eye(na)
         self.qp = DenseQP.zeros(na, 0, 0)
         self.qp.lb[:], self.qp.ub[:] = -limit, limit
-        self._weighted = np.zeros((task_dim, na))  # W A
+        self._weighted = np.zeros((task_dim, na))  # 2 W A
 
     def efforts_for(self, ctx: TickContext) -> np.ndarray:
         """tau_jt = S J^T F [N, N m], the paper's efforts (the regularization target); J^T F
