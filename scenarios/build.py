@@ -50,7 +50,7 @@ from wbc.task_space import (
 )
 
 if TYPE_CHECKING:
-    from wbc.qp.trunk_loop import TrunkL1
+    from wbc.legged.trunk_loop import TrunkL1
 
 DRIVE_OF = {"l1": "kg", "l1pd": "pd", "l1pd_ff": "pd+kg"}
 """Drive term of each L1 controller name (``pd`` has no L1 part)."""
@@ -285,7 +285,7 @@ def trunk_loop(s: Scenario, robot: Robot, q0: np.ndarray) -> TrunkL1:
     """The trunk's L1 loop of ``controller.trunk`` as the whole-body QP builds it: on the
     composite inertias of ``robot`` along z, roll and pitch at ``q0`` [kg, kg m^2];
     :class:`ScenarioError` naming the ``controller.trunk`` key a design error comes from."""
-    from wbc.qp.trunk_loop import TrunkL1  # noqa: F811 - the QP layer loads on use
+    from wbc.legged.trunk_loop import TrunkL1  # noqa: F811 - the QP layer loads on use
 
     if not robot.floating_base:
         raise ScenarioError("controller.trunk.adaptive", True,

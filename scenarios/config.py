@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 
 from robots.planar_arm import PlanarArmParams
 from scenarios.schema import to_dict
-from wbc.qp.stepping import GaitPlan
-from wbc.qp.trunk_loop import TrunkLoopGains
-from wbc.qp.wholebody_terms import TrunkSway, WholeBodyGains
+from wbc.legged.stepping import GaitPlan
+from wbc.legged.trunk import TrunkSway
+from wbc.legged.trunk_loop import TrunkLoopGains
+from wbc.wholebody.terms import WholeBodyGains
 
 _PAPER_ROBOT = PlanarArmParams()
 """The physical defaults live in one place: the robot's own parameter dataclass."""
@@ -188,7 +189,7 @@ WholeBodyConfig = WholeBodyGains
 
 TrunkLoopConfig = TrunkLoopGains
 """``[controller.trunk]``: the L1 loop on a legged robot's trunk task
-(:class:`~wbc.qp.trunk_loop.TrunkLoopGains`), run by the L1 controllers when ``adaptive``."""
+(:class:`~wbc.legged.trunk_loop.TrunkLoopGains`), run by the L1 controllers when ``adaptive``."""
 
 
 @dataclass(frozen=True)
@@ -225,7 +226,7 @@ TrunkConfig = TrunkSway
 about the start pose as in a trot; zero amplitudes hold the start pose."""
 
 GaitConfig = GaitPlan
-"""``[gait]``: how a legged robot's feet step (:class:`~wbc.qp.stepping.GaitPlan`); the
+"""``[gait]``: how a legged robot's feet step (:class:`~wbc.legged.stepping.GaitPlan`); the
 default stands."""
 
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robots.errors import ConfigError
-from wbc.gait import SwingTrajectory, check_gait, gait, raibert_touchdown
+from wbc.legged.gait import SwingTrajectory, check_gait, gait, raibert_touchdown
 
 TIMES = np.linspace(0.0, 3.0, 30001)
 

@@ -1,4 +1,4 @@
-"""The convex force MPC (wbc.mpc) and the gait horizon it is planned on.
+"""The convex force MPC (wbc.legged.mpc) and the gait horizon it is planned on.
 
 * the condensed prediction X = Gamma U + x_free equals stepping the single-rigid-body
   dynamics one step at a time (the exact discretization of its double integrators);
@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from robots.errors import ConfigError
-from wbc.mpc import GRAVITY, ConvexMPC, MPCSettings, cross_matrix
-from wbc.qp.contacts import PointContact
-from wbc.qp.stepping import GaitPlan, Stepper
+from wbc.legged.mpc import GRAVITY, ConvexMPC, MPCSettings, cross_matrix
+from wbc.legged.stepping import GaitPlan, Stepper
+from wbc.wholebody.contacts import PointContact
 
 MASS = 62.0
 INERTIA = np.array([[2.0, 0.1, 0.05], [0.1, 5.0, 0.0], [0.05, 0.0, 6.0]])
@@ -204,8 +204,8 @@ def _planner_at_rest():
     """The force planner of b1z1-walk's qp_wbc, on the controller's model at its start."""
     from scenarios import build, models
     from scenarios.build import load_scenario
-    from wbc.qp.force_plan import ForcePlanner
-    from wbc.qp.wholebody import WholeBodyAllocator
+    from wbc.legged.force_plan import ForcePlanner
+    from wbc.wholebody import WholeBodyAllocator
 
     s = load_scenario("b1z1-walk")
     robot = models.controller_robot(s)
@@ -225,7 +225,7 @@ def test_the_force_planner_carries_the_robot_standing_off_centre() -> None:
     planner, robot = alloc.force_planner, kin.robot
     alloc.allocate(np.zeros(3), kin)  # one tick: the stepper, the references, the plan
     assert planner.solves == 1 and planner.failures == 0
-    forces = alloc.context.extras["force_reference"].reshape(4, 3)
+    forces = np.array([c.target for c in alloc.contacts])
     weight = pin.computeTotalMass(robot.model) * 9.81
     np.testing.assert_allclose(forces.sum(axis=0), [0.0, 0.0, weight], atol=2.0)
     # the B1 + Z1's CoM is not above the middle of its feet: a static split, not an equal one
@@ -242,13 +242,13 @@ def test_the_force_planner_replans_when_the_stance_changes_and_carries_a_wrench(
     alloc, kin = _planner_at_rest()
     planner = alloc.force_planner
     alloc.allocate(np.zeros(3), kin)  # the first tick sets the trunk reference up
-    t, reference = 0.0, alloc._trunk_reference
+    t, reference = 0.0, alloc.legged.tracker.reference
     assert planner.solves == 1
-    alloc.contacts[1].active = False  # FR leaves the ground
-    forces = planner.forces(kin, t, reference).reshape(4, 3)
+    stance = np.array([True, False, True, True])  # FR leaves the ground
+    forces = planner.forces(kin, t, stance, reference).reshape(4, 3)
     assert planner.solves == 2 and np.array_equal(forces[1], np.zeros(3))
-    alloc.contacts[1].active = True
+    stance[1] = True
     load = np.array([0.0, 0.0, -300.0, 0.0, 0.0, 0.0])  # 30 kg the model does not have
-    base = planner.forces(kin, t + 0.03, reference).reshape(4, 3)[:, 2].sum()
-    loaded = planner.forces(kin, t + 0.06, reference, load).reshape(4, 3)[:, 2].sum()
+    base = planner.forces(kin, t + 0.03, stance, reference).reshape(4, 3)[:, 2].sum()
+    loaded = planner.forces(kin, t + 0.06, stance, reference, load).reshape(4, 3)[:, 2].sum()
     assert loaded - base == pytest.approx(300.0, abs=5.0)

@@ -15,7 +15,7 @@ from scenarios.build import load_scenario
 from scenarios.metrics import compute_metrics
 from scenarios.runner import simulate
 from scenarios.schema import ScenarioError
-from wbc.qp.wholebody import WholeBodyAllocator
+from wbc.wholebody import WholeBodyAllocator
 
 RNG = np.random.default_rng(7)
 

@@ -4,7 +4,7 @@ A scenario file selects the allocation step with ``controller.allocator``:
 
 * ``"jt"`` -- the paper's tau = J^T F (clipped to ``plant.effort_limit`` if given);
 * ``"qp_force"`` / ``"qp_dynamics"`` -- the QP allocators (solver ``controller.qp_solver``);
-* ``"qp_wbc"`` -- the whole-body QP with contacts (:mod:`wbc.qp.wholebody`);
+* ``"qp_wbc"`` -- the whole-body QP with contacts and the legged layer (:mod:`wbc.wholebody`);
 * ``"package.module:ClassName"`` or ``"path/to/file.py:ClassName"`` -- any class whose
   instances satisfy :class:`wbc.allocation.Allocator`, constructed with keyword arguments
   ``effort_limit`` and ``solver``. A relative file path in a scenario file is resolved
@@ -27,7 +27,8 @@ from wbc.allocation import Allocator, JacobianTranspose
 from wbc.errors import AllocatorSpecError
 from wbc.qp.factory import QP_ALLOCATORS, make_qp_allocator
 
-BUILTIN_ALLOCATORS = ("jt", *QP_ALLOCATORS)
+WHOLE_BODY = "qp_wbc"
+BUILTIN_ALLOCATORS = ("jt", *QP_ALLOCATORS, WHOLE_BODY)
 
 
 def make_allocator(name: str, effort_limit: np.ndarray | None, solver: str = "proxsuite",
@@ -38,6 +39,10 @@ def make_allocator(name: str, effort_limit: np.ndarray | None, solver: str = "pr
         return JacobianTranspose(effort_limit)
     if name in QP_ALLOCATORS:
         return make_qp_allocator(name, effort_limit=effort_limit, solver=solver, **options)
+    if name == WHOLE_BODY:
+        from wbc.wholebody import WholeBodyAllocator  # the legged layer loads on use
+
+        return WholeBodyAllocator(effort_limit, solver, **options)  # type: ignore[arg-type]
     if ":" not in name:
         raise AllocatorSpecError("controller.allocator", name,
                                  f"unknown allocator; use one of {BUILTIN_ALLOCATORS} or "

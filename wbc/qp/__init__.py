@@ -13,8 +13,9 @@ Quick map (see each module's docstring for the details):
   returning a :class:`SolveResult`;
 * :mod:`wbc.qp.allocators` -- :class:`QPAllocator` (the base for your own),
   :class:`QPForceAllocator` (``qp_force``), :class:`QPDynamicsAllocator` (``qp_dynamics``);
-* :mod:`wbc.qp.wholebody` -- the whole-body ``qp_wbc`` with :mod:`wbc.qp.contacts`;
-* :mod:`wbc.qp.factory` -- :func:`make_qp_allocator`, the built-in ones by name.
+* :mod:`wbc.qp.factory` -- :func:`make_qp_allocator`, these by name.
+
+The whole-body ``qp_wbc`` builds on this layer in :mod:`wbc.wholebody`.
 """
 
 from wbc.qp.allocators import QPAllocator, QPDynamicsAllocator, QPForceAllocator

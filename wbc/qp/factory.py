@@ -1,4 +1,5 @@
-"""The built-in QP allocators by name (``controller.allocator``)."""
+"""The QP allocators of this layer by name (``qp_force``, ``qp_dynamics``); the whole-body
+``qp_wbc`` sits above it (:mod:`wbc.wholebody`) and is named in :mod:`wbc.registry`."""
 
 from __future__ import annotations
 
@@ -9,12 +10,10 @@ import numpy as np
 from wbc.errors import AllocatorSpecError
 from wbc.qp.allocators import QPAllocator, QPDynamicsAllocator, QPForceAllocator
 from wbc.qp.solvers import DEFAULT_SOLVER
-from wbc.qp.wholebody import WholeBodyAllocator
 
 QP_ALLOCATOR_CLASSES: dict[str, type[QPAllocator]] = {
     "qp_force": QPForceAllocator,
     "qp_dynamics": QPDynamicsAllocator,
-    "qp_wbc": WholeBodyAllocator,
 }
 QP_ALLOCATORS = tuple(QP_ALLOCATOR_CLASSES)
 """Names of the built-in QP allocators."""
@@ -22,7 +21,7 @@ QP_ALLOCATORS = tuple(QP_ALLOCATOR_CLASSES)
 
 def make_qp_allocator(name: str, effort_limit: Sequence[float] | np.ndarray | None = None,
                       solver: str = DEFAULT_SOLVER, **options: object) -> QPAllocator:
-    """Build ``"qp_force"``, ``"qp_dynamics"`` or ``"qp_wbc"`` (options go to the class)."""
+    """Build ``"qp_force"`` or ``"qp_dynamics"`` (options go to the class)."""
     cls = QP_ALLOCATOR_CLASSES.get(name)
     if cls is None:
         raise AllocatorSpecError("controller.allocator", name,

@@ -1,7 +1,7 @@
 """QPFormulation: the terms of :mod:`wbc.qp.problem` stacked into one preallocated QP.
 
 The formulation only stacks: tasks and limits linearize themselves at the tick's state
-(:mod:`wbc.qp.terms`, :mod:`wbc.qp.contacts`), the solver (:mod:`wbc.qp.solvers`) solves.
+(:mod:`wbc.qp.terms`, :mod:`wbc.wholebody.contacts`), the solver (:mod:`wbc.qp.solvers`) solves.
 With task i's rows (A_i, b_i) and diagonal weights W_i::
 
     H = 2 sum_i A_i^T W_i A_i,   g = -2 sum_i A_i^T W_i b_i,   constant = sum_i b_i^T W_i b_i

@@ -1,15 +1,14 @@
-"""Stepping inside ``qp_wbc``: the gait's per-tick state on a legged robot.
+"""Stepping: the gait's per-tick state on a legged robot (the legged layer of ``qp_wbc``).
 
 :class:`GaitPlan` is what a scenario's ``[gait]`` table sets. :class:`Stepper` turns it,
-tick by tick, into what the whole-body QP needs:
+tick by tick, into what the legged plan (:class:`~wbc.legged.plan.LeggedPlan`) needs:
 
-* which feet are in stance (:attr:`PointContact.active <wbc.qp.contacts.PointContact>`
-  is switched; the QP keeps its dimensions);
+* which feet are in stance;
 * for each swing foot, a desired acceleration [m/s^2, world] that tracks a
-  :class:`~wbc.gait.SwingTrajectory` planned at lift-off to a Raibert touchdown point,
+  :class:`~wbc.legged.gait.SwingTrajectory` planned at lift-off to a Raibert touchdown point,
   ``a = a_traj + kp (p_traj - p) + kd (v_traj - v)``;
 * the trunk's reference drift: the trunk moves at ``speed`` along the world x axis from
-  ``start_time`` on (the trunk PD of ``qp_wbc`` tracks it).
+  ``start_time`` on (the trunk PD tracks it, :mod:`wbc.legged.trunk`).
 
 Before ``start_time`` all feet stand; the schedule's clock starts then.
 """
@@ -21,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robots.errors import ConfigError
-from wbc.gait import Gait, SwingTrajectory, check_gait, gait, raibert_touchdown
-from wbc.mpc import MPCSettings
+from wbc.legged.gait import Gait, SwingTrajectory, check_gait, gait, raibert_touchdown
+from wbc.legged.mpc import MPCSettings
 
 
 @dataclass(frozen=True)
@@ -37,7 +36,7 @@ class GaitPlan:
         step_height: swing apex above the ground line [m].
         start_time: when stepping starts [s] (standing before).
         swing_kp, swing_kd: swing-foot tracking gains [1/s^2, 1/s].
-        mpc: the stance forces' planner (:class:`~wbc.mpc.MPCSettings`; off: the
+        mpc: the stance forces' planner (:class:`~wbc.legged.mpc.MPCSettings`; off: the
             least-norm split of the trunk's wrench at each tick).
     """
 
@@ -53,7 +52,7 @@ class GaitPlan:
 
     @property
     def schedule(self) -> Gait:
-        """The contact schedule (:func:`wbc.gait.gait`)."""
+        """The contact schedule (:func:`wbc.legged.gait.gait`)."""
         return gait(self.kind, self.period, self.duty_factor)
 
     def check(self) -> None:

@@ -1,20 +1,21 @@
-"""The parts of ``qp_wbc`` that are not the allocator: its gains, the trunk reference, and
-its terms (the efforts as a map of the decision, the unactuated dynamics, the effort
-limits and regularization, acceleration targets, swing-foot tasks).
+"""The whole-body QP's gains and terms: the efforts as a map of the decision, the
+unactuated dynamics, the effort limits, and the tasks with typed targets (the tool's
+acceleration, joint-acceleration targets, the efforts' target, a frame's acceleration).
 
-Every term follows :mod:`wbc.qp.problem`: fixed dimensions, buffers written in place.
+Every term follows :mod:`wbc.qp.problem`: fixed dimensions, buffers written in place. A
+task's target is an attribute of the task (``task.target``), written by its owner before
+the QP is assembled; no term reads another's data by name.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from wbc.qp.contacts import FORCE_BLOCK, PointContact
 from wbc.qp.problem import TickContext, VariableLayout
+from wbc.wholebody.contacts import FORCE_BLOCK, Contact
 
 
 @dataclass(frozen=True)
@@ -46,42 +47,6 @@ class WholeBodyGains:
     swing_weight: float = 10.0
 
 
-@dataclass(frozen=True)
-class TrunkSway:
-    """Trunk reference about its start pose: z0 + h sin(w t), roll/pitch = A sin(w t).
-
-    Attributes:
-        height_amplitude: h [m]. roll_amplitude_deg, pitch_amplitude_deg: [deg].
-        frequency: w / 2 pi [Hz].
-    """
-
-    height_amplitude: float = 0.0
-    roll_amplitude_deg: float = 0.0
-    pitch_amplitude_deg: float = 0.0
-    frequency: float = 0.0
-
-    @property
-    def still(self) -> bool:
-        """True when the reference is the start pose at every instant."""
-        return self.frequency == 0.0 or not (self.height_amplitude or self.roll_amplitude_deg
-                                             or self.pitch_amplitude_deg)
-
-    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(dz, ddz, dddz) [m, m/s, m/s^2] and (roll, pitch, their rates, accels) [rad]."""
-        if self.still:
-            return _STILL
-        w = 2.0 * math.pi * self.frequency
-        s, c = math.sin(w * t), math.cos(w * t)
-        height = self.height_amplitude * np.array([s, w * c, -w * w * s])
-        angles = np.radians([self.roll_amplitude_deg, self.pitch_amplitude_deg])
-        return height, angles * s, angles * (w * c), angles * (-w * w * s)
-
-
-_STILL = (np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2))
-for _array in _STILL:
-    _array.setflags(write=False)
-
-
 class EquationsOfMotion:
     """``M a + h - J_c^T f = S^T tau`` as a linear map of the decision x = [a; f]: the rows
     ``D x + d`` with ``D = [M, -J_c^T]`` (nv, n) and ``d = h`` (nv,) [N, N m].
@@ -93,7 +58,8 @@ class EquationsOfMotion:
     the map, which the allocator writes once per tick (:meth:`update`) before assembly.
 
     Args:
-        layout: decision layout with blocks ``"a"`` (nv) and ``"f"`` (3 per contact).
+        layout: decision layout with blocks ``"a"`` (nv) and ``"f"`` (every contact's
+            forces, each at its ``force_slice``).
         actuated: the actuated entries of v, consecutive (S's rows are the unit rows at
             these indices, as :class:`~robots.robot.Robot` makes them).
         contacts: every contact of the layout (a swing foot's forces are bounded to zero,
@@ -101,7 +67,7 @@ class EquationsOfMotion:
     """
 
     def __init__(self, layout: VariableLayout, actuated: np.ndarray,
-                 contacts: Sequence[PointContact]) -> None:
+                 contacts: Sequence[Contact]) -> None:
         self._acc = layout.slice("a")
         self.force_columns = layout.slice(FORCE_BLOCK)
         """The columns of D (and entries of x) that hold the contact forces."""
@@ -130,10 +96,8 @@ class EquationsOfMotion:
         ``prepare``; the terms refuse a map that was not updated for their tick."""
         self._kin = ctx.kin
         self.matrix[:, self._acc] = ctx.mass_matrix
-        start = self.force_columns.start
         for c in self.contacts:
-            column = start + 3 * c.index
-            np.negative(ctx.kin.jacobian(c.frame).T, out=self.matrix[:, column:column + 3])
+            np.negative(c.jacobian(ctx.kin).T, out=self.matrix[:, c.force_slice])
         self.offset[:] = ctx.nonlinear_effects
 
     def efforts(self, x: np.ndarray) -> np.ndarray:
@@ -184,53 +148,94 @@ class EffortLimitInequality:
 
 
 class EffortTargetTask:
-    """``||E x + e - tau_target||^2`` with the target ``ctx.extras[key]`` (na,) [N, N m]."""
+    """``||E x + e - target||^2`` with the target :attr:`target` (na,) [N, N m]: the
+    efforts, read from the formulation's equations of motion."""
 
-    def __init__(self, dynamics: EquationsOfMotion, key: str, weight: float,
-                 name: str = "effort_regularization") -> None:
-        self.name, self.key, self.weight = name, key, weight
-        self.dynamics, self.dim = dynamics, dynamics.na
+    def __init__(self, name: str = "effort_regularization") -> None:
+        self.name, self.weight, self.dim = name, 1.0, 0
+        self.target = np.zeros(0)
+        """The efforts' target (na,) [N, N m]."""
+
+    def bind(self, form) -> None:
+        """Read the efforts' map of ``form.dynamics``."""
+        self.dynamics = form.dynamics
+        if self.dim != self.dynamics.na:
+            self.dim = self.dynamics.na
+            self.target = np.zeros(self.dim)
         self._b = np.zeros(self.dim)
 
     def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
-        """A = E, b = tau_target - e."""
+        """A = E, b = target - e."""
         self.dynamics.check_current(ctx, self.name)
-        np.subtract(ctx.extras[self.key], self.dynamics.effort_offset, out=self._b)
+        np.subtract(self.target, self.dynamics.effort_offset, out=self._b)
         return self.dynamics.effort_matrix, self._b
 
 
 class AccelerationTargetTask:
-    """``||a[indices] - target[indices]||^2`` with the target ``ctx.extras[key]`` (nv,)."""
+    """``||a[indices] - target||^2`` with the target :attr:`target` (len(indices),)
+    [m/s^2, rad/s^2]."""
 
-    def __init__(self, layout: VariableLayout, indices: np.ndarray, key: str, weight: float,
-                 name: str) -> None:
-        self.name, self.key, self.weight = name, key, weight
-        self._idx = np.asarray(indices, dtype=int)
-        self.dim = len(self._idx)
+    def __init__(self, indices: np.ndarray, name: str = "acceleration_target") -> None:
+        self.name, self.weight = name, 1.0
+        self.indices = np.asarray(indices, dtype=int)
+        self.dim = len(self.indices)
         self.fixed_matrix = True  # A only selects accelerations
+        self.target = np.zeros(self.dim)
+        """The selected accelerations' target [m/s^2, rad/s^2]."""
+
+    def bind(self, form) -> None:
+        """The selection rows for ``form.layout``."""
+        layout = form.layout
         self._a = np.zeros((self.dim, layout.size))
-        self._a[np.arange(self.dim), layout.slice("a").start + self._idx] = 1.0
+        self._a[np.arange(self.dim), layout.slice("a").start + self.indices] = 1.0
 
     def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
-        """A selects the accelerations; b is their reference."""
-        return self._a, ctx.extras[self.key][self._idx]
+        """A selects the accelerations; b is their target."""
+        return self._a, self.target
+
+
+class ToolAccelerationTask:
+    """``||J a + Jdot v - target||^2`` of the robot's task point along its task axes, with
+    the target :attr:`target` (k,) [m/s^2], world frame (``kin.task``)."""
+
+    def __init__(self, task_dim: int, name: str = "tool") -> None:
+        self.name, self.weight, self.dim = name, 1.0, task_dim
+        self.target = np.zeros(task_dim)
+        """The task point's desired acceleration (k,) [m/s^2], world frame."""
+
+    def bind(self, form) -> None:
+        """Buffers for ``form.layout``."""
+        self._acc = form.layout.slice("a")
+        self._a = np.zeros((self.dim, form.layout.size))
+        self._b = np.zeros(self.dim)
+
+    def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
+        """A = J on the accelerations, b = target - Jdot v."""
+        task = ctx.task
+        self._a[:, self._acc] = task.jacobian
+        np.subtract(self.target, task.bias_acceleration, out=self._b)
+        return self._a, self._b
 
 
 class SwingFootTask:
-    """``||J_c a + Jdot_c v - a_swing||^2`` for a swing foot (3 rows, world [m/s^2]); all
-    zeros while the foot stands (the QP keeps its dimensions). ``a_swing`` comes from
-    ``ctx.extras["swing_acceleration"]`` ({foot index: (3,)}, see :mod:`wbc.qp.stepping`)."""
+    """``||J_c a + Jdot_c v - target||^2`` for a swing foot (3 rows, world [m/s^2]); all
+    zeros while the foot stands or has no :attr:`target` (the QP keeps its dimensions)."""
 
-    def __init__(self, layout: VariableLayout, contact: PointContact, weight: float) -> None:
-        self.contact, self.weight, self.dim = contact, weight, 3
-        self.name = f"swing[{contact.frame}]"
-        self._acc = layout.slice("a")
-        self._a = np.zeros((3, layout.size))
+    def __init__(self, contact: Contact) -> None:
+        self.contact, self.weight, self.dim = contact, 1.0, 3
+        self.name = f"swing[{contact.name}]"
+        self.target: np.ndarray | None = None
+        """The swing foot's desired acceleration (3,) [m/s^2, world], or None."""
+
+    def bind(self, form) -> None:
+        """Buffers for ``form.layout``."""
+        self._acc = form.layout.slice("a")
+        self._a = np.zeros((3, form.layout.size))
         self._b = np.zeros(3)
 
     def residual(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
-        """A = J_c on the accelerations and b = a_swing - Jdot_c v in swing; zeros in stance."""
-        target = ctx.extras.get("swing_acceleration", {}).get(self.contact.index)
+        """A = J_c on the accelerations and b = target - Jdot_c v in swing; zeros in stance."""
+        target = self.target
         if self.contact.active or target is None:
             self._a.fill(0.0)
             self._b.fill(0.0)

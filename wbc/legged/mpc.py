@@ -29,7 +29,7 @@ the predicted states are affine in the stacked forces, X = Gamma U + x_free, and
 where U_nom shares the body's weight equally among each step's stance feet (so that
 standing at the reference, the plan is exactly the static split). The contact schedule
 and the foot positions over the horizon are inputs: the gait layer
-knows them (:mod:`wbc.qp.force_plan` builds them for ``qp_wbc``).
+knows them (:mod:`wbc.legged.force_plan` builds them).
 """
 
 from __future__ import annotations

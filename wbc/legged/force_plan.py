@@ -1,6 +1,6 @@
 """The stance forces of a walking ``qp_wbc`` planned by the convex MPC.
 
-:class:`ForcePlanner` runs :class:`~wbc.mpc.ConvexMPC` every ``step`` seconds, and at once
+:class:`ForcePlanner` runs :class:`~wbc.legged.mpc.ConvexMPC` every ``step`` seconds, and at once
 when the set of stance feet changes, on the controller's model:
 
 * the body is the whole robot: its total mass, its centroidal inertia (world axes) and its
@@ -12,7 +12,7 @@ when the set of stance feet changes, on the controller's model:
   gait's drift along x, the trunk sway), carried by the CoM at its current offset from the
   trunk;
 * the schedule and the foot positions over the horizon come from the gait
-  (:meth:`~wbc.qp.stepping.Stepper.horizon`, whose first step is the current stance);
+  (:meth:`~wbc.legged.stepping.Stepper.horizon`, whose first step is the current stance);
 * an extra wrench on the body (from the trunk's L1 loop) enters the prediction as a known
   constant wrench.
 
@@ -32,9 +32,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from wbc.mpc import ConvexMPC, MPCPlan, MPCSettings
-from wbc.qp.contacts import PointContact
-from wbc.qp.stepping import Stepper
+from wbc.legged.mpc import ConvexMPC, MPCPlan, MPCSettings
+from wbc.legged.stepping import Stepper
 
 if TYPE_CHECKING:
     from robots.kinematics import Kinematics
@@ -52,16 +51,17 @@ class ForcePlanner:
     Args:
         settings: ``[gait.mpc]``.
         model: the controller's Pinocchio model (free-flyer root).
-        contacts: the QP's point contacts, in the stepper's foot order.
+        feet: number of feet nf (the stepper's foot order).
+        pyramid: a stance foot's friction pyramid, ``pyramid @ f <= 0`` (rows, 3) [-].
+        stance_bounds: (lower, upper) of a stance foot's force (3,) [N].
         stepper: the gait state of the run.
     """
 
-    def __init__(self, settings: MPCSettings, model: pin.Model,
-                 contacts: list[PointContact], stepper: Stepper) -> None:
-        first = contacts[0]
-        self.settings, self.model, self.contacts, self.stepper = (settings, model, contacts,
-                                                                   stepper)
-        self.mpc = ConvexMPC(settings, len(contacts), first.pyramid, first.stance_bounds)
+    def __init__(self, settings: MPCSettings, model: pin.Model, feet: int,
+                 pyramid: np.ndarray, stance_bounds: tuple[np.ndarray, np.ndarray],
+                 stepper: Stepper) -> None:
+        self.settings, self.model, self.feet, self.stepper = settings, model, feet, stepper
+        self.mpc = ConvexMPC(settings, feet, pyramid, stance_bounds)
         self._data = model.createData()
         self._plan: MPCPlan | None = None
         self._plan_time = -np.inf
@@ -79,12 +79,14 @@ class ForcePlanner:
         """The plan in use."""
         return self._plan
 
-    def forces(self, kin: Kinematics, t: float, trunk_reference: TrunkReference,
+    def forces(self, kin: Kinematics, t: float, stance_now: np.ndarray,
+               trunk_reference: TrunkReference,
                wrench: np.ndarray | None = None) -> np.ndarray | None:
-        """This tick's force reference (3 nc,) [N, world] for the active contacts (zero
-        for the others), or None when no plan fits the current stance."""
+        """This tick's force reference (3 nf,) [N, world] for the stance feet
+        ``stance_now`` (nf,) bool (zero for the others), or None when no plan fits the
+        current stance."""
         self.last_solve_time_s = 0.0
-        stance = tuple(bool(c.active) for c in self.contacts)
+        stance = tuple(bool(s) for s in stance_now)
         due = (self._plan is None or stance != self._plan_stance
                or t - self._plan_time >= self.settings.step - 1e-9)
         if due and t >= self._retry_time - 1e-9:
@@ -96,10 +98,10 @@ class ForcePlanner:
                     self.settings.horizon - 1)
         if t - self._plan_time >= self.settings.horizon * self.settings.step:
             return None  # the plan has run out
-        out = np.zeros(3 * len(self.contacts))
-        for c in self.contacts:
-            if c.active and plan.stance[index, c.index]:
-                out[3 * c.index:3 * c.index + 3] = plan.forces[index, c.index]
+        out = np.zeros(3 * self.feet)
+        for i, down in enumerate(stance):
+            if down and plan.stance[index, i]:
+                out[3 * i:3 * i + 3] = plan.forces[index, i]
         return out
 
     def _replan(self, kin: Kinematics, t: float, trunk_reference: TrunkReference,

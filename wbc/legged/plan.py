@@ -1,0 +1,131 @@
+"""The legged layer's tick: state in, a typed :class:`LeggedPlan` out.
+
+:class:`LeggedController` owns everything a legged robot needs beyond the whole-body QP:
+the gait's stepper (stance set, swing trajectories, footholds), the trunk reference and its
+PD or L1 loop, and the force planner (the convex MPC). Each tick it reads the controller
+model's kinematics and returns what the whole-body QP must realize:
+
+    state -> kinematics -> tool L1 -> **legged plan** -> whole-body QP -> efforts
+
+The whole-body QP consumes the plan (switches its contacts to ``stance``, tracks the swing
+accelerations and the trunk's, regularizes the forces towards ``force_reference``) and
+knows nothing of gaits; after the solve, :meth:`LeggedController.observe` tells the trunk's
+L1 loop the accelerations the solution commits to (no wind-up).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.legged.force_plan import ForcePlanner
+from wbc.legged.stepping import GaitPlan, Stepper
+from wbc.legged.trunk import TrunkSway, TrunkTracker, trunk_acceleration, trunk_pose
+from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
+
+
+@dataclass(slots=True)
+class LeggedPlan:
+    """What the legged layer asks of the whole-body QP at one tick.
+
+    Attributes:
+        stance: which feet are on the ground (nf,) bool, in the robot's foot order.
+        swing_acceleration: {foot index: desired foot acceleration (3,) [m/s^2, world]}
+            for the swing feet.
+        trunk_acceleration: desired free-flyer acceleration (6,), base frame, Pinocchio's
+            (linear, angular) spatial convention [m/s^2, rad/s^2].
+        force_reference: planned stance forces (3 nf,) [N, world] (zero for swing feet),
+            or None when no plan fits the stance (the QP then splits the trunk's wrench).
+        trunk_pose: the measured world pose of the trunk this tick.
+    """
+
+    stance: np.ndarray
+    swing_acceleration: dict[int, np.ndarray]
+    trunk_acceleration: np.ndarray
+    force_reference: np.ndarray | None
+    trunk_pose: pin.SE3
+
+
+@dataclass(frozen=True)
+class ForceCone:
+    """A stance foot's force limits as the force planner sees them.
+
+    Attributes:
+        pyramid: ``pyramid @ f <= 0`` (rows, 3) [-], world frame.
+        lower, upper: bounds of the force (3,) in stance [N].
+    """
+
+    pyramid: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+class LeggedController:
+    """The per-tick legged layer of one run (see the module docstring).
+
+    Args:
+        model: the controller's Pinocchio model (free-flyer root).
+        feet: the contact frames, in the gait's foot order (FL, FR, RL, RR).
+        gait: how the feet step (None or a stand: every foot down).
+        sway: the trunk's sway about its start pose.
+        trunk_kp, trunk_kd: the trunk PD [1/s^2, 1/s].
+        trunk_loop: the trunk's L1 loop (``adaptive`` true), or None for the PD.
+        control_period: dt [s] (the loop's discretization).
+        cone: a stance foot's force limits (for the force planner).
+    """
+
+    def __init__(self, model: pin.Model, feet: tuple[str, ...], gait: GaitPlan | None,
+                 sway: TrunkSway, trunk_kp: float, trunk_kd: float,
+                 trunk_loop: TrunkLoopGains | None, control_period: float,
+                 cone: ForceCone) -> None:
+        self.model, self.feet = model, tuple(feet)
+        self.gait = gait if gait is not None and gait.walking else None
+        self.sway, self.trunk_kp, self.trunk_kd = sway, trunk_kp, trunk_kd
+        self.trunk_loop = trunk_loop if trunk_loop is not None and trunk_loop.adaptive else None
+        self.control_period = float(control_period)
+        self.stepper = Stepper(self.gait, self.feet) if self.gait is not None and feet \
+            else None
+        planned = self.gait is not None and self.gait.mpc.enabled
+        self.force_planner = (ForcePlanner(self.gait.mpc, model, len(self.feet), cone.pyramid,
+                                           (cone.lower, cone.upper), self.stepper)
+                              if planned and self.stepper is not None else None)
+        self.tracker: TrunkTracker | None = None
+        """The trunk reference and its PD of the current run (built at its first tick)."""
+        self.trunk_l1: TrunkL1 | None = None
+        """The trunk's L1 loop of the current run (built at its first tick)."""
+        self._pose: pin.SE3 | None = None
+
+    def plan(self, kin, mass_matrix: np.ndarray) -> LeggedPlan:
+        """This tick's plan from the controller model's kinematics ``kin`` (at the measured
+        q, v, t) and its mass matrix (the trunk loop's inertias, on the first tick)."""
+        q, v, t = kin.q, kin.v, kin.t
+        pose = self._pose = trunk_pose(q)
+        if self.tracker is None:  # the run's first tick: the start pose is the reference
+            if self.trunk_loop is not None:  # composite inertias along z, roll, pitch
+                self.trunk_l1 = TrunkL1(np.diag(mass_matrix)[2:5], self.trunk_kp,
+                                        self.trunk_kd, self.trunk_loop, self.control_period)
+            drift = self.stepper.trunk_drift if self.stepper is not None else None
+            self.tracker = TrunkTracker(pose, self.sway, self.trunk_kp, self.trunk_kd, drift,
+                                        self.trunk_l1)
+        if self.stepper is not None:
+            stance, swing = self.stepper.update(kin, t, q[:2], (pose.rotation @ v[:3])[:2])
+        else:
+            stance, swing = np.ones(len(self.feet), dtype=bool), {}
+        trunk = self.tracker.acceleration(pose, v, t)
+        forces = None
+        if self.force_planner is not None:  # the MPC's forces of this step
+            wrench = None
+            if self.trunk_l1 is not None:  # the loop's command, as a wrench on the body
+                u = self.trunk_l1.wrench
+                wrench = -np.array([0.0, 0.0, u[0], u[1], u[2], 0.0])
+            forces = self.force_planner.forces(kin, t, stance, self.tracker.reference, wrench)
+        return LeggedPlan(stance=np.asarray(stance, bool), swing_acceleration=swing,
+                          trunk_acceleration=trunk, force_reference=forces, trunk_pose=pose)
+
+    def observe(self, v: np.ndarray, a: np.ndarray) -> None:
+        """Tell the trunk's L1 loop the generalized accelerations ``a`` the whole-body
+        solution commits to at this tick's velocity ``v`` (no wind-up)."""
+        if self.trunk_l1 is not None and self._pose is not None and np.isfinite(a).all():
+            self.trunk_l1.observe(trunk_acceleration(self._pose.rotation, v, a))

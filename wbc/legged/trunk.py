@@ -1,0 +1,161 @@
+"""The trunk of a legged robot: its reference (start pose, the gait's drift, a sway) and the
+trunk PD that tracks it, as accelerations of the free-flyer rows.
+
+Conventions: the free flyer's velocity v[:6] is Pinocchio's (linear, angular) in the base
+frame; world frame z up. The reference is the start pose, moved along world x by the gait's
+drift and swayed about it by :class:`TrunkSway`. :class:`TrunkTracker` computes the trunk
+rows of the whole-body QP's posture reference: a PD on position and orientation towards
+the reference, with its feed-forward, in the base frame (spatial accelerations, i.e. the
+classical acceleration minus omega x v).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.legged.trunk_loop import TrunkL1
+from wbc.task_space import Reference
+
+
+@dataclass(frozen=True)
+class TrunkSway:
+    """Trunk reference about its start pose: z0 + h sin(w t), roll/pitch = A sin(w t).
+
+    Attributes:
+        height_amplitude: h [m]. roll_amplitude_deg, pitch_amplitude_deg: [deg].
+        frequency: w / 2 pi [Hz].
+    """
+
+    height_amplitude: float = 0.0
+    roll_amplitude_deg: float = 0.0
+    pitch_amplitude_deg: float = 0.0
+    frequency: float = 0.0
+
+    @property
+    def still(self) -> bool:
+        """True when the reference is the start pose at every instant."""
+        return self.frequency == 0.0 or not (self.height_amplitude or self.roll_amplitude_deg
+                                             or self.pitch_amplitude_deg)
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(dz, ddz, dddz) [m, m/s, m/s^2] and (roll, pitch, their rates, accels) [rad]."""
+        if self.still:
+            return _STILL
+        w = 2.0 * math.pi * self.frequency
+        s, c = math.sin(w * t), math.cos(w * t)
+        height = self.height_amplitude * np.array([s, w * c, -w * w * s])
+        angles = np.radians([self.roll_amplitude_deg, self.pitch_amplitude_deg])
+        return height, angles * s, angles * (w * c), angles * (-w * w * s)
+
+
+_STILL = (np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2))
+for _array in _STILL:
+    _array.setflags(write=False)
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+
+Drift = Callable[[float], tuple[float, float]]
+"""t [s] -> the trunk reference's displacement [m] and velocity [m/s] along world x."""
+
+
+def _no_drift(t: float) -> tuple[float, float]:
+    return 0.0, 0.0
+
+
+class TrunkTracker:
+    """The trunk reference of a run and the trunk PD (or L1 loop) that tracks it.
+
+    Args:
+        start: the trunk's world pose at the run's first tick.
+        sway: the sway about the start pose.
+        kp, kd: trunk PD gains [1/s^2, 1/s] (position and orientation alike).
+        drift: the gait's drift along world x (none when standing).
+        loop: the trunk's L1 loop on (z, roll, pitch), or None for the PD alone.
+    """
+
+    def __init__(self, start: pin.SE3, sway: TrunkSway, kp: float, kd: float,
+                 drift: Drift | None = None, loop: TrunkL1 | None = None) -> None:
+        self.start, self.sway, self.kp, self.kd = start, sway, float(kp), float(kd)
+        self.start_rpy = pin.rpy.matrixToRpy(start.rotation)
+        self.drift = drift or _no_drift
+        self.loop = loop
+
+    def path(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                      np.ndarray, np.ndarray]:
+        """The reference at time t: the sway's (height, angles, rates, accels)
+        (:meth:`TrunkSway.at`) and the trunk's position [m] and velocity [m/s] (world):
+        its start plus the gait's drift along x and the sway's height."""
+        height, angles, rates, accels = self.sway.at(t)
+        drift, drift_rate = self.drift(t)
+        position = self.start.translation + np.array([drift, 0.0, height[0]])
+        return height, angles, rates, accels, position, np.array([drift_rate, 0.0, height[1]])
+
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The reference at time t for a force planner: (roll, pitch, yaw) [rad], their
+        rates [rad/s], position [m] and velocity [m/s], world frame."""
+        _, angles, rates, _, position, velocity = self.path(t)
+        rpy = self.start_rpy + np.array([angles[0], angles[1], 0.0])
+        return rpy, np.array([rates[0], rates[1], 0.0]), position, velocity
+
+    def acceleration(self, pose: pin.SE3, v: np.ndarray, t: float) -> np.ndarray:
+        """The trunk rows (6,) of the posture reference at the measured ``pose`` and free-flyer
+        velocity ``v[:6]``: spatial accelerations in the base frame [m/s^2, rad/s^2]. With a
+        loop, height, roll and pitch come from it (its wrench is updated)."""
+        height, angles, rates, accels, p_ref, v_ref = self.path(t)
+        start, still = self.start, self.sway.still
+        rot_ref = (start.rotation if still
+                   else start.rotation @ pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0))
+        rot = pose.rotation
+        v_lin, omega = v[:3], v[3:6]
+        acc_world = (self.kp * (p_ref - pose.translation) + self.kd * (v_ref - rot @ v_lin)
+                     + np.array([0.0, 0.0, height[2]]))
+        omega_ref = _ZERO3 if still else start.rotation @ np.array([rates[0], rates[1], 0.0])
+        alpha_ref = _ZERO3 if still else start.rotation @ np.array([accels[0], accels[1], 0.0])
+        w, u = omega, v_lin  # classical -> spatial: subtract omega x v (no np.cross: slow)
+        coriolis = np.array([w[1] * u[2] - w[2] * u[1], w[2] * u[0] - w[0] * u[2],
+                             w[0] * u[1] - w[1] * u[0]])
+        if self.loop is not None:  # height, roll and pitch from the L1 loop
+            reference = Reference(
+                np.array([start.translation[2] + height[0], self.start_rpy[0] + angles[0],
+                          self.start_rpy[1] + angles[1]]),
+                np.array([height[1], rates[0], rates[1]]))
+            loop = self.loop.acceleration(trunk_state(pose, v), reference)
+            acc_world[2] = loop[0] + height[2]
+        a = np.empty(6)
+        a[:3] = rot.T @ acc_world - coriolis
+        a[3:6] = (self.kp * pin.log3(rot.T @ rot_ref) + self.kd * (rot.T @ omega_ref - omega)
+                  + rot.T @ alpha_ref)
+        if self.loop is not None:
+            a[3:5] = loop[1:] + (rot.T @ alpha_ref)[:2]
+        return a
+
+
+def trunk_state(pose: pin.SE3, v: np.ndarray) -> np.ndarray:
+    """[z, zdot, roll, roll rate, pitch, pitch rate] of a free-flyer trunk: world height and
+    vertical speed [m, m/s], roll and pitch [rad] and the world angular velocity about x and
+    y [rad/s] (the roll and pitch rates for small tilts)."""
+    rot = pose.rotation
+    velocity, omega = rot @ v[:3], rot @ v[3:6]
+    rpy = pin.rpy.matrixToRpy(rot)
+    return np.array([pose.translation[2], velocity[2], rpy[0], omega[0], rpy[1], omega[1]])
+
+
+def trunk_acceleration(rot: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(z, roll, pitch) accelerations of the trunk (world_R_base ``rot``) for generalized
+    accelerations ``a``: the world vertical (classical) acceleration [m/s^2] and the
+    base-frame angular accelerations about x and y [rad/s^2]."""
+    omega, lin = v[3:6], v[:3]
+    classical = a[:3] + np.array([omega[1] * lin[2] - omega[2] * lin[1],
+                                  omega[2] * lin[0] - omega[0] * lin[2],
+                                  omega[0] * lin[1] - omega[1] * lin[0]])
+    return np.array([(rot @ classical)[2], a[3], a[4]])
+
+
+def trunk_pose(q: np.ndarray) -> pin.SE3:
+    """World pose of a free-flyer root from q[:7] (xyz, quaternion xyzw)."""
+    return pin.XYZQUATToSE3(q[:7])

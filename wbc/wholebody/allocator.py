@@ -1,0 +1,366 @@
+"""``qp_wbc``: the whole-body QP with contacts that realizes the L1-augmented tool command.
+
+Decision x = [a (nv); f (3 nc)], forces world frame [N]; the efforts are the actuated rows
+of the equations of motion, tau(x) = S (M a + h - sum_c J_c^T f_c)
+(:class:`~wbc.wholebody.terms.EquationsOfMotion`). Problem::
+
+    min   w_tool ||J a + Jdot v - a_des||^2 + w_trunk ||a_base - a_ref,base||^2
+          + w_post ||a_joints - a_ref,joints||^2 + sum_c w_f ||f_c - f_ref,c||^2
+          + w_tau ||tau(x) - tau_ref||^2
+    s.t.  unactuated rows of M(q) a + h(q, v) = sum_c J_c^T f_c   (the free flyer's 6)
+          J_c a + Jdot_c v = 0              for every stance foot c
+          |f_x|, |f_y| <= mu/sqrt(2) f_z,   f_min <= f_z <= f_max  (swing feet: f = 0)
+          -limit <= tau(x) <= limit,        joint limits as acceleration bounds
+
+with the controller's model (its expected object mass). It is the QP on
+[a; tau; f] with the full dynamics as equality, with tau eliminated: the same optimum on a
+third fewer variables and half the equality rows (the solve costs about two thirds). The
+formulation is a :class:`~wbc.wholebody.formulation.WholeBodyFormulation`: its contacts
+are :class:`~wbc.wholebody.contacts.PointContact` objects, its tasks are added by name
+(``tool``, ``trunk``, ``posture``, ``effort``, one ``swing[foot]`` per foot when walking),
+and a user adds more with :meth:`WholeBodyAllocator.add_task` and
+:meth:`WholeBodyAllocator.add_contact`. Every term has fixed dimensions.
+
+**The tick.** state -> kinematics -> tool L1 -> legged plan
+(:class:`~wbc.legged.plan.LeggedController`: stance, swing targets, the trunk's
+acceleration, the planned forces) -> this QP -> efforts. The QP knows nothing of gaits: it
+switches its contacts to the plan's stance and writes the plan's targets into its tasks.
+
+**The tool sees exactly the paper's mapping.** The command F becomes the tool
+acceleration the paper's tau = J^T F would give the manipulator (the joints that carry
+the tool: rail + arm, or the arm on a legged trunk) with the rest of the robot held::
+
+    a_des = J_m M_mm^-1 (J_m^T F - h_m) + Jdot v
+
+(M_mm, h_m, J_m: the manipulator's rows and columns). On a fixed or rail base this is
+exactly J M^-1 (J^T F - h) + Jdot v. The trunk and posture targets are made consistent
+with it: a PD reference a_post (trunk pose, joint posture) is projected onto
+{a : J_c a = -Jdot_c v, J a = a_des - Jdot v} in the metric of the task weights
+(a_ref = a_post + W^-1 A^T (A W^-1 A^T)^-1 (b - A a_post), W = trunk_weight on the
+free-flyer rows and posture_weight elsewhere, so the arm rather than the trunk reaches), and the
+force reference is the least-norm split of the trunk's wrench over the stance feet, and
+tau_ref = tau(a_ref, f_ref). So x_ref = (a_ref, f_ref) zeroes every task (tau_ref's
+included) and meets every equality: with no bound
+active it IS the QP's solution, and the tool acceleration equals a_des exactly (a test).
+When a bound binds, the weights decide the compromise.
+
+**No wind-up.** ``applied_force`` is the F whose paper mapping gives the tool acceleration
+the solution commits to, F = (J_m M_mm^-1 J_m^T)^-1 (J a + Jdot v - Jdot v + J_m M_mm^-1 h_m);
+it equals the command when nothing binds.
+
+**Failure.** If the QP fails (status, NaN, exception, violation), the allocator applies
+tau_ref clipped to the limits -- the consistent reference, whose contact forces hold the
+stance -- never plain J^T F; each such tick is logged and counted.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from robots.kinematics import TaskKinematics
+from robots.linalg import least_squares, spd_solve
+from robots.robot import Robot
+from wbc.allocation import AllocationResult
+from wbc.legged.plan import ForceCone, LeggedController, LeggedPlan
+from wbc.legged.stepping import GaitPlan
+from wbc.legged.trunk import TrunkSway
+from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
+from wbc.qp.allocators import QPAllocator
+from wbc.qp.problem import TickContext
+from wbc.qp.solvers import DEFAULT_SOLVER, SolveResult
+from wbc.wholebody.contacts import Contact, PointContact
+from wbc.wholebody.formulation import WholeBodyFormulation
+from wbc.wholebody.terms import (
+    AccelerationTargetTask,
+    EffortTargetTask,
+    SwingFootTask,
+    ToolAccelerationTask,
+    WholeBodyGains,
+)
+
+logger = logging.getLogger(__name__)
+
+LEG_PROJECTION_WEIGHT = 1e-2
+"""Weight of a leg joint's posture target in the projection (arm joints: 1, trunk rows:
+trunk_weight / posture_weight)."""
+
+
+class WholeBodyAllocator(QPAllocator):
+    """``qp_wbc`` (see the module docstring).
+
+    Args:
+        effort_limit: |tau| per actuated joint [N, N m]; None for the model's limits.
+        solver: QP backend name.
+        gains: weights and gains (:class:`WholeBodyGains`).
+        trunk: trunk reference (:class:`~wbc.legged.trunk.TrunkSway`) for floating-base
+            robots.
+        gait: how the feet step (:class:`~wbc.legged.stepping.GaitPlan`; None or
+            ``"stand"`` keeps every foot down).
+        trunk_loop: the trunk task's L1 loop (:class:`~wbc.legged.trunk_loop.TrunkLoopGains`
+            with ``adaptive`` true), or None for the trunk PD.
+        control_period: dt [s] (the trunk loop's discretization).
+        joint_limit_horizon: T [s] of the joint-limit acceleration bounds.
+    """
+
+    name = "qp_wbc"
+
+    def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
+                 solver: str = DEFAULT_SOLVER, gains: WholeBodyGains | None = None,
+                 trunk: TrunkSway | None = None, gait: GaitPlan | None = None,
+                 trunk_loop: TrunkLoopGains | None = None, control_period: float = 1e-3,
+                 joint_limit_horizon: float = 0.05, feasibility_tol: float = 1e-4) -> None:
+        super().__init__(effort_limit, solver, None, feasibility_tol)
+        self.gains = gains or WholeBodyGains()
+        self.trunk = trunk or TrunkSway()
+        self.gait = gait if gait is not None and gait.walking else None
+        self.trunk_loop = trunk_loop if trunk_loop is not None and trunk_loop.adaptive else None
+        self.control_period = float(control_period)
+        self.joint_limit_horizon = float(joint_limit_horizon)
+        self.legged: LeggedController | None = None
+        """The legged layer of the current run (floating-base robots with feet)."""
+        self._user_tasks: dict[str, tuple[Any, float | np.ndarray]] = {}
+        self._user_contacts: dict[str, Contact] = {}
+
+    # -- the user's additions -------------------------------------------------------------
+
+    def add_task(self, name: str, task: Any, weight: float | np.ndarray = 1.0) -> Any:
+        """Add a task of your own to this and every later run's QP (see
+        :class:`~wbc.wholebody.formulation.WholeBodyFormulation`); returns it. Its target is
+        its own attribute: set it between ticks, or in the task's ``residual``."""
+        if name in self._user_tasks:
+            raise ValueError(f"qp_wbc has a task named {name!r} already")
+        if self._form is not None:
+            self._form.add_task(name, task, weight)
+        self._user_tasks[name] = (task, weight)
+        return task
+
+    def add_contact(self, name: str, contact: Contact) -> Contact:
+        """Add a contact of your own (any :class:`~wbc.wholebody.contacts.Contact`) to this
+        and every later run's QP; returns it. Its forces are regularized towards
+        ``contact.target`` and enter the least-norm split of the trunk's wrench."""
+        if name in self._user_contacts:
+            raise ValueError(f"qp_wbc has a contact named {name!r} already")
+        if self._form is not None:
+            self._form.add_contact(name, contact)
+            self._index_contacts()
+        self._user_contacts[name] = contact
+        return contact
+
+    @property
+    def contacts(self) -> tuple[Contact, ...]:
+        """The current run's contacts (the robot's feet first, in its order)."""
+        return self._form.contacts if self._form is not None else ()
+
+    @property
+    def stepper(self):
+        """The gait's stepper of the current run, or None (standing)."""
+        return self.legged.stepper if self.legged is not None else None
+
+    @property
+    def force_planner(self):
+        """The force MPC of the current run, or None."""
+        return self.legged.force_planner if self.legged is not None else None
+
+    @property
+    def trunk_l1(self) -> TrunkL1 | None:
+        """The trunk task's L1 loop of the current run (built at its first tick)."""
+        return self.legged.trunk_l1 if self.legged is not None else None
+
+    # -- structure --------------------------------------------------------------------
+
+    def formulation(self, robot: Robot) -> WholeBodyFormulation:
+        """Contacts at the robot's feet; tool/trunk/posture/effort (and swing) tasks; the
+        user's tasks and contacts; the legged layer of the run."""
+        g = self.gains
+        nv = robot.model.nv
+        if not np.array_equal(self.selection, np.eye(nv)[robot.actuated]):
+            raise ValueError("qp_wbc takes the robot's own actuation (S picks the actuated "
+                             "joints): its efforts are rows of the equations of motion")
+        planned = self.gait is not None and self.gait.mpc.enabled and robot.floating_base
+        force_weight = self.gait.mpc.tracking_weight if planned else g.force_weight
+        form = WholeBodyFormulation(robot, self.limit, self.joint_limit_horizon)
+        feet = [form.add_contact(frame, PointContact(frame, g.friction, g.min_normal_force,
+                                                     g.max_normal_force, force_weight))
+                for frame in robot.contact_frames]
+        self.feet = feet
+        self.tool_task = form.add_task("tool", ToolAccelerationTask(robot.task_dim),
+                                       g.tool_weight)
+        base = np.arange(6) if robot.floating_base else np.zeros(0, dtype=int)
+        self.trunk_task = (form.add_task("trunk", AccelerationTargetTask(base), g.trunk_weight)
+                           if base.size else None)
+        self.posture_task = form.add_task("posture", AccelerationTargetTask(robot.actuated),
+                                          g.posture_weight)
+        self.effort_task = form.add_task("effort", EffortTargetTask(), g.effort_weight)
+        self.legged = None
+        if robot.floating_base and feet:
+            first = feet[0]
+            lower, upper = first.stance_bounds
+            self.legged = LeggedController(
+                robot.model, tuple(robot.contact_frames), self.gait, self.trunk, g.trunk_kp,
+                g.trunk_kd, self.trunk_loop, self.control_period,
+                ForceCone(first.pyramid, lower, upper))
+        self.swing_tasks = []
+        if self.stepper is not None:
+            self.swing_tasks = [form.add_task(f"swing[{c.name}]", SwingFootTask(c),
+                                              g.swing_weight) for c in feet]
+        for name, contact in self._user_contacts.items():
+            form.add_contact(name, contact)
+        for name, (task, weight) in self._user_tasks.items():
+            form.add_task(name, task, weight)
+        # the projection onto the tool and contact constraints is weighted like the tasks,
+        # so the trunk keeps its reference and the arm does the reaching; a leg's joints
+        # follow from its foot and the trunk (3 joints, 3 foot coordinates), so their
+        # posture targets get a hundredth of the weight: they never pull the trunk
+        weight = np.ones(nv)
+        weight[base] = g.trunk_weight / max(g.posture_weight, 1e-12)
+        if robot.floating_base:
+            legs = np.setdiff1d(robot.actuated, robot.manipulator)
+            weight[legs] = LEG_PROJECTION_WEIGHT
+        self._projection_inverse_weight = 1.0 / weight
+        self._q_nominal: np.ndarray | None = None
+        self._last_tau: np.ndarray | None = None
+        self._a_ref: np.ndarray | None = None
+        self._tau_ref: np.ndarray | None = None
+        self._form = form
+        self._index_contacts()
+        return form
+
+    def _index_contacts(self) -> None:
+        """The entries of x each contact's forces occupy, relative to block ``"f"``."""
+        form = self._form
+        start = form.layout.slice("f").start
+        self._force_rows = [(c, slice(c.force_slice.start - start, c.force_slice.stop - start))
+                            for c in form.contacts]
+        self._force_size = form.layout.slice("f").stop - start
+
+    @property
+    def dynamics(self):
+        """The equations of motion of the current run's QP (updated every tick)."""
+        return self._form.dynamics
+
+    def efforts(self, x: np.ndarray) -> np.ndarray:
+        """tau = S (M a + h - J_c^T f) at this tick for the decision x = [a; f] (na,)."""
+        return self._form.dynamics.efforts(x)
+
+    # -- per tick -------------------------------------------------------------------
+
+    def prepare(self, ctx: TickContext) -> None:
+        """M, h; a_des (paper mapping); the legged plan; the consistent references a_ref,
+        f_ref, tau_ref, written into the tasks' and the contacts' targets."""
+        kin, task, robot = ctx.kin, ctx.task, ctx.robot
+        m = ctx.mass_matrix = kin.mass_matrix()
+        if self._q_nominal is None:
+            self._q_nominal = kin.q.copy()
+        h = ctx.nonlinear_effects = kin.nonlinear_effects()
+        cols = robot.manipulator_rows
+        j_m = task.jacobian[:, cols]
+        m_mm = m[cols, cols] if isinstance(cols, slice) else m[np.ix_(cols, cols)]
+        minv_jt = spd_solve(m_mm, np.column_stack([j_m.T, h[cols]]))
+        self._inv_lambda = j_m.dot(minv_jt[:, :-1])
+        self._drift = j_m.dot(minv_jt[:, -1])
+        a_des = self._inv_lambda.dot(ctx.force) - self._drift + task.bias_acceleration
+        self.tool_task.target[:] = a_des
+
+        plan = self.legged.plan(kin, m) if self.legged is not None else None
+        self.plan: LeggedPlan | None = plan
+        """The legged plan of the latest tick (None without a legged layer)."""
+        if plan is not None:
+            for contact, down in zip(self.feet, plan.stance, strict=True):
+                contact.active = bool(down)
+            for swing in self.swing_tasks:
+                swing.target = plan.swing_acceleration.get(swing.contact.index)
+        a_post = self._posture_acceleration(kin, plan)
+        contacts = self._form.contacts
+        active = [c for c in contacts if c.active]
+        swinging = [s for s in self.swing_tasks if s.target is not None]
+        rows = ([c.jacobian(kin) for c in active]
+                + [kin.jacobian(s.contact.frame) for s in swinging] + [task.jacobian])
+        rhs = ([-c.bias(kin) for c in active]
+               + [s.target - kin.bias_acceleration(s.contact.frame) for s in swinging]
+               + [a_des - task.bias_acceleration])
+        a_mat, b_vec = np.vstack(rows), np.concatenate(rhs)
+        winv_at = self._projection_inverse_weight[:, None] * a_mat.T
+        a_ref = a_post + winv_at.dot(spd_solve(a_mat.dot(winv_at), b_vec - a_mat.dot(a_post)))
+        self._a_ref = a_ref
+        if self.trunk_task is not None:
+            self.trunk_task.target[:] = a_ref[self.trunk_task.indices]
+        self.posture_task.target[:] = a_ref[self.posture_task.indices]
+        dynamics = self._form.dynamics
+        dynamics.update(ctx)  # M, h and the contact Jacobians of this tick
+        f_ref = plan.force_reference if plan is not None else None
+        if f_ref is not None and self._force_size != f_ref.shape[0]:  # a user's contacts
+            f_ref = np.concatenate([f_ref, np.zeros(self._force_size - f_ref.shape[0])])
+        if f_ref is None:
+            f_ref = self._least_norm_forces(m, h, a_ref)
+        for contact, rows in self._force_rows:
+            contact.target[:] = f_ref[rows]
+        # tau_ref: the actuated rows of the dynamics at (a_ref, f_ref)
+        self._tau_ref = dynamics.efforts(np.concatenate([a_ref, f_ref]))
+        self.effort_task.target[:] = self._tau_ref
+
+    @property
+    def references(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(a_ref (nv,), tau_ref (na,)) of the latest tick: the consistent reference."""
+        return self._a_ref, self._tau_ref
+
+    def _least_norm_forces(self, m: np.ndarray, h: np.ndarray,
+                           a_ref: np.ndarray) -> np.ndarray:
+        """The least-norm stance forces that carry the trunk rows of M a_ref + h.
+
+        The trunk rows of the equations of motion already hold -J_c,base^T of every
+        contact (:class:`~wbc.wholebody.terms.EquationsOfMotion`, updated for this tick);
+        an inactive contact's columns are zeroed, which leaves its forces at zero."""
+        dynamics = self._form.dynamics
+        active = [c.active for c, _ in self._force_rows]
+        if not any(active) or not self.robot.floating_base:
+            return np.zeros(self._force_size)
+        wrench = m[:6].dot(a_ref) + h[:6]
+        carried = dynamics.matrix[:6, dynamics.force_columns]  # -J_c,base^T
+        if not all(active):
+            carried = carried * np.concatenate([np.full(c.force_dim, float(c.active))
+                                                for c, _ in self._force_rows])
+        return -least_squares(carried, wrench)
+
+    def _posture_acceleration(self, kin, plan: LeggedPlan | None) -> np.ndarray:
+        """PD accelerations towards the start posture (nv,), with the legged plan's trunk
+        rows on a floating base."""
+        g = self.gains
+        assert self._q_nominal is not None
+        dq = pin.difference(kin.robot.model, kin.q, self._q_nominal)
+        a = g.posture_kp * dq - g.posture_kd * kin.v
+        if plan is not None:
+            a[:6] = plan.trunk_acceleration
+        return a
+
+    # -- results ----------------------------------------------------------------------
+
+    def applied_force(self, kin: TaskKinematics, generalized: np.ndarray,
+                      result: SolveResult | None, fallback: bool) -> np.ndarray:
+        """The F whose paper mapping gives the tool acceleration the solution commits to."""
+        if fallback or result is None:
+            a = self._a_ref
+        else:
+            a = result.x[self._form.layout.slice("a")] if self._form else None
+            self._last_tau = self.efforts(result.x).copy()
+        if self.legged is not None and a is not None:
+            self.legged.observe(self._ctx.kin.v, a)
+        if a is None or not np.isfinite(a).all() or not hasattr(self, "_inv_lambda"):
+            return np.zeros(kin.jacobian.shape[0])
+        return spd_solve(self._inv_lambda, kin.jacobian.dot(a) + self._drift)
+
+    def _fallback(self, ctx: TickContext, reason: str,
+                  result: SolveResult | None) -> AllocationResult:
+        """The consistent reference tau_ref (clipped), else the last good efforts."""
+        self.failures += 1
+        logger.warning("qp_wbc (%s): QP failed (%s); applying the reference efforts",
+                       self.solver.name, reason)
+        tau = self._tau_ref
+        if tau is None or not np.isfinite(tau).all():
+            tau = self._last_tau if self._last_tau is not None else np.zeros(self.limit.shape)
+        tau = np.clip(tau, -self.limit, self.limit)
+        return self._result(ctx.task, tau, result, fallback=True, status=reason)
