@@ -16,7 +16,9 @@ All errors are end-effector position errors P_e - r in the world frame:
 * ``effort_std``: standard deviation of each effort over the steady window [N, N m]
   (with a constant command and no push, this is the effort noise that measurement
   noise causes);
-* QP runs add ``qp_failures``, ``qp_solve_us`` (median, p99) and ``qp_iterations``;
+* QP runs add ``qp_failures``, ``qp_solve_us`` (median, p99), ``qp_iterations`` and
+  ``qp_paths`` (ticks per solve path: ``reference`` and ``equality``, the exact shortcuts
+  of :mod:`wbc.qp.shortcuts`, ``qp``, the backend, ``none`` when no QP was built);
 * every run adds ``axes`` (task axis names), ``ss_error_norm_mm`` (mean Euclidean error
   over the steady window) and ``peak_effort_ratio`` (the largest max |effort| / limit over
   the actuators; 0 when no actuator has a limit);
@@ -30,6 +32,8 @@ All errors are end-effector position errors P_e - r in the world frame:
 """
 
 from __future__ import annotations
+
+import collections
 
 import numpy as np
 
@@ -157,4 +161,6 @@ def _qp_metrics(info: list[dict], t: np.ndarray) -> tuple[dict, str]:
         "qp_solve_us": [float(np.median(finite)), float(np.percentile(finite, 99))]
         if len(finite) else [None, None],
         "qp_iterations": float(np.median(iters)) if len(iters) else None,
+        "qp_paths": dict(sorted(collections.Counter(str(i.get("path", "qp")) for i in info)
+                                .items())),
     }, note

@@ -38,6 +38,7 @@ from wbc.allocation import AllocationResult, force_from_efforts
 from wbc.qp.formulation import QPFormulation
 from wbc.qp.problem import TickContext, VariableLayout
 from wbc.qp.realized_force import RealizedForceQP
+from wbc.qp.shortcuts import solve_with_shortcuts
 from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
 from wbc.qp.terms import (
     BlockTargetTask,
@@ -66,6 +67,9 @@ class QPAllocator:
     """
 
     name = "qp"
+    shortcuts = False
+    """Try the exact shortcuts of :mod:`wbc.qp.shortcuts` before the backend (with
+    :meth:`reference_solution` as the reference candidate)."""
 
     def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
                  solver: str = DEFAULT_SOLVER, selection: np.ndarray | None = None,
@@ -97,6 +101,11 @@ class QPAllocator:
     def efforts(self, x: np.ndarray) -> np.ndarray:
         """Actuated efforts tau (na,) from the QP solution x."""
         return x[self._tau_block]
+
+    def reference_solution(self) -> np.ndarray | None:
+        """A candidate optimum of this tick's QP known from :meth:`prepare` (None: none),
+        tried first when :attr:`shortcuts` is on."""
+        return None
 
     def blocks(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """The decision vector x split into its named blocks (e.g. ``"a"``, ``"tau"``)."""
@@ -150,6 +159,7 @@ class QPAllocator:
         ctx = self._ctx
         ctx.kin, ctx.force = kin, np.asarray(force, float)
         self._phase = (0.0, 0.0)
+        self._path = "none"
         q, v = kin.q, kin.v
         result: SolveResult | None = None
         self.last_solution = None
@@ -167,7 +177,12 @@ class QPAllocator:
                 if not qp.is_finite():
                     reason = "non-finite QP data"
                 else:
-                    result = self.last_solution = self.solver.solve(qp)
+                    result = (solve_with_shortcuts(qp, self.reference_solution())
+                              if self.shortcuts else None)
+                    self._path = "qp" if result is None else result.status
+                    if result is None:
+                        result = self.solver.solve(qp)
+                    self.last_solution = result
                     if not result.success:
                         reason = result.status
                     elif qp.max_violation(result.x) > self.feasibility_tol:
@@ -196,6 +211,7 @@ class QPAllocator:
             "solver": self.solver.name,
             "prepare_time_s": self._phase[0],
             "build_time_s": self._phase[1],
+            "path": self._path,
         }
         applied = self.applied_force(kin, generalized, result, fallback)
         return AllocationResult(tau=tau, applied_force=applied, saturated=saturated, info=info)

@@ -127,15 +127,25 @@ class ProxsuiteSolver:
         eps_rel: relative tolerance (0: purely absolute).
         max_iter: iteration cap; hitting it is a failure.
         check_duality_gap: also require the duality gap below tolerance.
-        warm_start: warm-start each tick from the previous result.
+        warm_start: warm-start each tick (from the previous result, or see
+            ``initial_guess``).
+        initial_guess: ``"previous"`` (``WARM_START_WITH_PREVIOUS_RESULT``) or
+            ``"equality"`` (``EQUALITY_CONSTRAINED_INITIAL_GUESS``: each solve starts from
+            the equality-constrained optimum, which stops far closer to the optimum when
+            the previous result sits near another active set).
     """
 
     name = DEFAULT_SOLVER
 
     def __init__(self, eps_abs: float = 1e-6, eps_rel: float = 0.0, max_iter: int = 1000,
-                 check_duality_gap: bool = True, warm_start: bool = True) -> None:
+                 check_duality_gap: bool = True, warm_start: bool = True,
+                 initial_guess: str = "previous") -> None:
         from proxsuite import proxqp
 
+        if initial_guess not in ("previous", "equality"):
+            raise ValueError(f"initial_guess must be 'previous' or 'equality', got "
+                             f"{initial_guess!r}")
+        self.initial_guess = initial_guess
         self._proxqp = proxqp
         self.eps_abs, self.eps_rel, self.max_iter = eps_abs, eps_rel, max_iter
         self.check_duality_gap, self.warm_start = check_duality_gap, warm_start
@@ -157,8 +167,11 @@ class ProxsuiteSolver:
         s.eps_abs, s.eps_rel, s.max_iter = self.eps_abs, self.eps_rel, self.max_iter
         s.eps_duality_gap_abs, s.eps_duality_gap_rel = self.eps_abs, 0.0
         s.check_duality_gap = self.check_duality_gap
-        s.initial_guess = (proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-                           if self.warm_start else proxqp.InitialGuess.NO_INITIAL_GUESS)
+        guess = proxqp.InitialGuess
+        s.initial_guess = (guess.NO_INITIAL_GUESS if not self.warm_start
+                           else guess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+                           if self.initial_guess == "equality"
+                           else guess.WARM_START_WITH_PREVIOUS_RESULT)
         s.verbose = False
         self.initializations += 1
         return solver

@@ -72,7 +72,7 @@ from wbc.legged.trunk import TrunkSway
 from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
 from wbc.qp.allocators import QPAllocator
 from wbc.qp.problem import TickContext
-from wbc.qp.solvers import DEFAULT_SOLVER, SolveResult
+from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
 from wbc.wholebody.contacts import Contact, PointContact
 from wbc.wholebody.formulation import WholeBodyFormulation
 from wbc.wholebody.terms import (
@@ -108,6 +108,7 @@ class WholeBodyAllocator(QPAllocator):
     """
 
     name = "qp_wbc"
+    shortcuts = True
 
     def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
                  solver: str = DEFAULT_SOLVER, gains: WholeBodyGains | None = None,
@@ -115,6 +116,8 @@ class WholeBodyAllocator(QPAllocator):
                  trunk_loop: TrunkLoopGains | None = None, control_period: float = 1e-3,
                  joint_limit_horizon: float = 0.05, feasibility_tol: float = 1e-4) -> None:
         super().__init__(effort_limit, solver, None, feasibility_tol)
+        if isinstance(self.solver, ProxsuiteSolver):  # exact near a changed active set
+            self.solver.initial_guess = "equality"
         self.gains = gains or WholeBodyGains()
         self.trunk = trunk or TrunkSway()
         self.gait = gait if gait is not None and gait.walking else None
@@ -226,6 +229,8 @@ class WholeBodyAllocator(QPAllocator):
         self._last_tau: np.ndarray | None = None
         self._a_ref: np.ndarray | None = None
         self._tau_ref: np.ndarray | None = None
+        self._x_ref = None
+        self.plan = None
         self._form = form
         self._index_contacts()
         return form
@@ -287,6 +292,7 @@ class WholeBodyAllocator(QPAllocator):
         winv_at = self._projection_inverse_weight[:, None] * a_mat.T
         a_ref = a_post + winv_at.dot(spd_solve(a_mat.dot(winv_at), b_vec - a_mat.dot(a_post)))
         self._a_ref = a_ref
+        self._x_ref: np.ndarray | None = None
         if self.trunk_task is not None:
             self.trunk_task.target[:] = a_ref[self.trunk_task.indices]
         self.posture_task.target[:] = a_ref[self.posture_task.indices]
@@ -300,8 +306,14 @@ class WholeBodyAllocator(QPAllocator):
         for contact, rows in self._force_rows:
             contact.target[:] = f_ref[rows]
         # tau_ref: the actuated rows of the dynamics at (a_ref, f_ref)
-        self._tau_ref = dynamics.efforts(np.concatenate([a_ref, f_ref]))
+        self._x_ref = np.concatenate([a_ref, f_ref])
+        self._tau_ref = dynamics.efforts(self._x_ref)
         self.effort_task.target[:] = self._tau_ref
+
+    def reference_solution(self) -> np.ndarray | None:
+        """x_ref = (a_ref, f_ref) of this tick: it zeroes every built-in task and, with the
+        least-norm forces, meets every equality (the first shortcut's candidate)."""
+        return self._x_ref
 
     @property
     def references(self) -> tuple[np.ndarray | None, np.ndarray | None]:
