@@ -1,6 +1,6 @@
 """One whole control tick of the B1 + Z1 (and the Z1 rail), split into phases.
 
-    python benchmarks/bench_wbc.py [--ticks 3000] [--repeats 3]
+    python benchmarks/bench_wbc.py [--ticks 3000] [--repeats 3] [--json FILE]
 
 A tick is what runs at 1 kHz on the robot: state in -> one Pinocchio kinematics pass
 (:class:`robots.kinematics.Kinematics`) -> the L1 + PD task controller -> the ``qp_wbc``
@@ -14,18 +14,28 @@ median and the 99th percentile of each phase over ``--ticks`` ticks, the median 
 ``--repeats`` repeats, and each phase's share of the median tick. The last row is the
 tick's compiled floor, timed in the same loop: Pinocchio's kinematics pass, CRBA and RNEA
 at the tick's state plus ProxSuite's update + solve of the tick's QP; the tick's ratio to
-it is what the Python around them costs.
+it is what the Python around them costs. Since the exact shortcuts
+(:mod:`wbc.qp.shortcuts`) most ticks solve no QP: the ``solve`` phase is then the
+shortcut's check (standing: every tick), and the floor holds only what that tick ran. The
+ticks per solve path are printed under each table. BLAS runs on one thread, as in a run.
+
+``--json FILE`` writes ``{"standing": {"median_us", "p99_us"}, "walking": {...},
+"floor_us": {"standing", "walking"}, "phases": {...}, "paths": {...}}`` for the
+``b1z1-reach`` (standing) and ``b1z1-walk-carry`` (walking) replays.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import json
 import platform
 import statistics
 import time
 
 import numpy as np
 import pinocchio as pin
+from threadpoolctl import threadpool_limits
 
 from scenarios import build, models
 from scenarios.build import load_scenario
@@ -54,6 +64,7 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
     out = {name: np.empty(ticks) for name in (*PHASES, FLOOR)}
     planner = getattr(alloc, "force_planner", None)
     mpc_times: list[float] = []
+    paths: collections.Counter[str] = collections.Counter()
     model, data = robot.model, robot.model.createData()
     for i in range(ticks):
         k = offset + i
@@ -68,6 +79,7 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
         ctrl.observe_applied(result.applied_force)
         end = time.perf_counter()
         info = result.info
+        paths[info.get("path", "qp")] += 1
         out["kinematics"][i] = after_kin - start
         out["controller"][i] = after_ctrl - after_kin
         out["prepare"][i] = info["prepare_time_s"]
@@ -87,6 +99,7 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
     result = {name: 1e6 * values for name, values in out.items()}
     if mpc_times:
         result[MPC] = 1e6 * np.array(mpc_times)
+    result["paths"] = dict(paths)  # type: ignore[assignment]
     return result
 
 
@@ -94,7 +107,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=3000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--json", metavar="FILE", help="also write the summary as JSON")
     args = parser.parse_args()
+    with threadpool_limits(limits=1, user_api="blas"):
+        summary = run(args)
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump(summary, handle, indent=2)
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Print the tables; return the JSON summary."""
+    summary: dict = {"phases": {}, "paths": {}, "floor_us": {}}
+    keys = {"b1z1-reach": "standing", "b1z1-walk-carry": "walking"}
     print(f"python {platform.python_version()}, {platform.machine()}, {args.ticks} ticks, "
           f"median of {args.repeats} repeats; times per tick [us]")
     for scenario, offset in (("b1z1-reach", 1000), ("z1-rail-reach", 1000),
@@ -113,6 +138,18 @@ def main() -> None:
                   f"{len(solves) // len(runs)} solves in {args.ticks} ticks")
         floor = statistics.median(float(np.median(r[FLOOR])) for r in runs)
         print(f"{FLOOR:12s} {floor:8.1f} {'':8s} tick = {tick / floor:.2f}x the floor")
+        paths = runs[0]["paths"]
+        print("paths: " + ", ".join(f"{k} {v}" for k, v in sorted(paths.items())))
+        key = keys.get(scenario)
+        if key is not None:
+            p99 = statistics.median(float(np.percentile(r["tick"], 99)) for r in runs)
+            summary[key] = {"median_us": tick, "p99_us": p99}
+            summary["floor_us"][key] = floor
+            summary["phases"][key] = {
+                name: statistics.median(float(np.median(r[name])) for r in runs)
+                for name in PHASES}
+            summary["paths"][key] = paths
+    return summary
 
 
 if __name__ == "__main__":

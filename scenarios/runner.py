@@ -28,6 +28,7 @@ from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from robots.kinematics import Kinematics
 from robots.plant import Plant
@@ -74,7 +75,16 @@ def make_plant(s: Scenario, robot: Robot, q0: np.ndarray) -> Plant | ContactPlan
 
 
 def simulate(s: Scenario, controller_name: str) -> RunLog:
-    """Run ``controller_name`` (``NAME`` or ``NAME@ALLOCATOR``) on ``s``; return its log."""
+    """Run ``controller_name`` (``NAME`` or ``NAME@ALLOCATOR``) on ``s``; return its log.
+
+    The run's BLAS calls use one thread (threadpoolctl): a tick's products are small, and
+    on a busy 2-core machine OpenBLAS's second thread on the force MPC's 120 x 120 products
+    tripled the walking tick's 99th percentile."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _simulate(s, controller_name)
+
+
+def _simulate(s: Scenario, controller_name: str) -> RunLog:
     plant_robot = models.plant_robot(s)
     ctrl_robot = models.controller_robot(s)
     q0 = models.initial_configuration(s)
