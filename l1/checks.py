@@ -1,6 +1,6 @@
 """Design checks of an L1 design (and of a Cartesian PD), reported before any simulation.
 
-Static checks (design.md section 2, "Design checks"):
+Static checks (docs/paper.md, "Design checks"; docs/architecture.md, "Conventions"):
 
 * A_m Hurwitz; (A_m, B_m) controllable; K_g = -(C A_m^-1 B_m)^-1 finite;
 * the filter loop -omega K D is stable for every omega in a range, and C(0) = I;

@@ -1,6 +1,7 @@
 """An L1 adaptive controller design: the matrices, the filter, the sampling periods.
 
-Notation follows design.md section 2 and the paper (eqs. 8-20):
+Notation follows docs/architecture.md ("The L1 law and its discretization") and the
+paper (eqs. 8-20):
 
     plant:      X' = A_m X + B_m (omega u + f1) + B_um f2,     y = C X
     predictor:  Xhat' = A_m Xhat + B_m (omega0 u + sigma1) + B_um sigma2

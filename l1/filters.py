@@ -1,6 +1,7 @@
 """Low-pass filter D(s) choices and the L1 control-law realization.
 
-The L1 control law (design.md section 2, paper eqs. 13-14) is
+The L1 control law (docs/architecture.md, "The L1 law and its discretization";
+paper eqs. 13-14) is
 
     u(s) = -K D(s) eta(s),   eta = omega0 u + sigma1 + eta2m - drive,
     eta2m(s) = H_m(s)^-1 H_um(s) sigma2(s),

@@ -1,8 +1,9 @@
 """The paper's robot: a base on a prismatic x rail carrying a 1-DOF arm.
 
-Frames and conventions (design.md section 2): world x horizontal, z up; the paper's
-vertical "y_e" is our z. The arm angle theta is measured from +x towards +z, so the
-revolute axis is -y. The end effector (the object, a point mass) sits at the arm tip:
+Frames and conventions (docs/architecture.md, "Conventions"): world x horizontal, z up;
+the paper's vertical "y_e" is our z. The arm angle theta is measured from +x towards +z,
+so the revolute axis is -y. The end effector (the object, a point mass) sits at the arm
+tip:
 
     x_e = x_b + l cos(theta),    z_e = l sin(theta).
 

@@ -4,7 +4,8 @@ A sweep steps hundreds of copies of the planar base + arm that differ only in th
 parameters. :class:`PlanarArmBatch` holds one :class:`~robots.planar_arm.PlanarArmParams`
 per case as arrays of shape (B,) and evaluates, for all B cases in one numpy expression:
 
-* the forward dynamics a = M(q)^-1 (tau + tau_push - h(q, v)), with (design.md eq. 1)
+* the forward dynamics a = M(q)^-1 (tau + tau_push - h(q, v)), with (paper eq. 1,
+  corrected; docs/architecture.md, "The paper's robot")
 
       M = [[m_b + m_a + m_o, -c sin(theta)], [-c sin(theta), I_c + (m_a l_a^2 + m_o) l^2]]
       h = [-c cos(theta) thetadot^2, c g cos(theta)],   c = (m_a l_a + m_o) l,

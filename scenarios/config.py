@@ -162,7 +162,7 @@ class NoiseConfig:
 
 @dataclass(frozen=True)
 class L1Config:
-    """The L1 adaptive law (design.md section 2).
+    """The L1 adaptive law (docs/architecture.md, "The L1 law and its discretization").
 
     Attributes:
         a_m_block: per-axis 2x2 block of A_m (A_m = blockdiag over axes) [1/s^2, 1/s].

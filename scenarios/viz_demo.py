@@ -2,7 +2,7 @@
 
 These are NOT the paper's controllers (the scenario runner produces those): a Cartesian
 PD through J^T (K_p = 1000 N/m, K_d = 100 N s/m, the paper's gains) with and without
-exact gravity compensation, on the paper's plant and command (design.md section 3). The
+exact gravity compensation, on the paper's plant and command (docs/paper.md). The
 PD sags by about (m_a l_a + m_o) g / K_p, the compensated one does not, which makes the
 two robots visibly different in a scene.
 """

@@ -50,7 +50,8 @@ def test_paper_constants():
     d = paper_design(5.0)
     np.testing.assert_allclose(d.k_g, 5.0 * np.eye(2), atol=1e-12)
     np.testing.assert_array_equal(d.b_um, [[1, 0], [0, 0], [0, 1], [0, 0]])
-    # sigma2 reaches the force command with gain K m_hat = 250 (design.md section 2).
+    # sigma2 reaches the force command with gain K m_hat = 250 (docs/architecture.md,
+    # "The known weakness of D(s) = 1/s").
     np.testing.assert_allclose(d.control_law.D[:, 2:4], -250.0 * np.eye(2), atol=1e-9)
     assert d.control_law.nstates == 2  # minimal: one pole at -K per axis
 

@@ -1,4 +1,4 @@
-"""The paper's claims, in numbers, on the five figure scenarios (design.md section 3)."""
+"""The paper's claims, in numbers, on the five figure scenarios (docs/paper.md, "Results")."""
 
 from __future__ import annotations
 

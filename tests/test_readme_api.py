@@ -1,4 +1,7 @@
-"""The README's Python API example runs as printed, from another directory."""
+"""The Python API example of docs/python-api.md runs as printed, from another directory.
+
+(The example lived in the README before the README became a front page; the test keeps
+its name.)"""
 
 from __future__ import annotations
 
@@ -7,12 +10,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+DOC = Path(__file__).resolve().parent.parent / "docs" / "python-api.md"
+SECTION = "## The control loop by hand"
 
 
-def test_readme_api_example_runs_and_prints_the_quoted_error(tmp_path: Path) -> None:
-    text = README.read_text()
-    section = text[text.index("## Python API"):]
+def test_python_api_example_runs_and_prints_the_quoted_error(tmp_path: Path) -> None:
+    text = DOC.read_text(encoding="utf-8")
+    assert SECTION in text, f"{DOC.name} has no section {SECTION!r}"
+    section = text[text.index(SECTION):]
     code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
     script = tmp_path / "example.py"
     script.write_text(code)
