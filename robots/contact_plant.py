@@ -52,6 +52,7 @@ import pinocchio as pin
 
 from robots.library import FEET
 from robots.plant import PlantState
+from robots.robot import frame_index
 
 PushForce = Callable[[float], np.ndarray]
 """World-frame force [N] (3,) on the trunk (root joint origin) at time t [s]."""
@@ -207,10 +208,7 @@ class ContactPlantBase:
             raise ValueError(f"timestep must be > 0, got {timestep!r}")
         self.model = model
         self.contact_frames = tuple(contact_frames)
-        self.frame_ids = [model.getFrameId(f) for f in self.contact_frames]
-        for name, fid in zip(self.contact_frames, self.frame_ids, strict=True):
-            if fid >= model.nframes:
-                raise ValueError(f"contact frame {name!r} is not in the model")
+        self.frame_ids = [frame_index(model, f, "contact frame") for f in self.contact_frames]
         self.mu = float(mu)
         self.actuated = np.arange(6, model.nv) if actuated is None else np.asarray(actuated)
         limit = model.effortLimit[self.actuated] if effort_limit is None else effort_limit

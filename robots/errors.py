@@ -7,6 +7,16 @@ value, and what is wrong; the command line prints it as one line and exits with 
 
 from __future__ import annotations
 
+import reprlib
+
+MAX_QUOTED = 300
+"""A value or key quoted in a message is cut to about this many characters; nested
+values show at most 6 levels (a file may hold a 5000-level table or a 5000-digit
+integer, whose plain ``repr`` fails or fills a screen)."""
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 6, 40, 40, 20
+_REPR.maxstring, _REPR.maxother, _REPR.maxlong = MAX_QUOTED, MAX_QUOTED, 60
+
 
 class ConfigError(ValueError):
     """A user-supplied value is missing, unknown, of the wrong type or out of range.
@@ -20,7 +30,7 @@ class ConfigError(ValueError):
 
     def __init__(self, key: str, value: object, reason: str) -> None:
         self.key, self.value, self.reason = key, value, reason
-        super().__init__(f"{key} = {value!r}: {reason}")
+        super().__init__(f"{shown(key)} = {quoted(value)}: {reason}")
 
     @property
     def field(self) -> str:
@@ -39,3 +49,20 @@ def close_matches(name: str, choices: list[str] | tuple[str, ...], n: int = 3) -
     if not close:
         return ""
     return "; did you mean " + " or ".join(repr(c) for c in close) + "?"
+
+
+def quoted(value: object) -> str:
+    """``repr(value)`` for a message: cut (:data:`MAX_QUOTED`), and never failing (an
+    integer too long to print, a structure too deep to walk)."""
+    try:
+        text = _REPR.repr(value)
+    except (ValueError, RecursionError, OverflowError):
+        return f"<a {type(value).__name__} too large to show>"
+    return text if len(text) <= MAX_QUOTED else f"{text[:MAX_QUOTED - 3]}..."
+
+
+def shown(text: str) -> str:
+    """``text`` cut to :data:`MAX_QUOTED` characters (``...`` marks the cut)."""
+    text = str(text)
+    return text if len(text) <= MAX_QUOTED else f"{text[:MAX_QUOTED - 3]}..."
+

@@ -146,14 +146,7 @@ class Robot:
             raise ConfigError(key, exc.value, exc.reason) from None
 
     def _find_frame(self, frame: str) -> int:
-        model = self.model
-        if model.existFrame(frame, pin.FrameType.BODY):
-            return model.getFrameId(frame, pin.FrameType.BODY)
-        if model.existFrame(frame):
-            return model.getFrameId(frame)
-        names = sorted({f.name for f in model.frames})
-        raise ConfigError("frame", frame, f"is not a frame of {self.name!r}"
-                          + close_matches(frame, names))
+        return find_frame(self.model, frame, self.name)
 
     def _manipulator_columns(self) -> np.ndarray:
         model = self.model
@@ -203,6 +196,38 @@ class Robot:
     def total_mass(self) -> float:
         """Sum of all body masses [kg]."""
         return float(sum(inertia.mass for inertia in self.model.inertias))
+
+
+def find_frame(model: pin.Model, frame: str, owner: str = "") -> int:
+    """Index of the frame named ``frame``: the BODY frame when several frames share the
+    name (a URDF link and the fixed joint that carries it), else the only frame of that
+    name. ConfigError (key ``frame``) when none has it, or several and none is a BODY."""
+    if model.existFrame(frame, pin.FrameType.BODY):
+        return model.getFrameId(frame, pin.FrameType.BODY)
+    matches = [i for i, f in enumerate(model.frames) if f.name == frame]
+    if len(matches) == 1:
+        return matches[0]
+    owner = owner or model.name
+    if matches:
+        kinds = ", ".join(str(model.frames[i].type).rsplit(".", 1)[-1] for i in matches)
+        raise ConfigError("frame", frame, f"names {len(matches)} frames of {owner!r} "
+                          f"({kinds}) and none is a link's body frame: name one that is "
+                          "unique")
+    names = sorted({f.name for f in model.frames})
+    raise ConfigError("frame", frame, f"is not a frame of {owner!r}"
+                      + close_matches(frame, names))
+
+
+def frame_index(model: pin.Model, name: str, what: str = "frame") -> int:
+    """:func:`find_frame` for callers that take a frame name as an argument rather than
+    from a scenario: ValueError naming ``what`` (``"contact frame"``, ``"frame"``) when
+    the model has no such frame or the name is ambiguous."""
+    if not any(frame.name == name for frame in model.frames):
+        raise ValueError(f"{what} {name!r} is not in the model {model.name!r}")
+    try:
+        return find_frame(model, name)
+    except ConfigError as exc:
+        raise ValueError(f"{what} {name!r} {exc.reason}") from None
 
 
 def index_rows(index: list[int]) -> slice | list[int]:

@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import sys
+import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +32,7 @@ import pinocchio as pin
 
 from robots.errors import ConfigError, close_matches
 from robots.robot import Robot
+from robots.urdf_checks import check_file_size, check_urdf
 
 ROOT_JOINTS = ("fixed", "prismatic_x", "planar", "free_flyer")
 TOOL_FRAME = "tool"
@@ -103,38 +106,69 @@ def load_model(spec: UrdfRobotSpec) -> pin.Model:
     if spec.root_joint not in ROOT_JOINTS:
         raise ConfigError("robot.root_joint", spec.root_joint, f"must be one of {ROOT_JOINTS}")
     urdf = resolve(spec.urdf, "robot.urdf")
+    check_urdf(urdf, "robot.urdf", spec.urdf)  # size, model size, inertials: before Data
     root = _root(spec.root_joint)
+    printed: list[str] = []
     try:
-        with quiet_stderr():  # urdfdom prints its parse errors itself: ours says it once
+        with quiet_stderr(printed):  # urdfdom prints its parse errors: ours says it once
             if root is None:
                 model = pin.buildModelFromUrdf(str(urdf))
             else:
                 model = pin.buildModelFromUrdf(str(urdf), root, ROOT_JOINT_NAME)
     except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare RuntimeErrors
-        raise ConfigError("robot.urdf", spec.urdf, f"is not a loadable URDF: {exc}") from None
+        raise ConfigError("robot.urdf", spec.urdf, f"is not a loadable URDF: {exc}"
+                          + _parser_said(printed)) from None
+    errors = _parser_errors(printed)
+    if errors:  # urdfdom skipped an element it could not read, and loaded the rest
+        raise ConfigError("robot.urdf", spec.urdf, f"is not a valid URDF: the URDF parser "
+                          f"reports: {'; '.join(errors)}")
     return model
 
 
+MAX_PARSER_OUTPUT = 64 << 10
+"""At most this much of what the C++ parsers print is kept for a message [bytes]."""
+
+
+def _parser_errors(printed: list[str]) -> list[str]:
+    """The ``Error:`` lines urdfdom printed (without its source-location lines)."""
+    lines = " ".join(printed).replace("Error:", "\nError:").splitlines()
+    errors = [" ".join(line.removeprefix("Error:").split()) for line in lines
+              if line.startswith("Error:")]
+    return [re.sub(r"\s*at line \d+ in \S+$", "", e) for e in errors][:3]
+
+
+def _parser_said(printed: list[str]) -> str:
+    """`` (the URDF parser reports: ...)`` when it printed errors, else ``""``."""
+    errors = _parser_errors(printed)
+    return f" (the URDF parser reports: {'; '.join(errors)})" if errors else ""
+
+
 @contextlib.contextmanager
-def quiet_stderr() -> Iterator[None]:
-    """Send file descriptor 2 to /dev/null for the block (restored however it ends).
+def quiet_stderr(printed: list[str] | None = None) -> Iterator[None]:
+    """Send file descriptor 2 to a temporary file for the block (restored however it
+    ends); what was written there is appended to ``printed`` (up to
+    :data:`MAX_PARSER_OUTPUT` bytes) when given, else dropped.
 
     The C++ parsers under Pinocchio (urdfdom, its XML reader) write their own error lines
-    straight to fd 2 before raising; the caller turns the exception into one message."""
+    straight to fd 2, and sometimes go on without raising; the caller turns them into
+    one message."""
     try:
         saved = os.dup(2)
     except OSError:  # no fd 2 to silence
         yield
         return
     sys.stderr.flush()
-    devnull = os.open(os.devnull, os.O_WRONLY)
+    sink = tempfile.TemporaryFile()
     try:
-        os.dup2(devnull, 2)
+        os.dup2(sink.fileno(), 2)
         yield
     finally:
         os.dup2(saved, 2)
         os.close(saved)
-        os.close(devnull)
+        if printed is not None:
+            sink.seek(0)
+            printed.append(sink.read(MAX_PARSER_OUTPUT).decode("utf-8", "replace"))
+        sink.close()
 
 
 def keyframe(model: pin.Model, spec: UrdfRobotSpec) -> np.ndarray:
@@ -145,6 +179,7 @@ def keyframe(model: pin.Model, spec: UrdfRobotSpec) -> np.ndarray:
     if spec.srdf is None:
         raise ConfigError("robot.keyframe", spec.keyframe, "needs robot.srdf")
     srdf = resolve(spec.srdf, "robot.srdf")
+    check_file_size(srdf, "robot.srdf", spec.srdf)
     try:
         with quiet_stderr():
             pin.loadReferenceConfigurations(model, str(srdf), False)
@@ -192,9 +227,12 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
     if spec.locked_joints:
         ids = []
         for joint in spec.locked_joints:
-            if not model.existJointName(joint):
+            if not model.existJointName(joint) or joint == model.names[0]:
                 raise ConfigError("robot.locked_joints", joint, "is not a joint of the URDF"
-                                  + close_matches(joint, list(model.names)))
+                                  + close_matches(joint, list(model.names)[1:]))
+            if joint == ROOT_JOINT_NAME and spec.root_joint != "fixed":
+                raise ConfigError("robot.locked_joints", joint, "is the root joint l1wbc "
+                                  "mounts the URDF on: set robot.root_joint = 'fixed' instead")
             ids.append(model.getJointId(joint))
         reduced = pin.buildReducedModel(model, ids, q_full)
         q0 = np.concatenate([_joint_q(model, q_full, name) for name in reduced.names[1:]])
@@ -214,7 +252,21 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
     robot = Robot(model=model, ee_frame=TOOL_FRAME, task_axes=tuple(spec.task_axes),
                   base_joint=model.names[1], contact_frames=tuple(spec.contact_frames),
                   name=spec.name, effort_limit_override=effort_limit)
-    if robot.floating_base and robot.contact_frames:
+    for i, fid in enumerate(robot.contact_frame_ids):
+        if model.frames[fid].parentJoint == 0:
+            raise ConfigError(f"robot.contact_frames[{i}]", spec.contact_frames[i],
+                              "is fixed to the world, not a foot of the robot")
+    if robot.contact_frames and not robot.floating_base:
+        raise ConfigError("robot.contact_frames", list(spec.contact_frames),
+                          "stand a legged robot's trunk on the ground: they need "
+                          f"robot.root_joint = 'free_flyer' (it is {spec.root_joint!r}, "
+                          "which holds the robot up by itself)")
+    if robot.floating_base and not robot.contact_frames:
+        raise ConfigError("robot.contact_frames", list(spec.contact_frames),
+                          "a free_flyer root (robot.root_joint = 'free_flyer') needs the "
+                          "frames that stand on the ground (the feet): without contacts "
+                          "nothing holds the trunk up and the robot falls")
+    if robot.floating_base:
         q0 = settle(robot, q0)
     return robot, q0
 
@@ -245,6 +297,9 @@ def _attach_tool(model: pin.Model, spec: UrdfRobotSpec, object_mass: float) -> N
         raise ConfigError("robot.tool_frame", spec.tool_frame, "is not a frame of the URDF"
                           + close_matches(spec.tool_frame, names))
     frame = model.frames[parent]
+    if frame.parentJoint == 0:
+        raise ConfigError("robot.tool_frame", spec.tool_frame, "is fixed to the world: no "
+                          "joint of the robot moves it")
     placement = frame.placement * pin.SE3(np.eye(3), np.asarray(spec.tool_offset, float))
     if object_mass > 0.0:
         model.appendBodyToJoint(frame.parentJoint,

@@ -5,8 +5,9 @@ plug-in allocator raised (its partial results are still written) or, for ``sweep
 cases ended in error or timeout; 2 bad input (one message naming the key and the value,
 no traceback, nothing run); 3 the run succeeded and was written, but the visualization
 failed; 4 an internal error (a bug: one line, the traceback with ``L1WBC_DEBUG=1``);
-130 interrupted; 141 the reader of stdout closed the pipe
-(``l1wbc list | head -1``: the rest of the output is discarded quietly).
+5 no space to write the results (a full disk or quota, or ``ulimit -f``: one line, nothing
+half-written kept, no temporary file left); 130 interrupted; 141 the reader of stdout
+closed the pipe (``l1wbc list | head -1``: the rest of the output is discarded quietly).
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ import traceback
 from pathlib import Path
 
 from robots.errors import ConfigError
-from scenarios import build, figures
+from scenarios import build, plot_dir
 from scenarios.build import load_scenario
 from scenarios.files import builtin_names, read_raw
 from scenarios.output import (
+    NO_SPACE,
     OutputFolder,
     check_file_destination,
     check_folder_destination,
@@ -41,6 +43,8 @@ EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VIEWER, EXIT_INTERNAL = 0, 1, 2, 3,
 """Exit codes: ok; a run diverged, fell or raised in a plug-in (results written); bad
 input (nothing run); the viewer failed (results written); an internal error (a bug).
 130: interrupted; 141: stdout's reader closed the pipe."""
+EXIT_NO_SPACE = 5
+"""A write failed for want of space (ENOSPC, EDQUOT, EFBIG): nothing half-written kept."""
 EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
 """The reader of stdout closed it early (``l1wbc list | head -1``): 141, as a shell reports
 a tool that SIGPIPE ended."""
@@ -101,7 +105,7 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("list", help="list the built-in scenarios")
     sweep_cli.add_parsers(sub)
-    figures.add_parser(sub)
+    plot_dir.add_parser(sub)
     return parser
 
 
@@ -184,7 +188,7 @@ def _main(argv: list[str] | None) -> int:
         if args.command == "robots":
             return _robots(args)
         if args.command == "plot":
-            return figures.run(args)
+            return plot_dir.run(args)
         return _paper(args)
     except BAD_INPUT as exc:
         print(f"l1wbc: error: {exc}", file=sys.stderr)
@@ -194,6 +198,14 @@ def _main(argv: list[str] | None) -> int:
         return 130
     except BrokenPipeError:
         raise  # the reader of stdout has gone: main ends quietly
+    except OSError as exc:
+        if exc.errno not in NO_SPACE:
+            return _internal_error(exc)
+        where = f" writing {exc.filename}" if exc.filename else ""
+        print(f"l1wbc: error: cannot write the results: {exc.strerror or exc}{where} (a "
+              "full disk or quota, or the file-size limit of ulimit -f); nothing "
+              "half-written is kept: make room and run again", file=sys.stderr)
+        return EXIT_NO_SPACE
     except Exception as exc:  # noqa: BLE001 - a bug: one line, its own exit code
         return _internal_error(exc)
 
@@ -262,6 +274,8 @@ def _visualize(action) -> bool:
         action(viz)
         return True
     except Exception as exc:  # noqa: BLE001 - any viewer failure must not lose a run
+        if isinstance(exc, OSError) and exc.errno in NO_SPACE:
+            raise  # a full disk is its own exit code, as for the results
         print(f"l1wbc: visualization failed ({type(exc).__name__}: {exc}); the results "
               "above are written", file=sys.stderr)
         return False

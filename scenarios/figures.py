@@ -26,8 +26,6 @@ Importing this module does not import matplotlib (a run that writes no figure ne
 
 from __future__ import annotations
 
-import argparse
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -36,7 +34,6 @@ import numpy as np
 
 from scenarios.figures_gait import gait_figure
 from scenarios.log import RunLog
-from scenarios.output import check_folder_destination
 from scenarios.plots import (
     LEGEND,
     actuator_groups,
@@ -52,9 +49,8 @@ from scenarios.plots import (
     qp_series,
     running_median,
     runs,
-    tracking_figure,
 )
-from scenarios.schema import ScenarioError
+from scenarios.validation import check_name
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -326,7 +322,8 @@ def run_figures(logs: list[RunLog], out_dir: Path, title: str,
     """Write ``<scenario>-<kind>.png`` into ``out_dir`` for every figure with data."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    stem = str(logs[0].scenario.get("name") or "run") if logs else "run"
+    stem = check_name("scenario.name", logs[0].scenario.get("name") or "run") if logs \
+        else "run"  # a name read from a log file: a plain name, never a path
     paths = []
     for kind, fig in build_figures(logs, title, names).items():
         path = out_dir / f"{stem}-{kind}.png"
@@ -335,89 +332,4 @@ def run_figures(logs: list[RunLog], out_dir: Path, title: str,
     return paths
 
 
-# --- l1wbc plot RUN_DIR ----------------------------------------------------------------------
-
-def load_run_dir(run_dir: Path) -> tuple[list[RunLog], list[str]]:
-    """The logs of every ``<controller>.npz`` in ``run_dir`` (in the scenario's controller
-    order) and their file stems; :class:`ScenarioError` on ``RUN_DIR`` if there are none
-    or one cannot be read."""
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        reason = "is not a folder" if run_dir.exists() else "does not exist"
-        raise ScenarioError("RUN_DIR", str(run_dir), f"{reason}; give a folder written by "
-                            "`l1wbc run` (e.g. results/paper-fig5)")
-    files = sorted(run_dir.glob("*.npz"))
-    if not files:
-        inner = sorted({p.parent.name for p in run_dir.glob("*/*.npz")})
-        hint = f"; its subfolders {', '.join(inner[:4])} have runs" if inner else ""
-        raise ScenarioError("RUN_DIR", str(run_dir), "holds no <controller>.npz run "
-                            f"logs{hint}")
-    logs = []
-    for file in files:
-        try:
-            logs.append(RunLog.load(file))
-        except Exception as exc:  # noqa: BLE001 - any unreadable file gets the one message
-            raise ScenarioError("RUN_DIR", str(run_dir), f"{file.name} is not a run log "
-                                f"written by `l1wbc run` ({type(exc).__name__}: {exc})"
-                                ) from exc
-    order = _controllers_run(run_dir) or list(logs[0].scenario.get("controllers") or [])
-    ranked = sorted(zip(logs, [f.stem for f in files], strict=True), key=lambda p: (
-        order.index(p[0].controller) if p[0].controller in order else len(order), p[1]))
-    return [p[0] for p in ranked], [p[1] for p in ranked]
-
-
-def _controllers_run(run_dir: Path) -> list[str]:
-    """The controllers ``scenario.json`` lists (the ones ``l1wbc run`` ran), else []."""
-    try:
-        return [str(c) for c in json.loads((run_dir / "scenario.json").read_text())
-                .get("controllers", [])]
-    except (OSError, ValueError, AttributeError, TypeError):
-        return []
-
-
-def plot_run_dir(run_dir: Path, out_dir: Path | None = None) -> list[Path]:
-    """Load every ``<controller>.npz`` in ``run_dir`` and write the figures of
-    :func:`run_figures` into ``out_dir`` (default: ``run_dir``); returns their paths.
-
-    A destination that cannot take the figures (a file, a read-only place) is a
-    :class:`ScenarioError` on ``--out`` (or ``RUN_DIR``) before anything is drawn."""
-    logs, stems = load_run_dir(run_dir)
-    if out_dir is not None:
-        check_folder_destination(Path(out_dir), "--out")
-    else:
-        check_folder_destination(Path(run_dir), "RUN_DIR")
-    robots = {json.dumps(log.scenario.get("robot"), sort_keys=True) for log in logs}
-    if len(robots) > 1 or len({tuple(log.axes) for log in logs}) > 1:
-        raise ScenarioError("RUN_DIR", str(run_dir), "holds runs of different robots or task "
-                            f"axes ({', '.join(f'{st}.npz' for st in stems)}): plot one "
-                            "scenario's runs at a time")
-    labels = [controller_label(log) for log in logs]
-    panels = None  # the tracking figure's own titles, unless two runs would share one
-    if len(set(labels)) < len(labels):  # e.g. the noise study: one controller, two filters
-        labels = panels = [f"{label} [{stem}]"
-                           for label, stem in zip(labels, stems, strict=True)]
-    s = logs[0].scenario
-    name = str(s.get("name") or "run")
-    title = f"{s.get('name', Path(run_dir).name)}: {s.get('description', '')}"
-    out = Path(out_dir or run_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    tracking = tracking_figure(logs, title, out / f"{name}.png", panels)  # as `run` draws it
-    return [tracking, *run_figures(logs, out, title, labels)]
-
-
-def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Register ``l1wbc plot RUN_DIR [--out DIR]``."""
-    plot = sub.add_parser("plot", help="write the per-run figures of a folder written by "
-                          "`l1wbc run` (tracking error, efforts, sigma, push, QP, contacts)")
-    plot.add_argument("run_dir", type=Path, metavar="RUN_DIR",
-                      help="folder with the <controller>.npz files of one scenario")
-    plot.add_argument("--out", type=Path, metavar="DIR",
-                      help="where to write the PNGs (default: RUN_DIR)")
-    return plot
-
-
-def run(args: argparse.Namespace) -> int:
-    """``l1wbc plot``: write the figures and print their paths; 0 on success."""
-    for path in plot_run_dir(args.run_dir, args.out):
-        print(f"wrote {path}")
-    return 0
+__all__ = ["FIGURES", "build_figures", "run_figures"]

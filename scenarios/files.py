@@ -6,6 +6,7 @@ The dataclasses a file fills are in :mod:`scenarios.config`.
 
 from __future__ import annotations
 
+import sys
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -50,8 +51,10 @@ def read_raw(name_or_file: str) -> tuple[dict, str]:
         raise ScenarioError("scenario", name_or_file, f"cannot be read: {exc.strerror}") from None
     try:
         raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("scenario", str(source), f"is not valid TOML: {exc}") from None
+    except (ValueError, RecursionError) as exc:  # also a 5000-digit integer, deep arrays
+        raise ScenarioError("scenario", str(source), f"is not valid TOML: "
+                            f"{toml_reason(exc)}") from None
+    check_nesting(raw, "scenario", str(source))
     if "name" not in raw and isinstance(source, Path):  # the output folder is named after it
         raw["name"] = source.stem
     return raw, str(source)
@@ -62,14 +65,69 @@ def parse_override(assignment: str) -> tuple[str, Any]:
     key, sep, text = assignment.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise ScenarioError("--set", assignment, "must look like dotted.key=value")
+        raise ScenarioError("--set", _shown(assignment), "must look like dotted.key=value")
+    parts = key.split(".")
+    if len(parts) > MAX_KEY_DEPTH or len(key) > MAX_KEY_LENGTH or not all(parts):
+        raise ScenarioError("--set", _shown(key), "is not a scenario key: at most "
+                            f"{MAX_KEY_DEPTH} non-empty names joined by '.', at most "
+                            f"{MAX_KEY_LENGTH} characters (e.g. controller.l1.k)")
     try:
-        return key, tomllib.loads(f"v = {text.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+        check_nesting(value, f"--set {key}", _shown(text))
+        return key, value
+    except (ValueError, RecursionError) as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        if not isinstance(exc, tomllib.TOMLDecodeError):  # too many digits, too deep
+            raise ScenarioError(f"--set {key}", _shown(text), f"is not a TOML value: "
+                                f"{toml_reason(exc)}") from None
         if text.strip().replace("_", "").replace("-", "").replace(".", "").replace(
                 ":", "").isalnum():
             return key, text.strip()
         raise ScenarioError(f"--set {key}", text, "is not a TOML value") from None
+
+
+MAX_NESTING = 16
+"""Tables and arrays nest at most this deep in a scenario file or ``--set`` value (the
+schema's deepest key, a matrix in ``controller.l1``, has depth 4)."""
+
+
+def toml_reason(exc: BaseException) -> str:
+    """What :func:`tomllib.loads` found wrong, in a user's words."""
+    if isinstance(exc, RecursionError):
+        return f"arrays or tables nest deeper than {MAX_NESTING} levels"
+    if not isinstance(exc, tomllib.TOMLDecodeError) and "digits" in str(exc):
+        return (f"an integer has more than {sys.get_int_max_str_digits()} digits (no "
+                "scenario value needs that many)")
+    return str(exc)
+
+
+def check_nesting(value: Any, key: str, shown: str) -> None:
+    """ScenarioError on ``key`` when tables or arrays in ``value`` nest deeper than
+    :data:`MAX_NESTING` (walked without recursion: a 5000-level value is fine to check)."""
+    stack = [(value, 0)]
+    while stack:
+        node, level = stack.pop()
+        if level > MAX_NESTING:
+            raise ScenarioError(key, shown, f"nests tables or arrays deeper than "
+                                f"{MAX_NESTING} levels: not a scenario")
+        children = node.values() if isinstance(node, dict) else node \
+            if isinstance(node, list) else ()
+        stack.extend((child, level + 1) for child in children
+                     if isinstance(child, dict | list))
+
+
+MAX_KEY_DEPTH = 8
+"""A dotted ``--set`` key has at most this many parts (the schema's deepest has 3)."""
+MAX_KEY_LENGTH = 200
+"""A dotted ``--set`` key has at most this many characters."""
+MAX_SHOWN = 80
+"""A value quoted in a message is cut to this many characters."""
+
+
+def _shown(text: str) -> str:
+    """``text``, cut to :data:`MAX_SHOWN` characters (``...`` marks the cut)."""
+    return text if len(text) <= MAX_SHOWN else f"{text[:MAX_SHOWN - 3]}..."
 
 
 def apply_override(raw: dict, key: str, value: Any) -> None:

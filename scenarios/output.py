@@ -7,13 +7,22 @@ new complete result, never a mix. Every output folder holds ``run.json``: the ru
 its time, the command, the scenario and the controllers run, and the list of its files.
 
 An existing ``--out`` folder is replaced only if ``run.json`` says l1wbc wrote it; a
-folder holding anything else is refused before any simulation (exit 2), so a user's own
-files are never overwritten. Staging folders left by a killed run are removed by the
-next run into the same folder.
+folder holding anything else (a user's files, a sweep's results) is refused before any
+simulation (exit 2), so a user's own files are never overwritten. A run holds a lock on
+its output folder (:mod:`scenarios.folder_lock`) from before it simulates until it has
+published: a second run into the same folder is refused (exit 2) and touches nothing.
+Staging folders are removed only when their owner is gone: by the next run holding the
+lock (their owner would hold it), or, where file locks do not work, when the process id
+in their name no longer runs.
+
+A full disk or a file-size limit (ENOSPC, EDQUOT, EFBIG) while writing removes the
+staging folder and leaves ``out`` as it was; the command line reports it in one line
+with its own exit code (:data:`scenarios.cli.EXIT_NO_SPACE`).
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -24,12 +33,18 @@ import uuid
 from pathlib import Path
 from types import TracebackType
 
+from scenarios import folder_lock
 from scenarios.schema import ScenarioError
 
 MARKER = "run.json"
 """The file that marks a folder as written by l1wbc."""
+SWEEP_MANIFEST = "sweep.json"
+"""The file that marks a sweep's folder (:mod:`scenarios.sweep.store`)."""
 _PARTIAL = ".l1wbc-partial-"
 _OLD = ".l1wbc-old-"
+NO_SPACE = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+"""``errno`` values of a write that failed for want of space (a full disk, a quota, the
+file-size limit of ``ulimit -f``)."""
 MAX_FILE_NAME = 200
 """Longest file or folder name written [bytes] (file systems allow 255)."""
 
@@ -60,31 +75,52 @@ class OutputFolder:
     def __init__(self, out: Path, record: dict | None = None) -> None:
         self.out = Path(out).absolute()
         self.record = dict(record or {})
-        self.run_id = uuid.uuid4().hex[:12]
+        self.run_id = f"{os.getpid()}-{uuid.uuid4().hex[:12]}"
         self.staging = self.out.parent / f".{self.out.name}{_PARTIAL}{self.run_id}"
+        self._lock = folder_lock.hold(self.out)
         check_writable(self.out)
 
     def __enter__(self) -> Path:
-        for stale in self.out.parent.glob(f".{self.out.name}{_PARTIAL}*"):
-            shutil.rmtree(stale, ignore_errors=True)
+        locked = self._lock.__enter__()  # another run on this folder: ScenarioError
         try:
+            check_writable(self.out)  # again, now that no other run can change it
+            self._remove_stale(locked)
             self.staging.mkdir(parents=False)
         except OSError as exc:
+            self._lock.__exit__(None, None, None)
             raise ScenarioError("--out", str(self.out), f"cannot be written: "
                                 f"{exc.strerror}") from None
+        except BaseException:
+            self._lock.__exit__(None, None, None)
+            raise
         return self.staging
+
+    def _remove_stale(self, locked: bool) -> None:
+        """Remove staging and old folders of earlier runs into ``out`` whose owner is gone:
+        all of them while the lock is held (a live owner would hold it), else those
+        whose process id no longer runs."""
+        for pattern in (_PARTIAL, _OLD):
+            for stale in self.out.parent.glob(f".{self.out.name}{pattern}*"):
+                pid = stale.name.rpartition(pattern)[2].partition("-")[0]
+                if locked or not (pid.isdigit() and folder_lock.pid_alive(int(pid))):
+                    shutil.rmtree(stale, ignore_errors=True)
 
     def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        if kind is not None:
-            shutil.rmtree(self.staging, ignore_errors=True)
-            return
         try:
-            self._publish()
-        except OSError as error:
-            shutil.rmtree(self.staging, ignore_errors=True)
-            raise ScenarioError("--out", str(self.out), f"could not be written: "
-                                f"{error.strerror}") from None
+            if kind is not None:
+                shutil.rmtree(self.staging, ignore_errors=True)
+                return
+            try:
+                self._publish()
+            except OSError as error:
+                shutil.rmtree(self.staging, ignore_errors=True)
+                if error.errno in NO_SPACE:
+                    raise  # the command line's one line and exit code for a full disk
+                raise ScenarioError("--out", str(self.out), f"could not be written: "
+                                    f"{error.strerror}") from None
+        finally:
+            self._lock.__exit__(None, None, None)
 
     def _publish(self) -> None:
         files = sorted(str(p.relative_to(self.staging)) for p in self.staging.rglob("*")
@@ -111,8 +147,15 @@ def check_writable(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise ScenarioError("--out", str(out), "exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
+        if (out / SWEEP_MANIFEST).is_file():
+            raise ScenarioError("--out", str(out), f"holds the results of an l1wbc sweep "
+                                f"({SWEEP_MANIFEST}); a run does not replace them: give "
+                                "another folder")
         raise ScenarioError("--out", str(out), f"holds files l1wbc did not write (no "
                             f"{MARKER}); give a new or empty folder, or remove them")
+    if out.is_dir() and os.path.ismount(out):
+        raise ScenarioError("--out", str(out), "is a mount point: a run publishes its folder "
+                            "by a rename, which cannot replace one; give a folder inside it")
     parent = out.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)

@@ -93,7 +93,11 @@ def _convert(hint: Any, value: Any, key: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ScenarioError(key, value, "must be a number")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond the doubles (about 1.8e308)
+            raise ScenarioError(key, value, "is too large for a number (at most about "
+                                "1.8e308)") from None
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(key, value, "must be an integer")

@@ -45,6 +45,20 @@ MAX_SEED = 2**63 - 1
 """Seeds must fit a signed 64-bit integer (what the sweep row writer stores)."""
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 """A scenario ``name`` becomes a folder and file name: no path, no leading dot."""
+
+
+def check_name(key: str, name: object, where: str = "") -> str:
+    """``name`` if it is a plain file name (:data:`NAME_PATTERN`), else ScenarioError on
+    ``key``: every name read from a file (a scenario's, a run log's) is checked by this
+    before it becomes part of a path. ``where`` says which file it came from."""
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        purpose = "" if where else ": it names the output folder and files"
+        raise ScenarioError(key, name, f"{where}must be a plain file name (letters, digits, "
+                            "'.', '_', '-'; at most 100 characters; no path, no leading "
+                            f"dot){purpose}")
+    return name
+
+
 BOUNDS: dict[str, tuple[float, float]] = {
     "duration": (0.0, 1e5),
     "initial.base_x": (-100.0, 100.0),
@@ -185,10 +199,7 @@ def validate(s: Scenario) -> None:
     for key, seed in (("noise.seed", s.noise.seed), ("faults.seed", s.faults.seed)):
         if not 0 <= seed <= MAX_SEED:
             raise ScenarioError(key, seed, "must lie in [0, 2**63 - 1]")
-    if not NAME_PATTERN.fullmatch(s.name):
-        raise ScenarioError("name", s.name, "must be a plain file name (letters, digits, '.', "
-                            "'_', '-'; at most 100 characters; no path, no leading dot): it "
-                            "names the output folder and files")
+    check_name("name", s.name)
     for key, (low, high) in BOUNDS.items():
         node = value_at(s, key)
         if not low <= node <= high:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios import figures
+from scenarios import figures, plot_dir
 from scenarios.build import load_scenario
 from scenarios.log import RunLog
 from scenarios.plots import qp_arrays, qp_series
@@ -193,9 +193,9 @@ def test_plot_run_dir_and_the_cli(tmp_path, capsys):
     RunLog(log.controller, log.scenario, log.arrays, meta=log.meta).save(
         tmp_path / "other.npz")  # same controller twice: file stems tell them apart
     parser = argparse.ArgumentParser()
-    figures.add_parser(parser.add_subparsers(dest="command"))
+    plot_dir.add_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["plot", str(tmp_path), "--out", str(tmp_path / "png")])
-    assert figures.run(args) == 0
+    assert plot_dir.run(args) == 0
     written = sorted(p.name for p in (tmp_path / "png").iterdir())
     assert written == sorted(["paper-limits.png", *(f"paper-limits-{k}.png"  # as `run` draws
                                                    for k in ("error", "efforts", "sigma",
@@ -205,13 +205,13 @@ def test_plot_run_dir_and_the_cli(tmp_path, capsys):
 
 def test_plot_run_dir_errors(tmp_path):
     with pytest.raises(ScenarioError, match="does not exist") as err:
-        figures.plot_run_dir(tmp_path / "missing")
+        plot_dir.plot_run_dir(tmp_path / "missing")
     assert err.value.key == "RUN_DIR"
     with pytest.raises(ScenarioError, match="no <controller>.npz"):
-        figures.plot_run_dir(tmp_path)
+        plot_dir.plot_run_dir(tmp_path)
     (tmp_path / "pd.npz").write_bytes(b"not an npz")
     with pytest.raises(ScenarioError, match="pd.npz is not a run log"):
-        figures.plot_run_dir(tmp_path)
+        plot_dir.plot_run_dir(tmp_path)
 
 
 def test_plot_refuses_a_folder_that_mixes_robots(tmp_path):
@@ -221,5 +221,5 @@ def test_plot_refuses_a_folder_that_mixes_robots(tmp_path):
                                        "preset": "z1-rail"}}
     RunLog(log.controller, other, log.arrays, meta=log.meta).save(tmp_path / "l1pd.npz")
     with pytest.raises(ScenarioError, match="holds runs of different robots"):
-        figures.plot_run_dir(tmp_path, tmp_path / "png")
+        plot_dir.plot_run_dir(tmp_path, tmp_path / "png")
     assert not (tmp_path / "png").exists()

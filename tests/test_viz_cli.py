@@ -106,7 +106,7 @@ def test_live_viz_streams_a_moving_robot_on_loopback(tmp_path):
 
 
 def test_viewer_failure_keeps_the_results(tmp_path):
-    # a taken port or a foreign host is bad input before the run (tests/test_hardening.py);
+    # a taken port or a foreign host is bad input before the run (tests/test_hardening_inputs.py);
     # a viewer that fails after the run -- here a meshcat that does not import -- keeps
     # what the run wrote and says so, exit 3
     broken = tmp_path / "broken"

@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from robots.planar_arm import PlanarArmParams, build_planar_arm_model
-from robots.robot import Robot
+from robots.robot import Robot, frame_index
 from robots.viz.shapes import Shape, translation
 from robots.viz.urdf_drawable import from_meta, is_urdf_meta
 
@@ -54,10 +54,7 @@ class PinocchioFrames:
     def __init__(self, model: pin.Model, links: tuple[str, ...]) -> None:
         self.model = model
         self.data = model.createData()
-        self.frame_ids = {name: model.getFrameId(name) for name in links}
-        for name, fid in self.frame_ids.items():
-            if fid >= model.nframes:
-                raise ValueError(f"frame {name!r} is not in model {model.name!r}")
+        self.frame_ids = {name: frame_index(model, name) for name in links}
 
     def __call__(self, q: np.ndarray) -> dict[str, np.ndarray]:
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))

@@ -15,11 +15,14 @@ Caches: in memory per process, and on disk as one ``.npz`` per robot and fractio
 ``meshes/``. Loading B1 + Z1 from the URDF costs about 10 s; a cache hit about 20 ms.
 The key hashes the URDF, SRDF and every mesh file's size and mtime, so an edited robot is
 reloaded; set ``L1WBC_CACHE_DIR=`` (empty) to disable the disk cache. Nothing is ever
-written next to the package data.
+written next to the package data. An entry is written to a temporary file and renamed
+into place, and checked when read (its version, every array's shape and dtype, the
+metadata's kinds and sizes): a truncated or foreign entry is rebuilt and replaced.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
@@ -30,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
+"""Version of a cache entry's layout (entries of another version are rebuilt)."""
 DEFAULT_FRACTION = 0.05
 """Share of a mesh's triangles kept by default [-]."""
 MIN_TRIANGLES = 150
@@ -172,14 +176,23 @@ def visual_parts(spec, fraction: float = DEFAULT_FRACTION) -> tuple[VisualPart, 
     """The decimated visual geometry of ``spec`` (a UrdfRobotSpec), memory/disk cached."""
     folder = cache_dir()
     key = _cache_key(spec, fraction)
-    if folder is not None:
-        parts = _read(folder / f"{spec.name}-{key}.npz")
+    entry = None if folder is None else folder / f"{_file_name(spec.name)}-{key}.npz"
+    if entry is not None:
+        parts = _read(entry)
         if parts is not None:
             return parts
     parts = _load(spec, fraction)
-    if folder is not None:
-        _write(folder / f"{spec.name}-{key}.npz", parts)
+    if entry is not None:
+        _write(entry, parts)  # replaces an entry that did not read back whole
     return parts
+
+
+def _file_name(name: str) -> str:
+    """``name`` (a robot's, read from a log) as a plain file name: characters other than
+    letters, digits, ``.``, ``_``, ``-`` become ``_``, no leading dot, at most 64 (the
+    entry's key hashes the full spec, so two names never share an entry)."""
+    safe = "".join(c if c.isascii() and (c.isalnum() or c in "._-") else "_" for c in name)
+    return safe.lstrip(".")[:64] or "robot"
 
 
 def _load(spec, fraction: float) -> tuple[VisualPart, ...]:
@@ -225,6 +238,8 @@ def _load(spec, fraction: float) -> tuple[VisualPart, ...]:
 
 
 def _write(path: Path, parts: tuple[VisualPart, ...]) -> None:
+    """Store ``parts`` at ``path`` atomically (a temporary file renamed into place; a
+    failed write, e.g. a full disk, leaves neither it nor the temporary file)."""
     arrays: dict[str, np.ndarray] = {}
     meta, ids = [], {}
     for part in parts:
@@ -236,31 +251,76 @@ def _write(path: Path, parts: tuple[VisualPart, ...]) -> None:
             arrays[f"v{k}"], arrays[f"f{k}"] = part.mesh.vertices, part.mesh.faces
             entry["mesh"] = k
         meta.append(entry)
+    tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+            np.savez_compressed(fh, meta=np.array(json.dumps(
+                {"version": CACHE_VERSION, "parts": meta})), **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
+        tmp = None
     except OSError:
-        pass  # a read-only home only costs the next process the slow path
+        pass  # a read-only or full cache only costs the next process the slow path
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+
+KINDS = {"mesh": 0, "box": 3, "cylinder": 2, "sphere": 1}
+"""Geometry kinds of a cache entry and the number of their ``size`` entries."""
 
 
 def _read(path: Path) -> tuple[VisualPart, ...] | None:
+    """The parts cached at ``path``, or None when there is no entry or it is not one
+    :func:`_write` wrote whole (truncated, of another version, with arrays or metadata
+    of the wrong shape): the caller then rebuilds it."""
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
             arrays = {name: data[name] for name in data.files if name != "meta"}
-    except (OSError, ValueError, KeyError):
+        return _parts(meta, arrays)
+    except Exception:  # noqa: BLE001 - any unreadable entry is rebuilt, never fatal
+        return None
+
+
+def _parts(meta: object, arrays: dict[str, np.ndarray]) -> tuple[VisualPart, ...] | None:
+    """The parts of one cache entry's metadata and arrays, None if they are not valid."""
+    if not isinstance(meta, dict) or meta.get("version") != CACHE_VERSION or not \
+            isinstance(meta.get("parts"), list):
         return None
     meshes: dict[int, MeshData] = {}
     parts = []
-    for e in meta:
+    for e in meta["parts"]:
         k = e["mesh"]
+        if e["kind"] not in KINDS or len(e["size"]) != KINDS[e["kind"]] or \
+                len(e["rgba"]) != 4 or len(e["placement"]) != 16 or \
+                (k is None) != (e["kind"] != "mesh"):
+            return None
         if k is not None and k not in meshes:
-            meshes[k] = MeshData(arrays[f"v{k}"], arrays[f"f{k}"])
-        parts.append(VisualPart(name=e["name"], joint=e["joint"],
-                                placement=np.array(e["placement"], float).reshape(4, 4),
-                                kind=e["kind"], size=tuple(e["size"]), rgba=tuple(e["rgba"]),
+            mesh = MeshData(arrays[f"v{k}"], arrays[f"f{k}"])
+            if not _valid_mesh(mesh):
+                return None
+            meshes[k] = mesh
+        placement = np.array(e["placement"], float).reshape(4, 4)
+        numbers = [*e["size"], *e["rgba"]]
+        if not np.isfinite(placement).all() or not all(
+                isinstance(x, int | float) and np.isfinite(x) for x in numbers):
+            return None
+        parts.append(VisualPart(name=str(e["name"]), joint=str(e["joint"]),
+                                placement=placement, kind=e["kind"],
+                                size=tuple(float(x) for x in e["size"]),
+                                rgba=tuple(float(x) for x in e["rgba"]),
                                 mesh=None if k is None else meshes[k]))
     return tuple(parts)
+
+
+def _valid_mesh(mesh: MeshData) -> bool:
+    """Vertices (n, 3) finite float32, faces (m, 3) uint32 indexing them."""
+    v, f = mesh.vertices, mesh.faces
+    return (v.dtype == np.float32 and v.ndim == 2 and v.shape[1] == 3
+            and bool(np.isfinite(v).all()) and f.dtype == np.uint32 and f.ndim == 2
+            and f.shape[1] == 3 and (f.size == 0 or int(f.max()) < len(v)))

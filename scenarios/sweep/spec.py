@@ -57,7 +57,7 @@ from typing import Any
 
 from l1.errors import L1DesignError
 from scenarios.config import Scenario
-from scenarios.files import apply_override, builtin_names, read_raw
+from scenarios.files import apply_override, builtin_names, check_nesting, read_raw, toml_reason
 from scenarios.schema import ScenarioError, from_dict
 from scenarios.sweep.axes import (
     NOT_SWEEPABLE,
@@ -69,6 +69,7 @@ from scenarios.sweep.axes import (
     schema_leaf,
     typed,
 )
+from scenarios.sweep.inputs import input_hashes
 from scenarios.sweep.limits import (
     MAX_AXES,
     MAX_CASES,
@@ -109,7 +110,8 @@ class Sweep:
         controllers: run for every case. axes: the swept keys.
         sampling: (method, n, seed) or ``None`` when no axis is sampled.
         timeout_s: wall-clock limit of one case x controller [s].
-        cases: the expanded cases. digest: hash of everything that defines the results.
+        cases: the expanded cases. digest: hash of everything that defines the results,
+        the loaded files' bytes included. inputs: ``{path: sha256}`` of those files.
     """
 
     name: str
@@ -123,11 +125,12 @@ class Sweep:
     timeout_s: float
     cases: tuple[Case, ...]
     digest: str
+    inputs: dict[str, str]
 
     def manifest(self) -> dict:
         """JSON-friendly description (``sweep.json`` in the output folder)."""
         return {"name": self.name, "description": self.description, "source": self.source,
-                "base": self.base, "digest": self.digest,
+                "base": self.base, "digest": self.digest, "inputs": self.inputs,
                 "controllers": list(self.controllers),
                 "axes": [{"key": a.key, "kind": a.kind.__name__, "scale": a.scale,
                           "values": _jsonable(list(a.values)) if a.values else None,
@@ -159,8 +162,10 @@ def load_sweep(name_or_file: str) -> Sweep:
                             f"(built-in: {', '.join(builtin_sweeps())})")
     try:
         raw = tomllib.loads(text)
-    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
-        raise ScenarioError("sweep", source, f"is not valid TOML: {exc}") from None
+    except (ValueError, RecursionError) as exc:  # also a 5000-digit integer, deep arrays
+        raise ScenarioError("sweep", source, f"is not valid TOML: {toml_reason(exc)}"
+                            ) from None
+    check_nesting(raw, "sweep", source)
     return parse_sweep(raw, source, folder)
 
 
@@ -218,11 +223,13 @@ def parse_sweep(raw: dict, source: str = "<dict>", folder: Path | None = None) -
         raise ScenarioError("description", description[:40] + "...",
                             f"is longer than {MAX_STRING} characters")
     cases = expand(axes, sampling, base_raw, controllers)
+    inputs = input_hashes(c.scenario for c in cases)
     digest = _digest({"base": base_raw, "controllers": controllers, "timeout_s": timeout,
-                      "cases": [[c.case_id, c.params] for c in cases]})
+                      "cases": [[c.case_id, c.params] for c in cases], "inputs": inputs})
     return Sweep(name=name, description=description, source=source,
                  base=base, overrides=overrides, controllers=controllers, axes=axes,
-                 sampling=sampling, timeout_s=float(timeout), cases=cases, digest=digest)
+                 sampling=sampling, timeout_s=float(timeout), cases=cases, digest=digest,
+                 inputs=inputs)
 
 def expand(axes: tuple[Axis, ...], sampling: tuple[str, int, int] | None, base_raw: dict,
            controllers: tuple[str, ...]) -> tuple[Case, ...]:

@@ -40,6 +40,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from scenarios.schema import ScenarioError
+from scenarios.sweep.inputs import changed_inputs
 from scenarios.sweep.spec import Sweep
 
 try:
@@ -79,6 +80,7 @@ def lock(out: Path) -> Iterator[None]:
             folder cannot be created or written.
     """
     out = Path(out)
+    check_sweep_folder(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
         handle = open(out / LOCK, "a+")  # noqa: SIM115 - closed below, after the block
@@ -105,6 +107,35 @@ def lock(out: Path) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def check_sweep_folder(out: Path) -> None:
+    """ScenarioError on ``--out`` unless ``out`` is new, empty, or a sweep's folder (it
+    holds ``sweep.json``, or only the ``.lock`` of a sweep stopped before writing it):
+    a folder of the user's, or a run's, is refused before anything in it is touched."""
+    out = Path(out)
+    if not out.is_dir():
+        return
+    try:
+        names = {p.name for p in out.iterdir()}
+    except OSError as exc:
+        raise ScenarioError("--out", str(out), f"cannot be read: {exc.strerror}") from None
+    if not names or MANIFEST in names or (names == {LOCK} and _is_sweep_lock(out / LOCK)):
+        return
+    if "run.json" in names:
+        raise ScenarioError("--out", str(out), "holds the results of an l1wbc run (run.json);"
+                            " a sweep does not replace them: give another folder")
+    raise ScenarioError("--out", str(out), f"holds files an l1wbc sweep did not write (no "
+                        f"{MANIFEST}); give a new or empty folder, or remove them")
+
+
+def _is_sweep_lock(path: Path) -> bool:
+    """Whether ``path`` is what :func:`lock` writes: a process id and a newline."""
+    try:
+        text = path.read_bytes()[:32]
+    except OSError:
+        return False
+    return text.endswith(b"\n") and text[:-1].isdigit()
 
 
 # --- the manifest ----------------------------------------------------------------------
@@ -168,6 +199,12 @@ def prepare(out: Path, sweep: Sweep, resume: bool, notify: Notify = warn
             notify(f"{out / MANIFEST} is unreadable ({reason}); moved to {moved} and "
                    "rebuilt from the sweep file")
         elif manifest["digest"] != sweep.digest:
+            before = manifest.get("inputs")
+            changed = changed_inputs(before, sweep.inputs) if isinstance(before, dict) else []
+            if changed:  # the TOML is the same, a file a case loads is not
+                raise ScenarioError("--resume", str(out), "was written when "
+                                    f"{', '.join(changed)} had other contents: restore "
+                                    "it or use another --out")
             raise ScenarioError("--resume", str(out), f"was written by a different sweep "
                                 f"(digest {manifest['digest']} != {sweep.digest}); use "
                                 "another --out")
@@ -328,18 +365,26 @@ def _part_files(out: Path) -> list[Path]:
 def _atomic_table(path: Path, table: pa.Table, digest: str) -> None:
     metadata = dict(table.schema.metadata or {}) | {MARKER: digest.encode()}
     table = table.replace_schema_metadata(metadata)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as handle:
+    with _atomic(path) as handle:
         pq.write_table(table, handle)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
 
 
 def _atomic_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as handle:
+    with _atomic(path) as handle:
         handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def _atomic(path: Path) -> Iterator[Any]:
+    """A binary handle on a temporary file that becomes ``path`` (synced, renamed) when
+    the block ends; if anything fails (a full disk, a file-size limit) the temporary
+    file is removed and ``path`` is as it was."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
