@@ -91,7 +91,10 @@ def test_killing_only_the_sweep_process_ends_its_whole_pool(tmp_path, signum):
     path = tmp_path / "leak.toml"
     path.write_text(SWEEP)
     out = tmp_path / "out"
-    proc = _l1wbc("sweep", str(path), "--out", str(out), "--workers", "2", "--no-progress")
+    temp = tmp_path / "tmp"  # the sweep's $TMPDIR: multiprocessing's pymp-* folder is here
+    temp.mkdir()
+    proc = _l1wbc("sweep", str(path), "--out", str(out), "--workers", "2", "--no-progress",
+                  env={**os.environ, "TMPDIR": str(temp)})
     tree: list[psutil.Process] = []
     try:
         # forkserver + resource tracker below l1wbc, two workers below the forkserver
@@ -109,6 +112,7 @@ def test_killing_only_the_sweep_process_ends_its_whole_pool(tmp_path, signum):
         assert not survivors, [(p.pid, p.cmdline()[-1][:60]) for p in survivors]
         assert _reaches_eof(proc.stdout, GONE_WITHIN_S), "a child still holds stdout"
         assert _reaches_eof(proc.stderr, GONE_WITHIN_S), "a child still holds stderr"
+        assert not list(temp.iterdir()), "a sweep's temporary folder was left behind"
         if signum != signal.SIGKILL:  # a stop signal stops the sweep cleanly
             assert proc.returncode == 128 + signum
     finally:

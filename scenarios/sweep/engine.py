@@ -256,14 +256,15 @@ def _pool(workers: int, log_path: str | None = None) -> ProcessPoolExecutor:
     if "forkserver" in mp.get_all_start_methods():
         context = mp.get_context("forkserver")
         context.set_forkserver_preload(PRELOAD)
-        from multiprocessing import forkserver
+        from multiprocessing import forkserver, util
 
         with lifeline.forkserver_environment():
             forkserver.ensure_running()  # now, from this thread (see forkserver_environment)
+        temp_dir = util.get_temp_dir()  # where the forkserver's socket is (pymp-*)
     else:
-        context = mp.get_context("spawn")
+        context, temp_dir = mp.get_context("spawn"), None
     return ProcessPoolExecutor(workers, mp_context=context, initializer=lifeline.worker_init,
-                               initargs=(os.getpid(), log_path))
+                               initargs=(os.getpid(), log_path, temp_dir))
 
 
 def _run_local(tasks: list[Task | BatchTask], workers: int,

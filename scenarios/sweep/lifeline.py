@@ -14,6 +14,11 @@ open (a caller reading those pipes waits forever). Three independent mechanisms 
 3. each worker also runs :func:`watch` on the sweep's pid (a ``pidfd``, or polling where
    there is none): it exits as soon as the sweep has exited, on any POSIX system.
 
+The forkserver listens on a socket in multiprocessing's ``pymp-*`` folder under
+``$TMPDIR``, which only the sweep's exit handlers remove. After a SIGKILL of the sweep the
+orphaned workers remove it: their parent-death signal is SIGTERM, whose handler (and the
+watch) removes the folder once the worker's parent or the sweep is gone, then exits.
+
 Workers send their stdout to ``/dev/null`` and their stderr to a log file (``workers.log``
 of the sweep folder), and the forkserver its stdout to ``/dev/null``, so that nothing but
 the sweep process itself and the short-lived helpers hold the caller's pipes. The resource
@@ -25,11 +30,12 @@ from __future__ import annotations
 import contextlib
 import os
 import select
+import shutil
 import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 PARENT_ENV = "L1WBC_SWEEP_PID"
 """Set (to the sweep's pid) while the forkserver starts; read by the forkserver guard."""
@@ -68,8 +74,10 @@ def alive(pid: int) -> bool:
     return True
 
 
-def watch(pid: int, exit_code: int = EXIT_ORPHANED) -> threading.Thread | None:
-    """End this process (``os._exit``) as soon as process ``pid`` has exited.
+def watch(pid: int, exit_code: int = EXIT_ORPHANED,
+          cleanup: Callable[[], None] | None = None) -> threading.Thread | None:
+    """End this process (``os._exit``) as soon as process ``pid`` has exited, after
+    ``cleanup()`` if given.
 
     Uses a ``pidfd`` (Linux 5.3+: exact, no polling, immune to pid reuse), else polls every
     ``POLL_S``. Exits at once if ``pid`` is already gone. Returns the daemon thread.
@@ -77,11 +85,11 @@ def watch(pid: int, exit_code: int = EXIT_ORPHANED) -> threading.Thread | None:
     try:
         fd: int | None = os.pidfd_open(pid)
     except ProcessLookupError:
-        os._exit(exit_code)
+        _exit(exit_code, cleanup)
     except (AttributeError, OSError):  # no pidfd_open (not Linux, old kernel)
         fd = None
         if not alive(pid):
-            os._exit(exit_code)
+            _exit(exit_code, cleanup)
 
     def run() -> None:
         if fd is not None:
@@ -89,11 +97,18 @@ def watch(pid: int, exit_code: int = EXIT_ORPHANED) -> threading.Thread | None:
         else:
             while alive(pid):
                 time.sleep(POLL_S)
-        os._exit(exit_code)
+        _exit(exit_code, cleanup)
 
     thread = threading.Thread(target=run, name=f"l1wbc-watch-{pid}", daemon=True)
     thread.start()
     return thread
+
+
+def _exit(code: int, cleanup: Callable[[], None] | None) -> None:
+    if cleanup is not None:
+        with contextlib.suppress(Exception):
+            cleanup()
+    os._exit(code)
 
 
 def redirect_fd(fd: int, target: str | None) -> None:
@@ -112,19 +127,33 @@ def redirect_fd(fd: int, target: str | None) -> None:
     os.close(new)
 
 
-def worker_init(sweep_pid: int, log_path: str | None) -> None:
+def worker_init(sweep_pid: int, log_path: str | None, temp_dir: str | None = None) -> None:
     """Initializer of a local worker: ignore Ctrl-C, die with the sweep, keep off its pipes.
 
     Args:
         sweep_pid: the sweep process (whose death ends this worker).
         log_path: where the worker's stderr goes (None: ``/dev/null``).
+        temp_dir: multiprocessing's ``pymp-*`` folder of the sweep, removed by an orphaned
+            worker (see the module docstring); None: nothing to remove.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     parent = os.getppid()
-    set_parent_death_signal(signal.SIGKILL)  # the forkserver (or, with spawn, the sweep)
+
+    def cleanup() -> None:
+        if temp_dir is not None:
+            shutil.rmtree(temp_dir, ignore_errors=True)
+
+    def orphaned(signum: int, frame: object) -> None:
+        # the parent-death signal, or a SIGTERM from the pool while the sweep lives: only
+        # an orphan (its forkserver, or the sweep, gone) removes the sweep's folder
+        _exit(EXIT_ORPHANED, cleanup if os.getppid() != parent or not alive(sweep_pid)
+              else None)
+
+    signal.signal(signal.SIGTERM, orphaned)
+    set_parent_death_signal(signal.SIGTERM)  # the forkserver (or, with spawn, the sweep)
     if os.getppid() != parent:  # it died before the request: too late for the kernel
-        os._exit(EXIT_ORPHANED)
-    watch(sweep_pid)
+        _exit(EXIT_ORPHANED, cleanup)
+    watch(sweep_pid, cleanup=cleanup)
     redirect_fd(1, None)
     redirect_fd(2, log_path)
 
