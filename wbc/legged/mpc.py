@@ -20,7 +20,8 @@ length dt with the forces held::
 (the exact discretization of these double integrators; ``(F_d, M_d)`` is a known constant
 wrench on the body, e.g. an adaptive loop's command against an unknown load). Over N steps
 the predicted states are affine in the stacked forces, X = Gamma U + x_free, and
-:class:`ConvexMPC` solves, with ProxSuite (dense, warm-started)::
+:class:`ConvexMPC` solves, with the solver layer's ProxSuite backend (dense, warm-started
+from the previous plan, :data:`MPC_SOLVER_SETTINGS`)::
 
     min_U  sum_k (x_k - x_ref,k)^T Q (x_k - x_ref,k) + alpha |U - U_nom|^2
     s.t.   |f_x|, |f_y| <= mu / sqrt(2) f_z,  f_min <= f_z <= f_max   (stance at step k)
@@ -41,9 +42,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robots.errors import ConfigError
+from wbc.qp.problem import DenseQP
+from wbc.qp.solvers import DEFAULT_SOLVER, make_solver
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 """[m/s^2], world frame."""
+MPC_SOLVER_SETTINGS = {"eps_abs": 1e-6, "eps_rel": 0.0, "max_iter": 10000,
+                       "check_duality_gap": False, "initial_guess": "previous"}
+"""ProxSuite settings of the MPC's solve: the primal and dual residuals within 1e-6 [N],
+ProxSuite's own iteration cap, a warm start from the previous plan."""
 MAX_WEIGHT = 1e6
 """Largest weight of the MPC's cost [its unit]: beyond it the QP's scaling is lost."""
 
@@ -152,11 +159,10 @@ class ConvexMPC:
 
     def __init__(self, settings: MPCSettings, feet: int, pyramid: np.ndarray,
                  stance_bounds: tuple[np.ndarray, np.ndarray]) -> None:
-        from proxsuite import proxqp
-
         self.settings, self.feet = settings, feet
         n_steps, dt = settings.horizon, settings.step
-        self._proxqp = proxqp
+        self.solver = make_solver(DEFAULT_SOLVER, **MPC_SOLVER_SETTINGS)
+        """The QP backend (persistent: each solve warm-starts from the previous one)."""
         self._n = n_steps * 3 * feet
         k = np.arange(n_steps)
         lag = k[:, None] - k[None, :]  # steps from the force's step j to the state's k - 1
@@ -165,10 +171,8 @@ class ConvexMPC:
         self._vel_gain = np.where(causal, dt, 0.0)
         self._q = np.tile(settings.state_weight, n_steps)
         self._pyramid = np.asarray(pyramid, float)
-        self._cone: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._solver_feet = -1
+        self._cones: dict[int, np.ndarray] = {}  # stance count -> the stacked pyramids
         self._stance_lb, self._stance_ub = (np.asarray(b, float) for b in stance_bounds)
-        self._solver = None
 
     def prediction(self, x0: np.ndarray, feet: np.ndarray, mass: float, inertia: np.ndarray,
                    wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -235,24 +239,17 @@ class ConvexMPC:
         gradient *= scale
         feet_down = int(down.sum())
         lb, ub = np.tile(self._stance_lb, feet_down), np.tile(self._stance_ub, feet_down)
-        warm = self._solver is not None and self._solver_feet == feet_down
-        if not warm:
-            self._solver = None
-        x, success, name, iterations = self._solve(hessian, gradient, lb, ub, feet_down)
-        if not success and warm:  # a warm start can stall where a cold start solves
-            self._solver = None
-            x, success, name, cold = self._solve(hessian, gradient, lb, ub, feet_down)
-            iterations += max(cold, 0)
+        result = self.solver.solve(self._qp(hessian, gradient, lb, ub, feet_down))
         u = np.zeros(self._n)
-        if success:  # exactly inside the bounds, as a solver's tolerance may leave it
-            u[cols] = np.minimum(np.maximum(x, lb), ub)  # just outside; swing feet: zero
+        if result.success:  # exactly inside the bounds, as a solver's tolerance may leave
+            u[cols] = np.minimum(np.maximum(result.x, lb), ub)  # it just outside; swing: 0
         else:
             u.fill(np.nan)
-            self._solver = None  # start the next solve cold
         n_steps = self.settings.horizon
         return MPCPlan(forces=u.reshape(n_steps, self.feet, 3), stance=down.reshape(n_steps, -1),
-                       states=(gamma @ u + free).reshape(n_steps, 12), success=success,
-                       status=name, iterations=iterations,
+                       states=(gamma @ u + free).reshape(n_steps, 12),
+                       success=result.success, status=result.status,
+                       iterations=result.iterations,
                        solve_time_s=time.perf_counter() - start)
 
     def _nominal(self, stance: np.ndarray, mass: float,
@@ -266,31 +263,14 @@ class ConvexMPC:
         nominal[..., 2] = stance * lift / counts
         return nominal.reshape(-1)
 
-    def _solve(self, hessian: np.ndarray, gradient: np.ndarray, lb: np.ndarray,
-               ub: np.ndarray, feet_down: int) -> tuple[np.ndarray, bool, str, int]:
-        """(x, success, status name, iterations) of one ProxSuite solve on the forces of
-        ``feet_down`` (step, foot) stances."""
-        proxqp = self._proxqp
+    def _qp(self, hessian: np.ndarray, gradient: np.ndarray, lb: np.ndarray,
+            ub: np.ndarray, feet_down: int) -> DenseQP:
+        """The QP on the forces of ``feet_down`` (step, foot) stances: the cost, each
+        stance force's friction pyramid (``cone @ f <= 0``) and its bounds."""
+        cone = self._cones.get(feet_down)
+        if cone is None:
+            cone = self._cones[feet_down] = np.kron(np.eye(feet_down), self._pyramid)
         n = 3 * feet_down
-        try:
-            if self._solver is None:
-                cone = np.kron(np.eye(feet_down), self._pyramid)
-                self._cone = (cone, np.full(cone.shape[0], -np.inf), np.zeros(cone.shape[0]))
-                solver = proxqp.dense.QP(n, 0, cone.shape[0], True)
-                solver.settings.eps_abs = 1e-6
-                solver.settings.eps_rel = 0.0
-                solver.settings.verbose = False
-                solver.settings.initial_guess = \
-                    proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-                solver.init(hessian, gradient, None, None, *self._cone, lb, ub)
-                self._solver, self._solver_feet = solver, feet_down
-            else:
-                self._solver.update(hessian, gradient, None, None, *self._cone, lb, ub)
-            self._solver.solve()
-            results = self._solver.results
-            x = results.x.copy()
-            status = results.info.status
-            success = bool(np.isfinite(x).all()) and status == proxqp.QPSolverOutput.PROXQP_SOLVED
-            return x, success, status.name, int(results.info.iter)
-        except Exception as exc:  # malformed data: report, never raise into the tick
-            return np.full(n, np.nan), False, f"exception: {exc}", -1
+        return DenseQP(H=hessian, g=gradient, A=np.zeros((0, n)), b=np.zeros(0), C=cone,
+                       l=np.full(cone.shape[0], -np.inf), u=np.zeros(cone.shape[0]),
+                       lb=lb, ub=ub)

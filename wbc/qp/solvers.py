@@ -103,15 +103,19 @@ def available_solvers() -> list[str]:
     return names
 
 
-def make_solver(name: str) -> QPSolver:
-    """The backend called ``name``; raises ``AllocatorSpecError`` listing the valid names."""
+def make_solver(name: str, **proxsuite_settings: Any) -> QPSolver:
+    """The backend called ``name``; raises ``AllocatorSpecError`` listing the valid names.
+
+    ``proxsuite_settings`` are :class:`ProxsuiteSolver`'s keyword arguments (tolerances,
+    iteration cap, initial guess), used when ``name`` is ``"proxsuite"``; a qpsolvers
+    backend keeps its defaults."""
     available = available_solvers()
     if not isinstance(name, str) or name not in available:
         hint = close_matches(name, available) if isinstance(name, str) else ""
         raise AllocatorSpecError("controller.qp_solver", name,
                                  f"unknown QP solver; available: {', '.join(available)}{hint}")
     if name == DEFAULT_SOLVER:
-        return ProxsuiteSolver()
+        return ProxsuiteSolver(**proxsuite_settings)
     return QpsolversSolver(name.removeprefix(QPSOLVERS_PREFIX))
 
 
@@ -165,8 +169,9 @@ class ProxsuiteSolver:
         solver = proxqp.dense.QP(qp.n, qp.n_eq, qp.n_in, True)
         s = solver.settings
         s.eps_abs, s.eps_rel, s.max_iter = self.eps_abs, self.eps_rel, self.max_iter
-        s.eps_duality_gap_abs, s.eps_duality_gap_rel = self.eps_abs, 0.0
         s.check_duality_gap = self.check_duality_gap
+        if self.check_duality_gap:
+            s.eps_duality_gap_abs, s.eps_duality_gap_rel = self.eps_abs, 0.0
         guess = proxqp.InitialGuess
         s.initial_guess = (guess.NO_INITIAL_GUESS if not self.warm_start
                            else guess.EQUALITY_CONSTRAINED_INITIAL_GUESS
