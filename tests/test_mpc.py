@@ -200,14 +200,15 @@ def test_a_foot_that_lands_late_in_its_swing_stands_from_then_on() -> None:
     assert list(stance) == [False, True, True, False] and stepper.early_touchdowns == 1
 
 
-def _planner_at_rest():
-    """The force planner of b1z1-walk's qp_wbc, on the controller's model at its start."""
+def _planner_at_rest(*overrides: str):
+    """The force planner of b1z1-walk's qp_wbc, on the controller's model at its start
+    (latency 0 unless overridden: each plan serves from the tick it is computed at)."""
     from scenarios import build, models
     from scenarios.build import load_scenario
     from wbc.legged.force_plan import ForcePlanner
     from wbc.wholebody import WholeBodyAllocator
 
-    s = load_scenario("b1z1-walk")
+    s = load_scenario("b1z1-walk", ("gait.mpc.latency=0", *overrides))
     robot = models.controller_robot(s)
     alloc = build.allocator(s, controller="l1pd")
     assert isinstance(alloc, WholeBodyAllocator)

@@ -1,7 +1,7 @@
 """The stance forces of a walking ``qp_wbc`` planned by the convex MPC.
 
-:class:`ForcePlanner` runs :class:`~wbc.legged.mpc.ConvexMPC` every ``step`` seconds, and at once
-when the set of stance feet changes, on the controller's model:
+:class:`ForcePlanner` plans with :class:`~wbc.legged.mpc.ConvexMPC` every ``step`` seconds,
+and at once when the set of stance feet changes, on the controller's model:
 
 * the body is the whole robot: its total mass, its centroidal inertia (world axes) and its
   centre of mass at the measured state (Pinocchio's ``ccrba`` and ``centerOfMass`` on a
@@ -16,23 +16,29 @@ when the set of stance feet changes, on the controller's model:
 * an extra wrench on the body (from the trunk's L1 loop) enters the prediction as a known
   constant wrench.
 
-The plan's forces of the current step are the whole-body QP's force reference
-``f_ref``; its force task then weighs ``tracking_weight``. A failed solve is logged and
-counted (:attr:`ForcePlanner.failures`) and retried at the next step; meanwhile the last
-plan serves while its stance is the current one, and otherwise the caller's least-norm
-split stands in.
+The problem is built from the state of the tick it is due at and solved off the tick
+(:mod:`wbc.legged.mpc_worker`: a worker process, or inline with the same plans); the plan
+is used from ``gait.mpc.latency`` ticks later on, as a robot's planner running beside its
+control loop would deliver it. The plan's forces of the current step are the whole-body
+QP's force reference ``f_ref``; its force task then weighs ``tracking_weight``. A failed
+solve is logged and counted (:attr:`ForcePlanner.failures`) and retried at the next step;
+meanwhile the last plan serves while its stance is the current one, and otherwise the
+caller's least-norm split stands in.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
-from wbc.legged.mpc import ConvexMPC, MPCPlan, MPCSettings
+from robots.errors import ConfigError
+from wbc.legged.mpc import MPCPlan, MPCSettings
+from wbc.legged.mpc_worker import PlanArguments, PlanSolver, make_plan_solver
 from wbc.legged.stepping import Stepper
 
 if TYPE_CHECKING:
@@ -55,42 +61,67 @@ class ForcePlanner:
         pyramid: a stance foot's friction pyramid, ``pyramid @ f <= 0`` (rows, 3) [-].
         stance_bounds: (lower, upper) of a stance foot's force (3,) [N].
         stepper: the gait state of the run.
+        control_period: dt [s] (``gait.mpc.latency`` counts ticks of it).
     """
 
     def __init__(self, settings: MPCSettings, model: pin.Model, feet: int,
                  pyramid: np.ndarray, stance_bounds: tuple[np.ndarray, np.ndarray],
-                 stepper: Stepper) -> None:
+                 stepper: Stepper, control_period: float) -> None:
         self.settings, self.model, self.feet, self.stepper = settings, model, feet, stepper
-        self.mpc = ConvexMPC(settings, feet, pyramid, stance_bounds)
+        self.latency_s = settings.latency * float(control_period)
+        """L dt [s]: from the state a plan is computed from to its first use."""
+        if self.latency_s >= settings.step - 1e-12:
+            raise ConfigError("gait.mpc.latency", settings.latency,
+                              f"L dt = {self.latency_s:g} s must stay below gait.mpc.step = "
+                              f"{settings.step:g} s (a plan must arrive before the next "
+                              "is due)")
+        self.solver: PlanSolver = make_plan_solver(settings, feet, pyramid, stance_bounds)
+        """Where the plans are solved (a worker process or inline; the same plans)."""
         self._data = model.createData()
         self._plan: MPCPlan | None = None
         self._plan_time = -np.inf
         self._plan_stance: tuple[bool, ...] = ()  # the stance feet the plan was made for
+        self._pending: tuple[float, tuple[bool, ...]] | None = None  # (time, stance) solving
         self._retry_time = -np.inf  # after a failed solve, the next attempt
         self.solves = 0
-        """MPC solves of the run."""
+        """MPC solves of the run that have arrived."""
         self.failures = 0
         """Solves that failed (logged; the next attempt comes a step later)."""
         self.last_solve_time_s = 0.0
-        """Wall time of the latest solve [s] (0 on ticks that did not replan)."""
+        """Solve time of the plan that arrived at the latest tick [s] (0 on the others)."""
+        self.last_wait_time_s = 0.0
+        """How long the latest tick waited for its plan [s] (0 when none was due)."""
 
     @property
     def plan(self) -> MPCPlan | None:
         """The plan in use."""
         return self._plan
 
+    def close(self) -> None:
+        """Release the solver (a worker process keeps serving other planners)."""
+        self.solver.close()
+
     def forces(self, kin: Kinematics, t: float, stance_now: np.ndarray,
                trunk_reference: TrunkReference,
                wrench: np.ndarray | None = None) -> np.ndarray | None:
         """This tick's force reference (3 nf,) [N, world] for the stance feet
         ``stance_now`` (nf,) bool (zero for the others), or None when no plan fits the
-        current stance."""
-        self.last_solve_time_s = 0.0
+        current stance.
+
+        A plan is due every ``step``, and at once when the stance changes; its problem is
+        built from this tick's state and submitted, and the plan is used from the tick L
+        later (``gait.mpc.latency``) on, indexed from the time it was computed for."""
+        self.last_solve_time_s = self.last_wait_time_s = 0.0
         stance = tuple(bool(s) for s in stance_now)
+        if self._pending is not None and t >= self._pending[0] + self.latency_s - 1e-9:
+            self._arrive()
         due = (self._plan is None or stance != self._plan_stance
                or t - self._plan_time >= self.settings.step - 1e-9)
-        if due and t >= self._retry_time - 1e-9:
-            self._replan(kin, t, trunk_reference, wrench, stance)
+        if due and self._pending is None and t >= self._retry_time - 1e-9:
+            self.solver.submit(self._problem(kin, t, trunk_reference, wrench))
+            self._pending = (t, stance)
+            if self.latency_s == 0.0:
+                self._arrive()
         plan = self._plan
         if plan is None or stance != self._plan_stance:
             return None
@@ -104,8 +135,28 @@ class ForcePlanner:
                 out[3 * i:3 * i + 3] = plan.forces[index, i]
         return out
 
-    def _replan(self, kin: Kinematics, t: float, trunk_reference: TrunkReference,
-                wrench: np.ndarray | None, stance_now: tuple[bool, ...]) -> None:
+    def _arrive(self) -> None:
+        """Collect the outstanding plan; a successful one replaces the plan in use."""
+        assert self._pending is not None
+        computed_at, stance = self._pending
+        start = time.perf_counter()
+        plan = self.solver.collect()
+        self.last_wait_time_s = time.perf_counter() - start
+        self._pending = None
+        self.solves += 1
+        self.last_solve_time_s = plan.solve_time_s
+        if plan.success:
+            self._plan, self._plan_time, self._plan_stance = plan, computed_at, stance
+            self._retry_time = -np.inf
+        else:
+            self.failures += 1
+            self._retry_time = computed_at + self.settings.step
+            logger.warning("qp_wbc force MPC failed at t = %.3f s (%s); next attempt at "
+                           "%.3f s", computed_at, plan.status, self._retry_time)
+
+    def _problem(self, kin: Kinematics, t: float, trunk_reference: TrunkReference,
+                 wrench: np.ndarray | None) -> PlanArguments:
+        """The MPC problem at this tick's state (:meth:`ConvexMPC.plan`'s arguments)."""
         model, data, s = self.model, self._data, self.settings
         q, v = kin.q, kin.v
         pin.ccrba(model, data, q, v)  # data.Ig: centroidal inertia (world axes), mass
@@ -123,15 +174,5 @@ class ForcePlanner:
         # feet relative to the CoM as it will be when each step starts, from where it is now
         com_path = np.array([position + offset for _, _, position, _ in path[:-1]])
         com_path += com - com_path[0]
-        plan = self.mpc.plan(x0, reference, feet - com_path[:, None, :], stance,
-                             float(data.Ig.mass), data.Ig.inertia.copy(), wrench)
-        self.solves += 1
-        self.last_solve_time_s = plan.solve_time_s
-        if plan.success:
-            self._plan, self._plan_time, self._plan_stance = plan, t, stance_now
-            self._retry_time = -np.inf
-        else:
-            self.failures += 1
-            self._retry_time = t + s.step
-            logger.warning("qp_wbc force MPC failed at t = %.3f s (%s); next attempt at "
-                           "%.3f s", t, plan.status, self._retry_time)
+        return (x0, reference, feet - com_path[:, None, :], stance, float(data.Ig.mass),
+                data.Ig.inertia.copy(), wrench)

@@ -72,6 +72,12 @@ class MPCSettings:
         velocity_weight: Q on the CoM velocity [s^2/m^2].
         force_weight: alpha, on every planned force's distance to the equal share of
             the weight [1/N^2].
+        latency: L, control ticks from the state a plan is computed from to the tick it
+            is applied at [-] (0: applied at the tick it is computed from; a plan due
+            while the stance changes then serves L ticks late, the least-norm split
+            meanwhile). L dt must stay below ``step``.
+        worker: solve in a worker process, on another core, while the tick goes on
+            (false: in the tick's own thread; the plans are the same either way).
     """
 
     enabled: bool = False
@@ -83,6 +89,8 @@ class MPCSettings:
     angular_velocity_weight: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.2])
     velocity_weight: list[float] = field(default_factory=lambda: [2.0, 2.0, 0.5])
     force_weight: float = 1e-6
+    latency: int = 5
+    worker: bool = True
 
     def check(self) -> None:
         """Refuse settings the planner cannot use (ConfigError naming the key)."""
@@ -90,6 +98,12 @@ class MPCSettings:
             raise ConfigError("gait.mpc.horizon", self.horizon, "must lie in [1, 40] steps")
         if not 0.005 <= self.step <= 0.1:
             raise ConfigError("gait.mpc.step", self.step, "must lie in [0.005, 0.1] s")
+        if isinstance(self.latency, bool) or not isinstance(self.latency, int) \
+                or not 0 <= self.latency <= 100:
+            raise ConfigError("gait.mpc.latency", self.latency,
+                              "must be a whole number of control ticks in [0, 100]")
+        if not isinstance(self.worker, bool):
+            raise ConfigError("gait.mpc.worker", self.worker, "must be true or false")
         for name in ("tracking_weight", "force_weight"):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 < value <= MAX_WEIGHT):

@@ -89,7 +89,8 @@ class LeggedController:
             else None
         planned = self.gait is not None and self.gait.mpc.enabled
         self.force_planner = (ForcePlanner(self.gait.mpc, model, len(self.feet), cone.pyramid,
-                                           (cone.lower, cone.upper), self.stepper)
+                                           (cone.lower, cone.upper), self.stepper,
+                                           self.control_period)
                               if planned and self.stepper is not None else None)
         self.tracker: TrunkTracker | None = None
         """The trunk reference and its PD of the current run (built at its first tick)."""

@@ -13,7 +13,10 @@ Every backend solves a :class:`~wbc.qp.problem.DenseQP` and returns a
   the same tick (``init`` without the previous result): far from the new optimum, e.g.
   when a foot touches down and its forces jump from zero to carrying weight, ProxQP's
   infeasibility test can fire on a feasible QP. A failure that survives the cold retry
-  stands, and the next tick starts from scratch too.
+  stands, and the next tick starts from scratch too. The data reach ProxQP through
+  buffers of the backend aligned to 64 bytes: ProxQP's vectorized arithmetic depends in
+  its last bits on where its input arrays start, and numpy's allocations start at
+  addresses that differ from run to run, so a run would not repeat itself bit for bit.
 * ``"qpsolvers:<name>"`` -- a one-shot call of ``qpsolvers.solve_problem`` for any
   installed qpsolvers backend (daqp, quadprog, osqp, proxqp, ...), warm-started with
   the previous solution where the backend uses one. Two-sided inequalities become
@@ -155,6 +158,7 @@ class ProxsuiteSolver:
         self.check_duality_gap, self.warm_start = check_duality_gap, warm_start
         self._solver: Any = None
         self._dims: tuple[int, int, int] | None = None
+        self._buffers: dict[str, np.ndarray] = {}  # name -> a 64-byte aligned copy
         self.initializations = 0
         """How many times the persistent QP was (re)built; 1 for a clean run."""
         self.cold_retries = 0
@@ -195,17 +199,29 @@ class ProxsuiteSolver:
             result.iterations += max(first, 0)  # both attempts' iterations; the time spans both
         return result
 
+    def _aligned(self, name: str, array: np.ndarray) -> np.ndarray:
+        """``array`` copied into the backend's 64-byte aligned buffer called ``name``."""
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.shape != array.shape:
+            raw = np.empty(array.size + 8)
+            start = (-raw.ctypes.data % 64) // 8
+            buffer = self._buffers[name] = raw[start:start + array.size].reshape(array.shape)
+        np.copyto(buffer, array)
+        return buffer
+
     def _solve(self, qp: DenseQP, start: float) -> SolveResult:
         n_eq, n_in = qp.b.shape[0], qp.l.shape[0]
-        eq = (qp.A, qp.b) if n_eq else (None, None)
-        ineq = (qp.C, qp.l, qp.u) if n_in else (None, None, None)
+        a = self._aligned
         try:
+            eq = (a("A", qp.A), a("b", qp.b)) if n_eq else (None, None)
+            ineq = (a("C", qp.C), a("l", qp.l), a("u", qp.u)) if n_in else (None, None, None)
+            data = (a("H", qp.H), a("g", qp.g), *eq, *ineq, a("lb", qp.lb), a("ub", qp.ub))
             if self._solver is None or self._dims != (qp.g.shape[0], n_eq, n_in):
                 self._solver = self._create(qp)
                 self._dims = (qp.g.shape[0], n_eq, n_in)
-                self._solver.init(qp.H, qp.g, *eq, *ineq, qp.lb, qp.ub)
+                self._solver.init(*data)
             else:
-                self._solver.update(qp.H, qp.g, *eq, *ineq, qp.lb, qp.ub)
+                self._solver.update(*data)
             self._solver.solve()
         except Exception as exc:  # proxsuite raises on malformed input
             self.reset()

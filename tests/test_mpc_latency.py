@@ -1,0 +1,146 @@
+"""The force MPC off the tick (wbc.legged.mpc_worker): a plan computed from the state of
+tick k serves from tick k + L, in a worker process or inline with the same numbers, and
+the worker dies with its parent."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from robots.errors import ConfigError
+from wbc.legged.mpc import MPCSettings
+from wbc.legged.mpc_worker import InlineSolver, WorkerSolver, make_plan_solver
+
+DT = 0.001  # b1z1-walk's control period [s]
+
+
+def _planner(*overrides: str):
+    """b1z1-walk's force planner (l1pd) and the kinematics at its start pose."""
+    from scenarios import build, models
+    from scenarios.build import load_scenario
+
+    s = load_scenario("b1z1-walk", overrides)
+    robot = models.controller_robot(s)
+    alloc = build.allocator(s, controller="l1pd")
+    alloc.reset(robot)
+    kin = robot.kinematics(models.initial_configuration(s), np.zeros(robot.model.nv), 0.0)
+    alloc.allocate(np.zeros(3), kin)  # the first tick sets the trunk reference up
+    return alloc.force_planner, alloc.legged.tracker.reference, kin
+
+
+@pytest.mark.parametrize("worker", ["true", "false"])
+def test_a_plan_serves_from_latency_ticks_after_the_state_it_is_computed_from(
+        worker: str) -> None:
+    lagged, reference, kin = _planner("gait.mpc.latency=5", f"gait.mpc.worker={worker}")
+    assert isinstance(lagged.solver, WorkerSolver if worker == "true" else InlineSolver)
+    at_once, reference0, kin0 = _planner("gait.mpc.latency=0", "gait.mpc.worker=false")
+    expected = at_once.forces(kin0, 0.002, np.ones(4, bool), reference0)
+    stance = np.ones(4, bool)
+    # the first tick submitted the plan of t = 0; ticks 1-4 have none
+    for k in range(1, 5):
+        assert lagged.forces(kin, k * DT, stance, reference) is None
+        assert lagged.solves == 0
+    got = lagged.forces(kin, 5 * DT, stance, reference)
+    assert lagged.solves == 1 and lagged.plan is not None
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)  # the same plan of t = 0
+    assert got.reshape(4, 3)[:, 2].sum() > 500.0  # it carries the robot
+
+
+def test_a_stance_change_is_planned_late_and_the_least_norm_split_serves_meanwhile() -> None:
+    planner, reference, kin = _planner("gait.mpc.latency=3", "gait.mpc.worker=false")
+    stance = np.ones(4, bool)
+    for k in range(1, 4):
+        planner.forces(kin, k * DT, stance, reference)
+    assert planner.solves == 1
+    stance[1] = False  # FR lifts at tick 4: the plan made for four feet does not fit
+    for k in range(4, 7):
+        assert planner.forces(kin, k * DT, stance, reference) is None
+    forces = planner.forces(kin, 7 * DT, stance, reference).reshape(4, 3)
+    assert planner.solves == 2 and np.array_equal(forces[1], np.zeros(3))
+    assert (forces[[0, 2, 3], 2] >= 10.0).all()  # the stance feet push (f_min = 10 N)
+
+
+@pytest.mark.parametrize(("changes", "fragment"), [
+    (("gait.mpc.latency=-1",), r"in \[0, 100\]"), (("gait.mpc.latency=2.5",), "integer"),
+    (("gait.mpc.latency=25",), "must stay below gait.mpc.step"),
+])
+def test_a_latency_the_planner_cannot_keep_is_refused_naming_the_key(
+        changes: tuple[str, ...], fragment: str) -> None:
+    with pytest.raises(ConfigError, match=fragment) as error:
+        _planner(*changes)
+    assert error.value.key == "gait.mpc.latency"
+
+
+def test_worker_and_inline_runs_give_the_same_efforts() -> None:
+    from scenarios.build import load_scenario
+    from scenarios.runner import simulate
+
+    logs = {}
+    for worker in ("true", "false"):
+        s = load_scenario("b1z1-walk", ("duration=0.75", f"gait.mpc.worker={worker}"))
+        logs[worker] = simulate(s, "l1pd")
+    # the gait starts at 0.5 s: 250 ticks of trotting, a plan every 25 ms
+    np.testing.assert_allclose(logs["true"].tau, logs["false"].tau, rtol=0, atol=1e-9)
+    assert np.ptp(logs["true"].tau[600:], axis=0).max() > 10.0  # the legs did step
+
+
+def _solver_type_in_child(queue) -> None:
+    solver = make_plan_solver(MPCSettings(enabled=True), 4, np.zeros((4, 3)),
+                              (np.zeros(3), np.ones(3)))
+    queue.put(type(solver).__name__)
+
+
+def test_a_process_multiprocessing_started_solves_inline() -> None:
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    child = context.Process(target=_solver_type_in_child, args=(queue,))
+    child.start()
+    assert queue.get(timeout=60) == "InlineSolver"
+    child.join(timeout=30)
+
+
+CHILD = """
+import numpy as np, sys
+from wbc.legged.mpc import MPCSettings
+from wbc.legged.mpc_worker import WorkerSolver, _worker
+settings = MPCSettings(enabled=True)
+a = WorkerSolver(settings, 4, np.zeros((4, 3)), (np.zeros(3), np.ones(3)))
+b = WorkerSolver(settings, 4, np.zeros((4, 3)), (np.zeros(3), np.ones(3)))
+print(_worker().process.pid, flush=True)
+sys.stdin.read()
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as stat:  # a zombie waits for its parent's reaper
+        return stat.read().split()[2] != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("how", ["exit", "SIGKILL"])
+def test_one_worker_serves_the_interpreter_and_dies_with_it(how: str) -> None:
+    parent = subprocess.Popen([sys.executable, "-c", CHILD], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    worker = int(parent.stdout.readline())  # two planners, one worker process
+    assert _alive(worker)
+    if how == "exit":
+        parent.stdin.close()
+    else:
+        parent.send_signal(signal.SIGKILL)
+    parent.wait(timeout=30)
+    deadline = time.monotonic() + 10.0
+    while _alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(worker)
+
