@@ -20,7 +20,8 @@ shortcut's check (standing: every tick), and the floor holds only what that tick
 ticks per solve path are printed under each table. BLAS runs on one thread, as in a run.
 
 ``--json FILE`` writes ``{"standing": {"median_us", "p99_us"}, "walking": {...},
-"floor_us": {"standing", "walking"}, "phases": {...}, "paths": {...}}`` for the
+"floor_us": {"standing", "walking"}, "phases": {...}, "paths": {...}, "mpc_us":
+{"walking": {"solve_median", "solve_p99", "wait_median", "wait_p99"}}}`` for the
 ``b1z1-reach`` (standing) and ``b1z1-walk-carry`` (walking) replays.
 """
 
@@ -43,8 +44,11 @@ from scenarios.runner import simulate
 
 PHASES = ("kinematics", "controller", "prepare", "assembly", "solve", "rest", "tick")
 MPC = "MPC solve"
-"""Ticks that replan the stance forces (walking with ``[gait.mpc]``): the convex MPC's
-assembly + solve, part of ``prepare`` on those ticks."""
+"""Plans of the stance forces (walking with ``[gait.mpc]``): the convex MPC's assembly +
+solve, in the worker process since ``gait.mpc.latency`` (with latency 0, part of
+``prepare`` on the ticks that replan)."""
+WAIT = "MPC wait"
+"""How long a tick a plan arrived at waited for it (0 when the worker was done)."""
 FLOOR = "C++ floor"
 """The compiled work a tick cannot avoid: Pinocchio's kinematics pass, CRBA and RNEA at
 the tick's state, plus ProxSuite's update + solve of the tick's QP (the ``solve`` phase)."""
@@ -64,6 +68,7 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
     out = {name: np.empty(ticks) for name in (*PHASES, FLOOR)}
     planner = getattr(alloc, "force_planner", None)
     mpc_times: list[float] = []
+    waits: list[float] = []
     paths: collections.Counter[str] = collections.Counter()
     model, data = robot.model, robot.model.createData()
     for i in range(ticks):
@@ -86,8 +91,9 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
         out["assembly"][i] = info["build_time_s"]
         out["solve"][i] = info["solve_time_s"]
         out["tick"][i] = end - start
-        if planner is not None and planner.last_solve_time_s > 0.0:
+        if planner is not None and planner.last_solve_time_s > 0.0:  # a plan arrived
             mpc_times.append(planner.last_solve_time_s)
+            waits.append(planner.last_wait_time_s)
         out["rest"][i] = (end - after_ctrl) - info["prepare_time_s"] - info["build_time_s"] \
             - info["solve_time_s"]
         start = time.perf_counter()
@@ -99,6 +105,7 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
     result = {name: 1e6 * values for name, values in out.items()}
     if mpc_times:
         result[MPC] = 1e6 * np.array(mpc_times)
+        result[WAIT] = 1e6 * np.array(waits)
     result["paths"] = dict(paths)  # type: ignore[assignment]
     return result
 
@@ -118,7 +125,7 @@ def main() -> None:
 
 def run(args: argparse.Namespace) -> dict:
     """Print the tables; return the JSON summary."""
-    summary: dict = {"phases": {}, "paths": {}, "floor_us": {}}
+    summary: dict = {"phases": {}, "paths": {}, "floor_us": {}, "mpc_us": {}}
     keys = {"b1z1-reach": "standing", "b1z1-walk-carry": "walking"}
     print(f"python {platform.python_version()}, {platform.machine()}, {args.ticks} ticks, "
           f"median of {args.repeats} repeats; times per tick [us]")
@@ -134,8 +141,11 @@ def run(args: argparse.Namespace) -> dict:
             print(f"{name:12s} {median:8.1f} {p99:8.1f} {100 * median / tick:6.0f}%")
         if MPC in runs[0]:
             solves = np.concatenate([r[MPC] for r in runs])
+            waits = np.concatenate([r[WAIT] for r in runs])
             print(f"{MPC:12s} {np.median(solves):8.1f} {np.percentile(solves, 99):8.1f} "
                   f"{len(solves) // len(runs)} solves in {args.ticks} ticks")
+            print(f"{WAIT:12s} {np.median(waits):8.1f} {np.percentile(waits, 99):8.1f} "
+                  "on the ticks a plan arrived at (part of prepare)")
         floor = statistics.median(float(np.median(r[FLOOR])) for r in runs)
         print(f"{FLOOR:12s} {floor:8.1f} {'':8s} tick = {tick / floor:.2f}x the floor")
         paths = runs[0]["paths"]
@@ -149,6 +159,14 @@ def run(args: argparse.Namespace) -> dict:
                 name: statistics.median(float(np.median(r[name])) for r in runs)
                 for name in PHASES}
             summary["paths"][key] = paths
+            if MPC in runs[0]:
+                solves = np.concatenate([r[MPC] for r in runs])
+                waits = np.concatenate([r[WAIT] for r in runs])
+                summary["mpc_us"][key] = {
+                    "solve_median": float(np.median(solves)),
+                    "solve_p99": float(np.percentile(solves, 99)),
+                    "wait_median": float(np.median(waits)),
+                    "wait_p99": float(np.percentile(waits, 99))}
     return summary
 
 

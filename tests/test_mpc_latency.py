@@ -144,3 +144,24 @@ def test_one_worker_serves_the_interpreter_and_dies_with_it(how: str) -> None:
         time.sleep(0.05)
     assert not _alive(worker)
 
+
+
+def test_while_a_stance_change_is_planned_the_current_plans_step_for_it_serves() -> None:
+    from wbc.legged.mpc import MPCPlan
+
+    planner, reference, kin = _planner("gait.mpc.latency=3", "gait.mpc.worker=false")
+    n = planner.settings.horizon
+    schedule = np.ones((n, 4), bool)
+    schedule[1:3, [1, 2]] = False  # the plan foresaw FR and RL lifting at its step 1
+    forces = np.arange(n * 12, dtype=float).reshape(n, 4, 3) + 1.0
+    planner._plan = MPCPlan(forces, schedule, np.zeros((n, 12)), True, "test", 0, 0.0)
+    planner._plan_time, planner._plan_stance = 0.0, (True,) * 4
+    lifted = np.array([True, False, False, True])
+    planner._pending = (0.010, tuple(lifted))  # the plan for the new stance is on its way
+    planner.solver.submit(planner._problem(kin, 0.010, reference, None))
+    got = planner.forces(kin, 0.011, lifted, reference).reshape(4, 3)
+    np.testing.assert_array_equal(got[[0, 3]], forces[1, [0, 3]])  # step 1, 2 ticks early
+    np.testing.assert_array_equal(got[[1, 2]], 0.0)
+    assert planner.solves == 0  # it is still on its way
+    early = np.array([True, False, True, True])  # a stance the plan did not foresee
+    assert planner.forces(kin, 0.012, early, reference) is None

@@ -19,11 +19,13 @@ and at once when the set of stance feet changes, on the controller's model:
 The problem is built from the state of the tick it is due at and solved off the tick
 (:mod:`wbc.legged.mpc_worker`: a worker process, or inline with the same plans); the plan
 is used from ``gait.mpc.latency`` ticks later on, as a robot's planner running beside its
-control loop would deliver it. The plan's forces of the current step are the whole-body
-QP's force reference ``f_ref``; its force task then weighs ``tracking_weight``. A failed
-solve is logged and counted (:attr:`ForcePlanner.failures`) and retried at the next step;
-meanwhile the last plan serves while its stance is the current one, and otherwise the
-caller's least-norm split stands in.
+control loop would deliver it. While the plan for a new stance is on its way, the current
+plan's step made for that stance serves (up to :data:`LOOKAHEAD_STEPS` ahead). The plan's
+forces of the current step are the whole-body QP's force reference ``f_ref``; its force
+task then weighs ``tracking_weight``. A failed solve is logged and counted
+(:attr:`ForcePlanner.failures`) and retried at the next step; meanwhile the last plan
+serves while its stance is the current one, and otherwise the caller's least-norm split
+stands in.
 """
 
 from __future__ import annotations
@@ -45,6 +47,10 @@ if TYPE_CHECKING:
     from robots.kinematics import Kinematics
 
 logger = logging.getLogger(__name__)
+
+LOOKAHEAD_STEPS = 2
+"""While the plan for a new stance is being solved, the current plan's steps up to this
+many ahead that were made for that stance serve [-]."""
 
 TrunkReference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 """t [s] -> the trunk reference at t: (roll, pitch, yaw) [rad], their rates [rad/s], the
@@ -123,12 +129,18 @@ class ForcePlanner:
             if self.latency_s == 0.0:
                 self._arrive()
         plan = self._plan
-        if plan is None or stance != self._plan_stance:
-            return None
+        if plan is None or t - self._plan_time >= self.settings.horizon * self.settings.step:
+            return None  # no plan, or it has run out
         index = min(int((t - self._plan_time) / self.settings.step + 1e-9),
                     self.settings.horizon - 1)
-        if t - self._plan_time >= self.settings.horizon * self.settings.step:
-            return None  # the plan has run out
+        if stance != self._plan_stance:
+            # the plan for this stance is being solved: meanwhile the current plan's next
+            # steps made for this stance serve (its schedule foresaw the switch), if any
+            ahead = range(index, min(index + LOOKAHEAD_STEPS + 1, self.settings.horizon))
+            index = next((k for k in ahead if self._pending is not None
+                          and tuple(plan.stance[k]) == stance), -1)
+            if index < 0:
+                return None
         out = np.zeros(3 * self.feet)
         for i, down in enumerate(stance):
             if down and plan.stance[index, i]:

@@ -73,9 +73,9 @@ class MPCSettings:
         force_weight: alpha, on every planned force's distance to the equal share of
             the weight [1/N^2].
         latency: L, control ticks from the state a plan is computed from to the tick it
-            is applied at [-] (0: applied at the tick it is computed from; a plan due
-            while the stance changes then serves L ticks late, the least-norm split
-            meanwhile). L dt must stay below ``step``.
+            is applied at [-] (0: applied at the tick it is computed from). After a
+            stance change the current plan's step for the new stance serves until the
+            new plan arrives. L dt must stay below ``step``.
         worker: solve in a worker process, on another core, while the tick goes on
             (false: in the tick's own thread; the plans are the same either way).
     """
