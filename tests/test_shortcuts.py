@@ -102,7 +102,9 @@ def test_the_reference_is_refused_when_a_bound_cuts_it_off_or_it_is_not_stationa
 
 
 def _recorded(name: str, ticks: int) -> list[tuple[DenseQP, np.ndarray | None, str]]:
-    """(QP, x_ref, path) of the first ``ticks`` ticks of an l1pd run of ``name``."""
+    """(QP, x_ref, path) of the first ``ticks`` ticks of an l1pd run of ``name``: the path
+    is the allocator's (on a "reference" tick decided from the tick's arrays, with no QP
+    assembled), the QP is built for the record."""
     from scenarios import build, models
     from scenarios.build import load_scenario
     from scenarios.runner import simulate
@@ -121,7 +123,8 @@ def _recorded(name: str, ticks: int) -> list[tuple[DenseQP, np.ndarray | None, s
         cmd = ctrl.command(kin.task.state, reference(log.t[k]))
         result = alloc.allocate(cmd.force, kin)
         ctrl.observe_applied(result.applied_force)
-        qp = alloc._form.qp
+        # the QP of the tick (a "reference" tick proved x_ref optimal without building it)
+        qp = alloc._form.build(alloc._ctx)
         copy = DenseQP.zeros(qp.n, qp.n_eq, qp.n_in)
         for field in ("H", "g", "A", "b", "C", "l", "u", "lb", "ub"):
             getattr(copy, field)[:] = getattr(qp, field)
@@ -150,3 +153,64 @@ def test_recorded_qp_wbc_ticks_take_exact_shortcuts(name: str, ticks: int, step:
             np.testing.assert_allclose(result.x, truth, atol=1e-8 * scale)
         else:  # ProxSuite from the equality-constrained guess: within 1e-5 of the optimum
             np.testing.assert_allclose(backend.solve(qp).x, truth, atol=1e-5 * scale)
+
+
+@pytest.fixture(scope="module")
+def standing_state():
+    """A b1z1-reach state mid-ramp (tick 1500 of an l1pd run) and its tool command."""
+    from scenarios.build import load_scenario
+    from scenarios.runner import simulate
+
+    s = load_scenario("b1z1-reach", ["duration=1.51"])
+    log = simulate(s, "l1pd")
+    return log.q[1500], log.v[1500], log.u[1500]
+
+
+@settings(max_examples=25, deadline=None)
+@given(max_normal=st.floats(160.0, 400.0), friction=st.floats(0.01, 0.8),
+       min_normal=st.floats(0.0, 150.0))
+def test_the_reference_check_decides_as_the_assembled_qp(standing_state, max_normal: float,
+                                                         friction: float,
+                                                         min_normal: float) -> None:
+    """Whether the reference is taken without assembling the QP agrees with the assembled
+    QP's own shortcut test, where bounds and cones bind or not (a stance foot carries
+    ~150 N): no false "reference", and the path's solution is the QP's optimum."""
+    from scenarios import build, models
+    from scenarios.build import load_scenario
+
+    q, v, force = standing_state
+    s = load_scenario("b1z1-reach", [f"controller.wbc.max_normal_force={max_normal}",
+                                     f"controller.wbc.friction={friction}",
+                                     f"controller.wbc.min_normal_force={min_normal}"])
+    robot = models.controller_robot(s)
+    alloc = build.allocator(s, controller="l1pd")
+    alloc.reset(robot)
+    result = alloc.allocate(force, robot.kinematics(q, v, 1.5))
+    qp = alloc._form.build(alloc._ctx)
+    assembled = solve_with_shortcuts(qp, alloc.reference_solution())
+    assert (result.info["path"] == "reference") == (
+        assembled is not None and assembled.status == "reference")
+    if result.info["path"] in ("reference", "equality"):  # exact
+        truth = exact(qp)
+        x = alloc.last_solution.x
+        np.testing.assert_allclose(x, truth, atol=1e-8 * (1.0 + np.abs(truth).max()))
+
+
+@pytest.mark.parametrize(("overrides", "reference"), [
+    ((), True),
+    (("controller.wbc.friction=0.01",), False),  # the pyramid cuts off f_ref's tangential part
+    (("controller.wbc.max_normal_force=120",), False),  # a foot carries more than 120 N
+])
+def test_the_reference_is_taken_only_where_nothing_binds(standing_state, overrides,
+                                                         reference: bool) -> None:
+    from scenarios import build, models
+    from scenarios.build import load_scenario
+
+    q, v, force = standing_state
+    s = load_scenario("b1z1-reach", list(overrides))
+    robot = models.controller_robot(s)
+    alloc = build.allocator(s, controller="l1pd")
+    alloc.reset(robot)
+    result = alloc.allocate(force, robot.kinematics(q, v, 1.5))
+    assert (result.info["path"] == "reference") is reference
+    assert alloc._form.build(alloc._ctx).max_violation(alloc.last_solution.x) <= 1e-6

@@ -107,6 +107,11 @@ class QPAllocator:
         tried first when :attr:`shortcuts` is on."""
         return None
 
+    def optimum_from_prepare(self) -> SolveResult | None:
+        """This tick's optimum when :meth:`prepare` has already proved it (then no QP is
+        assembled; status ``"reference"``), else None."""
+        return None
+
     def blocks(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """The decision vector x split into its named blocks (e.g. ``"a"``, ``"tau"``)."""
         assert self._form is not None
@@ -169,25 +174,7 @@ class QPAllocator:
                                  + np.add.reduce(kin.task.jacobian, axis=None)):
                 reason = "non-finite input"  # (one number: NaN and inf propagate into it)
             else:
-                start = time.perf_counter()
-                self.prepare(ctx)
-                prepared = time.perf_counter()
-                qp = self._form.build(ctx)
-                self._phase = (prepared - start, time.perf_counter() - prepared)
-                if not qp.is_finite():
-                    reason = "non-finite QP data"
-                else:
-                    result = (solve_with_shortcuts(qp, self.reference_solution())
-                              if self.shortcuts else None)
-                    self._path = "qp" if result is None else result.status
-                    if result is None:
-                        result = self.solver.solve(qp)
-                    self.last_solution = result
-                    if not result.success:
-                        reason = result.status
-                    elif qp.max_violation(result.x) > self.feasibility_tol:
-                        reason = f"{result.status} but violation {qp.max_violation(result.x):.2e}"
-                        self.solver.reset()
+                result, reason = self._solve_prepared(ctx)
         except Exception as exc:  # a term or backend blew up: never crash a run
             reason = f"exception: {type(exc).__name__}: {exc}"
         if reason:
@@ -195,6 +182,36 @@ class QPAllocator:
         assert result is not None
         tau = np.minimum(np.maximum(self.efforts(result.x), -self.limit), self.limit)
         return self._result(kin.task, tau, result, fallback=False)
+
+    def _solve_prepared(self, ctx: TickContext) -> tuple[SolveResult | None, str]:
+        """Prepare the tick, then take the first exact path that applies: the optimum
+        proved by :meth:`prepare` (no QP assembled), a shortcut on the assembled QP, or
+        the solver. Returns the result and a failure reason ("" on success)."""
+        assert self._form is not None
+        start = time.perf_counter()
+        self.prepare(ctx)
+        prepared = time.perf_counter()
+        result = self.optimum_from_prepare() if self.shortcuts else None
+        if result is not None:  # proved optimal without the QP
+            self._phase = (prepared - start, 0.0)
+            self._path = result.status
+            self.last_solution = result
+            return result, ""
+        qp = self._form.build(ctx)
+        self._phase = (prepared - start, time.perf_counter() - prepared)
+        if not qp.is_finite():
+            return None, "non-finite QP data"
+        result = solve_with_shortcuts(qp, self.reference_solution()) if self.shortcuts else None
+        self._path = "qp" if result is None else result.status
+        if result is None:
+            result = self.solver.solve(qp)
+        self.last_solution = result
+        if not result.success:
+            return result, result.status
+        if qp.max_violation(result.x) > self.feasibility_tol:
+            self.solver.reset()
+            return result, f"{result.status} but violation {qp.max_violation(result.x):.2e}"
+        return result, ""
 
     # -- internals ----------------------------------------------------------------------
 

@@ -56,6 +56,7 @@ stance -- never plain J^T F; each such tick is logged and counted.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -75,6 +76,7 @@ from wbc.qp.problem import TickContext
 from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
 from wbc.wholebody.contacts import Contact, PointContact
 from wbc.wholebody.formulation import WholeBodyFormulation
+from wbc.wholebody.reference_check import ReferenceCheck
 from wbc.wholebody.terms import (
     AccelerationTargetTask,
     EffortTargetTask,
@@ -242,6 +244,7 @@ class WholeBodyAllocator(QPAllocator):
         self._force_rows = [(c, slice(c.force_slice.start - start, c.force_slice.stop - start))
                             for c in form.contacts]
         self._force_size = form.layout.slice("f").stop - start
+        self._reference_check = ReferenceCheck(form.contacts, self.limit)
 
     @property
     def dynamics(self):
@@ -289,6 +292,7 @@ class WholeBodyAllocator(QPAllocator):
                + [s.target - kin.bias_acceleration(s.contact.frame) for s in swinging]
                + [a_des - task.bias_acceleration])
         a_mat, b_vec = np.vstack(rows), np.concatenate(rhs)
+        self._rows = (a_mat, b_vec, active, swinging)
         winv_at = self._projection_inverse_weight[:, None] * a_mat.T
         a_ref = a_post + winv_at.dot(spd_solve(a_mat.dot(winv_at), b_vec - a_mat.dot(a_post)))
         self._a_ref = a_ref
@@ -309,6 +313,37 @@ class WholeBodyAllocator(QPAllocator):
         self._x_ref = np.concatenate([a_ref, f_ref])
         self._tau_ref = dynamics.efforts(self._x_ref)
         self.effort_task.target[:] = self._tau_ref
+
+    def _objective_if_optimal(self, ctx: TickContext, f_ref: np.ndarray) -> float | None:
+        """The objective at x_ref when it is this tick's optimum, decided from the
+        tick's arrays (:mod:`wbc.wholebody.reference_check`), else None."""
+        a_mat, b_vec, active, swinging = self._rows
+        form = self._form
+        stance = tuple(c.active for c in form.contacts)
+        weights = self._reference_check.row_weights(
+            [c.force_dim for c in active], [form.weight(s.name) for s in swinging],
+            form.weight("tool"), self.tool_task.dim)
+        dynamics = form.dynamics
+        unactuated = dynamics.matrix[dynamics.unactuated].dot(self._x_ref)
+        unactuated += dynamics.offset[dynamics.unactuated]
+        limits = form.joint_limits
+        joint_bounds = (limits.indices, *limits.bounds(ctx)) if limits.active else None
+        return self._reference_check.objective(
+            stance, a_mat, b_vec, weights, self._a_ref, f_ref, self._tau_ref, unactuated,
+            joint_bounds)
+
+    def optimum_from_prepare(self) -> SolveResult | None:
+        """x_ref, when the tick's arrays prove it the optimum (no QP assembled; not with a
+        task of the user's, whose residual at x_ref nothing makes zero)."""
+        if self._user_tasks or self._x_ref is None:
+            return None
+        start = time.perf_counter()
+        nv = self._a_ref.shape[0]
+        objective = self._objective_if_optimal(self._ctx, self._x_ref[nv:])
+        if objective is None:
+            return None
+        return SolveResult(self._x_ref.copy(), True, "reference", 0,
+                           time.perf_counter() - start, objective)
 
     def reference_solution(self) -> np.ndarray | None:
         """x_ref = (a_ref, f_ref) of this tick: it zeroes every built-in task and, with the
@@ -376,3 +411,4 @@ class WholeBodyAllocator(QPAllocator):
             tau = self._last_tau if self._last_tau is not None else np.zeros(self.limit.shape)
         tau = np.clip(tau, -self.limit, self.limit)
         return self._result(ctx.task, tau, result, fallback=True, status=reason)
+

@@ -149,6 +149,11 @@ class WholeBodyFormulation:
         return self._stacked.build(ctx)
 
     @property
+    def joint_limits(self) -> JointLimitAccelerationBound:
+        """The joint limits as acceleration bounds (``active`` False without finite limits)."""
+        return self._joint_limits
+
+    @property
     def qp(self) -> DenseQP | None:
         """The QP of the latest :meth:`build` (None before the first)."""
         return None if self._stacked is None else self._stacked.qp
