@@ -36,9 +36,9 @@ from robots.kinematics import Kinematics, TaskKinematics
 from robots.robot import Robot
 from wbc.allocation import AllocationResult, force_from_efforts
 from wbc.qp.formulation import QPFormulation
-from wbc.qp.problem import TickContext, VariableLayout
+from wbc.qp.problem import DenseQP, TickContext, VariableLayout
 from wbc.qp.realized_force import RealizedForceQP
-from wbc.qp.shortcuts import solve_with_shortcuts
+from wbc.qp.shortcuts import PATHS, solve_with_shortcuts
 from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
 from wbc.qp.terms import (
     BlockTargetTask,
@@ -107,9 +107,11 @@ class QPAllocator:
         tried first when :attr:`shortcuts` is on."""
         return None
 
-    def optimum_from_prepare(self) -> SolveResult | None:
-        """This tick's optimum when :meth:`prepare` has already proved it (then no QP is
-        assembled; status ``"reference"``), else None."""
+    def solve_prepared(self) -> tuple[SolveResult, DenseQP | None, float] | None:
+        """This tick solved by the allocator itself after :meth:`prepare` (e.g. from the
+        tick's arrays, without the formulation's terms): the result, the QP it solved
+        (None when a shortcut proved the answer without one) and the time spent
+        assembling it [s]; None: assemble the formulation."""
         return None
 
     def blocks(self, x: np.ndarray) -> dict[str, np.ndarray]:
@@ -191,12 +193,13 @@ class QPAllocator:
         start = time.perf_counter()
         self.prepare(ctx)
         prepared = time.perf_counter()
-        result = self.optimum_from_prepare() if self.shortcuts else None
-        if result is not None:  # proved optimal without the QP
-            self._phase = (prepared - start, 0.0)
-            self._path = result.status
+        own = self.solve_prepared()
+        if own is not None:
+            result, qp, assembly = own
+            self._phase = (prepared - start, assembly)
+            self._path = result.status if result.status in PATHS[:2] else "qp"
             self.last_solution = result
-            return result, ""
+            return result, self._check_solution(result, qp)
         qp = self._form.build(ctx)
         self._phase = (prepared - start, time.perf_counter() - prepared)
         if not qp.is_finite():
@@ -206,12 +209,17 @@ class QPAllocator:
         if result is None:
             result = self.solver.solve(qp)
         self.last_solution = result
+        return result, self._check_solution(result, qp)
+
+    def _check_solution(self, result: SolveResult, qp: DenseQP | None) -> str:
+        """"" for a usable solution, else the failure reason (a violation beyond
+        :attr:`feasibility_tol` also resets the backend's warm start)."""
         if not result.success:
-            return result, result.status
-        if qp.max_violation(result.x) > self.feasibility_tol:
+            return result.status
+        if qp is not None and qp.max_violation(result.x) > self.feasibility_tol:
             self.solver.reset()
-            return result, f"{result.status} but violation {qp.max_violation(result.x):.2e}"
-        return result, ""
+            return f"{result.status} but violation {qp.max_violation(result.x):.2e}"
+        return ""
 
     # -- internals ----------------------------------------------------------------------
 

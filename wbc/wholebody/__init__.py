@@ -7,10 +7,15 @@ legged layer's plan (:mod:`wbc.legged`).
   effort-limit constraints, and the tasks with typed targets;
 * :mod:`wbc.wholebody.formulation` -- :class:`WholeBodyFormulation`
   (``add_task``/``add_contact``/``remove_*``/``set_weight``);
+* :mod:`wbc.wholebody.arrays`, :mod:`wbc.wholebody.tick` -- the seam: one tick's arrays
+  (:class:`TickArrays`, against a run's :class:`TickStructure`) and :func:`solve_tick`,
+  the pure function from them to the solution (:mod:`wbc.wholebody.reference_check`
+  decides the first shortcut);
 * :mod:`wbc.wholebody.allocator` -- :class:`WholeBodyAllocator`, the ``qp_wbc`` allocator.
 """
 
 from wbc.wholebody.allocator import WholeBodyAllocator
+from wbc.wholebody.arrays import TickArrays, TickSolution, TickStructure
 from wbc.wholebody.contacts import Contact, PointContact, SurfaceContact
 from wbc.wholebody.formulation import WholeBodyFormulation, WholeBodyTask
 from wbc.wholebody.terms import (
@@ -21,6 +26,7 @@ from wbc.wholebody.terms import (
     ToolAccelerationTask,
     WholeBodyGains,
 )
+from wbc.wholebody.tick import TickWorkspace, solve_tick
 
 __all__ = [
     "AccelerationTargetTask",
@@ -30,9 +36,14 @@ __all__ = [
     "PointContact",
     "SurfaceContact",
     "SwingFootTask",
+    "TickArrays",
+    "TickSolution",
+    "TickStructure",
+    "TickWorkspace",
     "ToolAccelerationTask",
     "WholeBodyAllocator",
     "WholeBodyFormulation",
     "WholeBodyGains",
     "WholeBodyTask",
+    "solve_tick",
 ]

@@ -64,7 +64,6 @@ import numpy as np
 import pinocchio as pin
 
 from robots.kinematics import TaskKinematics
-from robots.linalg import least_squares, spd_solve
 from robots.robot import Robot
 from wbc.allocation import AllocationResult
 from wbc.legged.plan import ForceCone, LeggedController, LeggedPlan
@@ -72,11 +71,11 @@ from wbc.legged.stepping import GaitPlan
 from wbc.legged.trunk import TrunkSway
 from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
 from wbc.qp.allocators import QPAllocator
-from wbc.qp.problem import TickContext
+from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
+from wbc.wholebody.arrays import TickArrays, TickStructure
 from wbc.wholebody.contacts import Contact, PointContact
 from wbc.wholebody.formulation import WholeBodyFormulation
-from wbc.wholebody.reference_check import ReferenceCheck
 from wbc.wholebody.terms import (
     AccelerationTargetTask,
     EffortTargetTask,
@@ -84,8 +83,17 @@ from wbc.wholebody.terms import (
     ToolAccelerationTask,
     WholeBodyGains,
 )
+from wbc.wholebody.tick import (
+    TickWorkspace,
+    assemble,
+    consistent_reference,
+    solve_from_reference,
+    tool_acceleration,
+)
 
 logger = logging.getLogger(__name__)
+
+_EMPTY = np.zeros(0)
 
 LEG_PROJECTION_WEIGHT = 1e-2
 """Weight of a leg joint's posture target in the projection (arm joints: 1, trunk rows:
@@ -111,6 +119,10 @@ class WholeBodyAllocator(QPAllocator):
 
     name = "qp_wbc"
     shortcuts = True
+    lean = True
+    """Solve each tick from its arrays (:mod:`wbc.wholebody.tick`) when the run has only
+    the built-in tasks and contacts; False assembles every tick from the formulation's
+    terms (the same QP: a test compares the two tick by tick)."""
 
     def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
                  solver: str = DEFAULT_SOLVER, gains: WholeBodyGains | None = None,
@@ -229,9 +241,8 @@ class WholeBodyAllocator(QPAllocator):
         self._projection_inverse_weight = 1.0 / weight
         self._q_nominal: np.ndarray | None = None
         self._last_tau: np.ndarray | None = None
-        self._a_ref: np.ndarray | None = None
-        self._tau_ref: np.ndarray | None = None
-        self._x_ref = None
+        self._reference = None
+        self._workspace: TickWorkspace | None = None
         self.plan = None
         self._form = form
         self._index_contacts()
@@ -244,7 +255,6 @@ class WholeBodyAllocator(QPAllocator):
         self._force_rows = [(c, slice(c.force_slice.start - start, c.force_slice.stop - start))
                             for c in form.contacts]
         self._force_size = form.layout.slice("f").stop - start
-        self._reference_check = ReferenceCheck(form.contacts, self.limit)
 
     @property
     def dynamics(self):
@@ -258,22 +268,14 @@ class WholeBodyAllocator(QPAllocator):
     # -- per tick -------------------------------------------------------------------
 
     def prepare(self, ctx: TickContext) -> None:
-        """M, h; a_des (paper mapping); the legged plan; the consistent references a_ref,
-        f_ref, tau_ref, written into the tasks' and the contacts' targets."""
-        kin, task, robot = ctx.kin, ctx.task, ctx.robot
+        """M, h; the legged plan; the tick's arrays (:class:`~wbc.wholebody.tick.TickArrays`);
+        a_des (paper mapping) and the consistent references a_ref, f_ref, tau_ref
+        (:mod:`wbc.wholebody.tick`), written into the tasks' and the contacts' targets."""
+        kin, task = ctx.kin, ctx.task
         m = ctx.mass_matrix = kin.mass_matrix()
         if self._q_nominal is None:
             self._q_nominal = kin.q.copy()
         h = ctx.nonlinear_effects = kin.nonlinear_effects()
-        cols = robot.manipulator_rows
-        j_m = task.jacobian[:, cols]
-        m_mm = m[cols, cols] if isinstance(cols, slice) else m[np.ix_(cols, cols)]
-        minv_jt = spd_solve(m_mm, np.column_stack([j_m.T, h[cols]]))
-        self._inv_lambda = j_m.dot(minv_jt[:, :-1])
-        self._drift = j_m.dot(minv_jt[:, -1])
-        a_des = self._inv_lambda.dot(ctx.force) - self._drift + task.bias_acceleration
-        self.tool_task.target[:] = a_des
-
         plan = self.legged.plan(kin, m) if self.legged is not None else None
         self.plan: LeggedPlan | None = plan
         """The legged plan of the latest tick (None without a legged layer)."""
@@ -282,96 +284,89 @@ class WholeBodyAllocator(QPAllocator):
                 contact.active = bool(down)
             for swing in self.swing_tasks:
                 swing.target = plan.swing_acceleration.get(swing.contact.index)
-        a_post = self._posture_acceleration(kin, plan)
-        contacts = self._form.contacts
-        active = [c for c in contacts if c.active]
-        swinging = [s for s in self.swing_tasks if s.target is not None]
-        rows = ([c.jacobian(kin) for c in active]
-                + [kin.jacobian(s.contact.frame) for s in swinging] + [task.jacobian])
-        rhs = ([-c.bias(kin) for c in active]
-               + [s.target - kin.bias_acceleration(s.contact.frame) for s in swinging]
-               + [a_des - task.bias_acceleration])
-        a_mat, b_vec = np.vstack(rows), np.concatenate(rhs)
-        self._rows = (a_mat, b_vec, active, swinging)
-        winv_at = self._projection_inverse_weight[:, None] * a_mat.T
-        a_ref = a_post + winv_at.dot(spd_solve(a_mat.dot(winv_at), b_vec - a_mat.dot(a_post)))
-        self._a_ref = a_ref
-        self._x_ref: np.ndarray | None = None
-        if self.trunk_task is not None:
-            self.trunk_task.target[:] = a_ref[self.trunk_task.indices]
-        self.posture_task.target[:] = a_ref[self.posture_task.indices]
-        dynamics = self._form.dynamics
-        dynamics.update(ctx)  # M, h and the contact Jacobians of this tick
-        f_ref = plan.force_reference if plan is not None else None
-        if f_ref is not None and self._force_size != f_ref.shape[0]:  # a user's contacts
-            f_ref = np.concatenate([f_ref, np.zeros(self._force_size - f_ref.shape[0])])
-        if f_ref is None:
-            f_ref = self._least_norm_forces(m, h, a_ref)
-        for contact, rows in self._force_rows:
-            contact.target[:] = f_ref[rows]
-        # tau_ref: the actuated rows of the dynamics at (a_ref, f_ref)
-        self._x_ref = np.concatenate([a_ref, f_ref])
-        self._tau_ref = dynamics.efforts(self._x_ref)
-        self.effort_task.target[:] = self._tau_ref
-
-    def _objective_if_optimal(self, ctx: TickContext, f_ref: np.ndarray) -> float | None:
-        """The objective at x_ref when it is this tick's optimum, decided from the
-        tick's arrays (:mod:`wbc.wholebody.reference_check`), else None."""
-        a_mat, b_vec, active, swinging = self._rows
         form = self._form
-        stance = tuple(c.active for c in form.contacts)
-        weights = self._reference_check.row_weights(
-            [c.force_dim for c in active], [form.weight(s.name) for s in swinging],
-            form.weight("tool"), self.tool_task.dim)
-        dynamics = form.dynamics
-        unactuated = dynamics.matrix[dynamics.unactuated].dot(self._x_ref)
-        unactuated += dynamics.offset[dynamics.unactuated]
+        structure = self._tick_structure()
+        contacts = form.contacts
+        swing_target = np.full((len(contacts), 3), np.nan)
+        for swing in self.swing_tasks:
+            if swing.target is not None and not swing.contact.active:
+                swing_target[swing.contact.index] = swing.target
+        f_plan = plan.force_reference if plan is not None else None
+        if f_plan is not None and structure.nf != f_plan.shape[0]:  # a user's contacts
+            f_plan = np.concatenate([f_plan, np.zeros(structure.nf - f_plan.shape[0])])
         limits = form.joint_limits
-        joint_bounds = (limits.indices, *limits.bounds(ctx)) if limits.active else None
-        return self._reference_check.objective(
-            stance, a_mat, b_vec, weights, self._a_ref, f_ref, self._tau_ref, unactuated,
-            joint_bounds)
+        joint_lower, joint_upper = limits.bounds(ctx) if limits.active else (_EMPTY, _EMPTY)
+        nv = structure.nv
+        arrays = self.tick_arrays = TickArrays(
+            m, h, ctx.force, task.jacobian, task.bias_acceleration,
+            np.vstack([c.jacobian(kin) for c in contacts]) if contacts else np.zeros((0, nv)),
+            np.concatenate([c.bias(kin) for c in contacts]) if contacts else _EMPTY,
+            np.array([c.active for c in contacts], dtype=bool), swing_target,
+            self._posture_acceleration(kin, plan), f_plan, joint_lower, joint_upper)
+        """The latest tick's arrays (the seam of :mod:`wbc.wholebody.tick`)."""
+        tool = self._tool = tool_acceleration(structure, arrays)
+        ref = self._reference = consistent_reference(structure, arrays, tool.acceleration)
+        self.tool_task.target[:] = tool.acceleration
+        if self.trunk_task is not None:
+            self.trunk_task.target[:] = ref.a_ref[self.trunk_task.indices]
+        self.posture_task.target[:] = ref.a_ref[self.posture_task.indices]
+        for contact, rows in self._force_rows:
+            contact.target[:] = ref.f_ref[rows]
+        self.effort_task.target[:] = ref.tau_ref
+        form.dynamics.update(ctx)  # M, h and the contact Jacobians, for the formulation
 
-    def optimum_from_prepare(self) -> SolveResult | None:
-        """x_ref, when the tick's arrays prove it the optimum (no QP assembled; not with a
-        task of the user's, whose residual at x_ref nothing makes zero)."""
-        if self._user_tasks or self._x_ref is None:
+    @property
+    def lean_path(self) -> bool:
+        """Whether this run's ticks are solved from their arrays (:func:`~wbc.wholebody.tick.
+        solve_from_reference`) rather than from the formulation's terms: with the built-in
+        tasks and contacts only, when :attr:`lean` is on."""
+        return self.lean and not self._user_tasks and not self._user_contacts
+
+    def solve_prepared(self) -> tuple[SolveResult, DenseQP | None, float] | None:
+        """The tick solved from its arrays (:attr:`lean_path`), else None (the
+        formulation assembles it). With :attr:`shortcuts` off, the QP from the arrays goes
+        straight to the backend."""
+        if not self.lean_path or self._reference is None:
             return None
-        start = time.perf_counter()
-        nv = self._a_ref.shape[0]
-        objective = self._objective_if_optimal(self._ctx, self._x_ref[nv:])
-        if objective is None:
-            return None
-        return SolveResult(self._x_ref.copy(), True, "reference", 0,
-                           time.perf_counter() - start, objective)
+        workspace = self._workspace
+        if not self.shortcuts:
+            start = time.perf_counter()
+            qp = assemble(workspace.structure, self.tick_arrays, self._tool, self._reference,
+                          workspace.qp)
+            assembly = time.perf_counter() - start
+            if not qp.is_finite():
+                return SolveResult(np.full(qp.n, np.nan), False, "non-finite QP data", 0, 0.0,
+                                   float("nan")), None, assembly
+            return self.solver.solve(qp), qp, assembly
+        solution = solve_from_reference(self.tick_arrays, self._tool, self._reference,
+                                        workspace)
+        self.last_tick = solution
+        """The latest lean tick's :class:`~wbc.wholebody.tick.TickSolution`."""
+        return (solution.result, workspace.qp if solution.path == "qp" else None,
+                solution.assembly_time_s)
 
     def reference_solution(self) -> np.ndarray | None:
         """x_ref = (a_ref, f_ref) of this tick: it zeroes every built-in task and, with the
         least-norm forces, meets every equality (the first shortcut's candidate)."""
-        return self._x_ref
+        return None if self._reference is None else self._reference.x_ref
 
     @property
     def references(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         """(a_ref (nv,), tau_ref (na,)) of the latest tick: the consistent reference."""
-        return self._a_ref, self._tau_ref
+        ref = self._reference
+        return (None, None) if ref is None else (ref.a_ref, ref.tau_ref)
 
-    def _least_norm_forces(self, m: np.ndarray, h: np.ndarray,
-                           a_ref: np.ndarray) -> np.ndarray:
-        """The least-norm stance forces that carry the trunk rows of M a_ref + h.
-
-        The trunk rows of the equations of motion already hold -J_c,base^T of every
-        contact (:class:`~wbc.wholebody.terms.EquationsOfMotion`, updated for this tick);
-        an inactive contact's columns are zeroed, which leaves its forces at zero."""
-        dynamics = self._form.dynamics
-        active = [c.active for c, _ in self._force_rows]
-        if not any(active) or not self.robot.floating_base:
-            return np.zeros(self._force_size)
-        wrench = m[:6].dot(a_ref) + h[:6]
-        carried = dynamics.matrix[:6, dynamics.force_columns]  # -J_c,base^T
-        if not all(active):
-            carried = carried * np.concatenate([np.full(c.force_dim, float(c.active))
-                                                for c, _ in self._force_rows])
-        return -least_squares(carried, wrench)
+    def _tick_structure(self) -> TickStructure:
+        """The run's :class:`~wbc.wholebody.arrays.TickStructure`, rebuilt after any
+        change of the formulation (a weight, a task, a contact)."""
+        form = self._form
+        if self._workspace is None or self._structure_revision != form.revision:
+            structure = TickStructure.of_formulation(
+                form, self.limit, self._projection_inverse_weight,
+                self.swing_tasks[0].name if self.swing_tasks else None)
+            self._workspace = TickWorkspace(structure, self.solver)
+            self._structure_revision = form.revision
+        return self._workspace.structure
 
     def _posture_acceleration(self, kin, plan: LeggedPlan | None) -> np.ndarray:
         """PD accelerations towards the start posture (nv,), with the legged plan's trunk
@@ -389,16 +384,17 @@ class WholeBodyAllocator(QPAllocator):
     def applied_force(self, kin: TaskKinematics, generalized: np.ndarray,
                       result: SolveResult | None, fallback: bool) -> np.ndarray:
         """The F whose paper mapping gives the tool acceleration the solution commits to."""
+        ref, tool = self._reference, getattr(self, "_tool", None)
         if fallback or result is None:
-            a = self._a_ref
+            a = None if ref is None else ref.a_ref
         else:
             a = result.x[self._form.layout.slice("a")] if self._form else None
             self._last_tau = self.efforts(result.x).copy()
         if self.legged is not None and a is not None:
             self.legged.observe(self._ctx.kin.v, a)
-        if a is None or not np.isfinite(a).all() or not hasattr(self, "_inv_lambda"):
+        if a is None or not np.isfinite(a).all() or tool is None:
             return np.zeros(kin.jacobian.shape[0])
-        return spd_solve(self._inv_lambda, kin.jacobian.dot(a) + self._drift)
+        return tool.force(kin.jacobian, a)
 
     def _fallback(self, ctx: TickContext, reason: str,
                   result: SolveResult | None) -> AllocationResult:
@@ -406,9 +402,8 @@ class WholeBodyAllocator(QPAllocator):
         self.failures += 1
         logger.warning("qp_wbc (%s): QP failed (%s); applying the reference efforts",
                        self.solver.name, reason)
-        tau = self._tau_ref
+        tau = None if self._reference is None else self._reference.tau_ref
         if tau is None or not np.isfinite(tau).all():
             tau = self._last_tau if self._last_tau is not None else np.zeros(self.limit.shape)
         tau = np.clip(tau, -self.limit, self.limit)
         return self._result(ctx.task, tau, result, fallback=True, status=reason)
-

@@ -71,6 +71,9 @@ class WholeBodyFormulation:
         self._tasks: dict[str, tuple[Any, float | np.ndarray]] = {}
         self._contacts: dict[str, Contact] = {}
         self._stacked: QPFormulation | None = None
+        self.revision = 0
+        """Counts the changes of structure or weights (a cache built from the formulation
+        compares it)."""
         self._bind()
 
     # -- structure ----------------------------------------------------------------------
@@ -83,21 +86,21 @@ class WholeBodyFormulation:
         task.name = name
         task.bind(self)
         self._tasks[name] = (task, weight)
-        self._stacked = None
+        self._changed()
         return task
 
     def remove_task(self, name: str) -> None:
         """Remove the task called ``name``."""
         self._task_entry(name)
         del self._tasks[name]
-        self._stacked = None
+        self._changed()
 
     def set_weight(self, name: str, weight: float | np.ndarray) -> None:
         """Reweight the task called ``name``."""
         task, _ = self._task_entry(name)
         _check_weight(name, weight, task.dim)
         self._tasks[name] = (task, weight)
-        self._stacked = None
+        self._changed()
 
     def task(self, name: str) -> Any:
         """The task called ``name``."""
@@ -183,7 +186,11 @@ class WholeBodyFormulation:
                                                          self.joint_limit_horizon)
         for task, _ in self._tasks.values():
             task.bind(self)
+        self._changed()
+
+    def _changed(self) -> None:
         self._stacked = None
+        self.revision += 1
 
     def _stack(self) -> QPFormulation:
         """The tasks (in the order added, then the contacts' force regularizations), the

@@ -46,22 +46,6 @@ class ReferenceCheck:
         self.contacts = tuple(contacts)
         self.effort_limit = np.asarray(effort_limit, float)
         self._patterns: dict[tuple[bool, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._weights: dict[tuple, np.ndarray] = {}
-
-    def row_weights(self, stance_dims: Sequence[int], swing_weights: Sequence,
-                    tool_weight: float | np.ndarray, tool_dim: int) -> np.ndarray:
-        """The projection rows' weights: 0 for the stance feet's motion rows (``stance_dims``
-        entries each), a swing foot's task weight for its 3 rows, the tool's for its
-        ``tool_dim`` (kept per combination)."""
-        key = (tuple(stance_dims), tuple(_weight_key(w) for w in swing_weights),
-               _weight_key(tool_weight), tool_dim)
-        weights = self._weights.get(key)
-        if weights is None:
-            weights = self._weights[key] = np.concatenate(
-                [np.zeros(sum(stance_dims))]
-                + [np.broadcast_to(w, (3,)) for w in swing_weights]
-                + [np.broadcast_to(tool_weight, (tool_dim,))])
-        return weights
 
     def _pattern(self, stance: tuple[bool, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(lower, upper) of the stacked forces and the stacked cone (rows, nf) of the
@@ -124,7 +108,3 @@ class ReferenceCheck:
             return None
         return float(weighted.dot(residual))
 
-
-def _weight_key(weight: float | np.ndarray) -> float | int:
-    """A task weight as a cache key: its value when scalar, else the array's identity."""
-    return float(weight) if isinstance(weight, float | int) else id(weight)

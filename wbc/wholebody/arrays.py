@@ -1,0 +1,203 @@
+"""The bundle of one whole-body tick's arrays and what the tick computes from it.
+
+:class:`TickStructure` is what stays fixed over a run (dimensions, weights, cones,
+limits), :class:`TickArrays` one tick's inputs, :class:`ToolMapping`, :class:`Reference`
+and :class:`TickSolution` the steps' outputs (:mod:`wbc.wholebody.tick` computes them).
+Plain float64 arrays of fixed shapes, world axes; units on each field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robots.linalg import spd_solve
+from wbc.qp.solvers import SolveResult
+
+
+@dataclass(frozen=True)
+class TickStructure:
+    """What the tick's arrays are read against, fixed over a run.
+
+    Attributes:
+        nv: size of v. na: actuated joints (the last ``na`` entries of v).
+        manipulator: the entries of v of the joints that carry the tool (a slice where
+            they are consecutive, else an index array).
+        force_dims: each contact's force entries (3 a point, 6 a surface), in order.
+        cones: each contact's ``cone @ f <= 0`` rows (rows, d) [-].
+        stance_lower, stance_upper: each force entry's bounds in stance (nf,) [N, N m].
+        force_weight: each force entry's regularization weight (nf,) [1/N^2].
+        tool_weight: per task row (k,) [-].
+        trunk_weight: on a[:6] (6,) when ``floating_base``, else (0,) [-].
+        posture_weight: on the actuated accelerations (na,) [-].
+        effort_weight: (na,) [1/(N m)^2].
+        swing_weight: a swing foot's 3 rows (3,) [-], or (0,) without swing tasks.
+        projection_inverse_weight: W^-1 of the reference's projection (nv,) [-].
+        effort_limit: |tau| per actuated joint (na,) [N m] (inf: unlimited).
+        joint_bounds: entries of a with joint-limit acceleration bounds (nb,).
+        floating_base: whether v starts with a free flyer's 6 entries.
+    """
+
+    nv: int
+    na: int
+    manipulator: slice | np.ndarray
+    force_dims: tuple[int, ...]
+    cones: tuple[np.ndarray, ...]
+    stance_lower: np.ndarray
+    stance_upper: np.ndarray
+    force_weight: np.ndarray
+    tool_weight: np.ndarray
+    trunk_weight: np.ndarray
+    posture_weight: np.ndarray
+    effort_weight: np.ndarray
+    swing_weight: np.ndarray
+    projection_inverse_weight: np.ndarray
+    effort_limit: np.ndarray
+    joint_bounds: np.ndarray
+    floating_base: bool
+
+    @classmethod
+    def of_formulation(cls, form, effort_limit: np.ndarray,
+                       projection_inverse_weight: np.ndarray,
+                       swing_task: str | None) -> TickStructure:
+        """The structure of ``qp_wbc``'s :class:`~wbc.wholebody.formulation.WholeBodyFormulation`
+        ``form``: its contacts, and the weights of its built-in tasks ``tool``, ``trunk``
+        (on a floating base), ``posture``, ``effort`` and ``swing_task`` (one swing foot's
+        task, or None without swing tasks)."""
+        robot, contacts = form.robot, form.contacts
+        tool = form.task("tool")  # (its dimension)
+        return cls(
+            nv=robot.model.nv, na=len(robot.actuated),
+            manipulator=(robot.manipulator_rows if isinstance(robot.manipulator_rows, slice)
+                         else np.asarray(robot.manipulator_rows, dtype=int)),
+            force_dims=tuple(c.force_dim for c in contacts),
+            cones=tuple(c.cone for c in contacts),
+            stance_lower=_stack([c.stance_bounds[0] for c in contacts]),
+            stance_upper=_stack([c.stance_bounds[1] for c in contacts]),
+            force_weight=_stack([np.full(c.force_dim, c.force_weight) for c in contacts]),
+            tool_weight=_rows(form, "tool", tool.dim),
+            trunk_weight=_rows(form, "trunk", 6) if robot.floating_base else np.zeros(0),
+            posture_weight=_rows(form, "posture", len(robot.actuated)),
+            effort_weight=_rows(form, "effort", len(robot.actuated)),
+            swing_weight=_rows(form, swing_task, 3) if swing_task else np.zeros(0),
+            projection_inverse_weight=np.asarray(projection_inverse_weight, float),
+            effort_limit=np.asarray(effort_limit, float),
+            joint_bounds=form.joint_limits.indices, floating_base=robot.floating_base)
+
+    @property
+    def nf(self) -> int:
+        """Stacked force entries of all contacts."""
+        return sum(self.force_dims)
+
+    @property
+    def n(self) -> int:
+        """Size of the decision x = [a; f]."""
+        return self.nv + self.nf
+
+    @property
+    def force_starts(self) -> tuple[int, ...]:
+        """Each contact's first entry in the stacked forces."""
+        return tuple(np.cumsum((0,) + self.force_dims[:-1]).tolist()) if self.force_dims else ()
+
+
+@dataclass
+class TickArrays:
+    """One tick's inputs, the controller's model at the measured state (world axes).
+
+    Attributes:
+        mass_matrix: M(q) (nv, nv). nonlinear_effects: h(q, v) (nv,) [N, N m].
+        tool_force: the L1-augmented command F (k,) [N].
+        tool_jacobian: J (k, nv) and tool_bias: Jdot v (k,) [m/s^2] of the task point.
+        contact_jacobian: every contact's J_c stacked (nf, nv); contact_bias: their
+            Jdot_c v (nf,) (a point contact's 3 linear rows; a surface's 6 spatial rows).
+        stance: each contact's stance flag (nc,) bool.
+        swing_target: each contact's swing acceleration (nc, 3) [m/s^2], NaN where it has
+            none (in stance, or no target).
+        posture_acceleration: a_post, the posture PD with the trunk's rows (nv,).
+        force_plan: the planned forces (nf,) [N], or None for the least-norm split.
+        joint_lower, joint_upper: acceleration bounds of ``joint_bounds`` (nb,).
+    """
+
+    mass_matrix: np.ndarray
+    nonlinear_effects: np.ndarray
+    tool_force: np.ndarray
+    tool_jacobian: np.ndarray
+    tool_bias: np.ndarray
+    contact_jacobian: np.ndarray
+    contact_bias: np.ndarray
+    stance: np.ndarray
+    swing_target: np.ndarray
+    posture_acceleration: np.ndarray
+    force_plan: np.ndarray | None
+    joint_lower: np.ndarray
+    joint_upper: np.ndarray
+
+
+@dataclass
+class ToolMapping:
+    """The paper's mapping of F to the tool's acceleration at one tick.
+
+    Attributes:
+        acceleration: a_des (k,) [m/s^2]. inverse_lambda: J_m M_mm^-1 J_m^T (k, k).
+        drift: J_m M_mm^-1 h_m (k,) [m/s^2].
+    """
+
+    acceleration: np.ndarray
+    inverse_lambda: np.ndarray
+    drift: np.ndarray
+
+    def force(self, tool_jacobian: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The F whose mapping gives the tool acceleration J a + Jdot v of ``a`` [N]."""
+        return spd_solve(self.inverse_lambda, tool_jacobian.dot(a) + self.drift)
+
+
+@dataclass
+class Reference:
+    """The consistent reference of one tick.
+
+    Attributes:
+        a_ref (nv,), f_ref (nf,), tau_ref (na,), x_ref = [a_ref; f_ref].
+        rows, rhs: the projection's rows (stance, swing, tool) and their right side.
+        row_weights: each row's weight in the QP (0: a stance foot's equality row).
+        dynamics: D = [M, -J_c^T] (nv, n): tau(x) = D[na rows] x + h[na rows].
+    """
+
+    a_ref: np.ndarray
+    f_ref: np.ndarray
+    tau_ref: np.ndarray
+    x_ref: np.ndarray
+    rows: np.ndarray
+    rhs: np.ndarray
+    row_weights: np.ndarray
+    dynamics: np.ndarray
+
+
+@dataclass
+class TickSolution:
+    """What :func:`solve_tick` returns.
+
+    Attributes:
+        result: the solver's answer (``status`` ``"reference"`` or ``"equality"`` for a
+            shortcut); ``result.x`` = [a; f].
+        path: ``"reference"``, ``"equality"`` or ``"qp"``.
+        tau: the efforts E x + e (na,) [N m], unclipped.
+        tool, reference: steps 1 and 2 of the module docstring.
+        assembly_time_s: the time spent writing the QP (0 when none was written) [s].
+    """
+
+    result: SolveResult
+    path: str
+    tau: np.ndarray
+    tool: ToolMapping
+    reference: Reference
+    assembly_time_s: float = 0.0
+
+
+def _stack(parts: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def _rows(form, task: str, dim: int) -> np.ndarray:
+    """The task's weight per row (dim,)."""
+    return np.broadcast_to(np.asarray(form.weight(task), float), (dim,)).copy()
