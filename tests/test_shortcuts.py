@@ -124,7 +124,7 @@ def _recorded(name: str, ticks: int) -> list[tuple[DenseQP, np.ndarray | None, s
         result = alloc.allocate(cmd.force, kin)
         ctrl.observe_applied(result.applied_force)
         # the QP of the tick (a "reference" tick proved x_ref optimal without building it)
-        qp = alloc._form.build(alloc._ctx)
+        qp = alloc.formulation_qp()
         copy = DenseQP.zeros(qp.n, qp.n_eq, qp.n_in)
         for field in ("H", "g", "A", "b", "C", "l", "u", "lb", "ub"):
             getattr(copy, field)[:] = getattr(qp, field)
@@ -186,7 +186,7 @@ def test_the_reference_check_decides_as_the_assembled_qp(standing_state, max_nor
     alloc = build.allocator(s, controller="l1pd")
     alloc.reset(robot)
     result = alloc.allocate(force, robot.kinematics(q, v, 1.5))
-    qp = alloc._form.build(alloc._ctx)
+    qp = alloc.formulation_qp()
     assembled = solve_with_shortcuts(qp, alloc.reference_solution())
     assert (result.info["path"] == "reference") == (
         assembled is not None and assembled.status == "reference")
@@ -213,4 +213,4 @@ def test_the_reference_is_taken_only_where_nothing_binds(standing_state, overrid
     alloc.reset(robot)
     result = alloc.allocate(force, robot.kinematics(q, v, 1.5))
     assert (result.info["path"] == "reference") is reference
-    assert alloc._form.build(alloc._ctx).max_violation(alloc.last_solution.x) <= 1e-6
+    assert alloc.formulation_qp().max_violation(alloc.last_solution.x) <= 1e-6

@@ -49,7 +49,7 @@ def test_the_arrays_assemble_the_formulations_qp(name: str, ticks: int, every: i
     formulation stacks from its terms, to rounding (1e-12 of each array's scale)."""
     stances = set()
     for alloc, _ in _replay(name, ticks, every):
-        formulation = alloc._form.build(alloc._ctx)
+        formulation = alloc.formulation_qp()
         workspace = alloc._workspace
         lean = assemble(workspace.structure, alloc.tick_arrays, alloc._tool, alloc._reference,
                         DenseQP.zeros(formulation.n, formulation.n_eq, formulation.n_in))
@@ -115,7 +115,7 @@ def test_a_reweighted_task_reaches_the_arrays() -> None:
     alloc.allocate(np.array([3.0, -2.0, 1.0])[:robot.task_dim], kin)
     structure = alloc._workspace.structure
     assert structure.trunk_weight.tolist() == [5.0] * 6
-    formulation = alloc._form.build(alloc._ctx)
+    formulation = alloc.formulation_qp()
     lean = assemble(structure, alloc.tick_arrays, alloc._tool, alloc._reference,
                     DenseQP.zeros(formulation.n, formulation.n_eq, formulation.n_in))
     np.testing.assert_allclose(lean.H, formulation.H, rtol=0,

@@ -258,11 +258,25 @@ class WholeBodyAllocator(QPAllocator):
 
     @property
     def dynamics(self):
-        """The equations of motion of the current run's QP (updated every tick)."""
-        return self._form.dynamics
+        """The equations of motion of the current run's QP, at the latest tick."""
+        dynamics = self._form.dynamics
+        if self._ctx.kin is not None and not dynamics.is_current(self._ctx):
+            dynamics.update(self._ctx)  # the lean path needs no copy of its own
+        return dynamics
+
+    def formulation_qp(self):
+        """The latest tick's QP assembled from the formulation's terms (a
+        :class:`~wbc.qp.problem.DenseQP`): what the tick solved, for inspection; on the
+        lean path (:attr:`lean_path`) nothing else assembles it."""
+        self.dynamics  # noqa: B018 - brought up to date for the terms
+        return self._form.build(self._ctx)
 
     def efforts(self, x: np.ndarray) -> np.ndarray:
         """tau = S (M a + h - J_c^T f) at this tick for the decision x = [a; f] (na,)."""
+        ref = self._reference
+        if self.lean_path and ref is not None:
+            first = ref.dynamics.shape[0] - self.limit.shape[0]
+            return ref.dynamics[first:].dot(x) + self.tick_arrays.nonlinear_effects[first:]
         return self._form.dynamics.efforts(x)
 
     # -- per tick -------------------------------------------------------------------
@@ -313,7 +327,8 @@ class WholeBodyAllocator(QPAllocator):
         for contact, rows in self._force_rows:
             contact.target[:] = ref.f_ref[rows]
         self.effort_task.target[:] = ref.tau_ref
-        form.dynamics.update(ctx)  # M, h and the contact Jacobians, for the formulation
+        if not self.lean_path:  # M, h and the contact Jacobians, for the formulation's terms
+            form.dynamics.update(ctx)
 
     @property
     def lean_path(self) -> bool:

@@ -8,7 +8,7 @@ Plain float64 arrays of fixed shapes, world axes; units on each field.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -56,6 +56,9 @@ class TickStructure:
     effort_limit: np.ndarray
     joint_bounds: np.ndarray
     floating_base: bool
+    cache: dict = field(default_factory=dict, compare=False, repr=False)
+    """What :mod:`wbc.wholebody.tick` derives from the structure, kept (stance patterns,
+    the QP's constant parts)."""
 
     @classmethod
     def of_formulation(cls, form, effort_limit: np.ndarray,

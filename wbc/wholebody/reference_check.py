@@ -88,14 +88,16 @@ class ReferenceCheck:
         if not np.isfinite(a_ref.sum() + f_ref.sum() + tau_ref.sum()
                            + dynamics_residual.sum()):
             return None  # (NaN fails no comparison below: it must fail here)
+        worst = max(_max(np.abs(dynamics_residual), initial=0.0),
+                    _max(np.abs(tau_ref) - self.effort_limit, initial=0.0))
+        if worst > EXACT_TOL:  # the cheapest tests first (a planned f_ref fails here)
+            return None
         residual = rows.dot(a_ref)
         residual -= rhs
         weighted = weights * residual
         if _max(np.abs(rows.T.dot(weighted))) > 0.5 * STATIONARY_TOL:
             return None
-        worst = _max(np.abs(residual[weights == 0.0]), initial=0.0)
-        worst = max(worst, _max(np.abs(dynamics_residual), initial=0.0),
-                    _max(np.abs(tau_ref) - self.effort_limit, initial=0.0))
+        worst = max(worst, _max(np.abs(residual[weights == 0.0]), initial=0.0))
         lower, upper, cone = self._pattern(stance)
         if f_ref.shape[0]:
             worst = max(worst, _max(np.maximum(lower - f_ref, f_ref - upper)),

@@ -104,6 +104,10 @@ class EquationsOfMotion:
         """tau = E x + e (na,) for a decision vector x."""
         return self.effort_matrix.dot(x) + self.effort_offset
 
+    def is_current(self, ctx: TickContext) -> bool:
+        """Whether :meth:`update` ran for ``ctx``'s kinematics."""
+        return self._kin is ctx.kin
+
     def check_current(self, ctx: TickContext, term: str) -> None:
         """RuntimeError unless :meth:`update` ran for ``ctx``'s kinematics."""
         if self._kin is not ctx.kin:

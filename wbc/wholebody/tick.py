@@ -86,46 +86,35 @@ def tool_acceleration(s: TickStructure, t: TickArrays) -> ToolMapping:
 
 def consistent_reference(s: TickStructure, t: TickArrays, a_des: np.ndarray) -> Reference:
     """Step 2: a_ref, f_ref, tau_ref (see the module docstring)."""
-    rows, rhs, weights = [], [], []
-    swing_rows, swing_rhs = [], []
-    for start, d, down, target in zip(s.force_starts, s.force_dims, t.stance, t.swing_target,
-                                      strict=True):
-        if down:
-            rows.append(t.contact_jacobian[start:start + d])
-            rhs.append(-t.contact_bias[start:start + d])
-            weights.append(np.zeros(d))
-        elif s.swing_weight.size and not np.isnan(target[0]):
-            swing_rows.append(t.contact_jacobian[start:start + 3])
-            swing_rhs.append(target - t.contact_bias[start:start + 3])
-    weights += [s.swing_weight] * len(swing_rows)
-    a_mat = np.vstack(rows + swing_rows + [t.tool_jacobian])
-    b_vec = np.concatenate(rhs + swing_rhs + [a_des - t.tool_bias])
+    p = stance_pattern(s, t)
+    jc, bias = t.contact_jacobian, t.contact_bias
+    a_mat = np.vstack((jc[p.rows], t.tool_jacobian))
+    b_vec = np.concatenate((-bias[p.stance_rows],
+                            t.swing_target[p.swing_contacts].ravel() - bias[p.swing_rows],
+                            a_des - t.tool_bias))
     a_post = t.posture_acceleration
     winv_at = s.projection_inverse_weight[:, None] * a_mat.T
     a_ref = a_post + winv_at.dot(spd_solve(a_mat.dot(winv_at), b_vec - a_mat.dot(a_post)))
-    dynamics = np.empty((s.nv, s.n))
-    dynamics[:, :s.nv] = t.mass_matrix
-    np.negative(t.contact_jacobian.T, out=dynamics[:, s.nv:])
+    dynamics = np.concatenate((t.mass_matrix, -jc.T), axis=1)
     if t.force_plan is not None:
         f_ref = np.asarray(t.force_plan, float)
     else:
-        f_ref = _least_norm_forces(s, t, a_ref, dynamics)
-    x_ref = np.concatenate([a_ref, f_ref])
+        f_ref = _least_norm_forces(s, t, a_ref, dynamics, p)
+    x_ref = np.concatenate((a_ref, f_ref))
     first = s.nv - s.na
     tau_ref = dynamics[first:].dot(x_ref) + t.nonlinear_effects[first:]
-    return Reference(a_ref, f_ref, tau_ref, x_ref, a_mat, b_vec,
-                     np.concatenate(weights + [s.tool_weight]), dynamics)
+    return Reference(a_ref, f_ref, tau_ref, x_ref, a_mat, b_vec, p.row_weights, dynamics)
 
 
 def _least_norm_forces(s: TickStructure, t: TickArrays, a_ref: np.ndarray,
-                       dynamics: np.ndarray) -> np.ndarray:
+                       dynamics: np.ndarray, p: StancePattern) -> np.ndarray:
     """The least-norm stance forces that carry the trunk rows of M a_ref + h."""
-    if not s.floating_base or not t.stance.any():
+    if not s.floating_base or not p.stance_rows.size:
         return np.zeros(s.nf)
     wrench = t.mass_matrix[:6].dot(a_ref) + t.nonlinear_effects[:6]
     carried = dynamics[:6, s.nv:]  # -J_c,base^T
-    if not t.stance.all():
-        carried = carried * np.repeat(t.stance.astype(float), s.force_dims)
+    if p.carried is not None:  # a swing foot carries nothing
+        carried = carried * p.carried
     return -least_squares(carried, wrench)
 
 
@@ -134,77 +123,51 @@ def assemble(s: TickStructure, t: TickArrays, tool: ToolMapping, ref: Reference,
     """Write this tick's QP into ``qp`` (the QP of ``qp_wbc``'s built-in terms):
     tool, trunk, posture, swing, force and effort tasks; the unactuated dynamics and the
     stance feet's motion as equalities; efforts and cones as inequalities; stance and
-    joint-limit bounds."""
+    joint-limit bounds. The tool and swing tasks are the projection's weighted rows
+    (``ref.rows``, ``ref.rhs``; a stance foot's rows weigh 0), the trunk, posture and force
+    tasks a diagonal towards x_ref."""
+    p = stance_pattern(s, t)
     nv, first = s.nv, s.nv - s.na
     effort = ref.dynamics[first:]
     e = t.nonlinear_effects[first:]
+    residual = ref.tau_ref - e
     # H/2 and -g/2 as sums of w A^T A and w A^T b
     hess, grad = qp.H, qp.g
     w_effort = s.effort_weight
     np.matmul(effort.T, w_effort[:, None] * effort, out=hess)
-    residual = ref.tau_ref - e
     np.matmul(w_effort * residual, effort, out=grad)
-    j = t.tool_jacobian
-    wj = s.tool_weight[:, None] * j
-    hess[:nv, :nv] += j.T.dot(wj)
-    b_tool = tool.acceleration - t.tool_bias
-    grad[:nv] += b_tool.dot(wj)
-    constant = float(b_tool.dot(s.tool_weight * b_tool))
-    diagonal = np.zeros(s.n)
-    diagonal[first:nv] = s.posture_weight
-    target = ref.a_ref.copy()
-    if s.floating_base:
-        diagonal[:6] = s.trunk_weight
-    else:
-        target[:first] = 0.0
-    diagonal[nv:] = s.force_weight
-    target = np.concatenate([target, ref.f_ref])
-    for start, down, swing in zip(s.force_starts, t.stance, t.swing_target, strict=True):
-        if not down and s.swing_weight.size and not np.isnan(swing[0]):
-            jc = t.contact_jacobian[start:start + 3]
-            b_swing = swing - t.contact_bias[start:start + 3]
-            w_jc = s.swing_weight[:, None] * jc
-            hess[:nv, :nv] += jc.T.dot(w_jc)
-            grad[:nv] += b_swing.dot(w_jc)
-            constant += float(b_swing.dot(s.swing_weight * b_swing))
-    hess[np.diag_indices(s.n)] += diagonal
-    grad += diagonal * target
+    weighted = ref.row_weights[:, None] * ref.rows
+    hess[:nv, :nv] += ref.rows.T.dot(weighted)
+    grad[:nv] += ref.rhs.dot(weighted)
+    diagonal = _constants(s).diagonal
+    hess.flat[::s.n + 1] += diagonal
+    grad += diagonal * ref.x_ref
     hess *= 2.0
     grad *= -2.0
-    qp.constant = constant + float(diagonal.dot(target * target)) \
-        + float(residual.dot(w_effort * residual))
+    qp.constant = float(ref.rhs.dot(ref.row_weights * ref.rhs)
+                        + diagonal.dot(ref.x_ref * ref.x_ref)
+                        + residual.dot(w_effort * residual))
     # equalities: the unactuated dynamics, then each contact's motion (0 = 0 in swing)
     qp.A[:first] = ref.dynamics[:first]
     qp.b[:first] = -t.nonlinear_effects[:first]
     qp.A[first:] = 0.0
     qp.b[first:] = 0.0
-    lower, upper = qp.lb, qp.ub
-    lower[:nv], upper[:nv] = -np.inf, np.inf
-    row = first
-    for start, d, down in zip(s.force_starts, s.force_dims, t.stance, strict=True):
-        force = slice(nv + start, nv + start + d)
-        if down:
-            qp.A[row:row + d, :nv] = t.contact_jacobian[start:start + d]
-            qp.b[row:row + d] = -t.contact_bias[start:start + d]
-            lower[force] = s.stance_lower[start:start + d]
-            upper[force] = s.stance_upper[start:start + d]
-        else:
-            lower[force], upper[force] = 0.0, 0.0
-        row += d
-    # inequalities: the efforts, then each contact's cone
+    qp.A[first + p.stance_rows, :nv] = t.contact_jacobian[p.stance_rows]
+    qp.b[first + p.stance_rows] = -t.contact_bias[p.stance_rows]
+    # inequalities: the efforts, then each contact's (constant) cone
     qp.C[:s.na] = effort
     np.subtract(-s.effort_limit, e, out=qp.l[:s.na])
     np.subtract(s.effort_limit, e, out=qp.u[:s.na])
-    row = s.na
-    qp.C[row:] = 0.0
-    for start, d, cone in zip(s.force_starts, s.force_dims, s.cones, strict=True):
-        qp.C[row:row + cone.shape[0], nv + start:nv + start + d] = cone
-        qp.l[row:row + cone.shape[0]] = -np.inf
-        qp.u[row:row + cone.shape[0]] = 0.0
-        row += cone.shape[0]
+    constants = _constants(s)
+    qp.C[s.na:] = constants.cones
+    qp.l[s.na:], qp.u[s.na:] = -np.inf, 0.0
+    # bounds: the stance pattern's on the forces, the joint limits' on a
+    lower, upper = qp.lb, qp.ub
+    lower[:nv], upper[:nv] = -np.inf, np.inf
+    lower[nv:], upper[nv:] = p.force_lower, p.force_upper
     if s.joint_bounds.size:
-        lower[s.joint_bounds] = np.maximum(lower[s.joint_bounds], t.joint_lower)
-        upper[s.joint_bounds] = np.minimum(upper[s.joint_bounds], t.joint_upper)
+        lower[s.joint_bounds] = t.joint_lower
+        upper[s.joint_bounds] = t.joint_upper
     return qp
 
 
@@ -214,7 +177,7 @@ def reference_objective(s: TickStructure, t: TickArrays, ref: Reference,
     first = s.nv - s.na
     residual = ref.dynamics[:first].dot(ref.x_ref) + t.nonlinear_effects[:first]
     joint = ((s.joint_bounds, t.joint_lower, t.joint_upper) if s.joint_bounds.size else None)
-    return check.objective(tuple(bool(x) for x in t.stance), ref.rows, ref.rhs,
+    return check.objective(stance_pattern(s, t).stance, ref.rows, ref.rhs,
                            ref.row_weights, ref.a_ref, ref.f_ref, ref.tau_ref, residual, joint)
 
 
@@ -263,3 +226,90 @@ class _ConeView:
     @property
     def stance_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return self.lower, self.upper
+
+
+@dataclass(frozen=True)
+class StancePattern:
+    """What a tick's stance and swing targets select, kept per pattern.
+
+    Attributes:
+        stance: each contact's stance flag. stance_rows: the stance contacts' rows of the
+            stacked J_c. swing_rows: the first 3 rows of each swing contact with a target;
+            swing_contacts: those contacts. rows: stance_rows then swing_rows.
+        row_weights: the projection rows' weights in the QP (stance 0, swing, tool).
+        force_lower, force_upper: the force bounds (nf,) (swing: 0).
+        carried: 1 for a stance force entry, 0 for a swing one (nf,), or None when all
+            stand.
+    """
+
+    stance: tuple[bool, ...]
+    stance_rows: np.ndarray
+    swing_rows: np.ndarray
+    swing_contacts: np.ndarray
+    rows: np.ndarray
+    row_weights: np.ndarray
+    force_lower: np.ndarray
+    force_upper: np.ndarray
+    carried: np.ndarray | None
+
+
+def stance_pattern(s: TickStructure, t: TickArrays) -> StancePattern:
+    """The :class:`StancePattern` of this tick's stance and swing targets (cached on the
+    structure)."""
+    swinging = ~np.isnan(t.swing_target[:, 0]) & ~t.stance if s.swing_weight.size else None
+    key = (t.stance.tobytes(), None if swinging is None else swinging.tobytes())
+    cache = s.cache
+    pattern = cache.get(key)
+    if pattern is None:
+        pattern = cache[key] = _make_pattern(s, t.stance, swinging)
+    return pattern
+
+
+def _make_pattern(s: TickStructure, stance: np.ndarray,
+                  swinging: np.ndarray | None) -> StancePattern:
+    stance_rows, swing_rows, swing_contacts = [], [], []
+    lower, upper = np.zeros(s.nf), np.zeros(s.nf)
+    for i, (start, d) in enumerate(zip(s.force_starts, s.force_dims, strict=True)):
+        if stance[i]:
+            stance_rows.extend(range(start, start + d))
+            lower[start:start + d] = s.stance_lower[start:start + d]
+            upper[start:start + d] = s.stance_upper[start:start + d]
+        elif swinging is not None and swinging[i]:
+            swing_rows.extend(range(start, start + 3))
+            swing_contacts.append(i)
+    weights = np.concatenate([np.zeros(len(stance_rows))]
+                             + [s.swing_weight] * len(swing_contacts) + [s.tool_weight])
+    carried = None if stance.all() else np.repeat(stance.astype(float), s.force_dims)
+    return StancePattern(tuple(bool(x) for x in stance), _index(stance_rows),
+                         _index(swing_rows), _index(swing_contacts),
+                         _index(stance_rows + swing_rows), weights, lower, upper, carried)
+
+
+def _index(rows: list[int]) -> np.ndarray:
+    return np.asarray(rows, dtype=int)
+
+
+@dataclass(frozen=True)
+class _Constants:
+    """The structure's constant parts of the QP: the tasks' diagonal towards x_ref (trunk,
+    posture, forces) and the cones' rows."""
+
+    diagonal: np.ndarray
+    cones: np.ndarray
+
+
+def _constants(s: TickStructure) -> _Constants:
+    constants = s.cache.get("constants")
+    if constants is None:
+        diagonal = np.zeros(s.n)
+        diagonal[s.nv - s.na:s.nv] = s.posture_weight
+        if s.floating_base:
+            diagonal[:6] = s.trunk_weight
+        diagonal[s.nv:] = s.force_weight
+        cones = np.zeros((sum(c.shape[0] for c in s.cones), s.n))
+        row = 0
+        for start, d, cone in zip(s.force_starts, s.force_dims, s.cones, strict=True):
+            cones[row:row + cone.shape[0], s.nv + start:s.nv + start + d] = cone
+            row += cone.shape[0]
+        constants = s.cache["constants"] = _Constants(diagonal, cones)
+    return constants
