@@ -28,12 +28,13 @@ allocator records the path of every tick (``info["path"]``; counts in ``metrics.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 
 import numpy as np
-from scipy.linalg import LinAlgError, solve
 
+from robots.linalg import lapack
 from wbc.qp.problem import DenseQP
 from wbc.qp.solvers import SolveResult
 
@@ -59,37 +60,49 @@ def reference_optimum(qp: DenseQP, x_ref: np.ndarray) -> bool:
 
 def equality_optimum(qp: DenseQP) -> np.ndarray | None:
     """The equality-constrained optimum of ``qp`` (fixed bounds eliminated), or None when
-    its KKT matrix is singular (path 2 of the module docstring; feasibility not checked)."""
+    its KKT matrix is singular (path 2 of the module docstring; feasibility not checked).
+
+    One LAPACK ``dsysv`` (Bunch-Kaufman) on the symmetric KKT matrix, the routine
+    ``scipy.linalg.solve(..., assume_a="sym")`` calls, without its Python-side checks."""
     n = qp.n
     fixed = qp.lb == qp.ub
     x = np.zeros(n)
     if fixed.any():
-        x[fixed] = qp.lb[fixed]
         free = ~fixed
-        h_ff = qp.H[np.ix_(free, free)]
-        rhs_x = -qp.g[free] - qp.H[np.ix_(free, fixed)].dot(x[fixed])
-        a_f = qp.A[:, free]
-        rhs_y = qp.b - qp.A[:, fixed].dot(x[fixed])
+        x[fixed] = qp.lb[fixed]
+        free_index = np.flatnonzero(free)
+        h_free = qp.H[free_index]
+        h_ff = h_free[:, free_index]
+        rhs_x = -qp.g[free_index] - h_free.dot(x)
+        a_f = qp.A[:, free_index]
+        rhs_y = qp.b - qp.A.dot(x)
     else:
-        free = slice(None)
+        free_index = slice(None)
         h_ff, rhs_x, a_f, rhs_y = qp.H, -qp.g, qp.A, qp.b
-    keep = np.any(a_f != 0.0, axis=1)
+    keep = np.logical_or.reduce(a_f != 0.0, axis=1) if a_f.shape[0] else np.zeros(0, bool)
     if not keep.all():
         if np.any(rhs_y[~keep] != 0.0):
             return None  # 0 = b with b != 0: no equality-feasible point
         a_f, rhs_y = a_f[keep], rhs_y[keep]
     m, nf = a_f.shape[0], h_ff.shape[0]
-    kkt = np.zeros((nf + m, nf + m))
+    if nf == 0:  # every entry fixed: the bounds decide (A x = b is checked by the caller)
+        return x if math.isfinite(np.add.reduce(x)) else None
+    kkt = np.zeros((nf + m, nf + m), order="F")
     kkt[:nf, :nf] = h_ff
-    kkt[nf:, :nf] = a_f
-    kkt[:nf, nf:] = a_f.T
-    try:
-        solution = solve(kkt, np.concatenate([rhs_x, rhs_y]), assume_a="sym",
-                         check_finite=False, overwrite_a=True, overwrite_b=True)
-    except (LinAlgError, ValueError):
-        return None
-    x[free] = solution[:nf]
+    kkt[:nf, nf:] = a_f.T  # dsysv reads the upper triangle
+    rhs = np.concatenate((rhs_x, rhs_y))
+    _, _, solution, info = lapack().dsysv(kkt, rhs, lwork=_sysv_lwork(nf + m),
+                                          overwrite_a=True, overwrite_b=True)
+    if info != 0:
+        return None  # singular (info > 0) or a bad argument
+    x[free_index] = solution[:nf]
     return x if math.isfinite(np.add.reduce(x)) else None
+
+
+@functools.cache
+def _sysv_lwork(size: int) -> int:
+    work, info = lapack().dsysv_lwork(size)
+    return max(int(work), 1) if info == 0 else max(size, 1)
 
 
 def solve_with_shortcuts(qp: DenseQP, x_ref: np.ndarray | None) -> SolveResult | None:

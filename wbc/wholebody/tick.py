@@ -207,7 +207,8 @@ def solve_from_reference(t: TickArrays, tool: ToolMapping, ref: Reference,
             result = SolveResult(np.full(s.n, np.nan), False, "non-finite QP data", 0, 0.0,
                                  float("nan"))
         else:
-            result = solve_with_shortcuts(qp, ref.x_ref) or workspace.solver.solve(qp)
+            # (the reference check above decided path 1: only the KKT solve is left)
+            result = solve_with_shortcuts(qp, None) or workspace.solver.solve(qp)
     path = result.status if result.status in SHORTCUT_PATHS else "qp"
     first = s.nv - s.na
     tau = ref.dynamics[first:].dot(result.x) + t.nonlinear_effects[first:]
