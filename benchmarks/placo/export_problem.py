@@ -159,7 +159,7 @@ def record(scenario: str, ticks: int, offset: int) -> dict[str, np.ndarray]:
     out["check_effort_limit"] = np.asarray(robot.effort_limit, float)
     out["check_position_limits"] = np.array([np.asarray(model.lowerPositionLimit)[7:],
                                              np.asarray(model.upperPositionLimit)[7:]])
-    qp = alloc._form.qp  # noqa: SLF001 - the sizes of the QP it built (for the report)
+    qp = alloc.formulation_qp()  # the last tick's QP, for its sizes (the report)
     out["qp_sizes"] = np.array([qp.H.shape[0], qp.A.shape[0], qp.C.shape[0],
                                 int(np.isfinite(qp.lb).sum() + np.isfinite(qp.ub).sum())])
     return out
