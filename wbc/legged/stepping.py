@@ -174,22 +174,23 @@ class Stepper:
         at the same tick."""
         schedule, nf = self.schedule, len(self.feet)
         start, period, duty = self.plan.start_time, schedule.period, schedule.duty_factor
-        now = [kin.position(f) for f in self.feet]
+        now = np.array([kin.position(f) for f in self.feet])
         clock_now = t - start
         starts = t + np.arange(steps) * dt  # when each step starts
         clocks = starts - start
         stance = np.ones((steps, nf), dtype=bool)
         walking = self.plan.walking and duty < 1.0
-        if walking:
-            for k in np.flatnonzero(clocks >= 0.0):
-                stance[k] = schedule.in_stance(clocks[k])
-        stance[0] = self._stance
         positions = np.empty((steps, nf, 3))
+        positions[:] = now
+        if walking:
+            phases = schedule.phase(clocks[:, None])  # (steps, nf): every step's at once
+            moving = clocks >= 0.0
+            stance[moving] = phases[moving] < duty
+        stance[0] = self._stance
+        if not walking:
+            return stance, positions
         phases_now = schedule.phase(max(clock_now, 0.0))  # before the start: at the start
         for i in range(nf):
-            positions[:, i] = now[i]
-            if not walking:
-                continue
             phase_now = phases_now[i]
             if self._stance[i]:  # the current stance ends at the next lift-off
                 lift_off = max(t, start) + ((duty - phase_now) % 1.0) * period
@@ -200,13 +201,20 @@ class Stepper:
             else:
                 lift_off = t
                 first_landing = t + (1.0 - phase_now) * period
-            for k in np.flatnonzero(stance[:, i] & (starts > lift_off)):
-                landing = starts[k] - schedule.phase(clocks[k])[i] * period
-                swing = self._swings.get(i)
-                if abs(landing - first_landing) < 0.5 * dt and swing is not None:
-                    positions[k, i] = swing.end
-                else:  # under the nominal foot position of a trunk on its reference
-                    middle = landing + 0.5 * schedule.stance_time
-                    xy = self._trunk0 + [self.trunk_drift(middle)[0], 0.0] + self._offsets[i]
-                    positions[k, i] = (xy[0], xy[1], self._ground[i])
+            later = np.flatnonzero(stance[:, i] & (starts > lift_off))
+            if not later.size:
+                continue
+            landing = starts[later] - phases[later, i] * period
+            swing = self._swings.get(i)
+            planned = np.abs(landing - first_landing) < 0.5 * dt
+            if swing is None:
+                planned[:] = False
+            positions[later[planned], i] = swing.end if swing is not None else 0.0
+            # elsewhere under the nominal foot position of a trunk on its reference
+            nominal = later[~planned]
+            middle = landing[~planned] + 0.5 * schedule.stance_time
+            drift = self.plan.speed * np.maximum(middle - start, 0.0)  # trunk_drift's
+            positions[nominal, i, 0] = (self._trunk0[0] + drift) + self._offsets[i, 0]
+            positions[nominal, i, 1] = (self._trunk0[1] + 0.0) + self._offsets[i, 1]
+            positions[nominal, i, 2] = self._ground[i]
         return stance, positions
