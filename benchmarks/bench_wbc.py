@@ -12,12 +12,12 @@ real closed-loop run of ``b1z1-reach`` (and ``z1-rail-reach``) through the ramp,
 starts and active sets are those of a run. Times are per tick [us]; the table gives the
 median and the 99th percentile of each phase over ``--ticks`` ticks, the median over
 ``--repeats`` repeats, and each phase's share of the median tick. The last row is the
-tick's compiled floor, timed in the same loop: Pinocchio's kinematics pass, CRBA and RNEA
-at the tick's state plus ProxSuite's update + solve of the tick's QP; the tick's ratio to
-it is what the Python around them costs. Since the exact shortcuts
-(:mod:`wbc.qp.shortcuts`) most ticks solve no QP: the ``solve`` phase is then the
-shortcut's check (standing: every tick), and the floor holds only what that tick ran. The
-ticks per solve path are printed under each table. BLAS runs on one thread, as in a run.
+tick's compiled calls, timed in the same loop: Pinocchio's kinematics pass, CRBA and RNEA
+at the tick's state plus the tick's own solve phase (ProxSuite's update + solve on a ``qp``
+tick; since the exact shortcuts (:mod:`wbc.qp.shortcuts`) most ticks solve no QP, and the
+phase is then the shortcut's check: standing, every tick). It is what the tick spends in
+compiled code it cannot skip today, not a bound on a compiled tick (docs/performance.md).
+The ticks per solve path are printed under each table. BLAS runs on one thread, as in a run.
 
 ``--json FILE`` writes ``{"standing": {"median_us", "p99_us"}, "walking": {...},
 "floor_us": {"standing", "walking"}, "phases": {...}, "paths": {...}, "mpc_us":
@@ -49,7 +49,7 @@ solve, in the worker process since ``gait.mpc.latency`` (with latency 0, part of
 ``prepare`` on the ticks that replan)."""
 WAIT = "MPC wait"
 """How long a tick a plan arrived at waited for it (0 when the worker was done)."""
-FLOOR = "C++ floor"
+FLOOR = "compiled calls"
 """The compiled work a tick cannot avoid: Pinocchio's kinematics pass, CRBA and RNEA at
 the tick's state, plus ProxSuite's update + solve of the tick's QP (the ``solve`` phase)."""
 
@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> dict:
             print(f"{WAIT:12s} {np.median(waits):8.1f} {np.percentile(waits, 99):8.1f} "
                   "on the ticks a plan arrived at (part of prepare)")
         floor = statistics.median(float(np.median(r[FLOOR])) for r in runs)
-        print(f"{FLOOR:12s} {floor:8.1f} {'':8s} tick = {tick / floor:.2f}x the floor")
+        print(f"{FLOOR:12s} {floor:8.1f} {'':8s} tick = {tick / floor:.2f}x these")
         paths = runs[0]["paths"]
         print("paths: " + ", ".join(f"{k} {v}" for k, v in sorted(paths.items())))
         key = keys.get(scenario)
