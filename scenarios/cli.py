@@ -230,7 +230,8 @@ def _run(args: argparse.Namespace) -> int:
         check_controller_spec(f"--controller[{i}]", spec)
     out = args.out or Path("results") / scenario.name
     result = report.run_scenario(scenario, controllers, out,
-                                 key="--controller" if args.controller else "controllers")
+                                 key="--controller" if args.controller else "controllers",
+                                 progress=True)
     print(report.metrics_table({scenario.name: result.metrics}))
     for message in result.messages:
         print(f"l1wbc: {message}", file=sys.stderr)

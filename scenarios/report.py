@@ -43,19 +43,21 @@ class ScenarioResult:
 
 
 def run_scenario(s: Scenario, controllers: list[str], out: Path, key: str = "controllers",
-                 publish: bool = True) -> ScenarioResult:
+                 publish: bool = True, progress: bool = False) -> ScenarioResult:
     """Simulate every controller, then write npz files, metrics.json and the figure.
 
     With ``publish`` (the default) everything appears in ``out`` at once
     (:class:`scenarios.output.OutputFolder`); without it the files go straight into
     ``out``, which must then be inside a folder being published (``l1wbc paper``).
-    ``key`` names where ``controllers`` came from in error messages.
+    ``key`` names where ``controllers`` came from in error messages. ``progress`` draws a
+    bar per controller on a terminal's stderr (simulated time, its rate and the time
+    left), from :data:`PROGRESS_DELAY_S` into a run.
     """
     build.check_runnable(s, controllers, key=key)  # bad input fails before any run
     if not publish:
-        return _write_run(s, controllers, Path(out))
+        return _write_run(s, controllers, Path(out), progress)
     with OutputFolder(out, {"scenario": s.name, "controllers": list(controllers)}) as folder:
-        result = _write_run(s, controllers, folder)
+        result = _write_run(s, controllers, folder, progress)
     final = Path(out)
     return replace(result, figure=final / result.figure.name)
 
@@ -64,11 +66,19 @@ RESOLVED_COMMENT = ("The resolved scenario of this run (every key), written by l
                     "Rerun it with: l1wbc run scenario.toml --out <new folder>")
 
 
-def _write_run(s: Scenario, controllers: list[str], out: Path) -> ScenarioResult:
+PROGRESS_DELAY_S = 2.0
+"""A run's progress bar appears only once it has taken this long [s, wall clock]."""
+
+
+def _write_run(s: Scenario, controllers: list[str], out: Path,
+               progress: bool = False) -> ScenarioResult:
     out.mkdir(parents=True, exist_ok=True)
     logs, metrics, messages, warnings = {}, {}, [], []
     for name in controllers:
-        log = simulate(s, name)
+        if progress:
+            log = _simulate_with_bar(s, name)
+        else:
+            log = simulate(s, name)
         log.save(out / f"{safe_stem(name)}.npz")
         logs[name] = log
         metrics[name] = compute_metrics(log)
@@ -89,6 +99,21 @@ def _write_run(s: Scenario, controllers: list[str], out: Path) -> ScenarioResult
     run_figures(list(logs.values()), out, f"{s.name}: {s.description}")
     return ScenarioResult(metrics=metrics, logs=logs, figure=figure, messages=messages,
                           warnings=warnings)
+
+
+def _simulate_with_bar(s: Scenario, name: str):
+    """:func:`simulate` with a tqdm bar in simulated seconds (shown on a terminal only,
+    after :data:`PROGRESS_DELAY_S`; it leaves no line behind)."""
+    from tqdm import tqdm
+
+    bar_format = "{desc}: {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}, {rate_fmt}]"
+    with tqdm(total=round(s.duration, 6), unit="s", desc=f"{s.name} {name}",
+              delay=PROGRESS_DELAY_S, leave=False, disable=None,
+              bar_format=bar_format) as bar:
+        def advance(t: float) -> None:
+            bar.update(round(t, 6) - bar.n)
+
+        return simulate(s, name, advance)
 
 
 def to_json(data: object) -> str:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
 
@@ -74,17 +75,30 @@ def make_plant(s: Scenario, robot: Robot, q0: np.ndarray) -> Plant | ContactPlan
     return ContactPlant(**common)
 
 
-def simulate(s: Scenario, controller_name: str) -> RunLog:
+Progress = Callable[[float], None]
+"""Told the simulated time [s] reached, every :data:`PROGRESS_EVERY_S` of it."""
+
+PROGRESS_EVERY_S = 0.05
+"""How often a run tells its progress callback, in simulated time [s]."""
+
+
+def simulate(s: Scenario, controller_name: str, progress: Progress | None = None) -> RunLog:
     """Run ``controller_name`` (``NAME`` or ``NAME@ALLOCATOR``) on ``s``; return its log.
+
+    ``progress``, if given, is called with the simulated time reached every
+    :data:`PROGRESS_EVERY_S` and at the end (``l1wbc run`` draws a bar with it).
 
     The run's BLAS calls use one thread (threadpoolctl): a tick's products are small, and
     on a busy 2-core machine OpenBLAS's second thread on the force MPC's 120 x 120 products
     tripled the walking tick's 99th percentile."""
     with threadpool_limits(limits=1, user_api="blas"):
-        return _simulate(s, controller_name)
+        log = _simulate(s, controller_name, progress)
+    if progress is not None:
+        progress(float(len(log.t)) * s.controller.control_period)
+    return log
 
 
-def _simulate(s: Scenario, controller_name: str) -> RunLog:
+def _simulate(s: Scenario, controller_name: str, progress: Progress | None = None) -> RunLog:
     plant_robot = models.plant_robot(s)
     ctrl_robot = models.controller_robot(s)
     q0 = models.initial_configuration(s)
@@ -134,8 +148,11 @@ def _simulate(s: Scenario, controller_name: str) -> RunLog:
     (t_log, q_log, v_log, x_log, xm_log, r_log, rpd_log, u_log, ua_log, tau_log,
      sigma_log, ee_log) = (log[n] for n in ("t", "q", "v", "X", "X_measured", "r", "r_pd",
                                             "u", "u_applied", "tau", "sigma", "ee"))
+    report_every = max(1, int(round(PROGRESS_EVERY_S / dt))) if progress else steps + 1
     for i in range(steps):
         t = t_log[i]
+        if i % report_every == 0 and i:
+            progress(float(t))  # type: ignore[misc]
         q, v = plant.state.q, plant.state.v
         kin = ctrl_robot.kinematics(q, v, t)
         task = kin.task

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 from pathlib import Path
 
@@ -86,7 +87,7 @@ def test_a_sweep_over_a_list_key_runs_each_list(tmp_path: Path) -> None:
     assert set(rows["status"]) == {"ok"}
 
 
-def test_qp_fallbacks_are_reported_as_a_warning_of_the_run(monkeypatch) -> None:
+def test_qp_fallbacks_are_reported_as_a_warning_of_the_run(monkeypatch, caplog) -> None:
     """A run whose QP fails on some ticks still finishes (the fallback efforts are safe),
     but its metrics say so: how many ticks, when first, and why."""
     from scenarios.build import load_scenario
@@ -106,11 +107,15 @@ def test_qp_fallbacks_are_reported_as_a_warning_of_the_run(monkeypatch) -> None:
         return result
 
     monkeypatch.setattr(ProxsuiteSolver, "solve", sometimes_failing)
-    log = simulate(load_scenario("paper-fig4", ["duration=0.04"]), "l1pd@qp_force")
+    with caplog.at_level(logging.DEBUG, logger="wbc"):
+        log = simulate(load_scenario("paper-fig4", ["duration=0.04"]), "l1pd@qp_force")
     metrics = compute_metrics(log)
     assert log.status == "ok" and metrics["qp_failures"] == 10
     assert any("the QP failed on 10 of 40 control ticks (first at t = 0.003 s: "
                "PROXQP_MAX_ITER_REACHED)" in w for w in metrics["warnings"])
+    # one warning for the run, not one per failed tick; the others at DEBUG level
+    failed = [r for r in caplog.records if "QP failed" in r.getMessage()]
+    assert [r.levelno for r in failed] == [logging.WARNING] + [logging.DEBUG] * 9
 
 
 def test_a_run_that_stopped_gets_no_steady_window_warning() -> None:

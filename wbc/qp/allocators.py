@@ -50,6 +50,15 @@ from wbc.qp.terms import (
 
 logger = logging.getLogger(__name__)
 
+LATER_FAILURES = " (later failures of this run are logged at DEBUG level and counted)"
+
+
+def failure_level(count: int) -> int:
+    """The log level of a run's ``count``-th failure: WARNING for the first, DEBUG after
+    (a run's warnings give the count, the first time and the status, once)."""
+    return logging.WARNING if count <= 1 else logging.DEBUG
+
+
 class QPAllocator:
     """Base class: a QP on a decision vector, solved once per :meth:`allocate`.
 
@@ -256,8 +265,9 @@ class QPAllocator:
     def _fallback(self, ctx: TickContext, reason: str,
                   result: SolveResult | None) -> AllocationResult:
         self.failures += 1
-        logger.warning("%s (%s): QP failed (%s); applying clipped J^T F", self.name,
-                       self.solver.name, reason)
+        logger.log(failure_level(self.failures),
+                   "%s (%s): QP failed (%s); applying clipped J^T F%s", self.name,
+                   self.solver.name, reason, LATER_FAILURES)
         command = self.selection @ (ctx.task.jacobian.T @ ctx.force)
         if not np.isfinite(command).all():
             command = np.zeros(self.selection.shape[0])

@@ -70,7 +70,7 @@ from wbc.legged.plan import ForceCone, LeggedController, LeggedPlan
 from wbc.legged.stepping import GaitPlan
 from wbc.legged.trunk import TrunkSway
 from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
-from wbc.qp.allocators import QPAllocator
+from wbc.qp.allocators import LATER_FAILURES, QPAllocator, failure_level
 from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
 from wbc.wholebody.arrays import TickArrays, TickStructure
@@ -415,8 +415,9 @@ class WholeBodyAllocator(QPAllocator):
                   result: SolveResult | None) -> AllocationResult:
         """The consistent reference tau_ref (clipped), else the last good efforts."""
         self.failures += 1
-        logger.warning("qp_wbc (%s): QP failed (%s); applying the reference efforts",
-                       self.solver.name, reason)
+        logger.log(failure_level(self.failures),
+                   "qp_wbc (%s): QP failed (%s); applying the reference efforts%s",
+                   self.solver.name, reason, LATER_FAILURES)
         tau = None if self._reference is None else self._reference.tau_ref
         if tau is None or not np.isfinite(tau).all():
             tau = self._last_tau if self._last_tau is not None else np.zeros(self.limit.shape)
