@@ -18,6 +18,7 @@ import numpy as np
 
 from robots.kinematics import Kinematics
 from robots.robot import Robot
+from wbc.null_space import NullSpacePosture, PostureGains
 
 
 @dataclass(slots=True)
@@ -71,23 +72,31 @@ class JacobianTranspose:
 
     On a floating base only the actuated rows of J^T F are applied: a legged robot's
     trunk cannot be pushed by its own joints, so this is not a whole-body controller
-    there (use ``qp_wbc``).
+    there (use ``qp_wbc``). On a redundant arm (more joints than task axes) the efforts
+    of a posture held in the task's null space are added
+    (:class:`~wbc.null_space.NullSpacePosture`): they change no task acceleration, and
+    without them the null space drifts.
 
     Args:
         effort_limit: per-joint |tau| limit [N or N m]; None or inf for none. With a
             limit, efforts are clipped elementwise and ``applied_force`` is the force
             the clipped efforts realize.
+        posture: the null-space posture's gains (redundant arms only).
     """
 
     name = "jt"
 
-    def __init__(self, effort_limit: np.ndarray | None = None) -> None:
+    def __init__(self, effort_limit: np.ndarray | None = None,
+                 posture: PostureGains | None = None) -> None:
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, float)
         self._selection: np.ndarray | None = None
+        self.posture = NullSpacePosture(posture)
 
     def reset(self, robot: Robot) -> None:
-        """Remember which joints are actuated (all of them on a fixed or rail base)."""
+        """Remember which joints are actuated (all of them on a fixed or rail base) and
+        whether the robot is redundant."""
         self._selection = None if robot.na == robot.model.nv else robot.actuated
+        self.posture.reset(robot)
 
     def _generalized(self, tau: np.ndarray, nv: int) -> np.ndarray:
         if self._selection is None:
@@ -97,9 +106,13 @@ class JacobianTranspose:
         return out
 
     def allocate(self, force: np.ndarray, kin: Kinematics) -> AllocationResult:
-        """tau = S J^T F, then clipped to the limits."""
+        """tau = S J^T F (+ the null-space posture on a redundant arm), then clipped to
+        the limits."""
         jacobian = kin.task.jacobian
         tau = force.dot(jacobian)  # J^T F
+        redundant = self.posture.active
+        if redundant:
+            tau = tau + self.posture.torque(kin)
         if self._selection is not None:
             tau = tau[self._selection]
         if self.effort_limit is None:
@@ -109,5 +122,7 @@ class JacobianTranspose:
         saturated = clipped is not tau and not np.array_equal(clipped, tau)
         if not saturated and self._selection is None:
             return AllocationResult(tau=tau, applied_force=force)
-        applied = force_from_efforts(jacobian, self._generalized(clipped, jacobian.shape[1]))
+        generalized = self._generalized(clipped, jacobian.shape[1])
+        applied = (NullSpacePosture.task_force(kin, generalized) if redundant
+                   else force_from_efforts(jacobian, generalized))
         return AllocationResult(tau=clipped, applied_force=applied, saturated=saturated)

@@ -18,8 +18,9 @@ Quick map (see each module's docstring for the details):
 The whole-body ``qp_wbc`` builds on this layer in :mod:`wbc.wholebody`.
 """
 
-from wbc.qp.allocators import QPAllocator, QPDynamicsAllocator, QPForceAllocator
+from wbc.qp.allocators import QPAllocator
 from wbc.qp.factory import QP_ALLOCATORS, make_qp_allocator
+from wbc.qp.fixed_base import QPDynamicsAllocator, QPForceAllocator
 from wbc.qp.formulation import QPFormulation
 from wbc.qp.problem import (
     Bound,

@@ -1,6 +1,7 @@
-"""QP allocators: ``qp_force`` and ``qp_dynamics``, and the base class for your own.
+"""The base class of the QP allocators (``qp_force``, ``qp_dynamics`` in
+:mod:`wbc.qp.fixed_base`, ``qp_wbc``) and of your own.
 
-Both implement :class:`wbc.allocation.Allocator`. Efforts are those of the actuated
+They implement :class:`wbc.allocation.Allocator`. Efforts are those of the actuated
 joints, ``tau`` (na,), entering the dynamics as ``S^T tau`` with a selection matrix S
 (na, nv); S is the robot's (``Robot.selection``: I on a fixed or rail base) unless
 ``selection`` is given. ``AllocationResult.tau`` is the actuated efforts (na,).
@@ -36,17 +37,9 @@ from robots.kinematics import Kinematics, TaskKinematics
 from robots.robot import Robot
 from wbc.allocation import AllocationResult, force_from_efforts
 from wbc.qp.formulation import QPFormulation
-from wbc.qp.problem import DenseQP, TickContext, VariableLayout
-from wbc.qp.realized_force import RealizedForceQP
+from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.shortcuts import PATHS, solve_with_shortcuts
 from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
-from wbc.qp.terms import (
-    BlockTargetTask,
-    DynamicsEquality,
-    EffortBound,
-    EndEffectorAccelerationTask,
-    JointLimitAccelerationBound,
-)
 
 logger = logging.getLogger(__name__)
 
@@ -273,120 +266,3 @@ class QPAllocator:
             command = np.zeros(self.selection.shape[0])
         tau = np.clip(command, -self.limit, self.limit)
         return self._result(ctx.task, tau, result, fallback=True, status=reason)
-
-
-class QPForceAllocator(QPAllocator):
-    """``qp_force``: the closest achievable J^T F to the commanded F under effort limits.
-
-    Decision: actuated efforts tau (na). Problem::
-
-        min_tau  ||P S^T tau - P J^T F||^2 + r ||tau - S J^T F||^2
-        s.t.     -limit <= tau <= limit            (native box)
-
-    with P = (J J^T)^-1 J, so ``P S^T tau`` is the task force [N] the efforts realize
-    (the least-squares ``force_from_efforts``) and ``P J^T F = F`` for a full-row-rank J.
-    Why this form: the error is measured where the command lives, in task space
-    (per-axis weights ``force_weight`` [1/N^2]), whereas ``min ||tau - J^T F||^2`` (the
-    other candidate) is separable in the box and gives back plain clipping. The small
-    regularization r (``regularization``, default 1e-4) makes H positive definite and
-    fixes the null-space efforts of redundant robots. With no bound active both terms
-    vanish at tau = S J^T F, so the QP returns the paper's J^T F (to solver tolerance).
-
-    "Closest" is Euclidean and not direction-preserving: when the arm torque saturates,
-    the QP may add a sideways force that frees arm torque for the saturated axis. At
-    theta = 30 deg, F = (0, 100) N and an 8 N m arm limit, clipping realizes (0, 30.8) N
-    (error 69 N), qp_force (30.0, 48.1) N (error 60 N). Weight the axes to change that.
-    """
-
-    name = "qp_force"
-
-    def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
-                 solver: str = DEFAULT_SOLVER, selection: np.ndarray | None = None,
-                 regularization: float = 1e-4, force_weight: float | np.ndarray = 1.0,
-                 feasibility_tol: float = 1e-4) -> None:
-        super().__init__(effort_limit, solver, selection, feasibility_tol)
-        self.regularization = float(regularization)
-        self.force_weight = force_weight
-
-    def formulation(self, robot: Robot) -> RealizedForceQP:
-        """The realized-force task, the regularization to S J^T F and the effort box,
-        assembled by :class:`~wbc.qp.realized_force.RealizedForceQP`."""
-        return RealizedForceQP(self.selection, self.limit, self.regularization,
-                               self.force_weight, robot.task_dim)
-
-    def prepare(self, ctx: TickContext) -> None:
-        """tau_jt = S J^T F, the paper's efforts."""
-        ctx.extras["tau_jt"] = self._form.efforts_for(ctx)
-
-
-class QPDynamicsAllocator(QPAllocator):
-    """``qp_dynamics``: the dynamics-consistent QP on joint accelerations and efforts.
-
-    Decision x = [a (nv); tau (na)]. Problem::
-
-        min   w_ee ||J a + Jdot v - a_des||^2 + w_a ||a - a_jt||^2 + w_tau ||tau - tau_jt||^2
-        s.t.  M(q) a + h(q, v) = S^T tau                      (controller's model)
-              -limit <= tau <= limit                           (box)
-              a_min(q, v) <= a <= a_max(q, v)                  (finite joint limits only)
-
-    How the force command becomes the target. F (from the L1 / PD law) already contains
-    the gravity-compensating part (learned by the adaptation, or the PD's steady offset),
-    so it must not be combined with the model's gravity a second time. The target is the
-    end-effector acceleration the controller's model predicts under the paper's mapping::
-
-        tau_jt = S J^T F,   a_jt = M^-1 (S^T tau_jt - h),   a_des = J a_jt + Jdot v
-
-    (M, h from the controller's Pinocchio model, with the expected object mass m_hat).
-    Identity (tested): with no bound active, x = (a_jt, tau_jt) zeroes every task and
-    satisfies the equality, so the QP returns tau = S J^T F exactly -- the paper's
-    command -- and, when M, h are the plant's, the plant's EE acceleration under that
-    tau is a_des. For a square J with full actuation (the paper's robot) tau = J^T F holds
-    for ANY nominal model: M and h cancel. They matter only when limits bind: then the
-    QP trades off in the model's acceleration metric (EE acceleration first, weight
-    ``task_weight``; ``posture_weight`` keeps the joint accelerations of redundant robots
-    near a_jt; ``effort_weight`` makes H positive definite).
-
-    Args:
-        joint_limit_horizon: T [s] of :class:`~wbc.qp.terms.JointLimitAccelerationBound`,
-            used when the model has finite position limits.
-    """
-
-    name = "qp_dynamics"
-
-    def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
-                 solver: str = DEFAULT_SOLVER, selection: np.ndarray | None = None,
-                 task_weight: float = 1.0, posture_weight: float = 1e-3,
-                 effort_weight: float = 1e-6, joint_limit_horizon: float = 0.05,
-                 feasibility_tol: float = 1e-4) -> None:
-        super().__init__(effort_limit, solver, selection, feasibility_tol)
-        self.task_weight, self.posture_weight = float(task_weight), float(posture_weight)
-        self.effort_weight = float(effort_weight)
-        self.joint_limit_horizon = float(joint_limit_horizon)
-
-    def formulation(self, robot: Robot) -> QPFormulation:
-        """Blocks a, tau; EE-acceleration, posture and effort tasks; dynamics; bounds."""
-        layout = VariableLayout((("a", robot.model.nv), ("tau", self.selection.shape[0])))
-        tasks = [
-            EndEffectorAccelerationTask(layout, robot.task_dim, weight=self.task_weight),
-            BlockTargetTask(layout, "a", "a_jt", self.posture_weight, name="posture"),
-            BlockTargetTask(layout, "tau", "tau_jt", self.effort_weight,
-                            name="effort_regularization"),
-        ]
-        bounds: list = [EffortBound(layout, self.limit)]
-        joint_limits = JointLimitAccelerationBound(layout, robot, self.joint_limit_horizon)
-        if joint_limits.active:
-            bounds.append(joint_limits)
-        return QPFormulation(layout, tasks, equalities=[DynamicsEquality(layout, self.selection)],
-                             bounds=bounds)
-
-    def prepare(self, ctx: TickContext) -> None:
-        """M, h of the controller's model; tau_jt, a_jt and a_des (see class docstring)."""
-        ctx.mass_matrix = ctx.kin.mass_matrix()
-        ctx.nonlinear_effects = ctx.kin.nonlinear_effects()
-        tau_jt = self.selection @ (ctx.task.jacobian.T @ ctx.force)
-        a_jt = np.linalg.solve(ctx.mass_matrix, self.selection.T @ tau_jt
-                               - ctx.nonlinear_effects)
-        ctx.extras["tau_jt"] = tau_jt
-        ctx.extras["a_jt"] = a_jt
-        ctx.extras["ee_acceleration_target"] = (ctx.task.jacobian @ a_jt
-                                                + ctx.task.bias_acceleration)

@@ -8,7 +8,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from wbc.errors import AllocatorSpecError
-from wbc.qp.allocators import QPAllocator, QPDynamicsAllocator, QPForceAllocator
+from wbc.qp.allocators import QPAllocator
+from wbc.qp.fixed_base import QPDynamicsAllocator, QPForceAllocator
 from wbc.qp.solvers import DEFAULT_SOLVER
 
 QP_ALLOCATOR_CLASSES: dict[str, type[QPAllocator]] = {

@@ -1,6 +1,6 @@
 """The ``qp_force`` problem written directly: two least-squares terms and a box.
 
-:class:`RealizedForceQP` is the formulation of :class:`~wbc.qp.allocators.QPForceAllocator`
+:class:`RealizedForceQP` is the formulation of :class:`~wbc.qp.fixed_base.QPForceAllocator`
 on the effort vector tau (na)::
 
     min_tau  ||A tau - b||^2_W + r ||tau - tau_jt||^2      s.t.  -limit <= tau <= limit
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from wbc.null_space import task_force_map
 from wbc.qp.problem import DenseQP, TickContext, VariableLayout
 
 
@@ -34,15 +35,20 @@ class RealizedForceQP:
         regularization: r [1 / (N or N m)^2].
         force_weight: W, scalar or per task axis (k,) [1/N^2].
         task_dim: k.
+        dynamic: P = Lambda J M^-1 (:func:`~wbc.null_space.task_force_map`, the
+            dynamically consistent map, which leaves a null-space posture's efforts out of
+            the realized force) instead of (J J^T)^-1 J; the two agree for a square J.
     """
 
     def __init__(self, selection: np.ndarray, limit: np.ndarray, regularization: float,
-                 force_weight: float | np.ndarray, task_dim: int) -> None:
+                 force_weight: float | np.ndarray, task_dim: int,
+                 dynamic: bool = False) -> None:
         na, nv = selection.shape
         self.layout = VariableLayout((("tau", na),))
         self.selection = selection
         self._full_actuation = na == nv and np.array_equal(selection, np.eye(nv))
         self.regularization = float(regularization)
+        self.dynamic = bool(dynamic)
         weight = np.broadcast_to(np.asarray(force_weight, float), (task_dim,)).copy()
         if (weight < 0).any() or not np.isfinite(weight).all():
             raise ValueError(f"force_weight must be finite and >= 0, got {force_weight!r}")
@@ -61,7 +67,7 @@ class RealizedForceQP:
     def build(self, ctx: TickContext) -> DenseQP:
         """Write H, g and the constant of this tick (the box is fixed)."""
         qp, task, r = self.qp, ctx.task, self.regularization
-        p_map = task.force_map()
+        p_map = task_force_map(ctx.kin) if self.dynamic else task.force_map()
         a_mat = p_map if self._full_actuation else p_map.dot(self.selection.T)
         b_vec = p_map.dot(ctx.extras["generalized_jt"])  # P J^T F
         tau_jt = ctx.extras["tau_jt"]
