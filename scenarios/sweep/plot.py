@@ -272,6 +272,7 @@ AXIS_LABELS: dict[str, tuple[str, str]] = {
     "gait.mpc.step": ("force MPC step", "s"),
     "gait.mpc.tracking_weight": ("weight of the force plan in the QP", "1/N^2"),
     "gait.mpc.force_weight": ("force MPC force regularization", "1/N^2"),
+    "gait.mpc.latency": ("force MPC latency (control ticks)", "-"),
 }
 """Dotted scenario key -> (human name, unit) of a sweep axis; ``"-"`` is dimensionless.
 
