@@ -47,7 +47,8 @@ class UrdfRobotSpec:
     Attributes:
         name: label of the robot.
         urdf: URDF path; a relative path is looked up inside example-robot-data's
-            ``robots/`` folder first, then in the working directory.
+            ``robots/`` folder first, then in the working directory (a scenario file's
+            relative paths are made absolute against its folder when it is read).
         srdf: SRDF with the keyframes (same lookup), or None.
         keyframe: SRDF ``group_state`` to start from (None: the neutral configuration).
         root_joint: one of :data:`ROOT_JOINTS`.

@@ -150,12 +150,24 @@ def read_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()
     """
     raw, source = read_raw(name_or_file)
     if Path(source).is_file():
-        resolve_plugin_paths(raw, Path(source).resolve().parent)
+        resolve_relative_paths(raw, Path(source).resolve().parent)
     for assignment in overrides:
         apply_override(raw, *parse_override(assignment))
     scenario = from_dict(Scenario, raw)
     validate(scenario)
     return scenario
+
+
+def _robot_file(path: str, folder: Path) -> str:
+    """``path`` unchanged when example-robot-data has it or no file lies at ``folder /
+    path``; else that file, absolute."""
+    from robots.urdf import example_robot_data_dir
+
+    data = example_robot_data_dir()
+    if data is not None and (data / path).is_file():
+        return path
+    local = folder / path
+    return str(local.resolve()) if local.is_file() else path
 
 
 def _resolved(spec: str, folder: Path) -> str:
@@ -166,9 +178,17 @@ def _resolved(spec: str, folder: Path) -> str:
     return f"{folder / module}:{cls}"
 
 
-def resolve_plugin_paths(raw: dict, folder: Path) -> None:
-    """Make relative ``file.py:Class`` plug-in paths of a scenario file absolute against
-    the file's folder (``controller.allocator`` and ``NAME@ALLOCATOR`` run specs)."""
+def resolve_relative_paths(raw: dict, folder: Path) -> None:
+    """Make the relative paths of a scenario file absolute against the file's folder:
+    ``file.py:Class`` plug-ins (``controller.allocator``, ``NAME@ALLOCATOR`` run specs),
+    and ``robot.urdf`` / ``robot.srdf`` where the file lies there and example-robot-data
+    does not have it (which is looked up first, as for any robot file)."""
+    robot = raw.get("robot")
+    if isinstance(robot, dict):
+        for key in ("urdf", "srdf"):
+            path = robot.get(key)
+            if isinstance(path, str) and path and not Path(path).is_absolute():
+                robot[key] = _robot_file(path, folder)
     controller = raw.get("controller")
     if isinstance(controller, dict) and isinstance(controller.get("allocator"), str):
         controller["allocator"] = _resolved(controller["allocator"], folder)

@@ -12,7 +12,7 @@ from scenarios.build import load_scenario
 from scenarios.checks import controller_reports
 from scenarios.config import Scenario
 from scenarios.figures import run_figures
-from scenarios.files import resolve_plugin_paths
+from scenarios.files import resolve_relative_paths
 from scenarios.log import RunLog
 from scenarios.metrics import compute_metrics
 from scenarios.output import OutputFolder, safe_stem
@@ -88,7 +88,7 @@ def _write_run(s: Scenario, controllers: list[str], out: Path,
     (out / "metrics.json").write_text(to_json(metrics))
     ran = replace(s, controllers=list(controllers))
     raw = ran.to_dict()
-    resolve_plugin_paths(raw, Path.cwd())  # a file plug-in given on the command line
+    resolve_relative_paths(raw, Path.cwd())  # paths given on the command line
     ran = from_dict(Scenario, raw)
     (out / "scenario.json").write_text(json.dumps(raw, indent=2))
     (out / "scenario.toml").write_text(scenario_to_toml(ran, comment=RESOLVED_COMMENT))

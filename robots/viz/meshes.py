@@ -189,10 +189,11 @@ def visual_parts(spec, fraction: float = DEFAULT_FRACTION) -> tuple[VisualPart, 
 
 def _file_name(name: str) -> str:
     """``name`` (a robot's, read from a log) as a plain file name: characters other than
-    letters, digits, ``.``, ``_``, ``-`` become ``_``, no leading dot, at most 64 (the
-    entry's key hashes the full spec, so two names never share an entry)."""
+    letters, digits, ``.``, ``_``, ``-`` become ``_``, no leading dot, its last 64 (a
+    path's informative end; the entry's key hashes the full spec, so two names never
+    share an entry)."""
     safe = "".join(c if c.isascii() and (c.isalnum() or c in "._-") else "_" for c in name)
-    return safe.lstrip(".")[:64] or "robot"
+    return safe[-64:].lstrip(".") or "robot"
 
 
 def _load(spec, fraction: float) -> tuple[VisualPart, ...]:
