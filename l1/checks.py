@@ -206,6 +206,11 @@ class DesignReport:
                         "condition; the linearized sampled closed loop is stable (spectral "
                         f"radius {loop.value:.6f} < 1), so the design is stable about this "
                         "operating point.")
+            if "closed_loop_eigenvalues" in self.not_applicable:
+                return (f"eq. (26) fails ({eq26.value:.4g} >= 1); it is only a sufficient "
+                        "condition, so this says nothing either way, and this robot has no "
+                        "linearized closed-loop check (see its n/a line): run it and read "
+                        "the steady error and the warnings l1wbc run prints.")
             return (f"eq. (26) fails ({eq26.value:.4g} >= 1); it is only a sufficient condition, "
                     "so this says nothing either way: give a plant for the closed-loop check.")
         return "PASS: all checks passed."
@@ -216,6 +221,7 @@ class DesignReport:
                 for c in self.checks]
         header = ("check", "result", "value", "detail")
         widths = [max(len(r[i]) for r in [header, *rows]) for i in range(3)]
+        widths[0] = max([widths[0], *(len(name) for name in self.not_applicable)])
         lines = ["  ".join(x.ljust(w) for x, w in zip(r[:3], widths, strict=True)) + "  " + r[3]
                  for r in [header, *rows]]
         lines += [f"{name.ljust(widths[0])}  {'n/a'.ljust(widths[1])}  {''.ljust(widths[2])}  "
@@ -235,8 +241,12 @@ def _short(value: object) -> str:
         return f"{value:.6g}"
     if isinstance(value, np.ndarray) and value.size <= 4:
         return np.array2string(value, precision=4, separator=",").replace("\n", "")
-    if isinstance(value, np.ndarray):
-        return f"array{value.shape}"
+    if isinstance(value, np.ndarray) and value.size:  # its range, not its shape
+        shape = "x".join(str(n) for n in value.shape)
+        if np.iscomplexobj(value):
+            real = value.real
+            return f"Re in [{real.min():.4g}, {real.max():.4g}] ({shape})"
+        return f"[{value.min():.4g}, {value.max():.4g}] ({shape})"
     return str(value)
 
 

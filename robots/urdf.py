@@ -268,7 +268,7 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
                           "frames that stand on the ground (the feet): without contacts "
                           "nothing holds the trunk up and the robot falls")
     if robot.floating_base:
-        q0 = settle(robot, q0)
+        q0 = settle(robot, q0, spec.keyframe)
     return robot, q0
 
 
@@ -326,11 +326,12 @@ GROUND_TOLERANCE = 0.005
 """After settling, every contact frame must lie within this of the ground [m]."""
 
 
-def settle(robot: Robot, q: np.ndarray) -> np.ndarray:
+def settle(robot: Robot, q: np.ndarray, keyframe: str | None = None) -> np.ndarray:
     """``q`` with the trunk height shifted so the lowest contact frame is at z = 0.
 
-    Raises ConfigError (key ``robot.keyframe``) when another contact frame then stays
-    more than :data:`GROUND_TOLERANCE` above the ground: that keyframe does not stand.
+    Raises ConfigError (key ``robot.keyframe``, value ``keyframe``: the SRDF pose ``q``
+    came from, None for the neutral configuration) when another contact frame then stays
+    more than :data:`GROUND_TOLERANCE` above the ground: that pose does not stand.
     """
     q = np.asarray(q, float).copy()
     kin = robot.kinematics(q, robot.zero_v)
@@ -339,7 +340,9 @@ def settle(robot: Robot, q: np.ndarray) -> np.ndarray:
     lifted = heights - heights.min()
     if lifted.max() > GROUND_TOLERANCE:
         worst = robot.contact_frames[int(lifted.argmax())]
-        raise ConfigError("robot.keyframe", robot.name, f"does not stand: contact frame "
+        pose = keyframe if keyframe is not None else "(absent: the neutral configuration)"
+        raise ConfigError("robot.keyframe", pose, f"does not stand: contact frame "
                           f"{worst!r} is {1e3 * lifted.max():.1f} mm above the ground when "
-                          "the lowest one touches it")
+                          "the lowest one touches it (choose a standing group_state of the "
+                          "SRDF, or check robot.contact_frames)")
     return q

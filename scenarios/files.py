@@ -158,16 +158,21 @@ def read_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()
     return scenario
 
 
-def _robot_file(path: str, folder: Path) -> str:
-    """``path`` unchanged when example-robot-data has it or no file lies at ``folder /
-    path``; else that file, absolute."""
+def _robot_file(path: str, folder: Path, written: bool) -> str:
+    """``path`` unchanged when example-robot-data has it, no file lies at ``folder /
+    path``, or (unless ``written``) the working directory reaches that same file by it;
+    else that file, absolute."""
     from robots.urdf import example_robot_data_dir
 
     data = example_robot_data_dir()
     if data is not None and (data / path).is_file():
         return path
     local = folder / path
-    return str(local.resolve()) if local.is_file() else path
+    if not local.is_file():
+        return path
+    if not written and (Path.cwd() / path).resolve() == local.resolve():
+        return path
+    return str(local.resolve())
 
 
 def _resolved(spec: str, folder: Path) -> str:
@@ -178,17 +183,20 @@ def _resolved(spec: str, folder: Path) -> str:
     return f"{folder / module}:{cls}"
 
 
-def resolve_relative_paths(raw: dict, folder: Path) -> None:
+def resolve_relative_paths(raw: dict, folder: Path, written: bool = False) -> None:
     """Make the relative paths of a scenario file absolute against the file's folder:
     ``file.py:Class`` plug-ins (``controller.allocator``, ``NAME@ALLOCATOR`` run specs),
     and ``robot.urdf`` / ``robot.srdf`` where the file lies there and example-robot-data
-    does not have it (which is looked up first, as for any robot file)."""
+    does not have it (which is looked up first, as for any robot file). A robot file that
+    the working directory reaches by the same relative path keeps the path as written
+    (messages then quote it), unless the scenario is being ``written`` out (a copy that
+    must rerun from anywhere)."""
     robot = raw.get("robot")
     if isinstance(robot, dict):
         for key in ("urdf", "srdf"):
             path = robot.get(key)
             if isinstance(path, str) and path and not Path(path).is_absolute():
-                robot[key] = _robot_file(path, folder)
+                robot[key] = _robot_file(path, folder, written)
     controller = raw.get("controller")
     if isinstance(controller, dict) and isinstance(controller.get("allocator"), str):
         controller["allocator"] = _resolved(controller["allocator"], folder)

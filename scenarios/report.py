@@ -88,7 +88,7 @@ def _write_run(s: Scenario, controllers: list[str], out: Path,
     (out / "metrics.json").write_text(to_json(metrics))
     ran = replace(s, controllers=list(controllers))
     raw = ran.to_dict()
-    resolve_relative_paths(raw, Path.cwd())  # paths given on the command line
+    resolve_relative_paths(raw, Path.cwd(), written=True)  # paths given on the command line
     ran = from_dict(Scenario, raw)
     (out / "scenario.json").write_text(json.dumps(raw, indent=2))
     (out / "scenario.toml").write_text(scenario_to_toml(ran, comment=RESOLVED_COMMENT))

@@ -85,5 +85,4 @@ def test_a_robot_named_by_a_relative_path_keeps_its_mesh_cache_entry_in_the_cach
         "a/b/arm.html"}
     assert not outside, outside
     entries = list((tmp_path / "cache" / "meshes").iterdir())
-    # (the path, made absolute against the scenario file's folder, names the entry)
-    assert len(entries) == 1 and "_robots_arm.urdf-" in entries[0].name
+    assert len(entries) == 1 and entries[0].name.startswith("_.._robots_arm.urdf-")

@@ -147,7 +147,8 @@ def test_bad_robot_input_is_one_error_naming_the_key() -> None:
         load_scenario("z1-rail-reach", ["plant.effort_limit=[10.0, 10.0]"])
     with pytest.raises(ScenarioError, match="controller.allocator.*cannot balance"):
         load_scenario("b1z1-reach", ["controller.allocator=jt"])
-    with pytest.raises(ScenarioError, match="robot.keyframe.*does not stand"):
+    # the value named is the pose the user gave, not the URDF's path
+    with pytest.raises(ScenarioError, match="robot.keyframe = 'standing_with_arm_up'.*does not stand"):
         spec = PRESETS["b1z1"]
         raise_from_build(UrdfRobotSpec(**{**spec.__dict__, "contact_frames": (*FEET, "link06")}))
 
