@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from robots.errors import ConfigError, close_matches
+from robots.feet import expand_contact_frames
 from robots.robot import Robot
 from robots.urdf_checks import check_file_size, check_urdf
 
@@ -250,20 +251,21 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
     if trunk_load > 0.0:
         model.appendBodyToJoint(1, pin.Inertia(trunk_load, np.zeros(3), _LOAD_INERTIA * trunk_load),
                                 pin.SE3.Identity())
+    feet = expand_contact_frames(model, tuple(spec.contact_frames), q0)
     robot = Robot(model=model, ee_frame=TOOL_FRAME, task_axes=tuple(spec.task_axes),
-                  base_joint=model.names[1], contact_frames=tuple(spec.contact_frames),
+                  base_joint=model.names[1], contact_frames=feet,
                   name=spec.name, effort_limit_override=effort_limit)
     for i, fid in enumerate(robot.contact_frame_ids):
         if model.frames[fid].parentJoint == 0:
-            raise ConfigError(f"robot.contact_frames[{i}]", spec.contact_frames[i],
+            raise ConfigError(f"robot.contact_frames[{i}]", feet[i],
                               "is fixed to the world, not a foot of the robot")
     if robot.contact_frames and not robot.floating_base:
-        raise ConfigError("robot.contact_frames", list(spec.contact_frames),
+        raise ConfigError("robot.contact_frames", list(feet),
                           "stand a legged robot's trunk on the ground: they need "
                           f"robot.root_joint = 'free_flyer' (it is {spec.root_joint!r}, "
                           "which holds the robot up by itself)")
     if robot.floating_base and not robot.contact_frames:
-        raise ConfigError("robot.contact_frames", list(spec.contact_frames),
+        raise ConfigError("robot.contact_frames", list(feet),
                           "a free_flyer root (robot.root_joint = 'free_flyer') needs the "
                           "frames that stand on the ground (the feet): without contacts "
                           "nothing holds the trunk up and the robot falls")

@@ -148,7 +148,8 @@ def test_bad_robot_input_is_one_error_naming_the_key() -> None:
     with pytest.raises(ScenarioError, match="controller.allocator.*cannot balance"):
         load_scenario("b1z1-reach", ["controller.allocator=jt"])
     # the value named is the pose the user gave, not the URDF's path
-    with pytest.raises(ScenarioError, match="robot.keyframe = 'standing_with_arm_up'.*does not stand"):
+    pose = "robot.keyframe = 'standing_with_arm_up'"
+    with pytest.raises(ScenarioError, match=f"{pose}.*does not stand"):
         spec = PRESETS["b1z1"]
         raise_from_build(UrdfRobotSpec(**{**spec.__dict__, "contact_frames": (*FEET, "link06")}))
 
