@@ -6,6 +6,10 @@
 * ``b1z1``: Unitree's B1 quadruped with the Z1 on its back, free-flyer trunk, the four
   feet ``FL_foot``, ``FR_foot``, ``RL_foot``, ``RR_foot`` as point contacts, the SRDF's
   ``standing_with_arm_up`` settled onto flat ground. Task: 3-D tool position.
+* ``panda``: Franka's Panda, 7 revolute joints on a fixed base (fingers locked), in the
+  SRDF's ``default`` pose; the tool point is ``panda_hand_tcp``. A redundant arm: 7 joints
+  for the 3-D tool position, its null space held by every allocator
+  (:mod:`wbc.null_space`, or ``qp_wbc``'s posture task).
 """
 
 from __future__ import annotations
@@ -24,5 +28,10 @@ PRESETS: dict[str, UrdfRobotSpec] = {
         srdf="b1_description/srdf/b1-z1.srdf", keyframe="standing_with_arm_up",
         root_joint="free_flyer", tool_frame="gripperStator", tool_offset=(0.12, 0.0, 0.0),
         contact_frames=FEET, locked_joints=("jointGripper",)),
+    "panda": UrdfRobotSpec(
+        name="panda", urdf="panda_description/urdf/panda.urdf",
+        srdf="panda_description/srdf/panda.srdf", keyframe="default", root_joint="fixed",
+        tool_frame="panda_hand_tcp",
+        locked_joints=("panda_finger_joint1", "panda_finger_joint2")),
 }
 """Built-in robot descriptions by name."""
