@@ -4,9 +4,9 @@ and a run that finds the B1's feet itself equal to the run that names them."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+import numpy as np
 import pinocchio as pin
 import pytest
 
@@ -50,12 +50,14 @@ def test_a_pattern_that_matches_nothing_names_its_entry() -> None:
 
 
 def test_a_run_that_finds_the_feet_equals_the_run_that_names_them(tmp_path: Path) -> None:
-    common = ["run", "b1z1-reach", "--controller", "l1pd", "--set", "duration=0.3"]
-    named = installed(*common, "--out", "named", cwd=tmp_path)
-    found = installed(*common, "--set", 'robot.contact_frames=["auto"]', "--out", "found",
-                      cwd=tmp_path)
-    assert named.returncode == 0 and found.returncode == 0, found.stderr
-    metrics = [json.loads((tmp_path / d / "metrics.json").read_text())["l1pd"]
-               for d in ("named", "found")]
-    assert metrics[0]["rms_error_mm"] == metrics[1]["rms_error_mm"]
-    assert metrics[0]["min_normal_force_n"] == metrics[1]["min_normal_force_n"]
+    """The same efforts, bit for bit, and the installed l1wbc takes the override."""
+    from scenarios.build import load_scenario
+    from scenarios.runner import simulate
+
+    auto = 'robot.contact_frames=["auto"]'
+    named = simulate(load_scenario("b1z1-reach", ["duration=0.3"]), "l1pd")
+    found = simulate(load_scenario("b1z1-reach", ["duration=0.3", auto]), "l1pd")
+    assert named.status == found.status == "ok"
+    assert np.array_equal(named.tau, found.tau)
+    check = installed("check", "b1z1-reach", "--set", auto, cwd=tmp_path)
+    assert check.returncode == 0, check.stderr

@@ -97,15 +97,16 @@ def test_jt_adds_the_posture_and_reports_the_command(panda_file: Path) -> None:
     np.testing.assert_allclose(jac @ np.linalg.solve(m, extra), 0.0, atol=1e-10)
 
 
-@pytest.mark.parametrize("allocator", ["jt", "qp_force", "qp_dynamics"])
-def test_a_redundant_arm_holds_under_every_allocator(panda_file: Path, tmp_path: Path,
-                                                     allocator: str) -> None:
+def test_a_redundant_arm_holds_under_every_allocator(panda_file: Path, tmp_path: Path) -> None:
     """The Panda diverged under l1pd@jt (at 1.6 s) before the posture; now each allocator
-    ends the run ok with the tool error qp_wbc gets (1.35 mm steady)."""
-    out = tmp_path / f"out-{allocator}"
-    run = installed("run", str(panda_file), "--controller", f"l1pd@{allocator}", "--out",
-                    str(out), cwd=tmp_path)
+    ends the run ok with the tool error qp_wbc gets (1.35 mm steady). One l1wbc run, the
+    three allocators as its controllers."""
+    allocators = ("jt", "qp_force", "qp_dynamics")
+    specs = [arg for a in allocators for arg in ("--controller", f"l1pd@{a}")]
+    run = installed("run", str(panda_file), *specs, "--out", "out", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    metrics = json.loads((out / "metrics.json").read_text())[f"l1pd@{allocator}"]
-    assert metrics["status"] == "ok"
-    assert metrics["ss_error_norm_mm"] < 2.0 and metrics["max_error_mm"] < 10.0
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    for allocator in allocators:
+        m = metrics[f"l1pd@{allocator}"]
+        assert m["status"] == "ok", allocator
+        assert m["ss_error_norm_mm"] < 2.0 and m["max_error_mm"] < 10.0, allocator

@@ -17,7 +17,7 @@ from scenarios.build import load_scenario
 from scenarios.runner import PROGRESS_EVERY_S, simulate
 from tests.cli_helpers import EXE, installed
 
-RUN = ["run", "b1z1-reach", "--controller", "l1pd", "--set", "duration=3.0"]
+RUN = ["run", "b1z1-reach", "--controller", "l1pd", "--set", "duration=2.4"]
 
 
 def _in_a_terminal(args: list[str], cwd: Path, timeout: float = 240) -> tuple[int, str]:
@@ -56,7 +56,7 @@ def test_a_run_reports_its_simulated_time_to_a_callback() -> None:
 def test_the_installed_run_draws_a_bar_on_a_terminal_only(tmp_path: Path) -> None:
     code, text = _in_a_terminal([*RUN, "--out", "shown"], tmp_path)
     assert code == 0, text
-    assert "b1z1-reach l1pd:" in text and "s simulated" in text and "/3.00 s" in text
-    piped = installed(*RUN[:-1], "duration=2.5", "--out", "piped", cwd=tmp_path)
+    assert "b1z1-reach l1pd:" in text and "s simulated" in text and "/2.40 s" in text
+    piped = installed(*RUN, "--out", "piped", cwd=tmp_path)
     assert piped.returncode == 0, piped.stderr
     assert "s simulated" not in piped.stderr + piped.stdout  # a log file gets no bar
