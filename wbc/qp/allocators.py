@@ -38,7 +38,7 @@ from robots.robot import Robot
 from wbc.allocation import AllocationResult, force_from_efforts
 from wbc.qp.formulation import QPFormulation
 from wbc.qp.problem import DenseQP, TickContext
-from wbc.qp.shortcuts import PATHS, solve_with_shortcuts
+from wbc.qp.shortcuts import path_of, solve_with_shortcuts
 from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
 
 logger = logging.getLogger(__name__)
@@ -199,7 +199,7 @@ class QPAllocator:
         if own is not None:
             result, qp, assembly = own
             self._phase = (prepared - start, assembly)
-            self._path = result.status if result.status in PATHS[:2] else "qp"
+            self._path = path_of(result)
             self.last_solution = result
             return result, self._check_solution(result, qp)
         qp = self._form.build(ctx)

@@ -44,6 +44,13 @@ STATIONARY_TOL = 1e-9
 """Largest |H x + g| entry, relative to 1 + max |g|, at an accepted reference."""
 PATHS = ("reference", "equality", "qp")
 """The paths a tick can take, in the order they are tried."""
+SHORTCUT_PATHS = PATHS[:2]
+"""The paths that solve no QP; a result with one of these statuses took that path."""
+
+
+def path_of(result: SolveResult) -> str:
+    """The path a tick's ``result`` took: its status for a shortcut, else ``"qp"``."""
+    return result.status if result.status in SHORTCUT_PATHS else "qp"
 
 
 def reference_optimum(qp: DenseQP, x_ref: np.ndarray) -> bool:

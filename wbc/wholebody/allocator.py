@@ -56,7 +56,6 @@ stance -- never plain J^T F; each such tick is logged and counted.
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -85,8 +84,8 @@ from wbc.wholebody.terms import (
 )
 from wbc.wholebody.tick import (
     TickWorkspace,
-    assemble,
     consistent_reference,
+    efforts,
     solve_from_reference,
     tool_acceleration,
 )
@@ -275,8 +274,7 @@ class WholeBodyAllocator(QPAllocator):
         """tau = S (M a + h - J_c^T f) at this tick for the decision x = [a; f] (na,)."""
         ref = self._reference
         if self.lean_path and ref is not None:
-            first = ref.dynamics.shape[0] - self.limit.shape[0]
-            return ref.dynamics[first:].dot(x) + self.tick_arrays.nonlinear_effects[first:]
+            return efforts(self._workspace.structure, self.tick_arrays, ref.dynamics, x)
         return self._form.dynamics.efforts(x)
 
     # -- per tick -------------------------------------------------------------------
@@ -344,17 +342,8 @@ class WholeBodyAllocator(QPAllocator):
         if not self.lean_path or self._reference is None:
             return None
         workspace = self._workspace
-        if not self.shortcuts:
-            start = time.perf_counter()
-            qp = assemble(workspace.structure, self.tick_arrays, self._tool, self._reference,
-                          workspace.qp)
-            assembly = time.perf_counter() - start
-            if not qp.is_finite():
-                return SolveResult(np.full(qp.n, np.nan), False, "non-finite QP data", 0, 0.0,
-                                   float("nan")), None, assembly
-            return self.solver.solve(qp), qp, assembly
         solution = solve_from_reference(self.tick_arrays, self._tool, self._reference,
-                                        workspace)
+                                        workspace, self.shortcuts)
         self.last_tick = solution
         """The latest lean tick's :class:`~wbc.wholebody.tick.TickSolution`."""
         return (solution.result, workspace.qp if solution.path == "qp" else None,

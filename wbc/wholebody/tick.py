@@ -36,7 +36,7 @@ import numpy as np
 
 from robots.linalg import least_squares, spd_solve
 from wbc.qp.problem import DenseQP
-from wbc.qp.shortcuts import PATHS, solve_with_shortcuts
+from wbc.qp.shortcuts import path_of, solve_with_shortcuts
 from wbc.qp.solvers import QPSolver, SolveResult
 from wbc.wholebody.arrays import (
     Reference,
@@ -46,9 +46,6 @@ from wbc.wholebody.arrays import (
     ToolMapping,
 )
 from wbc.wholebody.reference_check import ReferenceCheck
-
-SHORTCUT_PATHS = PATHS[:2]
-"""The paths that solve no QP (``"reference"``, ``"equality"``)."""
 
 
 @dataclass
@@ -101,9 +98,16 @@ def consistent_reference(s: TickStructure, t: TickArrays, a_des: np.ndarray) -> 
     else:
         f_ref = _least_norm_forces(s, t, a_ref, dynamics, p)
     x_ref = np.concatenate((a_ref, f_ref))
+    return Reference(a_ref, f_ref, efforts(s, t, dynamics, x_ref), x_ref, a_mat, b_vec,
+                     p.row_weights, dynamics)
+
+
+def efforts(s: TickStructure, t: TickArrays, dynamics: np.ndarray,
+            x: np.ndarray) -> np.ndarray:
+    """tau(x) (na,) [N m] for x = [a; f]: the actuated rows of D x + h, with D = [M, -J_c^T]
+    (``Reference.dynamics``)."""
     first = s.nv - s.na
-    tau_ref = dynamics[first:].dot(x_ref) + t.nonlinear_effects[first:]
-    return Reference(a_ref, f_ref, tau_ref, x_ref, a_mat, b_vec, p.row_weights, dynamics)
+    return dynamics[first:].dot(x) + t.nonlinear_effects[first:]
 
 
 def _least_norm_forces(s: TickStructure, t: TickArrays, a_ref: np.ndarray,
@@ -190,11 +194,12 @@ def solve_tick(t: TickArrays, workspace: TickWorkspace) -> TickSolution:
 
 
 def solve_from_reference(t: TickArrays, tool: ToolMapping, ref: Reference,
-                         workspace: TickWorkspace) -> TickSolution:
-    """Step 3 of the module docstring, after steps 1 and 2."""
+                         workspace: TickWorkspace, shortcuts: bool = True) -> TickSolution:
+    """Step 3 of the module docstring, after steps 1 and 2 (without ``shortcuts``, the
+    assembled QP goes straight to the backend)."""
     s = workspace.structure
     start = time.perf_counter()
-    objective = reference_objective(s, t, ref, workspace.check)
+    objective = reference_objective(s, t, ref, workspace.check) if shortcuts else None
     assembly = 0.0
     if objective is not None:
         result = SolveResult(ref.x_ref.copy(), True, "reference", 0,
@@ -208,11 +213,10 @@ def solve_from_reference(t: TickArrays, tool: ToolMapping, ref: Reference,
                                  float("nan"))
         else:
             # (the reference check above decided path 1: only the KKT solve is left)
-            result = solve_with_shortcuts(qp, None) or workspace.solver.solve(qp)
-    path = result.status if result.status in SHORTCUT_PATHS else "qp"
-    first = s.nv - s.na
-    tau = ref.dynamics[first:].dot(result.x) + t.nonlinear_effects[first:]
-    return TickSolution(result, path, tau, tool, ref, assembly)
+            result = ((solve_with_shortcuts(qp, None) if shortcuts else None)
+                      or workspace.solver.solve(qp))
+    tau = efforts(s, t, ref.dynamics, result.x)
+    return TickSolution(result, path_of(result), tau, tool, ref, assembly)
 
 
 @dataclass(frozen=True)
