@@ -38,9 +38,8 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
-from scenarios import build, models
 from scenarios.build import load_scenario
-from scenarios.runner import simulate
+from scenarios.replay import replay
 
 PHASES = ("kinematics", "controller", "prepare", "assembly", "solve", "rest", "tick")
 MPC = "MPC solve"
@@ -57,14 +56,9 @@ the tick's state, plus ProxSuite's update + solve of the tick's QP (the ``solve`
 def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.ndarray]:
     """Per-tick phase times [us] replaying ``ticks`` states of a closed-loop run from
     tick ``offset`` on."""
-    s = load_scenario(scenario, [f"duration={(ticks + offset) / 1000 + 0.01}"])
-    log = simulate(s, "l1pd")
-    robot = models.controller_robot(s)
-    ctrl = build.task_controller("l1pd", s)
-    alloc = build.allocator(s, controller="l1pd")
-    alloc.reset(robot)
-    reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
-    ctrl.reset(log.X[0])
+    run = replay(load_scenario(scenario, [f"duration={(ticks + offset) / 1000 + 0.01}"]))
+    log, robot, ctrl, alloc, reference = (run.log, run.robot, run.controller, run.allocator,
+                                          run.reference)
     out = {name: np.empty(ticks) for name in (*PHASES, FLOOR)}
     planner = getattr(alloc, "force_planner", None)
     mpc_times: list[float] = []

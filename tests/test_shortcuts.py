@@ -105,24 +105,13 @@ def _recorded(name: str, ticks: int) -> list[tuple[DenseQP, np.ndarray | None, s
     """(QP, x_ref, path) of the first ``ticks`` ticks of an l1pd run of ``name``: the path
     is the allocator's (on a "reference" tick decided from the tick's arrays, with no QP
     assembled), the QP is built for the record."""
-    from scenarios import build, models
     from scenarios.build import load_scenario
-    from scenarios.runner import simulate
+    from scenarios.replay import replay
 
-    s = load_scenario(name, [f"duration={ticks / 1000 + 0.2}"])
-    log = simulate(s, "l1pd")
-    robot = models.controller_robot(s)
-    alloc = build.allocator(s, controller="l1pd")
-    alloc.reset(robot)
-    ctrl = build.task_controller("l1pd", s)
-    reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
-    ctrl.reset(log.X[0])
+    run = replay(load_scenario(name, [f"duration={ticks / 1000 + 0.2}"]))
+    alloc = run.allocator
     out = []
-    for k in range(0, ticks):
-        kin = robot.kinematics(log.q[k], log.v[k], log.t[k])
-        cmd = ctrl.command(kin.task.state, reference(log.t[k]))
-        result = alloc.allocate(cmd.force, kin)
-        ctrl.observe_applied(result.applied_force)
+    for _, _, result in run.ticks(0, ticks):
         # the QP of the tick (a "reference" tick proved x_ref optimal without building it)
         qp = alloc.formulation_qp()
         copy = DenseQP.zeros(qp.n, qp.n_eq, qp.n_in)

@@ -12,6 +12,7 @@ import pytest
 
 from scenarios import build, models
 from scenarios.build import load_scenario
+from scenarios.replay import replay
 from scenarios.runner import simulate
 from wbc.qp.problem import DenseQP
 from wbc.qp.solvers import ProxsuiteSolver
@@ -23,20 +24,10 @@ QP_FIELDS = ("H", "g", "A", "b", "C", "l", "u", "lb", "ub")
 
 def _replay(name: str, ticks: int, every: int):
     """Yield (allocator, path) after each ``every``-th tick of an l1pd replay of ``name``."""
-    s = load_scenario(name, [f"duration={ticks / 1000 + 0.05}"])
-    log = simulate(s, "l1pd")
-    robot = models.controller_robot(s)
-    alloc = build.allocator(s, controller="l1pd")
-    alloc.reset(robot)
-    ctrl = build.task_controller("l1pd", s)
-    reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
-    ctrl.reset(log.X[0])
-    for k in range(ticks):
-        kin = robot.kinematics(log.q[k], log.v[k], log.t[k])
-        result = alloc.allocate(ctrl.command(kin.task.state, reference(log.t[k])).force, kin)
-        ctrl.observe_applied(result.applied_force)
+    run = replay(load_scenario(name, [f"duration={ticks / 1000 + 0.05}"]))
+    for k, _, result in run.ticks(0, ticks):
         if k % every == 0:
-            yield alloc, result.info["path"]
+            yield run.allocator, result.info["path"]
 
 
 @pytest.mark.parametrize(("name", "ticks", "every"), [

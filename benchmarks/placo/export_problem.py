@@ -44,9 +44,9 @@ from threadpoolctl import threadpool_limits
 import wbc
 from robots.library import PRESETS
 from robots.urdf import keyframe, load_model, resolve, root_body
-from scenarios import build, models
+from scenarios import models
 from scenarios.build import load_scenario
-from scenarios.runner import simulate
+from scenarios.replay import replay
 
 HERE = Path(__file__).resolve().parent
 REPLAYS = (("standing", "b1z1-reach", 1000), ("walking", "b1z1-walk-carry", 0))
@@ -111,16 +111,10 @@ def trunk_world_acceleration(model: pin.Model, data: pin.Data, q: np.ndarray, v:
 
 
 def record(scenario: str, ticks: int, offset: int) -> dict[str, np.ndarray]:
-    """Replay ``ticks`` states of an ``l1pd`` run exactly as bench_wbc.tick_phases does,
-    and record what each tick's QP was asked."""
-    s = load_scenario(scenario, [f"duration={(ticks + offset) / 1000 + 0.01}"])
-    log = simulate(s, "l1pd")
-    robot = models.controller_robot(s)
-    ctrl = build.task_controller("l1pd", s)
-    alloc = build.allocator(s, controller="l1pd")
-    alloc.reset(robot)
-    reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
-    ctrl.reset(log.X[0])
+    """Replay ``ticks`` states of an ``l1pd`` run as bench_wbc.tick_phases does (both through
+    :func:`scenarios.replay.replay`), and record what each tick's QP was asked."""
+    run = replay(load_scenario(scenario, [f"duration={(ticks + offset) / 1000 + 0.01}"]))
+    robot, alloc = run.robot, run.allocator
     model, data = robot.model, robot.model.createData()
     trunk = model.getFrameId(root_body(model))
     nf, na = len(robot.contact_frames), robot.na
@@ -130,13 +124,8 @@ def record(scenario: str, ticks: int, offset: int) -> dict[str, np.ndarray]:
         ("f_ref", (3 * nf,)), ("swing_acc", (nf, 3)), ("tau", (na,)))}
     out["stance"] = np.zeros((ticks, nf), dtype=bool)
     paths = []
-    for i in range(ticks):
-        k = offset + i
-        q, v, t = log.q[k], log.v[k], log.t[k]
-        kin = robot.kinematics(q, v, t)
-        cmd = ctrl.command(kin.task.state, reference(t))
-        result = alloc.allocate(cmd.force, kin)
-        ctrl.observe_applied(result.applied_force)
+    for i, (_, kin, result) in enumerate(run.ticks(offset, offset + ticks)):
+        q, v = kin.q, kin.v
         paths.append(result.info.get("path", "qp"))
         out["q"][i], out["v"][i] = q, v
         out["tool_acc"][i] = alloc.tool_task.target
