@@ -123,6 +123,6 @@ class JacobianTranspose:
         if not saturated and self._selection is None:
             return AllocationResult(tau=tau, applied_force=force)
         generalized = self._generalized(clipped, jacobian.shape[1])
-        applied = (NullSpacePosture.task_force(kin, generalized) if redundant
+        applied = (self.posture.task_force(kin, generalized) if redundant
                    else force_from_efforts(jacobian, generalized))
         return AllocationResult(tau=clipped, applied_force=applied, saturated=saturated)

@@ -65,6 +65,7 @@ class NullSpacePosture:
         """Whether the run's robot is redundant (:func:`is_redundant`)."""
         self._model: pin.Model | None = None
         self._q0: np.ndarray | None = None
+        self._map: tuple[Kinematics | None, np.ndarray | None] = (None, None)
 
     def reset(self, robot: Robot) -> None:
         """Start a run on ``robot``: active when it is redundant; q_0 is taken at the
@@ -72,26 +73,32 @@ class NullSpacePosture:
         self.active = is_redundant(robot)
         self._model = robot.model
         self._q0 = None
+        self._map = (None, None)
+
+    def force_map(self, kin: Kinematics) -> np.ndarray:
+        """:func:`task_force_map` at ``kin``, computed once per tick (the posture, the
+        allocator's QP and its applied force all read it)."""
+        tick, cached = self._map
+        if tick is not kin or cached is None:
+            cached = task_force_map(kin)
+            self._map = (kin, cached)
+        return cached
 
     def torque(self, kin: Kinematics) -> np.ndarray:
-        """tau_null = N^T tau_0 (nv,) [N m] at this tick (call only when :attr:`active`)."""
+        """tau_null = N^T tau_0 = tau_0 - J^T (Lambda J M^-1 tau_0) (nv,) [N m] at this tick
+        (call only when :attr:`active`)."""
         if self._q0 is None:
             self._q0 = kin.q.copy()
         g = self.gains
         m, h = kin.mass_matrix(), kin.nonlinear_effects()
-        jac = kin.task.jacobian
-        k = jac.shape[0]
         tau0 = m.dot(g.kp * pin.difference(self._model, kin.q, self._q0) - g.kd * kin.v) + h
-        minv = spd_solve(m, np.column_stack([jac.T, tau0]))  # [M^-1 J^T, M^-1 tau_0]
-        inverse_lambda = jac.dot(minv[:, :k])
-        return tau0 - jac.T.dot(spd_solve(inverse_lambda, jac.dot(minv[:, k])))
+        return tau0 - kin.task.jacobian.T.dot(self.force_map(kin).dot(tau0))
 
-    @staticmethod
-    def task_force(kin: Kinematics, generalized: np.ndarray) -> np.ndarray:
+    def task_force(self, kin: Kinematics, generalized: np.ndarray) -> np.ndarray:
         """Lambda J M^-1 tau [N]: the task force whose paper mapping gives the task
         acceleration of the generalized efforts ``generalized`` (dynamically consistent;
         the least-squares force of J^T for a square J)."""
-        return task_force_map(kin).dot(generalized)
+        return self.force_map(kin).dot(generalized)
 
 
 def task_force_map(kin: Kinematics) -> np.ndarray:

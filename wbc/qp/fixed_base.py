@@ -14,7 +14,7 @@ import numpy as np
 
 from robots.kinematics import TaskKinematics
 from robots.robot import Robot
-from wbc.null_space import NullSpacePosture, PostureGains, task_force_map
+from wbc.null_space import NullSpacePosture, PostureGains
 from wbc.qp.allocators import QPAllocator
 from wbc.qp.formulation import QPFormulation
 from wbc.qp.problem import TickContext, VariableLayout
@@ -44,9 +44,9 @@ class _NullSpacePostureAllocator(QPAllocator):
     def applied_force(self, kin: TaskKinematics, generalized: np.ndarray,
                       result: SolveResult | None, fallback: bool) -> np.ndarray:
         """On a redundant arm the dynamically consistent task force of the efforts
-        (:func:`~wbc.null_space.task_force_map`), else the least-squares one."""
+        (:meth:`~wbc.null_space.NullSpacePosture.task_force`), else the least-squares one."""
         if self.posture.active and np.isfinite(kin.jacobian).all():
-            return task_force_map(self._ctx.kin).dot(generalized)
+            return self.posture.task_force(self._ctx.kin, generalized)
         return super().applied_force(kin, generalized, result, fallback)
 
 
@@ -90,7 +90,8 @@ class QPForceAllocator(_NullSpacePostureAllocator):
         dynamically consistent force map on a redundant arm)."""
         self.posture.reset(robot)
         return RealizedForceQP(self.selection, self.limit, self.regularization,
-                               self.force_weight, robot.task_dim, dynamic=self.posture.active)
+                               self.force_weight, robot.task_dim,
+                               self.posture.force_map if self.posture.active else None)
 
     def prepare(self, ctx: TickContext) -> None:
         """tau_jt = S J^T F, the paper's efforts (+ the null-space posture's)."""

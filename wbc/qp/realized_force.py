@@ -20,9 +20,11 @@ twenty small numpy calls more per tick than these formulas.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 
-from wbc.null_space import task_force_map
 from wbc.qp.problem import DenseQP, TickContext, VariableLayout
 
 
@@ -35,20 +37,21 @@ class RealizedForceQP:
         regularization: r [1 / (N or N m)^2].
         force_weight: W, scalar or per task axis (k,) [1/N^2].
         task_dim: k.
-        dynamic: P = Lambda J M^-1 (:func:`~wbc.null_space.task_force_map`, the
-            dynamically consistent map, which leaves a null-space posture's efforts out of
-            the realized force) instead of (J J^T)^-1 J; the two agree for a square J.
+        force_map: kin -> P (k, nv) replacing (J J^T)^-1 J, e.g. the dynamically consistent
+            Lambda J M^-1 (:meth:`~wbc.null_space.NullSpacePosture.force_map`), which leaves a
+            null-space posture's efforts out of the realized force; None for the static map
+            (the two agree for a square J).
     """
 
     def __init__(self, selection: np.ndarray, limit: np.ndarray, regularization: float,
                  force_weight: float | np.ndarray, task_dim: int,
-                 dynamic: bool = False) -> None:
+                 force_map: Callable[[Any], np.ndarray] | None = None) -> None:
         na, nv = selection.shape
         self.layout = VariableLayout((("tau", na),))
         self.selection = selection
         self._full_actuation = na == nv and np.array_equal(selection, np.eye(nv))
         self.regularization = float(regularization)
-        self.dynamic = bool(dynamic)
+        self.force_map = force_map
         weight = np.broadcast_to(np.asarray(force_weight, float), (task_dim,)).copy()
         if (weight < 0).any() or not np.isfinite(weight).all():
             raise ValueError(f"force_weight must be finite and >= 0, got {force_weight!r}")
@@ -67,7 +70,7 @@ class RealizedForceQP:
     def build(self, ctx: TickContext) -> DenseQP:
         """Write H, g and the constant of this tick (the box is fixed)."""
         qp, task, r = self.qp, ctx.task, self.regularization
-        p_map = task_force_map(ctx.kin) if self.dynamic else task.force_map()
+        p_map = self.force_map(ctx.kin) if self.force_map else task.force_map()
         a_mat = p_map if self._full_actuation else p_map.dot(self.selection.T)
         b_vec = p_map.dot(ctx.extras["generalized_jt"])  # P J^T F
         tau_jt = ctx.extras["tau_jt"]
