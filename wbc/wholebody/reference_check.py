@@ -12,8 +12,8 @@ task's residual is zero or nearly so (:mod:`wbc.wholebody.allocator`):
 
 So x_ref is the optimum of the QP (every task at its minimum, zero, and every constraint
 met: the KKT conditions with all multipliers zero) exactly when those residuals vanish
-and x_ref meets every inequality and bound. :class:`ReferenceCheck` decides that from the
-tick's arrays, without the QP's H, g or constraint matrices, with the tolerances of
+and x_ref meets every inequality and bound. :func:`reference_optimal_objective` decides
+that from the tick's arrays, without the QP's H, g or constraint matrices, with the tolerances of
 :mod:`wbc.qp.shortcuts`: the stationarity test |H x_ref + g| <= STATIONARY_TOL (1 + |g|)
 becomes |sum_i A_i^T W_i r_i| <= STATIONARY_TOL / 2 over the projection's rows (without
 the scale term, which only loosens it), and no violation may exceed EXACT_TOL. It applies
@@ -23,8 +23,6 @@ checks there.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
 from wbc.qp.shortcuts import EXACT_TOL, STATIONARY_TOL
@@ -32,81 +30,45 @@ from wbc.qp.shortcuts import EXACT_TOL, STATIONARY_TOL
 _max = np.maximum.reduce
 
 
-class ReferenceCheck:
-    """Whether x_ref is the optimum, for one formulation's contacts and effort limits.
+def reference_optimal_objective(
+        rows: np.ndarray, rhs: np.ndarray, weights: np.ndarray, a_ref: np.ndarray,
+        f_ref: np.ndarray, tau_ref: np.ndarray, dynamics_residual: np.ndarray,
+        effort_limit: np.ndarray, force_bounds: tuple[np.ndarray, np.ndarray],
+        stance_cone: np.ndarray,
+        joint_bounds: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> float | None:
+    """The objective at x_ref = (a_ref, f_ref) when it is the optimum, else None.
 
     Args:
-        contacts: the formulation's contacts in block ``"f"`` order (``force_dim``,
-            ``cone``, ``stance_bounds``); their stance patterns' bounds and cones are
-            stacked once per pattern.
-        effort_limit: |tau| per actuated joint (na,) [N m] (inf: unlimited).
+        rows, rhs: the projection's rows A (m, nv) and what A a must equal (m,).
+        weights: each row's weight in the QP's objective (m,) [-]; 0 marks an equality
+            row (a stance foot's motion), checked as a violation instead.
+        a_ref: (nv,) [m/s^2, rad/s^2]. f_ref: the stacked forces (nf,) [N, N m].
+        tau_ref: tau(x_ref) (na,) [N m]. effort_limit: |tau| (na,) [N m] (inf: unlimited).
+        dynamics_residual: the unactuated rows of M a_ref + h - J_c^T f_ref [N, N m].
+        force_bounds: (lower, upper) of the stacked forces this stance (nf,) (swing: 0).
+        stance_cone: the stance contacts' cone rows on the stacked forces (rows, nf).
+        joint_bounds: (indices into a, lower, upper) of the joint-limit bounds, or None.
     """
-
-    def __init__(self, contacts: Sequence, effort_limit: np.ndarray) -> None:
-        self.contacts = tuple(contacts)
-        self.effort_limit = np.asarray(effort_limit, float)
-        self._patterns: dict[tuple[bool, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-    def _pattern(self, stance: tuple[bool, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(lower, upper) of the stacked forces and the stacked cone (rows, nf) of the
-        stance feet, for one stance pattern (swing feet: bounded to zero, no cone rows)."""
-        entry = self._patterns.get(stance)
-        if entry is None:
-            size = sum(c.force_dim for c in self.contacts)
-            lower, upper = np.zeros(size), np.zeros(size)
-            cones, start = [], 0
-            for contact, down in zip(self.contacts, stance, strict=True):
-                end = start + contact.force_dim
-                if down:
-                    lower[start:end], upper[start:end] = contact.stance_bounds
-                    rows = np.zeros((contact.cone.shape[0], size))
-                    rows[:, start:end] = contact.cone
-                    cones.append(rows)
-                start = end
-            cone = np.vstack(cones) if cones else np.zeros((0, size))
-            entry = self._patterns[stance] = (lower, upper, cone)
-        return entry
-
-    def objective(self, stance: tuple[bool, ...], rows: np.ndarray, rhs: np.ndarray,
-                  weights: np.ndarray, a_ref: np.ndarray, f_ref: np.ndarray,
-                  tau_ref: np.ndarray, dynamics_residual: np.ndarray,
-                  joint_bounds: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-                  ) -> float | None:
-        """The objective at x_ref = (a_ref, f_ref) when it is the optimum, else None.
-
-        Args:
-            stance: each contact's ``active`` flag, in order.
-            rows, rhs: the projection's rows A (m, nv) and what A a must equal (m,).
-            weights: each row's weight in the QP's objective (m,) [-]; 0 marks an
-                equality row (a stance foot's motion), checked as a violation instead.
-            a_ref: (nv,) [m/s^2, rad/s^2]. f_ref: the stacked forces (nf,) [N, N m].
-            tau_ref: tau(x_ref) (na,) [N m].
-            dynamics_residual: the unactuated rows of M a_ref + h - J_c^T f_ref [N, N m].
-            joint_bounds: (indices into a, lower, upper) of the joint-limit bounds, or
-                None.
-        """
-        if not np.isfinite(a_ref.sum() + f_ref.sum() + tau_ref.sum()
-                           + dynamics_residual.sum()):
-            return None  # (NaN fails no comparison below: it must fail here)
-        worst = max(_max(np.abs(dynamics_residual), initial=0.0),
-                    _max(np.abs(tau_ref) - self.effort_limit, initial=0.0))
-        if worst > EXACT_TOL:  # the cheapest tests first (a planned f_ref fails here)
-            return None
-        residual = rows.dot(a_ref)
-        residual -= rhs
-        weighted = weights * residual
-        if _max(np.abs(rows.T.dot(weighted))) > 0.5 * STATIONARY_TOL:
-            return None
-        worst = max(worst, _max(np.abs(residual[weights == 0.0]), initial=0.0))
-        lower, upper, cone = self._pattern(stance)
-        if f_ref.shape[0]:
-            worst = max(worst, _max(np.maximum(lower - f_ref, f_ref - upper)),
-                        _max(cone.dot(f_ref), initial=0.0))
-        if joint_bounds is not None:
-            indices, a_lower, a_upper = joint_bounds
-            a = a_ref[indices]
-            worst = max(worst, _max(np.maximum(a_lower - a, a - a_upper), initial=0.0))
-        if worst > EXACT_TOL:
-            return None
-        return float(weighted.dot(residual))
-
+    if not np.isfinite(a_ref.sum() + f_ref.sum() + tau_ref.sum() + dynamics_residual.sum()):
+        return None  # (NaN fails no comparison below: it must fail here)
+    worst = max(_max(np.abs(dynamics_residual), initial=0.0),
+                _max(np.abs(tau_ref) - effort_limit, initial=0.0))
+    if worst > EXACT_TOL:  # the cheapest tests first (a planned f_ref fails here)
+        return None
+    residual = rows.dot(a_ref)
+    residual -= rhs
+    weighted = weights * residual
+    if _max(np.abs(rows.T.dot(weighted))) > 0.5 * STATIONARY_TOL:
+        return None
+    worst = max(worst, _max(np.abs(residual[weights == 0.0]), initial=0.0))
+    if f_ref.shape[0]:
+        lower, upper = force_bounds
+        worst = max(worst, _max(np.maximum(lower - f_ref, f_ref - upper)),
+                    _max(stance_cone.dot(f_ref), initial=0.0))
+    if joint_bounds is not None:
+        indices, a_lower, a_upper = joint_bounds
+        a = a_ref[indices]
+        worst = max(worst, _max(np.maximum(a_lower - a, a - a_upper), initial=0.0))
+    if worst > EXACT_TOL:
+        return None
+    return float(weighted.dot(residual))

@@ -14,7 +14,7 @@ to the solution (:class:`TickSolution`) in three exact steps:
    in the metric of the task weights, f_ref the plan or the least-norm split of the
    trunk's wrench;
 3. x_ref when the tick's arrays prove it optimal
-   (:class:`~wbc.wholebody.reference_check.ReferenceCheck`), else the QP assembled from
+   (:func:`~wbc.wholebody.reference_check.reference_optimal_objective`), else the QP assembled from
    the arrays (:func:`assemble`) solved by the equality shortcut or the backend
    (:func:`wbc.qp.shortcuts.solve_with_shortcuts`).
 
@@ -45,7 +45,7 @@ from wbc.wholebody.arrays import (
     TickStructure,
     ToolMapping,
 )
-from wbc.wholebody.reference_check import ReferenceCheck
+from wbc.wholebody.reference_check import reference_optimal_objective
 
 
 @dataclass
@@ -55,14 +55,10 @@ class TickWorkspace:
 
     structure: TickStructure
     solver: QPSolver
-    check: ReferenceCheck = field(init=False)
     qp: DenseQP = field(init=False)
 
     def __post_init__(self) -> None:
         s = self.structure
-        contacts = [_ConeView(d, c, s.stance_lower[i:i + d], s.stance_upper[i:i + d])
-                    for d, c, i in zip(s.force_dims, s.cones, s.force_starts, strict=True)]
-        self.check = ReferenceCheck(contacts, s.effort_limit)
         n_eq = (s.nv - s.na) + s.nf
         n_in = s.na + sum(c.shape[0] for c in s.cones)
         self.qp = DenseQP.zeros(s.n, n_eq, n_in)
@@ -175,14 +171,16 @@ def assemble(s: TickStructure, t: TickArrays, tool: ToolMapping, ref: Reference,
     return qp
 
 
-def reference_objective(s: TickStructure, t: TickArrays, ref: Reference,
-                        check: ReferenceCheck) -> float | None:
-    """The objective at x_ref when the tick's arrays prove it optimal, else None."""
+def reference_objective(s: TickStructure, t: TickArrays, ref: Reference) -> float | None:
+    """The objective at x_ref when the tick's arrays prove it optimal, else None
+    (:func:`~wbc.wholebody.reference_check.reference_optimal_objective`)."""
     first = s.nv - s.na
     residual = ref.dynamics[:first].dot(ref.x_ref) + t.nonlinear_effects[:first]
     joint = ((s.joint_bounds, t.joint_lower, t.joint_upper) if s.joint_bounds.size else None)
-    return check.objective(stance_pattern(s, t).stance, ref.rows, ref.rhs,
-                           ref.row_weights, ref.a_ref, ref.f_ref, ref.tau_ref, residual, joint)
+    p = stance_pattern(s, t)
+    return reference_optimal_objective(
+        ref.rows, ref.rhs, ref.row_weights, ref.a_ref, ref.f_ref, ref.tau_ref, residual,
+        s.effort_limit, (p.force_lower, p.force_upper), p.stance_cone, joint)
 
 
 def solve_tick(t: TickArrays, workspace: TickWorkspace) -> TickSolution:
@@ -199,7 +197,7 @@ def solve_from_reference(t: TickArrays, tool: ToolMapping, ref: Reference,
     assembled QP goes straight to the backend)."""
     s = workspace.structure
     start = time.perf_counter()
-    objective = reference_objective(s, t, ref, workspace.check) if shortcuts else None
+    objective = reference_objective(s, t, ref) if shortcuts else None
     assembly = 0.0
     if objective is not None:
         result = SolveResult(ref.x_ref.copy(), True, "reference", 0,
@@ -220,20 +218,6 @@ def solve_from_reference(t: TickArrays, tool: ToolMapping, ref: Reference,
 
 
 @dataclass(frozen=True)
-class _ConeView:
-    """A contact as :class:`ReferenceCheck` reads it (its force entries, cone, bounds)."""
-
-    force_dim: int
-    cone: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-
-    @property
-    def stance_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.lower, self.upper
-
-
-@dataclass(frozen=True)
 class StancePattern:
     """What a tick's stance and swing targets select, kept per pattern.
 
@@ -243,6 +227,7 @@ class StancePattern:
             swing_contacts: those contacts. rows: stance_rows then swing_rows.
         row_weights: the projection rows' weights in the QP (stance 0, swing, tool).
         force_lower, force_upper: the force bounds (nf,) (swing: 0).
+        stance_cone: the stance contacts' cone rows on the stacked forces (rows, nf).
         carried: 1 for a stance force entry, 0 for a swing one (nf,), or None when all
             stand.
     """
@@ -255,6 +240,7 @@ class StancePattern:
     row_weights: np.ndarray
     force_lower: np.ndarray
     force_upper: np.ndarray
+    stance_cone: np.ndarray
     carried: np.ndarray | None
 
 
@@ -274,11 +260,15 @@ def _make_pattern(s: TickStructure, stance: np.ndarray,
                   swinging: np.ndarray | None) -> StancePattern:
     stance_rows, swing_rows, swing_contacts = [], [], []
     lower, upper = np.zeros(s.nf), np.zeros(s.nf)
+    cones = [np.zeros((0, s.nf))]
     for i, (start, d) in enumerate(zip(s.force_starts, s.force_dims, strict=True)):
         if stance[i]:
             stance_rows.extend(range(start, start + d))
             lower[start:start + d] = s.stance_lower[start:start + d]
             upper[start:start + d] = s.stance_upper[start:start + d]
+            cone = np.zeros((s.cones[i].shape[0], s.nf))
+            cone[:, start:start + d] = s.cones[i]
+            cones.append(cone)
         elif swinging is not None and swinging[i]:
             swing_rows.extend(range(start, start + 3))
             swing_contacts.append(i)
@@ -287,7 +277,8 @@ def _make_pattern(s: TickStructure, stance: np.ndarray,
     carried = None if stance.all() else np.repeat(stance.astype(float), s.force_dims)
     return StancePattern(tuple(bool(x) for x in stance), _index(stance_rows),
                          _index(swing_rows), _index(swing_contacts),
-                         _index(stance_rows + swing_rows), weights, lower, upper, carried)
+                         _index(stance_rows + swing_rows), weights, lower, upper,
+                         np.vstack(cones), carried)
 
 
 def _index(rows: list[int]) -> np.ndarray:
