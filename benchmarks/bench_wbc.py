@@ -1,11 +1,12 @@
 """One whole control tick of the B1 + Z1 (and the Z1 rail), split into phases.
 
-    python benchmarks/bench_wbc.py [--ticks 3000] [--repeats 3] [--json FILE]
+    python benchmarks/bench_wbc.py [--ticks 3000] [--repeats 3] [--path both] [--json FILE]
 
 A tick is what runs at 1 kHz on the robot: state in -> one Pinocchio kinematics pass
 (:class:`robots.kinematics.Kinematics`) -> the L1 + PD task controller -> the ``qp_wbc``
-allocator (per-tick quantities: M, h, the paper-mapping target and the consistent
-references; QP assembly; the ProxSuite solve) -> efforts out. States are replayed from a
+allocator (per-tick quantities: M, h, the legged plan, the tick's arrays; then the seam:
+the paper-mapping target, the consistent references, the reference check or the QP's
+assembly; the solve) -> efforts out. States are replayed from a
 real closed-loop run of ``b1z1-reach`` (and ``z1-rail-reach``) through the ramp, and of
 ``b1z1-walk-carry`` from its start (the walking tick: gait, the MPC force plan every
 25 ms, the tool's and the trunk's L1 loops, the QP with switching contacts), so the warm
@@ -19,10 +20,15 @@ phase is then the shortcut's check: standing, every tick). It is what the tick s
 compiled code it cannot skip today, not a bound on a compiled tick (docs/performance.md).
 The ticks per solve path are printed under each table. BLAS runs on one thread, as in a run.
 
+``--path`` times the seam's compiled implementation (``wbc._tick``), the numpy reference,
+or both (the default where the extension is built), repeats interleaved in one process.
+
 ``--json FILE`` writes ``{"standing": {"median_us", "p99_us"}, "walking": {...},
 "floor_us": {"standing", "walking"}, "phases": {...}, "paths": {...}, "mpc_us":
 {"walking": {"solve_median", "solve_p99", "wait_median", "wait_p99"}}}`` for the
-``b1z1-reach`` (standing) and ``b1z1-walk-carry`` (walking) replays.
+``b1z1-reach`` (standing) and ``b1z1-walk-carry`` (walking) replays, for the first path
+timed (compiled where built), and the same per path under ``"by_path": {"compiled",
+"python"}``.
 """
 
 from __future__ import annotations
@@ -40,8 +46,14 @@ from threadpoolctl import threadpool_limits
 
 from scenarios.build import load_scenario
 from scenarios.replay import replay
+from wbc.wholebody import native
+from wbc.wholebody.allocator import WholeBodyAllocator
 
-PHASES = ("kinematics", "controller", "prepare", "assembly", "solve", "rest", "tick")
+PHASES = ("kinematics", "controller", "prepare", "seam", "solve", "rest", "tick")
+"""``prepare``: M, h, the legged plan and the tick's arrays; ``seam``: a_des, the
+references, the reference check and the QP's assembly (the seam's call but its solve);
+``solve``: the KKT solve or ProxSuite; ``rest``: the checks, efforts, applied force and the
+trunk loop's feedback."""
 MPC = "MPC solve"
 """Plans of the stance forces (walking with ``[gait.mpc]``): the convex MPC's assembly +
 solve, in the worker process since ``gait.mpc.latency`` (with latency 0, part of
@@ -53,9 +65,18 @@ FLOOR = "compiled calls"
 the tick's state, plus ProxSuite's update + solve of the tick's QP (the ``solve`` phase)."""
 
 
-def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.ndarray]:
+def tick_phases(scenario: str, ticks: int, offset: int = 1000,
+                path: str = "compiled") -> dict[str, np.ndarray]:
     """Per-tick phase times [us] replaying ``ticks`` states of a closed-loop run from
-    tick ``offset`` on."""
+    tick ``offset`` on, the seam on ``path`` (``compiled`` or ``python``)."""
+    WholeBodyAllocator.compiled = path == "compiled"
+    try:
+        return _tick_phases(scenario, ticks, offset)
+    finally:
+        WholeBodyAllocator.compiled = True
+
+
+def _tick_phases(scenario: str, ticks: int, offset: int) -> dict[str, np.ndarray]:
     run = replay(load_scenario(scenario, [f"duration={(ticks + offset) / 1000 + 0.01}"]))
     log, robot, ctrl, alloc, reference = (run.log, run.robot, run.controller, run.allocator,
                                           run.reference)
@@ -82,7 +103,7 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000) -> dict[str, np.n
         out["kinematics"][i] = after_kin - start
         out["controller"][i] = after_ctrl - after_kin
         out["prepare"][i] = info["prepare_time_s"]
-        out["assembly"][i] = info["build_time_s"]
+        out["seam"][i] = info["build_time_s"]
         out["solve"][i] = info["solve_time_s"]
         out["tick"][i] = end - start
         if planner is not None and planner.last_solve_time_s > 0.0:  # a plan arrived
@@ -108,8 +129,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=3000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--path", choices=("both", "compiled", "python"), default="both",
+                        help="the seam's implementation(s) to time (default: both)")
     parser.add_argument("--json", metavar="FILE", help="also write the summary as JSON")
     args = parser.parse_args()
+    if args.path != "python" and native.extension() is None:
+        print(f"the compiled tick is not available: {native.active_path()}")
+        if args.path == "compiled":
+            raise SystemExit(2)
+        args.path = "python"
     with threadpool_limits(limits=1, user_api="blas"):
         summary = run(args)
     if args.json:
@@ -119,49 +147,69 @@ def main() -> None:
 
 def run(args: argparse.Namespace) -> dict:
     """Print the tables; return the JSON summary."""
-    summary: dict = {"phases": {}, "paths": {}, "floor_us": {}, "mpc_us": {}}
-    keys = {"b1z1-reach": "standing", "b1z1-walk-carry": "walking"}
+    paths = ("compiled", "python") if args.path == "both" else (args.path,)
+    by_path: dict = {path: {"phases": {}, "paths": {}, "floor_us": {}, "mpc_us": {}}
+                     for path in paths}
     print(f"python {platform.python_version()}, {platform.machine()}, {args.ticks} ticks, "
-          f"median of {args.repeats} repeats; times per tick [us]")
+          f"median of {args.repeats} repeats; times per tick [us]; seam: "
+          f"{native.active_path() if 'compiled' in paths else 'python'}")
     for scenario, offset in (("b1z1-reach", 1000), ("z1-rail-reach", 1000),
                              ("b1z1-walk-carry", 0)):
-        runs = [tick_phases(scenario, args.ticks, offset) for _ in range(args.repeats)]
+        runs: dict[str, list] = {path: [] for path in paths}
+        for _ in range(args.repeats):  # the paths interleaved
+            for path in paths:
+                runs[path].append(tick_phases(scenario, args.ticks, offset, path))
         print(f"\n{scenario}")
-        print(f"{'phase':12s} {'median':>8s} {'p99':>8s} {'share':>7s}")
-        tick = statistics.median(float(np.median(r["tick"])) for r in runs)
-        for name in PHASES:
-            median = statistics.median(float(np.median(r[name])) for r in runs)
-            p99 = statistics.median(float(np.percentile(r[name], 99)) for r in runs)
-            print(f"{name:12s} {median:8.1f} {p99:8.1f} {100 * median / tick:6.0f}%")
-        if MPC in runs[0]:
-            solves = np.concatenate([r[MPC] for r in runs])
-            waits = np.concatenate([r[WAIT] for r in runs])
-            print(f"{MPC:12s} {np.median(solves):8.1f} {np.percentile(solves, 99):8.1f} "
-                  f"{len(solves) // len(runs)} solves in {args.ticks} ticks")
-            print(f"{WAIT:12s} {np.median(waits):8.1f} {np.percentile(waits, 99):8.1f} "
-                  "on the ticks a plan arrived at (part of prepare)")
-        floor = statistics.median(float(np.median(r[FLOOR])) for r in runs)
-        print(f"{FLOOR:12s} {floor:8.1f} {'':8s} tick = {tick / floor:.2f}x these")
-        paths = runs[0]["paths"]
-        print("paths: " + ", ".join(f"{k} {v}" for k, v in sorted(paths.items())))
-        key = keys.get(scenario)
-        if key is not None:
-            p99 = statistics.median(float(np.percentile(r["tick"], 99)) for r in runs)
-            summary[key] = {"median_us": tick, "p99_us": p99}
-            summary["floor_us"][key] = floor
-            summary["phases"][key] = {
-                name: statistics.median(float(np.median(r[name])) for r in runs)
-                for name in PHASES}
-            summary["paths"][key] = paths
-            if MPC in runs[0]:
-                solves = np.concatenate([r[MPC] for r in runs])
-                waits = np.concatenate([r[WAIT] for r in runs])
-                summary["mpc_us"][key] = {
-                    "solve_median": float(np.median(solves)),
-                    "solve_p99": float(np.percentile(solves, 99)),
-                    "wait_median": float(np.median(waits)),
-                    "wait_p99": float(np.percentile(waits, 99))}
-    return summary
+        print(f"{'phase':14s}" + "".join(f" {path + ' median':>16s} {'p99':>8s} {'share':>6s}"
+                                         for path in paths))
+        for name in (*PHASES, FLOOR):
+            row = f"{name:14s}"
+            for path in paths:
+                tick = _median(runs[path], "tick")
+                median, p99 = _median(runs[path], name), _p99(runs[path], name)
+                row += f" {median:16.1f} {p99:8.1f} {100 * median / tick:5.0f}%"
+            print(row)
+        for path in paths:
+            rs = runs[path]
+            if MPC in rs[0]:
+                solves = np.concatenate([r[MPC] for r in rs])
+                waits = np.concatenate([r[WAIT] for r in rs])
+                print(f"{path}: {MPC} {np.median(solves):.1f} (p99 "
+                      f"{np.percentile(solves, 99):.1f}), {len(solves) // len(rs)} solves in "
+                      f"{args.ticks} ticks; {WAIT} {np.median(waits):.1f} (p99 "
+                      f"{np.percentile(waits, 99):.1f}) on the ticks a plan arrived at")
+            print(f"{path}: paths " + ", ".join(f"{k} {v}"
+                                                for k, v in sorted(rs[0]["paths"].items())))
+            key = {"b1z1-reach": "standing", "b1z1-walk-carry": "walking"}.get(scenario)
+            if key is not None:
+                _summarize(by_path[path], key, rs)
+    if "compiled" in paths and "python" in paths:
+        for key in ("standing", "walking"):
+            ratio = by_path["python"][key]["median_us"] / by_path["compiled"][key]["median_us"]
+            print(f"{key}: the compiled seam's tick is {ratio:.2f}x faster (median)")
+    return {**by_path[paths[0]], "by_path": by_path}
+
+
+def _median(runs: list, name: str) -> float:
+    return statistics.median(float(np.median(r[name])) for r in runs)
+
+
+def _p99(runs: list, name: str) -> float:
+    return statistics.median(float(np.percentile(r[name], 99)) for r in runs)
+
+
+def _summarize(summary: dict, key: str, runs: list) -> None:
+    summary[key] = {"median_us": _median(runs, "tick"), "p99_us": _p99(runs, "tick")}
+    summary["floor_us"][key] = _median(runs, FLOOR)
+    summary["phases"][key] = {name: _median(runs, name) for name in PHASES}
+    summary["paths"][key] = runs[0]["paths"]
+    if MPC in runs[0]:
+        solves = np.concatenate([r[MPC] for r in runs])
+        waits = np.concatenate([r[WAIT] for r in runs])
+        summary["mpc_us"][key] = {
+            "solve_median": float(np.median(solves)),
+            "solve_p99": float(np.percentile(solves, 99)),
+            "wait_median": float(np.median(waits)), "wait_p99": float(np.percentile(waits, 99))}
 
 
 if __name__ == "__main__":

@@ -56,6 +56,8 @@ BAD_INPUT = (ConfigError,)
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="l1wbc", description="L1-adaptive Cartesian control: run the paper's scenarios.")
+    parser.add_argument("--version", action=_VersionAction,
+                        help="print the version and the whole-body tick's path, and exit")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run one scenario for one or more controllers")
@@ -119,6 +121,26 @@ def _port(text: str) -> int:
     if not 1024 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"{port} is outside 1024..65535")
     return port
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: the package's version and which path ``qp_wbc``'s tick takes
+    (compiled or Python, and why), computed only when asked."""
+
+    def __init__(self, option_strings, dest, **kwargs) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from importlib.metadata import PackageNotFoundError, version
+
+        from wbc.wholebody.native import active_path
+
+        try:
+            number = version("l1wbc")
+        except PackageNotFoundError:  # run from a source tree that was never installed
+            number = "(not installed)"
+        print(f"l1wbc {number}\nwhole-body tick: {active_path()}")
+        parser.exit()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -41,7 +41,7 @@ def test_the_arrays_assemble_the_formulations_qp(name: str, ticks: int, every: i
     stances = set()
     for alloc, _ in _replay(name, ticks, every):
         formulation = alloc.formulation_qp()
-        workspace = alloc._workspace
+        workspace = alloc.tick_solver.workspace
         lean = assemble(workspace.structure, alloc.tick_arrays, alloc._tool, alloc._reference,
                         DenseQP.zeros(formulation.n, formulation.n_eq, formulation.n_in))
         for field in QP_FIELDS:
@@ -64,7 +64,7 @@ def test_solve_tick_is_a_function_of_the_arrays() -> None:
     paths = collections.Counter()
     for name, ticks, every in (("b1z1-reach", 200, 50), ("b1z1-walk-carry", 600, 7)):
         for alloc, path in _replay(name, ticks, every):
-            workspace = TickWorkspace(alloc._workspace.structure,
+            workspace = TickWorkspace(alloc.tick_solver.workspace.structure,
                                       ProxsuiteSolver(initial_guess="equality"))
             solution = solve_tick(alloc.tick_arrays, workspace)
             assert solution.path == path
@@ -104,7 +104,7 @@ def test_a_reweighted_task_reaches_the_arrays() -> None:
     alloc._form.set_weight("posture", np.linspace(1e-3, 1e-1, len(robot.actuated)))
     alloc._form.set_weight("trunk", 5.0)
     alloc.allocate(np.array([3.0, -2.0, 1.0])[:robot.task_dim], kin)
-    structure = alloc._workspace.structure
+    structure = alloc.tick_solver.workspace.structure
     assert structure.trunk_weight.tolist() == [5.0] * 6
     formulation = alloc.formulation_qp()
     lean = assemble(structure, alloc.tick_arrays, alloc._tool, alloc._reference,

@@ -9,7 +9,9 @@ joints, ``tau`` (na,), entering the dynamics as ``S^T tau`` with a selection mat
 Every tick fills ``AllocationResult.info`` with ``status`` (str), ``iterations`` (int),
 ``solve_time_s`` (float, [s]), ``objective`` (float), ``fallback`` (bool), ``solver``, and
 the wall times [s] of the tick's ``prepare_time_s`` (per-tick quantities) and
-``build_time_s`` (QP assembly).
+``build_time_s`` (QP assembly; for an allocator that solves its own ticks,
+:meth:`QPAllocator.solve_prepared`, all of that call but ``solve_time_s``: ``qp_wbc``'s
+references, the reference check and the assembly).
 
 Failure handling (the safe command). A tick fails when the inputs or the assembled QP
 are not finite, a term raises, the backend does not report an optimal solution, or its
@@ -196,9 +198,10 @@ class QPAllocator:
         self.prepare(ctx)
         prepared = time.perf_counter()
         own = self.solve_prepared()
-        if own is not None:
-            result, qp, assembly = own
-            self._phase = (prepared - start, assembly)
+        if own is not None:  # the build phase: all of the allocator's own call but the solve
+            result, qp, _ = own
+            self._phase = (prepared - start,
+                           max(time.perf_counter() - prepared - result.solve_time_s, 0.0))
             self._path = path_of(result)
             self.last_solution = result
             return result, self._check_solution(result, qp)

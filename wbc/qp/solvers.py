@@ -163,10 +163,14 @@ class ProxsuiteSolver:
         """How many times the persistent QP was (re)built; 1 for a clean run."""
         self.cold_retries = 0
         """How many failed warm starts were retried from scratch."""
+        self.generation = 0
+        """How many times :meth:`reset` was called: a compiled twin that keeps its own
+        warm start (:class:`wbc.wholebody.native.CompiledTick`) resets when it changes."""
 
     def reset(self) -> None:
         """Drop the persistent QP; the next solve calls ``init`` again."""
         self._solver, self._dims = None, None
+        self.generation += 1
 
     def _create(self, qp: DenseQP) -> Any:
         proxqp = self._proxqp

@@ -72,7 +72,7 @@ from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
 from wbc.qp.allocators import LATER_FAILURES, QPAllocator, failure_level
 from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
-from wbc.wholebody.arrays import TickArrays, TickStructure
+from wbc.wholebody.arrays import Reference, TickArrays, TickStructure, ToolMapping
 from wbc.wholebody.contacts import Contact, PointContact
 from wbc.wholebody.formulation import WholeBodyFormulation
 from wbc.wholebody.terms import (
@@ -82,13 +82,8 @@ from wbc.wholebody.terms import (
     ToolAccelerationTask,
     WholeBodyGains,
 )
-from wbc.wholebody.tick import (
-    TickWorkspace,
-    consistent_reference,
-    efforts,
-    solve_from_reference,
-    tool_acceleration,
-)
+from wbc.wholebody.tick import consistent_reference, efforts, tool_acceleration
+from wbc.wholebody.tick_solver import TickSolver
 
 logger = logging.getLogger(__name__)
 
@@ -122,6 +117,9 @@ class WholeBodyAllocator(QPAllocator):
     """Solve each tick from its arrays (:mod:`wbc.wholebody.tick`) when the run has only
     the built-in tasks and contacts; False assembles every tick from the formulation's
     terms (the same QP: a test compares the two tick by tick)."""
+    compiled = True
+    """On the lean path, solve each tick with the compiled tick (:mod:`wbc.wholebody.native`)
+    where it is active; False keeps the numpy reference (the same numbers: tested)."""
 
     def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
                  solver: str = DEFAULT_SOLVER, gains: WholeBodyGains | None = None,
@@ -141,6 +139,8 @@ class WholeBodyAllocator(QPAllocator):
         """The legged layer of the current run (floating-base robots with feet)."""
         self._user_tasks: dict[str, tuple[Any, float | np.ndarray]] = {}
         self._user_contacts: dict[str, Contact] = {}
+        self.tick_solver = TickSolver()
+        """Solves the lean path's ticks from their arrays: compiled where active."""
 
     # -- the user's additions -------------------------------------------------------------
 
@@ -241,7 +241,7 @@ class WholeBodyAllocator(QPAllocator):
         self._q_nominal: np.ndarray | None = None
         self._last_tau: np.ndarray | None = None
         self._reference = None
-        self._workspace: TickWorkspace | None = None
+        self.tick_solver.forget()
         self.plan = None
         self._form = form
         self._index_contacts()
@@ -274,15 +274,17 @@ class WholeBodyAllocator(QPAllocator):
         """tau = S (M a + h - J_c^T f) at this tick for the decision x = [a; f] (na,)."""
         ref = self._reference
         if self.lean_path and ref is not None:
-            return efforts(self._workspace.structure, self.tick_arrays, ref.dynamics, x)
+            return efforts(self.tick_solver.structure, self.tick_arrays, ref.dynamics, x)
         return self._form.dynamics.efforts(x)
 
     # -- per tick -------------------------------------------------------------------
 
     def prepare(self, ctx: TickContext) -> None:
-        """M, h; the legged plan; the tick's arrays (:class:`~wbc.wholebody.tick.TickArrays`);
-        a_des (paper mapping) and the consistent references a_ref, f_ref, tau_ref
-        (:mod:`wbc.wholebody.tick`), written into the tasks' and the contacts' targets."""
+        """M, h; the legged plan; the tick's arrays (:class:`~wbc.wholebody.tick.TickArrays`).
+        Off the lean path also a_des (paper mapping) and the consistent references a_ref,
+        f_ref, tau_ref (:mod:`wbc.wholebody.tick`), written into the tasks' and the
+        contacts' targets for the formulation's terms; on it, :meth:`solve_prepared`
+        computes them with the solution."""
         kin, task = ctx.kin, ctx.task
         m = ctx.mass_matrix = kin.mass_matrix()
         if self._q_nominal is None:
@@ -316,8 +318,16 @@ class WholeBodyAllocator(QPAllocator):
             np.array([c.active for c in contacts], dtype=bool), swing_target,
             self._posture_acceleration(kin, plan), f_plan, joint_lower, joint_upper)
         """The latest tick's arrays (the seam of :mod:`wbc.wholebody.tick`)."""
+        if self.lean_path:
+            return
         tool = self._tool = tool_acceleration(structure, arrays)
         ref = self._reference = consistent_reference(structure, arrays, tool.acceleration)
+        self._write_targets(tool, ref)
+        form.dynamics.update(ctx)  # M, h and the contact Jacobians, for the terms
+
+    def _write_targets(self, tool: ToolMapping, ref: Reference) -> None:
+        """The tick's a_des and references into the built-in tasks' and contacts' targets
+        (what the formulation's terms read)."""
         self.tool_task.target[:] = tool.acceleration
         if self.trunk_task is not None:
             self.trunk_task.target[:] = ref.a_ref[self.trunk_task.indices]
@@ -325,8 +335,6 @@ class WholeBodyAllocator(QPAllocator):
         for contact, rows in self._force_rows:
             contact.target[:] = ref.f_ref[rows]
         self.effort_task.target[:] = ref.tau_ref
-        if not self.lean_path:  # M, h and the contact Jacobians, for the formulation's terms
-            form.dynamics.update(ctx)
 
     @property
     def lean_path(self) -> bool:
@@ -335,18 +343,25 @@ class WholeBodyAllocator(QPAllocator):
         tasks and contacts only, when :attr:`lean` is on."""
         return self.lean and not self._user_tasks and not self._user_contacts
 
+    @property
+    def compiled_path(self) -> bool:
+        """Whether this run's ticks go through the compiled tick
+        (:mod:`wbc.wholebody.native`): on the :attr:`lean_path`, with :attr:`compiled` on,
+        the extension active and the ProxSuite backend."""
+        return self.tick_solver.compiled is not None
+
     def solve_prepared(self) -> tuple[SolveResult, DenseQP | None, float] | None:
         """The tick solved from its arrays (:attr:`lean_path`), else None (the
         formulation assembles it). With :attr:`shortcuts` off, the QP from the arrays goes
         straight to the backend."""
-        if not self.lean_path or self._reference is None:
+        if not self.lean_path:
             return None
-        workspace = self._workspace
-        solution = solve_from_reference(self.tick_arrays, self._tool, self._reference,
-                                        workspace, self.shortcuts)
+        solution, qp = self.tick_solver.solve(self.tick_arrays, self.shortcuts)
+        self._tool, self._reference = solution.tool, solution.reference
+        self._write_targets(solution.tool, solution.reference)
         self.last_tick = solution
         """The latest lean tick's :class:`~wbc.wholebody.tick.TickSolution`."""
-        return (solution.result, workspace.qp if solution.path == "qp" else None,
+        return (solution.result, qp if solution.path == "qp" else None,
                 solution.assembly_time_s)
 
     def reference_solution(self) -> np.ndarray | None:
@@ -363,14 +378,12 @@ class WholeBodyAllocator(QPAllocator):
     def _tick_structure(self) -> TickStructure:
         """The run's :class:`~wbc.wholebody.arrays.TickStructure`, rebuilt after any
         change of the formulation (a weight, a task, a contact)."""
-        form = self._form
-        if self._workspace is None or self._structure_revision != form.revision:
-            structure = TickStructure.of_formulation(
-                form, self.limit, self._projection_inverse_weight,
-                self.swing_tasks[0].name if self.swing_tasks else None)
-            self._workspace = TickWorkspace(structure, self.solver)
-            self._structure_revision = form.revision
-        return self._workspace.structure
+        return self.tick_solver.update(
+            self._form, self.solver, self.limit, self._projection_inverse_weight,
+            self.swing_tasks[0].name if self.swing_tasks else None,
+            self.compiled and self.lean,
+            [f"task {n!r}" for n in self._user_tasks]
+            + [f"contact {n!r}" for n in self._user_contacts])
 
     def _posture_acceleration(self, kin, plan: LeggedPlan | None) -> np.ndarray:
         """PD accelerations towards the start posture (nv,), with the legged plan's trunk

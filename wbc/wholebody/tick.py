@@ -183,12 +183,13 @@ def reference_objective(s: TickStructure, t: TickArrays, ref: Reference) -> floa
         s.effort_limit, (p.force_lower, p.force_upper), p.stance_cone, joint)
 
 
-def solve_tick(t: TickArrays, workspace: TickWorkspace) -> TickSolution:
-    """The tick's solution from its arrays (see the module docstring)."""
+def solve_tick(t: TickArrays, workspace: TickWorkspace, shortcuts: bool = True) -> TickSolution:
+    """The tick's solution from its arrays (see the module docstring; without
+    ``shortcuts`` the assembled QP goes straight to the backend)."""
     s = workspace.structure
     tool = tool_acceleration(s, t)
     return solve_from_reference(t, tool, consistent_reference(s, t, tool.acceleration),
-                                workspace)
+                                workspace, shortcuts)
 
 
 def solve_from_reference(t: TickArrays, tool: ToolMapping, ref: Reference,

@@ -1,0 +1,48 @@
+# The compiled whole-body tick (wbc._tick), built by scikit-build-core at install.
+#
+# Optional by design: without a C++ compiler (or its headers) the package installs
+# without it and runs the Python path, which says so once (`l1wbc --version`).
+# Headers come from the build requirements' wheels: Eigen from cmeel-eigen, ProxSuite's
+# header-only C++ from the proxsuite wheel (both under cmeel's prefix), nanobind's own.
+cmake_minimum_required(VERSION 3.18)
+project(l1wbc LANGUAGES NONE)
+
+include(CheckLanguage)
+check_language(CXX)
+if(NOT CMAKE_CXX_COMPILER)
+  message(WARNING "l1wbc: no C++ compiler found; installing the Python path only")
+  return()
+endif()
+enable_language(CXX)
+
+find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
+  OUTPUT_VARIABLE CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+  OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+find_path(EIGEN_INCLUDE Eigen/Dense HINTS "${CMEEL_PREFIX}/include/eigen3")
+find_path(PROXSUITE_INCLUDE proxsuite/proxqp/dense/dense.hpp HINTS "${CMEEL_PREFIX}/include")
+find_package(nanobind CONFIG QUIET)
+if(NOT EIGEN_INCLUDE OR NOT PROXSUITE_INCLUDE OR NOT nanobind_FOUND)
+  message(WARNING "l1wbc: Eigen (${EIGEN_INCLUDE}), ProxSuite (${PROXSUITE_INCLUDE}) or "
+                  "nanobind (${nanobind_ROOT}) not found; installing the Python path only")
+  return()
+endif()
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+nanobind_add_module(_tick NB_STATIC NOMINSIZE
+  wbc/wholebody/native/module.cpp
+  wbc/wholebody/native/tick.cpp)
+target_include_directories(_tick SYSTEM PRIVATE "${EIGEN_INCLUDE}" "${PROXSUITE_INCLUDE}")
+# Eigen's and ProxQP's arithmetic in the order the Python reference is compared against:
+# no -ffast-math, no FMA contraction (bit-for-bit repeatable runs on every machine).
+target_compile_options(_tick PRIVATE -ffp-contract=off)
+target_compile_definitions(_tick PRIVATE EIGEN_MPL2_ONLY)
+install(TARGETS _tick LIBRARY DESTINATION wbc)

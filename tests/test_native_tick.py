@@ -1,0 +1,143 @@
+"""The compiled tick (``wbc._tick``) gives the numbers of the Python reference.
+
+Tick by tick on replays of the built-in B1 + Z1 and Z1 rail scenarios (every path:
+reference, equality, ProxQP), and over whole runs, the two paths agree to 1e-9; the
+compiled path resets its warm start with the backend's, refuses arrays of the wrong shape
+by name, and gives way to the Python path for a user's task. Where the extension is not
+built these tests skip, except under ``L1WBC_REQUIRE_COMPILED=1`` (CI), which fails.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from examples.level_tool import LevelToolTask
+from scenarios.build import load_scenario
+from scenarios.replay import replay
+from scenarios.runner import simulate
+from wbc.qp.solvers import ProxsuiteSolver
+from wbc.wholebody import native
+from wbc.wholebody.allocator import WholeBodyAllocator
+from wbc.wholebody.native import CompiledTick
+from wbc.wholebody.tick import TickWorkspace, solve_tick
+
+REQUIRED = os.environ.get("L1WBC_REQUIRE_COMPILED") == "1"
+
+
+def test_the_compiled_tick_is_built_where_required() -> None:
+    """CI builds the extension from a clean clone; a missing one fails there."""
+    if not REQUIRED:
+        pytest.skip("L1WBC_REQUIRE_COMPILED is not set")
+    assert native.extension() is not None, native.active_path()
+
+
+pytestmark = pytest.mark.skipif(native.extension() is None and not REQUIRED,
+                                reason=f"no compiled tick: {native.active_path()}")
+
+
+def _twin_solutions(name: str, ticks: int):
+    """(python, compiled) solutions of each replayed tick, each path with its own
+    warm-started backend fed the same sequence."""
+    run = replay(load_scenario(name, [f"duration={ticks / 1000 + 0.05}"]))
+    python = compiled = None
+    for _, _, _ in run.ticks(0, ticks):
+        alloc = run.allocator
+        if python is None:
+            structure = alloc.tick_solver.workspace.structure
+            python = TickWorkspace(structure, ProxsuiteSolver(initial_guess="equality"))
+            compiled = CompiledTick(structure, ProxsuiteSolver(initial_guess="equality"))
+        yield solve_tick(alloc.tick_arrays, python), compiled.solve(alloc.tick_arrays)
+
+
+@pytest.mark.parametrize(("name", "ticks"), [("b1z1-reach", 150), ("b1z1-walk-carry", 700),
+                                             ("z1-rail-reach", 150)])
+def test_each_tick_equals_the_python_reference(name: str, ticks: int) -> None:
+    """Same path, and x, tau, a_des and the references to 1e-9 (scaled by 1 + max |.|)."""
+    paths: collections.Counter = collections.Counter()
+    for py, comp in _twin_solutions(name, ticks):
+        assert comp.path == py.path
+        assert comp.result.success == py.result.success and comp.result.status == py.result.status
+        for mine, reference in ((comp.result.x, py.result.x), (comp.tau, py.tau),
+                                (comp.tool.acceleration, py.tool.acceleration),
+                                (comp.tool.inverse_lambda, py.tool.inverse_lambda),
+                                (comp.reference.f_ref, py.reference.f_ref),
+                                (comp.reference.tau_ref, py.reference.tau_ref),
+                                (comp.reference.dynamics, py.reference.dynamics)):
+            np.testing.assert_allclose(mine, reference, rtol=0,
+                                       atol=1e-9 * (1 + np.abs(reference).max(initial=0)))
+        assert comp.result.objective == pytest.approx(py.result.objective, rel=1e-9, abs=1e-9)
+        paths[py.path] += 1
+    if name == "b1z1-walk-carry":  # every path was compared
+        assert paths["reference"] and paths["equality"] and paths["qp"], paths
+
+
+@pytest.mark.parametrize(("name", "duration"), [("b1z1-reach", 0.5), ("b1z1-walk-carry", 0.7),
+                                                ("z1-rail-reach", 0.3)])
+def test_a_compiled_run_equals_a_python_run(monkeypatch, name: str, duration: float) -> None:
+    """Whole closed-loop runs: the same efforts tick by tick (1e-9 N m), the compiled path
+    taken on every tick of one and on none of the other."""
+    s = load_scenario(name, [f"duration={duration}"])
+    compiled = simulate(s, "l1pd")
+    monkeypatch.setattr(WholeBodyAllocator, "compiled", False)
+    python = simulate(s, "l1pd")
+    assert compiled.status == python.status == "ok"
+    np.testing.assert_allclose(compiled.tau, python.tau, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.X, python.X, rtol=0, atol=1e-9)
+
+
+def test_a_backend_reset_resets_the_compiled_warm_start() -> None:
+    """The allocator resets its backend when it rejects a solution; the compiled ProxQP
+    then starts with init again (a second initialization), not from the rejected x."""
+    run = replay(load_scenario("b1z1-walk-carry", ["duration=0.8"]))
+    alloc = run.allocator
+    inits = []
+    for k, _, _ in run.ticks(0, 750):
+        if k == 400:
+            alloc.solver.reset()
+        inits.append(alloc.tick_solver.compiled.initializations)
+    assert inits[399] == 1 and inits[-1] == 2, (inits[399], inits[-1])
+
+
+def test_arrays_of_the_wrong_shape_are_refused_by_name() -> None:
+    run = replay(load_scenario("b1z1-reach", ["duration=0.06"]))
+    next(run.ticks(0, 1))
+    alloc = run.allocator
+    arrays = alloc.tick_arrays
+    arrays.posture_acceleration = arrays.posture_acceleration[:-1].copy()
+    with pytest.raises(ValueError, match="posture_acceleration"):
+        alloc.tick_solver.compiled.solve(arrays)
+
+
+def test_a_user_task_runs_the_python_path(caplog) -> None:
+    """With a task of the user's, the run is assembled from the formulation (the Python
+    path), and the allocator says so once."""
+    run = replay(load_scenario("b1z1-reach", ["duration=0.06"]))
+    alloc = run.allocator
+    alloc.add_task("level", LevelToolTask(), weight=1.0)
+    with caplog.at_level("WARNING", logger="wbc.wholebody.allocator"):
+        for _ in run.ticks(0, 20):
+            pass
+    assert not alloc.compiled_path and alloc.tick_solver.compiled is None
+    said = [r.getMessage() for r in caplog.records if "Python path" in r.getMessage()]
+    assert said == ["qp_wbc: your task 'level' run on the Python path (the compiled tick "
+                    "carries the built-in tasks and contacts only)"]
+
+
+def test_version_names_the_path(tmp_path) -> None:
+    """``l1wbc --version`` names the active path, and ``L1WBC_TICK=python`` switches to
+    the reference (from another directory, through the installed entry point)."""
+    def version(**env) -> str:
+        out = subprocess.run([str(Path(sys.executable).parent / "l1wbc"), "--version"],
+                             capture_output=True, text=True, cwd=tmp_path, check=True,
+                             env={**os.environ, **env})
+        return out.stdout
+
+    assert "whole-body tick: compiled (wbc._tick: ProxSuite" in version()
+    assert "whole-body tick: python (L1WBC_TICK=python)" in version(L1WBC_TICK="python")

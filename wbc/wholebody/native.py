@@ -1,0 +1,153 @@
+"""The compiled tick behind the seam, and which path a run takes.
+
+:mod:`wbc.wholebody.tick` is the reference: numpy functions from one tick's arrays
+(:class:`~wbc.wholebody.arrays.TickArrays`) to its solution. The extension ``wbc._tick``
+(C++: Eigen and ProxSuite's header-only C++ API, bound with nanobind; sources in
+``wbc/wholebody/native/``) computes the same three steps in one call: the tool's
+acceleration, the consistent reference, then x_ref when the arrays prove it optimal, else
+the QP written out for this problem, solved by the equality-constrained KKT solve or by
+ProxQP with the settings of the Python backend. :class:`CompiledTick` is the twin of
+:class:`~wbc.wholebody.tick.TickWorkspace` + :func:`~wbc.wholebody.tick.solve_tick`: the
+same :class:`~wbc.wholebody.arrays.TickSolution`, tested equal tick by tick and over whole
+runs (``tests/test_native_tick.py``).
+
+The compiled path is active when the extension was built at install (a C++ compiler was
+there), its ProxSuite headers are the installed ProxSuite's version (the two paths then
+run the same solver code), and ``L1WBC_TICK`` is not ``python``. :func:`active_path`
+names the path and, for the Python one, why; ``l1wbc --version`` prints it.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from types import ModuleType
+
+import numpy as np
+
+from wbc.qp.problem import DenseQP
+from wbc.qp.shortcuts import PATHS
+from wbc.qp.solvers import ProxsuiteSolver, SolveResult
+from wbc.wholebody.arrays import Reference, TickArrays, TickSolution, TickStructure, ToolMapping
+
+PATH_VARIABLE = "L1WBC_TICK"
+"""Environment variable: ``python`` runs the reference path even where the extension is
+built (``compiled``, or unset, takes the extension when it can)."""
+
+
+@functools.cache
+def _load() -> tuple[ModuleType | None, str]:
+    """(the extension, "") or (None, why the Python path runs)."""
+    choice = os.environ.get(PATH_VARIABLE, "").strip().lower()
+    if choice == "python":
+        return None, f"{PATH_VARIABLE}=python"
+    if choice not in ("", "compiled"):
+        return None, f"{PATH_VARIABLE}={choice!r} is neither 'python' nor 'compiled'"
+    try:
+        from wbc import _tick
+    except ImportError as exc:
+        return None, f"the extension wbc._tick is not built ({exc})"
+    import proxsuite
+
+    if proxsuite.__version__ != _tick.PROXSUITE_VERSION:
+        return None, (f"wbc._tick was built against ProxSuite {_tick.PROXSUITE_VERSION}, "
+                      f"ProxSuite {proxsuite.__version__} is installed")
+    return _tick, ""
+
+
+def extension() -> ModuleType | None:
+    """The compiled module when the compiled path is active, else None."""
+    return _load()[0]
+
+
+def active_path() -> str:
+    """``compiled (...)`` or ``python (why)``: the path ``qp_wbc``'s built-in tick takes."""
+    module, why = _load()
+    if module is None:
+        return f"python ({why})"
+    return (f"compiled (wbc._tick: ProxSuite {module.PROXSUITE_VERSION}, "
+            f"Eigen {module.EIGEN_VERSION})")
+
+
+def supports(solver: object) -> bool:
+    """Whether the compiled tick can stand in for ``solver``'s solves: the extension is
+    active and the backend is ProxSuite (the one it carries)."""
+    return extension() is not None and isinstance(solver, ProxsuiteSolver)
+
+
+class CompiledTick:
+    """The compiled twin of :class:`~wbc.wholebody.tick.TickWorkspace`: one structure's
+    QP buffers and warm start, and :meth:`solve` for :func:`~wbc.wholebody.tick.solve_tick`.
+
+    Args:
+        structure: the run's :class:`~wbc.wholebody.arrays.TickStructure`.
+        solver: the allocator's ProxSuite backend; its settings are used, and each of its
+            resets (a new run, a solution the allocator rejected) resets the compiled
+            warm start too.
+    """
+
+    def __init__(self, structure: TickStructure, solver: ProxsuiteSolver) -> None:
+        module = extension()
+        if module is None:
+            raise RuntimeError(f"the compiled tick is not available: {active_path()}")
+        s = self.structure = structure
+        self.solver = solver
+        n_eq = (s.nv - s.na) + s.nf
+        n_in = s.na + sum(c.shape[0] for c in s.cones)
+        qp = self.qp = DenseQP.zeros(s.n, n_eq, n_in)
+        manipulator = np.arange(s.nv)[s.manipulator]
+        f = np.ascontiguousarray
+        self._tick = module.Tick(
+            s.nv, s.na, manipulator.astype(np.int64), list(s.force_dims),
+            [f(c, dtype=float) for c in s.cones], f(s.stance_lower), f(s.stance_upper),
+            f(s.force_weight), f(s.tool_weight), f(s.trunk_weight), f(s.posture_weight),
+            f(s.effort_weight), f(s.swing_weight), f(s.projection_inverse_weight),
+            f(s.effort_limit), np.asarray(s.joint_bounds, dtype=np.int64), s.floating_base,
+            solver.eps_abs, solver.eps_rel, solver.max_iter, solver.check_duality_gap,
+            solver.warm_start, solver.initial_guess == "equality",
+            qp.H, qp.g, qp.A, qp.b, qp.C, qp.l, qp.u, qp.lb, qp.ub)
+        self._generation = solver.generation
+        self._views: dict[int, list] = {}
+
+    @property
+    def initializations(self) -> int:
+        """How many times the compiled ProxQP was (re)built."""
+        return self._tick.initializations
+
+    @property
+    def cold_retries(self) -> int:
+        """Failed warm starts retried from scratch."""
+        return self._tick.cold_retries
+
+    def solve(self, t: TickArrays, shortcuts: bool = True) -> TickSolution:
+        """:func:`~wbc.wholebody.tick.solve_tick` of ``t``, compiled (without
+        ``shortcuts`` every tick's QP goes to ProxQP)."""
+        if self.solver.generation != self._generation:
+            self._tick.reset()
+            self._generation = self.solver.generation
+        buffer, m, success, status, iterations, solve_time, assembly_time, objective, path = (
+            self._tick.solve(t.mass_matrix, t.nonlinear_effects, t.tool_force, t.tool_jacobian,
+                             t.tool_bias, t.contact_jacobian, t.contact_bias, t.stance,
+                             t.swing_target, t.posture_acceleration, t.force_plan,
+                             t.joint_lower, t.joint_upper, shortcuts))
+        views = self._views.get(m)
+        if views is None:
+            views = self._views[m] = self._layout(t.tool_force.shape[0], m)
+        (a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, inverse_lambda,
+         rows, dynamics) = [buffer[part] if shape is None else buffer[part].reshape(shape)
+                            for part, shape in views]
+        result = SolveResult(x, success, status, iterations, solve_time, objective)
+        return TickSolution(result, PATHS[path], tau, ToolMapping(a_des, inverse_lambda, drift),
+                            Reference(a_ref, f_ref, tau_ref, x_ref, rows, rhs, row_weights,
+                                      dynamics), assembly_time)
+
+    def _layout(self, k: int, m: int) -> list[tuple[slice, tuple[int, int] | None]]:
+        """Where each array sits in the buffer a tick returns (wbc/wholebody/native/
+        module.cpp): the vectors, then the matrices row by row; m: the projection's rows."""
+        s = self.structure
+        nv, nf, n, na = s.nv, s.nf, s.n, s.na
+        sizes = (k, k, nv, nf, na, n, m, m, n, na, k * k, m * nv, nv * n)
+        shapes = (None,) * 10 + ((k, k), (m, nv), (nv, n))
+        ends = np.cumsum(sizes).tolist()
+        return [(slice(end - size, end), shape)
+                for size, end, shape in zip(sizes, ends, shapes, strict=True)]

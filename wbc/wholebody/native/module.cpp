@@ -1,0 +1,171 @@
+// Python bindings of the compiled seam (nanobind): wbc._tick.Tick.
+//
+// One call per tick: the tick's arrays in (numpy, read in place), a tuple of fresh numpy
+// arrays and scalars out (wbc/wholebody/native.py turns it into a TickSolution). The QP
+// buffers are the caller's DenseQP arrays, written in place, so the Python side checks a
+// solution against the QP it solved exactly as on its own path.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+#include <nanobind/stl/optional.h>
+
+#include <proxsuite/config.hpp>
+
+#include "tick.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using l1wbc::ConstRowMap;
+using l1wbc::ConstVectorMap;
+using l1wbc::Matrix;
+using l1wbc::RowMap;
+using l1wbc::RowMatrix;
+using l1wbc::Vector;
+using l1wbc::VectorMap;
+
+using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Out1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Out2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Ints = nb::ndarray<const long, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Bools = nb::ndarray<const bool, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+Vector vec(const In1& a) { return ConstVectorMap(a.data(), a.shape(0)); }
+Matrix mat(const In2& a) { return ConstRowMap(a.data(), a.shape(0), a.shape(1)); }
+ConstRowMap view(const In2& a) { return ConstRowMap(a.data(), a.shape(0), a.shape(1)); }
+ConstVectorMap view(const In1& a) { return ConstVectorMap(a.data(), a.shape(0)); }
+std::vector<int> ints(const Ints& a) { return std::vector<int>(a.data(), a.data() + a.shape(0)); }
+
+class PyTick {
+ public:
+  PyTick(int nv, int na, const Ints& manipulator, std::vector<int> force_dims,
+         std::vector<In2> cones, const In1& stance_lower, const In1& stance_upper,
+         const In1& force_weight, const In1& tool_weight, const In1& trunk_weight,
+         const In1& posture_weight, const In1& effort_weight, const In1& swing_weight,
+         const In1& projection_inverse_weight, const In1& effort_limit,
+         const Ints& joint_bounds, bool floating_base, double eps_abs, double eps_rel,
+         int max_iter, bool check_duality_gap, bool warm_start, bool equality_initial_guess,
+         Out2 H, Out1 g, Out2 A, Out1 b, Out2 C, Out1 l, Out1 u, Out1 lb, Out1 ub)
+      : tick_(
+            [&] {
+              l1wbc::Structure s;
+              s.nv = nv; s.na = na;
+              s.manipulator = ints(manipulator);
+              s.force_dims = std::move(force_dims);
+              for (const In2& cone : cones) s.cones.push_back(mat(cone));
+              s.stance_lower = vec(stance_lower); s.stance_upper = vec(stance_upper);
+              s.force_weight = vec(force_weight); s.tool_weight = vec(tool_weight);
+              s.trunk_weight = vec(trunk_weight); s.posture_weight = vec(posture_weight);
+              s.effort_weight = vec(effort_weight); s.swing_weight = vec(swing_weight);
+              s.projection_inverse_weight = vec(projection_inverse_weight);
+              s.effort_limit = vec(effort_limit);
+              s.joint_bounds = ints(joint_bounds);
+              s.floating_base = floating_base;
+              check(s, H, A, C);
+              return s;
+            }(),
+            l1wbc::SolverSettings{eps_abs, eps_rel, max_iter, check_duality_gap, warm_start,
+                                  equality_initial_guess},
+            l1wbc::QPBuffers{RowMap(H.data(), H.shape(0), H.shape(1)),
+                             VectorMap(g.data(), g.shape(0)),
+                             RowMap(A.data(), A.shape(0), A.shape(1)),
+                             VectorMap(b.data(), b.shape(0)),
+                             RowMap(C.data(), C.shape(0), C.shape(1)),
+                             VectorMap(l.data(), l.shape(0)), VectorMap(u.data(), u.shape(0)),
+                             VectorMap(lb.data(), lb.shape(0)),
+                             VectorMap(ub.data(), ub.shape(0))}) {}
+
+  nb::tuple solve(const In2& M, const In1& h, const In1& F, const In2& J, const In1& Jb,
+                  const In2& Jc, const In1& Jcb, const Bools& stance, const In2& swing,
+                  const In1& a_post, std::optional<In1> force_plan, const In1& joint_lower,
+                  const In1& joint_upper, bool shortcuts) {
+    const auto& s = tick_.structure();
+    const Eigen::Index nv = s.nv, nf = s.nf(), nc = s.force_dims.size();
+    expect(M.shape(0) == size_t(nv) && M.shape(1) == size_t(nv), "mass_matrix");
+    expect(h.shape(0) == size_t(nv), "nonlinear_effects");
+    expect(J.shape(1) == size_t(nv) && J.shape(0) == F.shape(0) && Jb.shape(0) == F.shape(0),
+           "tool_jacobian");
+    expect(Jc.shape(0) == size_t(nf) && Jc.shape(1) == size_t(nv) && Jcb.shape(0) == size_t(nf),
+           "contact_jacobian");
+    expect(stance.shape(0) == size_t(nc) && swing.shape(0) == size_t(nc) &&
+               swing.shape(1) == 3, "stance");
+    expect(a_post.shape(0) == size_t(nv), "posture_acceleration");
+    expect(!force_plan || force_plan->shape(0) == size_t(nf), "force_plan");
+    expect(joint_lower.shape(0) == s.joint_bounds.size() &&
+               joint_upper.shape(0) == s.joint_bounds.size(), "joint_lower");
+    const l1wbc::Arrays t{view(M), view(h), view(F), view(J), view(Jb), view(Jc), view(Jcb),
+                          stance.data(), view(swing), view(a_post),
+                          force_plan ? force_plan->data() : nullptr, view(joint_lower),
+                          view(joint_upper)};
+    {
+      nb::gil_scoped_release release;
+      tick_.solve(t, shortcuts, out_);
+    }
+    // every array in one buffer (one numpy array a tick: creating one costs microseconds),
+    // in the order of wbc/wholebody/native.py's _LAYOUT
+    const auto& o = out_;
+    const Vector* vectors[] = {&o.a_des, &o.drift, &o.a_ref, &o.f_ref, &o.tau_ref, &o.x_ref,
+                               &o.rhs, &o.row_weights, &o.x, &o.tau};
+    const Matrix* matrices[] = {&o.inverse_lambda, &o.rows, &o.dynamics};
+    size_t total = 0;
+    for (const Vector* v : vectors) total += v->size();
+    for (const Matrix* m : matrices) total += m->size();
+    auto* data = new double[total];
+    double* at = data;
+    for (const Vector* v : vectors) { VectorMap(at, v->size()) = *v; at += v->size(); }
+    for (const Matrix* m : matrices) {
+      RowMap(at, m->rows(), m->cols()) = *m;
+      at += m->size();
+    }
+    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    nb::object buffer = nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
+    return nb::make_tuple(buffer, static_cast<int>(o.rows.rows()), o.success, o.status,
+                          o.iterations, o.solve_time_s, o.assembly_time_s, o.objective,
+                          static_cast<int>(o.path));
+  }
+
+  void reset() { tick_.reset(); }
+  int initializations() const { return tick_.initializations; }
+  int cold_retries() const { return tick_.cold_retries; }
+
+ private:
+  static void expect(bool ok, const char* field) {
+    if (!ok) throw nb::value_error((std::string("TickArrays.") + field +
+                                    " has the wrong shape for this structure").c_str());
+  }
+  static void check(const l1wbc::Structure& s, const Out2& H, const Out2& A, const Out2& C) {
+    const size_t n = s.n();
+    if (H.shape(0) != n || H.shape(1) != n || A.shape(0) != size_t(s.n_eq()) ||
+        A.shape(1) != n || C.shape(0) != size_t(s.n_in()) || C.shape(1) != n)
+      throw nb::value_error("the QP buffers do not match the tick structure");
+  }
+
+  l1wbc::Tick tick_;
+  l1wbc::Solution out_;
+};
+
+}  // namespace
+
+NB_MODULE(_tick, m) {
+  m.doc() = "The whole-body tick's seam compiled (see wbc/wholebody/native.py).";
+  m.attr("PROXSUITE_VERSION") = PROXSUITE_VERSION;
+  m.attr("EIGEN_VERSION") = std::to_string(EIGEN_WORLD_VERSION) + "." +
+                            std::to_string(EIGEN_MAJOR_VERSION) + "." +
+                            std::to_string(EIGEN_MINOR_VERSION);
+  nb::class_<PyTick>(m, "Tick")
+      .def(nb::init<int, int, const Ints&, std::vector<int>, std::vector<In2>, const In1&,
+                    const In1&, const In1&, const In1&, const In1&, const In1&, const In1&,
+                    const In1&, const In1&, const In1&, const Ints&, bool, double, double, int,
+                    bool, bool, bool, Out2, Out1, Out2, Out1, Out2, Out1, Out1, Out1, Out1>())
+      .def("solve", &PyTick::solve, "mass_matrix"_a, "nonlinear_effects"_a, "tool_force"_a,
+           "tool_jacobian"_a, "tool_bias"_a, "contact_jacobian"_a, "contact_bias"_a,
+           "stance"_a, "swing_target"_a, "posture_acceleration"_a, "force_plan"_a.none(),
+           "joint_lower"_a, "joint_upper"_a, "shortcuts"_a)
+      .def("reset", &PyTick::reset)
+      .def_prop_ro("initializations", &PyTick::initializations)
+      .def_prop_ro("cold_retries", &PyTick::cold_retries);
+}
