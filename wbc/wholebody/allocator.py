@@ -87,8 +87,6 @@ from wbc.wholebody.tick_solver import TickSolver
 
 logger = logging.getLogger(__name__)
 
-_EMPTY = np.zeros(0)
-
 LEG_PROJECTION_WEIGHT = 1e-2
 """Weight of a leg joint's posture target in the projection (arm joints: 1, trunk rows:
 trunk_weight / posture_weight)."""
@@ -285,11 +283,11 @@ class WholeBodyAllocator(QPAllocator):
         f_ref, tau_ref (:mod:`wbc.wholebody.tick`), written into the tasks' and the
         contacts' targets for the formulation's terms; on it, :meth:`solve_prepared`
         computes them with the solution."""
-        kin, task = ctx.kin, ctx.task
+        kin = ctx.kin
         m = ctx.mass_matrix = kin.mass_matrix()
         if self._q_nominal is None:
             self._q_nominal = kin.q.copy()
-        h = ctx.nonlinear_effects = kin.nonlinear_effects()
+        ctx.nonlinear_effects = kin.nonlinear_effects()
         plan = self.legged.plan(kin, m) if self.legged is not None else None
         self.plan: LeggedPlan | None = plan
         """The legged plan of the latest tick (None without a legged layer)."""
@@ -300,23 +298,10 @@ class WholeBodyAllocator(QPAllocator):
                 swing.target = plan.swing_acceleration.get(swing.contact.index)
         form = self._form
         structure = self._tick_structure()
-        contacts = form.contacts
-        swing_target = np.full((len(contacts), 3), np.nan)
-        for swing in self.swing_tasks:
-            if swing.target is not None and not swing.contact.active:
-                swing_target[swing.contact.index] = swing.target
-        f_plan = plan.force_reference if plan is not None else None
-        if f_plan is not None and structure.nf != f_plan.shape[0]:  # a user's contacts
-            f_plan = np.concatenate([f_plan, np.zeros(structure.nf - f_plan.shape[0])])
-        limits = form.joint_limits
-        joint_lower, joint_upper = limits.bounds(ctx) if limits.active else (_EMPTY, _EMPTY)
-        nv = structure.nv
-        arrays = self.tick_arrays = TickArrays(
-            m, h, ctx.force, task.jacobian, task.bias_acceleration,
-            np.vstack([c.jacobian(kin) for c in contacts]) if contacts else np.zeros((0, nv)),
-            np.concatenate([c.bias(kin) for c in contacts]) if contacts else _EMPTY,
-            np.array([c.active for c in contacts], dtype=bool), swing_target,
-            self._posture_acceleration(kin, plan), f_plan, joint_lower, joint_upper)
+        arrays = self.tick_arrays = TickArrays.of_formulation(
+            form, ctx, structure, self.swing_tasks,
+            plan.force_reference if plan is not None else None,
+            self._posture_acceleration(kin, plan))
         """The latest tick's arrays (the seam of :mod:`wbc.wholebody.tick`)."""
         if self.lean_path:
             return

@@ -136,6 +136,37 @@ class TickArrays:
     joint_lower: np.ndarray
     joint_upper: np.ndarray
 
+    @classmethod
+    def of_formulation(cls, form, ctx, structure: TickStructure, swing_tasks,
+                       force_plan: np.ndarray | None,
+                       posture_acceleration: np.ndarray) -> TickArrays:
+        """This tick's arrays from ``qp_wbc``'s formulation ``form`` at ``ctx`` (its
+        ``mass_matrix``, ``nonlinear_effects``, ``force`` and kinematics): every contact's
+        stance flag, Jacobian and Jdot v; the targets of the swing tasks whose feet are in
+        the air; the planned forces (zeros for contacts of the user's after the feet); the
+        joint-limit bounds."""
+        kin, task, contacts = ctx.kin, ctx.task, form.contacts
+        swing_target = np.full((len(contacts), 3), np.nan)
+        for swing in swing_tasks:
+            if swing.target is not None and not swing.contact.active:
+                swing_target[swing.contact.index] = swing.target
+        if force_plan is not None and structure.nf != force_plan.shape[0]:
+            force_plan = np.concatenate([force_plan,
+                                         np.zeros(structure.nf - force_plan.shape[0])])
+        limits = form.joint_limits
+        lower, upper = limits.bounds(ctx) if limits.active else (_EMPTY, _EMPTY)
+        return cls(
+            ctx.mass_matrix, ctx.nonlinear_effects, ctx.force, task.jacobian,
+            task.bias_acceleration,
+            (np.vstack([c.jacobian(kin) for c in contacts]) if contacts
+             else np.zeros((0, structure.nv))),
+            np.concatenate([c.bias(kin) for c in contacts]) if contacts else _EMPTY,
+            np.array([c.active for c in contacts], dtype=bool), swing_target,
+            posture_acceleration, force_plan, lower, upper)
+
+
+_EMPTY = np.zeros(0)
+
 
 @dataclass
 class ToolMapping:
