@@ -26,6 +26,7 @@ import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -33,6 +34,7 @@ import pinocchio as pin
 from robots.errors import ConfigError, close_matches
 from robots.feet import expand_contact_frames
 from robots.robot import Robot
+from robots.start_pose import start_pose
 from robots.urdf_checks import check_file_size, check_urdf
 
 ROOT_JOINTS = ("fixed", "prismatic_x", "planar", "free_flyer")
@@ -57,6 +59,9 @@ class UrdfRobotSpec:
         tool_offset: tool point in ``tool_frame`` coordinates [m].
         contact_frames: frames touching the ground (the feet).
         locked_joints: joints held rigid at the keyframe.
+        start_joints: (joint, position) pairs replacing the keyframe's [rad, m].
+        start_trunk: a free flyer's start pose (x, y, z, roll, pitch, yaw) [m, rad], or
+            None for the keyframe's (a legged robot is settled onto the ground from it).
         task_axes: world axes of the task (0 = x, 1 = y, 2 = z).
         rail_mass: mass of the carriage on a ``prismatic_x`` rail [kg].
         rail_effort_limit: |force| limit of the rail actuator [N].
@@ -72,10 +77,20 @@ class UrdfRobotSpec:
     tool_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     contact_frames: tuple[str, ...] = ()
     locked_joints: tuple[str, ...] = ()
+    start_joints: tuple[tuple[str, float], ...] = ()
+    start_trunk: tuple[float, ...] | None = None
     task_axes: tuple[int, ...] = (0, 1, 2)
     rail_mass: float = 5.0
     rail_effort_limit: float = 200.0
     rail_travel: float = 1.0
+
+    @classmethod
+    def from_fields(cls, fields: dict[str, Any]) -> UrdfRobotSpec:
+        """The spec of ``dataclasses.asdict``'s fields after a trip through JSON (lists
+        back to the tuples that keep a spec hashable)."""
+        def frozen(value: Any) -> Any:
+            return tuple(frozen(v) for v in value) if isinstance(value, list) else value
+        return cls(**{k: frozen(v) for k, v in fields.items()})
 
 
 def example_robot_data_dir() -> Path | None:
@@ -174,6 +189,13 @@ def quiet_stderr(printed: list[str] | None = None) -> Iterator[None]:
 
 
 def keyframe(model: pin.Model, spec: UrdfRobotSpec) -> np.ndarray:
+    """The start configuration of ``model``: the SRDF keyframe ``spec.keyframe`` (neutral
+    if None) with ``spec.start_trunk`` and ``spec.start_joints`` applied."""
+    return start_pose(model, _srdf_pose(model, spec), spec.start_trunk, spec.start_joints,
+                      spec.root_joint, ROOT_JOINT_NAME)
+
+
+def _srdf_pose(model: pin.Model, spec: UrdfRobotSpec) -> np.ndarray:
     """The SRDF keyframe ``spec.keyframe`` of ``model`` (neutral if None)."""
     q = pin.neutral(model)
     if spec.keyframe is None:
@@ -270,8 +292,17 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
                           "frames that stand on the ground (the feet): without contacts "
                           "nothing holds the trunk up and the robot falls")
     if robot.floating_base:
-        q0 = settle(robot, q0, spec.keyframe)
+        q0 = settle(robot, q0, *_pose_key(spec))
     return robot, q0
+
+
+def _pose_key(spec: UrdfRobotSpec) -> tuple[str, Any]:
+    """The key (and its value) that chose a legged robot's start pose, for messages."""
+    if spec.start_joints:
+        return "robot.start_joints", dict(spec.start_joints)
+    if spec.start_trunk is not None:
+        return "robot.start_trunk", list(spec.start_trunk)
+    return "robot.keyframe", spec.keyframe
 
 
 def _mount_rail(model: pin.Model, spec: UrdfRobotSpec) -> None:
@@ -328,12 +359,13 @@ GROUND_TOLERANCE = 0.005
 """After settling, every contact frame must lie within this of the ground [m]."""
 
 
-def settle(robot: Robot, q: np.ndarray, keyframe: str | None = None) -> np.ndarray:
+def settle(robot: Robot, q: np.ndarray, key: str = "robot.keyframe",
+           keyframe: Any = None) -> np.ndarray:
     """``q`` with the trunk height shifted so the lowest contact frame is at z = 0.
 
-    Raises ConfigError (key ``robot.keyframe``, value ``keyframe``: the SRDF pose ``q``
-    came from, None for the neutral configuration) when another contact frame then stays
-    more than :data:`GROUND_TOLERANCE` above the ground: that pose does not stand.
+    Raises ConfigError (``key`` and its value ``keyframe``: what chose ``q``, by default
+    the SRDF pose, None for the neutral configuration) when another contact frame then
+    stays more than :data:`GROUND_TOLERANCE` above the ground: that pose does not stand.
     """
     q = np.asarray(q, float).copy()
     kin = robot.kinematics(q, robot.zero_v)
@@ -343,8 +375,8 @@ def settle(robot: Robot, q: np.ndarray, keyframe: str | None = None) -> np.ndarr
     if lifted.max() > GROUND_TOLERANCE:
         worst = robot.contact_frames[int(lifted.argmax())]
         pose = keyframe if keyframe is not None else "(absent: the neutral configuration)"
-        raise ConfigError("robot.keyframe", pose, f"does not stand: contact frame "
+        raise ConfigError(key, pose, f"does not stand: contact frame "
                           f"{worst!r} is {1e3 * lifted.max():.1f} mm above the ground when "
-                          "the lowest one touches it (choose a standing group_state of the "
-                          "SRDF, or check robot.contact_frames)")
+                          "the lowest one touches it (choose a standing pose: a group_state "
+                          "of the SRDF or robot.start_joints; or check robot.contact_frames)")
     return q

@@ -40,6 +40,9 @@ class RobotConfig:
         tool_offset: tool point in that frame [m].
         contact_frames: frames standing on the ground (point contacts).
         locked_joints: joints held rigid at the keyframe.
+        start_joints: start positions of joints by name [rad, m], replacing the
+            keyframe's.
+        start_trunk: a free flyer's start pose [x, y, z, roll, pitch, yaw] [m, rad].
         task_axes: tracked world axes, e.g. ``["x", "y", "z"]``.
     """
 
@@ -53,6 +56,8 @@ class RobotConfig:
     tool_offset: list[float] | None = None
     contact_frames: list[str] | None = None
     locked_joints: list[str] | None = None
+    start_joints: dict[str, float] | None = None
+    start_trunk: list[float] | None = None
     task_axes: list[str] | None = None
 
 

@@ -56,6 +56,10 @@ def robot_spec(s: Scenario) -> UrdfRobotSpec:
             changes[key] = tuple(getattr(r, key))
     if r.task_axes is not None:
         changes["task_axes"] = tuple(AXIS_NAMES.index(a) for a in r.task_axes)
+    if r.start_joints is not None:
+        changes["start_joints"] = tuple(r.start_joints.items())
+    if r.start_trunk is not None:
+        changes["start_trunk"] = tuple(r.start_trunk)
     return replace(base, **changes)
 
 

@@ -80,6 +80,12 @@ def _convert(hint: Any, value: Any, key: str) -> Any:
         raise ScenarioError(key, value, " or ".join(errors))
     if dataclasses.is_dataclass(hint):
         return from_dict(hint, value, key)
+    if origin is dict:  # a table of numbers by name (e.g. joint positions)
+        if not isinstance(value, dict):
+            raise ScenarioError(key, value, "must be a table of numbers by name, e.g. "
+                                "{ joint1 = 0.3 }")
+        _, item = typing.get_args(hint)
+        return {name: _convert(item, v, _join(key, name)) for name, v in value.items()}
     if origin is list:
         (item,) = typing.get_args(hint)
         if not isinstance(value, list):

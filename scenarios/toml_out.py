@@ -9,8 +9,9 @@ None. Floats are written with :func:`repr`, the shortest text that reads back to
 same double, so no precision is lost.
 
 The standard library only reads TOML (:mod:`tomllib`), so the writer is hand-made for
-the value types the schema uses: str, bool, int, float, lists (of lists) of those, and
-nested dataclasses as ``[table]`` / ``[table.sub]`` headers.
+the value types the schema uses: str, bool, int, float, lists (of lists) of those, tables
+of numbers by name as inline tables, and nested dataclasses as ``[table]`` /
+``[table.sub]`` headers.
 """
 
 from __future__ import annotations
@@ -99,4 +100,7 @@ def _value(value: Any, key: str) -> str:
         return _string(value)
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_value(v, f"{key}[{i}]") for i, v in enumerate(value)) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_key(k)} = {_value(v, f'{key}.{k}')}"
+                                for k, v in value.items()) + " }"
     raise ValueError(f"{key} = {value!r}: type {type(value).__name__} has no TOML form here")

@@ -109,6 +109,8 @@ cannot resolve the task, the QP's weights span more than its solver resolves (a 
 of 1e50 left ProxSuite iterating for minutes), or the value is not physical for these
 robots. Every float key has an upper bound here or in its table's own check (a test)."""
 MAX_TOOL_OFFSET_M = 2.0
+MAX_START_TRUNK = 1e4
+"""Largest |entry| of ``robot.start_trunk`` [m, rad]."""
 """|robot.tool_offset| entries above this [m] are refused (a tool point, not a boom)."""
 MAX_DELTA_M = 10.0
 """|command.delta| entries above this [m] are refused (no robot here reaches that far)."""
@@ -314,6 +316,17 @@ def _validate_robot_table(r: RobotConfig) -> None:
         if abs(x) > MAX_TOOL_OFFSET_M:
             raise ScenarioError(f"robot.tool_offset[{i}]", x,
                                 f"must satisfy |offset| <= {MAX_TOOL_OFFSET_M:g} m")
+    if r.start_trunk is not None:
+        if len(r.start_trunk) != 6:
+            raise ScenarioError("robot.start_trunk", r.start_trunk,
+                                "must be [x, y, z, roll, pitch, yaw] in m and rad")
+        for i, x in enumerate(r.start_trunk):
+            if not math.isfinite(x) or abs(x) > MAX_START_TRUNK:
+                raise ScenarioError(f"robot.start_trunk[{i}]", x, "must be finite, with "
+                                    f"|entry| <= {MAX_START_TRUNK:g} (m, rad)")
+    for name, x in (r.start_joints or {}).items():
+        if not math.isfinite(x):
+            raise ScenarioError(f"robot.start_joints.{name}", x, "must be finite")
     for key in ("contact_frames", "locked_joints"):
         names = getattr(r, key) or []
         for i, name in enumerate(names):

@@ -20,6 +20,7 @@ SHAPED = {  # a valid value of each optional list key, for the scenarios where i
                                            for i in range(3)]},
     "controller.trunk.a_m_block": [[0.0, 1.0], [-1.0, -1.4]],
     "robot.tool_offset": [0.1, 0.0, 0.0],
+    "robot.start_trunk": [0.0, 0.0, 0.5, 0.0, 0.0, 0.0],
 }
 
 

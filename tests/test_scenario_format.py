@@ -59,6 +59,8 @@ _TYPE_NAMES = {float: "float", int: "integer", str: "string", bool: "bool"}
 
 def _type_name(hint: Any) -> str:
     """How the reference table names a schema type (``list of floats``, ...)."""
+    if typing.get_origin(hint) is dict:  # a table of values by name
+        return f"table of {_type_name(typing.get_args(hint)[1])}s"
     if typing.get_origin(hint) is list:
         (item,) = typing.get_args(hint)
         inner = _type_name(item)

@@ -100,14 +100,11 @@ class UrdfDrawable:
         return np.vstack(pts + [self.contact_points(q).reshape(-1, 3)])
 
 
-_TUPLES = ("tool_offset", "contact_frames", "locked_joints", "task_axes")
-
-
 @functools.lru_cache(maxsize=8)
 def _from_spec_json(text: str, fraction: float) -> UrdfDrawable:
     fields = json.loads(text)
     object_mass = float(fields.pop("object_mass", 0.0))
-    spec = UrdfRobotSpec(**{k: tuple(v) if k in _TUPLES else v for k, v in fields.items()})
+    spec = UrdfRobotSpec.from_fields(fields)
     robot, _ = build_urdf_robot(spec, object_mass)
     return UrdfDrawable(robot, spec, fraction)
 
