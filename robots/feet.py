@@ -17,6 +17,7 @@ keep the order given.
 from __future__ import annotations
 
 import fnmatch
+import itertools
 
 import numpy as np
 import pinocchio as pin
@@ -95,3 +96,21 @@ def _gait_order(model: pin.Model, frames: tuple[str, ...], q: np.ndarray) -> tup
     front = sorted(by_x[:2], key=lambda k: -local[k][1])  # left first
     rear = sorted(by_x[2:], key=lambda k: -local[k][1])
     return tuple(frames[k] for k in front + rear)
+
+
+FOOT_SEPARATION = 1e-3
+"""Two contact frames closer than this at the start are one foot counted twice [m]."""
+
+
+def check_distinct_feet(robot, q: np.ndarray) -> None:
+    """Refuse two contact frames at one point of ``robot`` (a :class:`~robots.robot.Robot`)
+    at ``q``: a pattern that matched a foot and a frame fixed on it. The QP's contact rows
+    would repeat and its systems turn singular on every tick."""
+    kin = robot.kinematics(q, robot.zero_v)
+    points = [kin.position(f) for f in robot.contact_frames]
+    for i, j in itertools.combinations(range(len(points)), 2):
+        if np.linalg.norm(points[i] - points[j]) < FOOT_SEPARATION:
+            raise ConfigError("robot.contact_frames", list(robot.contact_frames),
+                              f"name one foot twice: {robot.contact_frames[i]!r} and "
+                              f"{robot.contact_frames[j]!r} are the same point (a pattern "
+                              "that matches a frame fixed on the foot? try ['auto'])")

@@ -32,8 +32,9 @@ import numpy as np
 import pinocchio as pin
 
 from robots.errors import ConfigError, close_matches
-from robots.feet import expand_contact_frames
+from robots.feet import check_distinct_feet, expand_contact_frames
 from robots.robot import Robot
+from robots.standing import standing_pose
 from robots.start_pose import start_pose
 from robots.urdf_checks import check_file_size, check_urdf
 
@@ -281,6 +282,7 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
         if model.frames[fid].parentJoint == 0:
             raise ConfigError(f"robot.contact_frames[{i}]", feet[i],
                               "is fixed to the world, not a foot of the robot")
+    check_distinct_feet(robot, q0)
     if robot.contact_frames and not robot.floating_base:
         raise ConfigError("robot.contact_frames", list(feet),
                           "stand a legged robot's trunk on the ground: they need "
@@ -292,6 +294,11 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
                           "frames that stand on the ground (the feet): without contacts "
                           "nothing holds the trunk up and the robot falls")
     if robot.floating_base:
+        if spec.keyframe is None:  # no pose given: the legs by IK, the given joints kept
+            q0 = start_pose(model, standing_pose(robot, q0), None,
+                            tuple((n, v) for n, v in spec.start_joints
+                                  if model.existJointName(n)), spec.root_joint,
+                            ROOT_JOINT_NAME)
         q0 = settle(robot, q0, *_pose_key(spec))
     return robot, q0
 

@@ -118,3 +118,82 @@ def test_a_robot_without_an_srdf_starts_where_the_file_says(tmp_path: Path) -> N
     assert again.returncode == 0, again.stderr
     assert not math.isnan(float(np.load(next((elsewhere / "out" / "again").glob("pd*.npz")))
                                 ["q"][-1][0]))
+
+
+ANYMAL_KINOVA = """
+name = "anymal-kinova"
+controllers = ["l1pd"]
+duration = 0.4
+
+[robot]
+kind = "urdf"
+urdf = "anymal_b_simple_description/robots/anymal-kinova.urdf"
+root_joint = "free_flyer"
+tool_frame = "j2s6s200_end_effector"
+contact_frames = {FEET}
+start_joints = { j2s6s200_joint_2 = 3.4, j2s6s200_joint_3 = 1.3, j2s6s200_joint_4 = -2.07, \
+j2s6s200_joint_5 = 1.4 }
+
+[command]
+delta = [0.0, 0.0, 0.0]
+
+[controller]
+allocator = "qp_wbc"
+"""
+
+
+@pytest.mark.parametrize(("urdf", "trunk_frame", "hips"), [
+    ("go2_description/urdf/go2.urdf", "base", "thigh_joint"),
+    ("go1_description/urdf/go1.urdf", "trunk", "thigh_joint"),
+    ("a1_description/urdf/a1.urdf", "trunk", "thigh_joint"),
+    ("b1_description/urdf/b1.urdf", "trunk", "thigh_joint"),
+    ("anymal_b_simple_description/robots/anymal.urdf", "base", "HFE"),
+    ("hyq_description/robots/hyq_no_sensors.urdf", "trunk", "hfe_joint"),
+    ("solo_description/robots/solo12.urdf", "base_link", "HFE")])
+def test_a_legged_robot_without_a_pose_stands_its_feet_under_its_hips(
+        urdf: str, trunk_frame: str, hips: str) -> None:
+    """No keyframe, no joint positions: the legs by IK, every foot on the ground straight
+    below the joint its leg swings from (1 mm, in the trunk's frame), inside the limits."""
+    from robots.standing import IK_TOLERANCE
+    from robots.urdf import UrdfRobotSpec, build_urdf_robot
+
+    spec = UrdfRobotSpec(name="legged", urdf=urdf, root_joint="free_flyer",
+                         tool_frame=trunk_frame, contact_frames=("auto",))
+    robot, q0 = build_urdf_robot(spec, 0.0)
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, q0)
+    trunk = data.oMi[1]
+    hip_joints = [n for n in model.names if n.endswith(hips)]
+    assert len(hip_joints) == len(robot.contact_frames) == 4
+    for foot in robot.contact_frames:
+        fid = model.getFrameId(foot)
+        chain = [model.names[j] for j in model.supports[model.frames[fid].parentJoint]]
+        hip = next(n for n in chain if n in hip_joints)
+        offset = trunk.actInv(data.oMf[model.getFrameId(foot)]).translation \
+            - trunk.actInv(data.oMi[model.getJointId(hip)]).translation
+        assert np.abs(offset[:2]).max() < IK_TOLERANCE, (foot, offset)
+        assert data.oMf[model.getFrameId(foot)].translation[2] == pytest.approx(0, abs=5e-3)
+    legs = q0[7:]
+    assert (legs >= model.lowerPositionLimit[7:] - 1e-12).all()
+    assert (legs <= model.upperPositionLimit[7:] + 1e-12).all()
+
+
+def test_anymal_kinova_without_an_srdf_stands_and_holds(tmp_path: Path) -> None:
+    """The legs by IK, the arm from the file's angles: the run holds the tool (the
+    installed l1wbc, from another folder)."""
+    (tmp_path / "ak.toml").write_text(ANYMAL_KINOVA.replace("{FEET}", '["auto"]'))
+    result = installed("run", "ak.toml", "--out", "out", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    metrics = (tmp_path / "out" / "metrics.json").read_text()
+    assert '"status": "ok"' in metrics
+
+
+def test_one_foot_named_twice_is_refused(tmp_path: Path) -> None:
+    """``*_FOOT`` also matches ANYmal's ``*_ADAPTER_TO_FOOT`` frames, fixed on the feet:
+    refused before the run, naming the two frames, instead of a singular QP every tick."""
+    (tmp_path / "ak.toml").write_text(ANYMAL_KINOVA.replace("{FEET}", '["*_FOOT"]'))
+    result = installed("check", "ak.toml", cwd=tmp_path)
+    assert result.returncode == 2
+    assert ("robot.contact_frames" in result.stderr and "name one foot twice: "
+            "'LF_ADAPTER_TO_FOOT' and 'LF_FOOT' are the same point" in result.stderr)
+    assert "Traceback" not in result.stderr

@@ -125,11 +125,15 @@ class CompiledTick:
         if self.solver.generation != self._generation:
             self._tick.reset()
             self._generation = self.solver.generation
-        buffer, m, success, status, iterations, solve_time, assembly_time, objective, path = (
-            self._tick.solve(t.mass_matrix, t.nonlinear_effects, t.tool_force, t.tool_jacobian,
-                             t.tool_bias, t.contact_jacobian, t.contact_bias, t.stance,
-                             t.swing_target, t.posture_acceleration, t.force_plan,
-                             t.joint_lower, t.joint_upper, shortcuts))
+        try:
+            buffer, m, success, status, iterations, solve_time, assembly_time, objective, \
+                path = self._tick.solve(
+                    t.mass_matrix, t.nonlinear_effects, t.tool_force, t.tool_jacobian,
+                    t.tool_bias, t.contact_jacobian, t.contact_bias, t.stance,
+                    t.swing_target, t.posture_acceleration, t.force_plan, t.joint_lower,
+                    t.joint_upper, shortcuts)
+        except RuntimeError as exc:  # a singular system: what numpy raises on the Python path
+            raise np.linalg.LinAlgError(str(exc)) from None
         views = self._views.get(m)
         if views is None:
             views = self._views[m] = self._layout(t.tool_force.shape[0], m)
