@@ -299,16 +299,20 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
                             tuple((n, v) for n, v in spec.start_joints
                                   if model.existJointName(n)), spec.root_joint,
                             ROOT_JOINT_NAME)
-        q0 = settle(robot, q0, *_pose_key(spec))
+        q0 = settle(robot, q0, *pose_key(spec))
     return robot, q0
 
 
-def _pose_key(spec: UrdfRobotSpec) -> tuple[str, Any]:
-    """The key (and its value) that chose a legged robot's start pose, for messages."""
+def pose_key(spec: UrdfRobotSpec) -> tuple[str, Any]:
+    """The key (and its value) that chose the start pose, for messages about it."""
     if spec.start_joints:
         return "robot.start_joints", dict(spec.start_joints)
     if spec.start_trunk is not None:
         return "robot.start_trunk", list(spec.start_trunk)
+    if spec.keyframe is None:
+        return "robot.keyframe", ("(absent: a standing pose by inverse kinematics)"
+                                  if spec.root_joint == "free_flyer"
+                                  else "(absent: the neutral configuration)")
     return "robot.keyframe", spec.keyframe
 
 
@@ -382,6 +386,7 @@ def settle(robot: Robot, q: np.ndarray, key: str = "robot.keyframe",
     if lifted.max() > GROUND_TOLERANCE:
         worst = robot.contact_frames[int(lifted.argmax())]
         pose = keyframe if keyframe is not None else "(absent: the neutral configuration)"
+        # (settle is also called by plants with a pose of their own)
         raise ConfigError(key, pose, f"does not stand: contact frame "
                           f"{worst!r} is {1e3 * lifted.max():.1f} mm above the ground when "
                           "the lowest one touches it (choose a standing pose: a group_state "

@@ -23,6 +23,7 @@ from l1.filters import integrator_filter, second_order_filter
 from robots.errors import ConfigError
 from robots.planar_arm import configuration, planar_arm
 from robots.robot import Robot
+from robots.urdf import pose_key
 from scenarios.config import Scenario
 from scenarios.files import read_scenario
 from scenarios.models import (
@@ -31,6 +32,7 @@ from scenarios.models import (
     limit_tuple,
     plant_params,
     plant_robot,
+    robot_spec,
     task_dim,
     urdf_effort_limit,
 )
@@ -268,7 +270,8 @@ def check_robot(s: Scenario) -> Robot:
         walked = s.gait.speed * max(s.command.t_end - s.gait.start_time, 0.0) \
             if s.gait.walking and robot.floating_base else 0.0
         delta = np.asarray(s.command.delta, float)
-        check_reach(robot, q0, delta - _along_x(robot, walked), reported=delta)
+        check_reach(robot, q0, delta - _along_x(robot, walked), reported=delta,
+                    pose=pose_key(robot_spec(s)))
     return robot
 
 

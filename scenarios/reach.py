@@ -47,15 +47,16 @@ def solve_reach(robot: Robot, q0: np.ndarray, target: np.ndarray, iterations: in
 
 
 def check_reach(robot: Robot, q0: np.ndarray, delta: np.ndarray,
-                reported: np.ndarray | None = None) -> None:
+                reported: np.ndarray | None = None,
+                pose: tuple[str, object] = ("robot.keyframe", None)) -> None:
     """Raise ScenarioError (``command.delta``) when start + delta is out of reach.
 
     ``reported``: the value of ``command.delta`` to name in the error when ``delta`` is
-    relative to a moving trunk (default: ``delta``)."""
+    relative to a moving trunk (default: ``delta``). ``pose``: the key and value that
+    chose the start pose (named when the start is singular)."""
     reported = delta if reported is None else reported
     start = robot.task_kinematics(q0, robot.zero_v)
-    _check_singular(robot, start.jacobian, "the start (robot.keyframe)", "robot.keyframe",
-                    robot.name)
+    _check_singular(robot, start.jacobian, f"the start ({pose[0]})", *pose)
     target = start.position + delta
     q_end, residual = solve_reach(robot, q0, target)
     if residual > REACH_TOLERANCE_M:
