@@ -1,4 +1,7 @@
-# The compiled whole-body tick (wbc._tick), built by scikit-build-core at install.
+# The compiled whole-body tick (_l1wbc_tick), built by scikit-build-core at install.
+#
+# A top-level module, not one inside `wbc`: a source tree on sys.path (the tests run from
+# a clone) then never shadows the installed extension.
 #
 # Optional by design: without a C++ compiler (or its headers) the package installs
 # without it and runs the Python path, which says so once (`l1wbc --version`).
@@ -37,12 +40,12 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
-nanobind_add_module(_tick NB_STATIC NOMINSIZE
+nanobind_add_module(_l1wbc_tick NB_STATIC NOMINSIZE
   wbc/wholebody/native/module.cpp
   wbc/wholebody/native/tick.cpp)
-target_include_directories(_tick SYSTEM PRIVATE "${EIGEN_INCLUDE}" "${PROXSUITE_INCLUDE}")
+target_include_directories(_l1wbc_tick SYSTEM PRIVATE "${EIGEN_INCLUDE}" "${PROXSUITE_INCLUDE}")
 # Eigen's and ProxQP's arithmetic in the order the Python reference is compared against:
 # no -ffast-math, no FMA contraction (bit-for-bit repeatable runs on every machine).
-target_compile_options(_tick PRIVATE -ffp-contract=off)
-target_compile_definitions(_tick PRIVATE EIGEN_MPL2_ONLY)
-install(TARGETS _tick LIBRARY DESTINATION wbc)
+target_compile_options(_l1wbc_tick PRIVATE -ffp-contract=off)
+target_compile_definitions(_l1wbc_tick PRIVATE EIGEN_MPL2_ONLY)
+install(TARGETS _l1wbc_tick LIBRARY DESTINATION .)

@@ -20,7 +20,7 @@ phase is then the shortcut's check: standing, every tick). It is what the tick s
 compiled code it cannot skip today, not a bound on a compiled tick (docs/performance.md).
 The ticks per solve path are printed under each table. BLAS runs on one thread, as in a run.
 
-``--path`` times the seam's compiled implementation (``wbc._tick``), the numpy reference,
+``--path`` times the seam's compiled implementation (``_l1wbc_tick``), the numpy reference,
 or both (the default where the extension is built), repeats interleaved in one process.
 
 ``--json FILE`` writes ``{"standing": {"median_us", "p99_us"}, "walking": {...},

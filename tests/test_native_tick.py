@@ -1,4 +1,4 @@
-"""The compiled tick (``wbc._tick``) gives the numbers of the Python reference.
+"""The compiled tick (``_l1wbc_tick``) gives the numbers of the Python reference.
 
 Tick by tick on replays of the built-in B1 + Z1 and Z1 rail scenarios (every path:
 reference, equality, ProxQP), and over whole runs, the two paths agree to 1e-9; the
@@ -139,5 +139,5 @@ def test_version_names_the_path(tmp_path) -> None:
                              env={**os.environ, **env})
         return out.stdout
 
-    assert "whole-body tick: compiled (wbc._tick: ProxSuite" in version()
+    assert "whole-body tick: compiled (_l1wbc_tick: ProxSuite" in version()
     assert "whole-body tick: python (L1WBC_TICK=python)" in version(L1WBC_TICK="python")

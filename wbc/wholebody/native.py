@@ -1,7 +1,7 @@
 """The compiled tick behind the seam, and which path a run takes.
 
 :mod:`wbc.wholebody.tick` is the reference: numpy functions from one tick's arrays
-(:class:`~wbc.wholebody.arrays.TickArrays`) to its solution. The extension ``wbc._tick``
+(:class:`~wbc.wholebody.arrays.TickArrays`) to its solution. The extension ``_l1wbc_tick``
 (C++: Eigen and ProxSuite's header-only C++ API, bound with nanobind; sources in
 ``wbc/wholebody/native/``) computes the same three steps in one call: the tool's
 acceleration, the consistent reference, then x_ref when the arrays prove it optimal, else
@@ -44,13 +44,13 @@ def _load() -> tuple[ModuleType | None, str]:
     if choice not in ("", "compiled"):
         return None, f"{PATH_VARIABLE}={choice!r} is neither 'python' nor 'compiled'"
     try:
-        from wbc import _tick
+        import _l1wbc_tick as _tick
     except ImportError as exc:
-        return None, f"the extension wbc._tick is not built ({exc})"
+        return None, f"the extension _l1wbc_tick is not built ({exc})"
     import proxsuite
 
     if proxsuite.__version__ != _tick.PROXSUITE_VERSION:
-        return None, (f"wbc._tick was built against ProxSuite {_tick.PROXSUITE_VERSION}, "
+        return None, (f"_l1wbc_tick was built against ProxSuite {_tick.PROXSUITE_VERSION}, "
                       f"ProxSuite {proxsuite.__version__} is installed")
     return _tick, ""
 
@@ -65,7 +65,7 @@ def active_path() -> str:
     module, why = _load()
     if module is None:
         return f"python ({why})"
-    return (f"compiled (wbc._tick: ProxSuite {module.PROXSUITE_VERSION}, "
+    return (f"compiled (_l1wbc_tick: ProxSuite {module.PROXSUITE_VERSION}, "
             f"Eigen {module.EIGEN_VERSION})")
 
 

@@ -1,4 +1,4 @@
-// Python bindings of the compiled seam (nanobind): wbc._tick.Tick.
+// Python bindings of the compiled seam (nanobind): _l1wbc_tick.Tick.
 //
 // One call per tick: the tick's arrays in (numpy, read in place), a tuple of fresh numpy
 // arrays and scalars out (wbc/wholebody/native.py turns it into a TickSolution). The QP
@@ -150,7 +150,7 @@ class PyTick {
 
 }  // namespace
 
-NB_MODULE(_tick, m) {
+NB_MODULE(_l1wbc_tick, m) {
   m.doc() = "The whole-body tick's seam compiled (see wbc/wholebody/native.py).";
   m.attr("PROXSUITE_VERSION") = PROXSUITE_VERSION;
   m.attr("EIGEN_VERSION") = std::to_string(EIGEN_WORLD_VERSION) + "." +
