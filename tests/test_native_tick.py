@@ -83,6 +83,7 @@ def test_each_tick_equals_the_python_reference(name: str, ticks: int) -> None:
 def test_a_compiled_run_equals_a_python_run(monkeypatch, name: str, duration: float) -> None:
     """Whole closed-loop runs: the same efforts tick by tick (1e-9 N m), the compiled path
     taken on every tick of one and on none of the other."""
+    assert native.extension() is not None, native.active_path()  # (not two Python runs)
     s = load_scenario(name, [f"duration={duration}"])
     compiled = simulate(s, "l1pd")
     monkeypatch.setattr(WholeBodyAllocator, "compiled", False)
