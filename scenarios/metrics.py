@@ -19,6 +19,8 @@ All errors are end-effector position errors P_e - r in the world frame:
 * QP runs add ``qp_failures``, ``qp_solve_us`` (median, p99), ``qp_iterations`` and
   ``qp_paths`` (ticks per solve path: ``reference`` and ``equality``, the exact shortcuts
   of :mod:`wbc.qp.shortcuts`, ``qp``, the backend, ``none`` when no QP was built);
+* runs with ``qp_wbc``'s force MPC add ``mpc_plans`` (plans that arrived) and
+  ``mpc_failures`` (of them, those the MPC failed to solve), with one warning when any;
 * every run adds ``axes`` (task axis names), ``ss_error_norm_mm`` (mean Euclidean error
   over the steady window) and ``peak_effort_ratio`` (the largest max |effort| / limit over
   the actuators; 0 when no actuator has a limit);
@@ -87,6 +89,10 @@ def compute_metrics(log: RunLog) -> dict:
         out.update(qp)
         if failure_note:
             warnings.append(failure_note)
+        mpc, mpc_note = _mpc_metrics(log.qp_info, t)
+        out.update(mpc)
+        if mpc_note:
+            warnings.append(mpc_note)
     out["axes"] = log.axes
     out["ss_error_norm_mm"] = (1e3 * float(np.mean(norm[steady])) if steady.any()
                                else float("nan"))
@@ -142,6 +148,23 @@ def _settle_time(t: np.ndarray, norm: np.ndarray, t_end: float, duration: float
         return None, (f"no settle time: the error entered the {1e3 * SETTLE_BAND_M:g} mm band "
                       f"at t = {entered:.2f} s, less than {SETTLE_HOLD_S:g} s before the end")
     return entered - t_end, ""
+
+
+def _mpc_metrics(info: list[dict], t: np.ndarray) -> tuple[dict, str]:
+    """``qp_wbc``'s force MPC plans of a run (``mpc_plans``, ``mpc_failures``), and a
+    warning when some failed (else ""); nothing without a force MPC."""
+    arrived = [(k, i["mpc_plan"]) for k, i in enumerate(info) if "mpc_plan" in i]
+    if not arrived:
+        return {}, ""
+    failed = [(k, status) for k, status in arrived if status != "ok"]
+    note = ""
+    if failed:
+        k, status = failed[0]
+        first = float(t[k]) if k < len(t) else float("nan")
+        note = (f"the force MPC failed on {len(failed)} of {len(arrived)} plans (first "
+                f"arriving at t = {first:.3f} s: {status}); the plan before it, or the "
+                "least-norm force split when it had run out, served")
+    return {"mpc_plans": len(arrived), "mpc_failures": len(failed)}, note
 
 
 def _qp_metrics(info: list[dict], t: np.ndarray) -> tuple[dict, str]:

@@ -39,6 +39,7 @@ import numpy as np
 import pinocchio as pin
 
 from robots.errors import ConfigError
+from wbc.failures import LATER_FAILURES, failure_level
 from wbc.legged.mpc import MPCPlan, MPCSettings
 from wbc.legged.mpc_worker import PlanArguments, PlanSolver, make_plan_solver
 from wbc.legged.stepping import Stepper
@@ -97,6 +98,9 @@ class ForcePlanner:
         """Solve time of the plan that arrived at the latest tick [s] (0 on the others)."""
         self.last_wait_time_s = 0.0
         """How long the latest tick waited for its plan [s] (0 when none was due)."""
+        self.last_arrival: str | None = None
+        """The status of the plan that arrived at the latest tick (``"ok"`` or the
+        backend's failure), None when none did."""
 
     @property
     def plan(self) -> MPCPlan | None:
@@ -118,6 +122,7 @@ class ForcePlanner:
         built from this tick's state and submitted, and the plan is used from the tick L
         later (``gait.mpc.latency``) on, indexed from the time it was computed for."""
         self.last_solve_time_s = self.last_wait_time_s = 0.0
+        self.last_arrival = None
         stance = tuple(bool(s) for s in stance_now)
         if self._pending is not None and t >= self._pending[0] + self.latency_s - 1e-9:
             self._arrive()
@@ -157,14 +162,16 @@ class ForcePlanner:
         self._pending = None
         self.solves += 1
         self.last_solve_time_s = plan.solve_time_s
+        self.last_arrival = "ok" if plan.success else plan.status
         if plan.success:
             self._plan, self._plan_time, self._plan_stance = plan, computed_at, stance
             self._retry_time = -np.inf
         else:
             self.failures += 1
             self._retry_time = computed_at + self.settings.step
-            logger.warning("qp_wbc force MPC failed at t = %.3f s (%s); next attempt at "
-                           "%.3f s", computed_at, plan.status, self._retry_time)
+            logger.log(failure_level(self.failures), "qp_wbc force MPC failed at t = %.3f s "
+                       "(%s); next attempt at %.3f s%s", computed_at, plan.status,
+                       self._retry_time, LATER_FAILURES)
 
     def _problem(self, kin: Kinematics, t: float, trunk_reference: TrunkReference,
                  wrench: np.ndarray | None) -> PlanArguments:

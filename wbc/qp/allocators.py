@@ -38,21 +38,13 @@ import numpy as np
 from robots.kinematics import Kinematics, TaskKinematics
 from robots.robot import Robot
 from wbc.allocation import AllocationResult, force_from_efforts
+from wbc.failures import LATER_FAILURES, failure_level
 from wbc.qp.formulation import QPFormulation
 from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.shortcuts import path_of, solve_with_shortcuts
 from wbc.qp.solvers import DEFAULT_SOLVER, QPSolver, SolveResult, make_solver
 
 logger = logging.getLogger(__name__)
-
-LATER_FAILURES = " (later failures of this run are logged at DEBUG level and counted)"
-
-
-def failure_level(count: int) -> int:
-    """The log level of a run's ``count``-th failure: WARNING for the first, DEBUG after
-    (a run's warnings give the count, the first time and the status, once)."""
-    return logging.WARNING if count <= 1 else logging.DEBUG
-
 
 class QPAllocator:
     """Base class: a QP on a decision vector, solved once per :meth:`allocate`.

@@ -65,11 +65,12 @@ import pinocchio as pin
 from robots.kinematics import TaskKinematics
 from robots.robot import Robot
 from wbc.allocation import AllocationResult
+from wbc.failures import LATER_FAILURES, failure_level
 from wbc.legged.plan import ForceCone, LeggedController, LeggedPlan
 from wbc.legged.stepping import GaitPlan
 from wbc.legged.trunk import TrunkSway
 from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
-from wbc.qp.allocators import LATER_FAILURES, QPAllocator, failure_level
+from wbc.qp.allocators import QPAllocator
 from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
 from wbc.wholebody.arrays import Reference, TickArrays, TickStructure, ToolMapping
@@ -397,6 +398,16 @@ class WholeBodyAllocator(QPAllocator):
         if a is None or not np.isfinite(a).all() or tool is None:
             return np.zeros(kin.jacobian.shape[0])
         return tool.force(kin.jacobian, a)
+
+    def _result(self, kin: TaskKinematics, tau: np.ndarray, result: SolveResult | None,
+                fallback: bool, status: str | None = None) -> AllocationResult:
+        """The tick's result, with ``info["mpc_plan"]`` (``"ok"`` or the failure) on the
+        ticks a force MPC plan arrived at."""
+        out = super()._result(kin, tau, result, fallback, status)
+        planner = self.force_planner
+        if planner is not None and planner.last_arrival is not None:
+            out.info["mpc_plan"] = planner.last_arrival
+        return out
 
     def _fallback(self, ctx: TickContext, reason: str,
                   result: SolveResult | None) -> AllocationResult:
