@@ -10,6 +10,11 @@
   SRDF's ``default`` pose; the tool point is ``panda_hand_tcp``. A redundant arm: 7 joints
   for the 3-D tool position, its null space held by every allocator
   (:mod:`wbc.null_space`, or ``qp_wbc``'s posture task).
+* ``anymal-kinova``: ANYbotics' ANYmal B with a Kinova Gen2 6-joint arm (example-robot-data's
+  ``anymal-kinova``), free-flyer trunk, the feet found by name (``LF_FOOT``, ``RF_FOOT``,
+  ``LH_FOOT``, ``RH_FOOT``, ordered FL, FR, RL, RR), the SRDF's ``standing_with_arm_up``
+  settled onto flat ground; the tool point is the arm's ``j2s6s200_end_effector``. A second
+  legged manipulator, of another maker, joint layout and mass (about 36 kg).
 """
 
 from __future__ import annotations
@@ -33,5 +38,10 @@ PRESETS: dict[str, UrdfRobotSpec] = {
         srdf="panda_description/srdf/panda.srdf", keyframe="default", root_joint="fixed",
         tool_frame="panda_hand_tcp",
         locked_joints=("panda_finger_joint1", "panda_finger_joint2")),
+    "anymal-kinova": UrdfRobotSpec(
+        name="anymal-kinova", urdf="anymal_b_simple_description/robots/anymal-kinova.urdf",
+        srdf="anymal_b_simple_description/srdf/anymal-kinova.srdf",
+        keyframe="standing_with_arm_up", root_joint="free_flyer",
+        tool_frame="j2s6s200_end_effector", contact_frames=("auto",)),
 }
 """Built-in robot descriptions by name."""
