@@ -142,3 +142,17 @@ def test_version_names_the_path(tmp_path) -> None:
 
     assert "whole-body tick: compiled (_l1wbc_tick: ProxSuite" in version()
     assert "whole-body tick: python (L1WBC_TICK=python)" in version(L1WBC_TICK="python")
+
+
+def test_the_api_pages_example_names_the_path(tmp_path) -> None:
+    """docs/python-api.md's "Which whole-body tick runs" block, as printed, from another
+    directory: it prints the compiled path."""
+    import re
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "python-api.md").read_text()
+    section = text[text.index("## Which whole-body tick runs"):]
+    code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    (tmp_path / "example.py").write_text(code)
+    out = subprocess.run([sys.executable, "example.py"], capture_output=True, text=True,
+                         cwd=tmp_path, check=True, timeout=120)
+    assert out.stdout.startswith("compiled (_l1wbc_tick: ProxSuite "), out.stdout
