@@ -26,13 +26,18 @@ def test_the_preset_stands_on_its_four_feet_in_order() -> None:
 
 def test_l1pd_holds_the_tool_where_pd_sags() -> None:
     """Before the ramp (t in [0.6, 1.0] s, the tool held): PD sags by its steady offset
-    (22.9 mm over the full run), L1 + PD stays within 3 mm (1.41 mm steady)."""
-    s = load_scenario("anymal-kinova-reach", ["duration=1.0"])
-    errors = {}
-    for controller in ("pd", "l1pd"):
+    (22.9 mm over the full run), L1 + PD stays within 3 mm (1.41 mm steady), and with the
+    scenario's T_s = 2 ms its x error no longer oscillates (at 10 ms: a 7 Hz ripple of
+    about 0.4 mm peak to peak in that window, 0.02 mm at 2 ms)."""
+    errors, ripple = {}, {}
+    for controller, period in (("pd", 0.002), ("l1pd", 0.002), ("l1pd", 0.01)):
+        s = load_scenario("anymal-kinova-reach", ["duration=1.0",
+                                                  f"controller.l1.adaptation_period={period}"])
         log = simulate(s, controller)
         assert log.status == "ok"
         held = log.t >= 0.6
-        errors[controller] = float(np.max(np.linalg.norm(
-            log.X[held][:, 0::2] - log.r[held], axis=1)))
-    assert errors["pd"] > 10e-3 and errors["l1pd"] < 3e-3, errors
+        error = log.X[held][:, 0::2] - log.r[held]
+        errors[controller, period] = float(np.max(np.linalg.norm(error, axis=1)))
+        ripple[controller, period] = float(np.ptp(error[:, 0]))
+    assert errors["pd", 0.002] > 10e-3 and errors["l1pd", 0.002] < 3e-3, errors
+    assert ripple["l1pd", 0.002] < 0.05e-3 < 0.3e-3 < ripple["l1pd", 0.01], ripple
