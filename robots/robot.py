@@ -60,7 +60,6 @@ class Robot:
         self._frame_ids: dict[str, int] = {}
         self.data = self.model.createData()
         self.dynamics_data = self.model.createData()
-        self._strict_lower = np.tril_indices(self.model.nv, -1)
         self.kinematics_pass = 0
         """Counts kinematics passes on ``data`` (a :class:`Kinematics` of an older pass is
         stale and refuses lookups)."""
@@ -180,10 +179,9 @@ class Robot:
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia M(q) (symmetric, nv x nv)."""
-        m = pin.crba(self.model, self.dynamics_data, q).copy()  # CRBA fills the upper half
-        lower = self._strict_lower
-        m[lower] = m.T[lower]
-        return m
+        # CRBA fills the upper half; Pinocchio's Python binding copies it into the lower
+        # half before returning (tests/test_kinematics.py checks M == M^T exactly)
+        return pin.crba(self.model, self.dynamics_data, q).copy()
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """h(q, v) = C(q, v) v + g(q) so that M a + h = S^T tau (+ contact forces)."""

@@ -87,9 +87,16 @@ class RampCommand:
     t_end: float
 
     def __call__(self, t: float) -> Reference:
-        """Commanded position and velocity at time ``t``."""
-        position, velocity = self.trajectory(np.array([float(t)]))
-        return Reference(position[0], velocity[0])
+        """Commanded position and velocity at time ``t`` (:meth:`trajectory` at one time,
+        in scalars: this runs every control tick)."""
+        t = float(t)
+        span = self.t_end - self.t_start
+        if t < self.t_start:
+            return Reference(self.start.copy(), np.zeros_like(self.delta))
+        if span > 0.0 and t < self.t_end:
+            return Reference(self.start + ((t - self.t_start) / span) * self.delta,
+                             self.delta / span)
+        return Reference(self.start + self.delta, np.zeros_like(self.delta))
 
     def trajectory(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Commanded positions and velocities at ``times`` [s], shapes (len(times), k)."""

@@ -87,3 +87,22 @@ def test_robots_provide_what_a_kinematics_pass_reads() -> None:
         q = pin.neutral(robot.model)
         task = Kinematics(robot, q, np.zeros(robot.model.nv)).task
         assert task.jacobian.shape == (robot.task_dim, robot.model.nv)
+
+
+
+def test_mass_matrix_is_exactly_symmetric_on_a_floating_base_robot():
+    # Robot.mass_matrix relies on Pinocchio's binding copying CRBA's upper half into the
+    # lower half: M == M^T bit for bit, also when its data held another state's M before
+    from robots.library import PRESETS
+    from robots.urdf import build_urdf_robot
+
+    robot, _ = build_urdf_robot(PRESETS["b1z1"], 1.5)
+    lower, upper = -np.ones(robot.model.nq), np.ones(robot.model.nq)
+    previous = None
+    for _ in range(5):
+        q = pin.randomConfiguration(robot.model, lower, upper)
+        m = robot.mass_matrix(q)
+        assert np.array_equal(m, m.T)
+        assert np.array_equal(m, pin.crba(robot.model, robot.model.createData(), q))
+        assert previous is None or not np.array_equal(m, previous)
+        previous = m

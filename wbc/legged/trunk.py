@@ -82,6 +82,7 @@ class TrunkTracker:
                  drift: Drift | None = None, loop: TrunkL1 | None = None) -> None:
         self.start, self.sway, self.kp, self.kd = start, sway, float(kp), float(kd)
         self.start_rpy = pin.rpy.matrixToRpy(start.rotation)
+        self._start_rotation, self._start_translation = start.rotation, start.translation
         self.drift = drift or _no_drift
         self.loop = loop
 
@@ -105,44 +106,66 @@ class TrunkTracker:
     def acceleration(self, pose: pin.SE3, v: np.ndarray, t: float) -> np.ndarray:
         """The trunk rows (6,) of the posture reference at the measured ``pose`` and free-flyer
         velocity ``v[:6]``: spatial accelerations in the base frame [m/s^2, rad/s^2]. With a
-        loop, height, roll and pitch come from it (its wrench is updated)."""
-        height, angles, rates, accels, p_ref, v_ref = self.path(t)
-        start, still = self.start, self.sway.still
-        rot_ref = (start.rotation if still
-                   else start.rotation @ pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0))
-        rot = pose.rotation
+        loop, height, roll and pitch come from it (its wrench is updated).
+
+        Runs every tick: the still reference (a stand) skips the sway's zero terms, and
+        the pose's rotation and translation are read once (each read copies)."""
+        rot, translation = pose.rotation, pose.translation
+        rot_t = rot.T
         v_lin, omega = v[:3], v[3:6]
-        acc_world = (self.kp * (p_ref - pose.translation) + self.kd * (v_ref - rot @ v_lin)
-                     + np.array([0.0, 0.0, height[2]]))
-        omega_ref = _ZERO3 if still else start.rotation @ np.array([rates[0], rates[1], 0.0])
-        alpha_ref = _ZERO3 if still else start.rotation @ np.array([accels[0], accels[1], 0.0])
+        drift, drift_rate = self.drift(t)
+        start = self.start
         w, u = omega, v_lin  # classical -> spatial: subtract omega x v (no np.cross: slow)
         coriolis = np.array([w[1] * u[2] - w[2] * u[1], w[2] * u[0] - w[0] * u[2],
                              w[0] * u[1] - w[1] * u[0]])
+        if self.sway.still:
+            height = angles = rates = None
+            p_ref = self._start_translation + np.array([drift, 0.0, 0.0])
+            acc_world = (self.kp * (p_ref - translation)
+                         + self.kd * (np.array([drift_rate, 0.0, 0.0]) - rot @ v_lin))
+            rot_ref, feed = self._start_rotation, None
+            angular = self.kp * pin.log3(rot_t @ rot_ref) - self.kd * omega
+        else:
+            height, angles, rates, accels = self.sway.at(t)
+            p_ref = start.translation + np.array([drift, 0.0, height[0]])
+            v_ref = np.array([drift_rate, 0.0, height[1]])
+            rot_ref = start.rotation @ pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0)
+            acc_world = (self.kp * (p_ref - translation) + self.kd * (v_ref - rot @ v_lin)
+                         + np.array([0.0, 0.0, height[2]]))
+            omega_ref = start.rotation @ np.array([rates[0], rates[1], 0.0])
+            feed = rot_t @ (start.rotation @ np.array([accels[0], accels[1], 0.0]))
+            angular = (self.kp * pin.log3(rot_t @ rot_ref) + self.kd * (rot_t @ omega_ref - omega)
+                       + feed)
         if self.loop is not None:  # height, roll and pitch from the L1 loop
-            reference = Reference(
-                np.array([start.translation[2] + height[0], self.start_rpy[0] + angles[0],
-                          self.start_rpy[1] + angles[1]]),
-                np.array([height[1], rates[0], rates[1]]))
-            loop = self.loop.acceleration(trunk_state(pose, v), reference)
-            acc_world[2] = loop[0] + height[2]
+            rpy = self.start_rpy
+            if height is None:
+                reference = Reference(np.array([self._start_translation[2], rpy[0], rpy[1]]),
+                                      _ZERO3)
+            else:
+                reference = Reference(
+                    np.array([start.translation[2] + height[0], rpy[0] + angles[0],
+                              rpy[1] + angles[1]]),
+                    np.array([height[1], rates[0], rates[1]]))
+            loop = self.loop.acceleration(trunk_state(pose, v, rot, translation), reference)
+            acc_world[2] = loop[0] if height is None else loop[0] + height[2]
+            angular[:2] = loop[1:] if feed is None else loop[1:] + feed[:2]
         a = np.empty(6)
-        a[:3] = rot.T @ acc_world - coriolis
-        a[3:6] = (self.kp * pin.log3(rot.T @ rot_ref) + self.kd * (rot.T @ omega_ref - omega)
-                  + rot.T @ alpha_ref)
-        if self.loop is not None:
-            a[3:5] = loop[1:] + (rot.T @ alpha_ref)[:2]
+        a[:3] = rot_t @ acc_world - coriolis
+        a[3:6] = angular
         return a
 
 
-def trunk_state(pose: pin.SE3, v: np.ndarray) -> np.ndarray:
+def trunk_state(pose: pin.SE3, v: np.ndarray, rotation: np.ndarray | None = None,
+                translation: np.ndarray | None = None) -> np.ndarray:
     """[z, zdot, roll, roll rate, pitch, pitch rate] of a free-flyer trunk: world height and
     vertical speed [m, m/s], roll and pitch [rad] and the world angular velocity about x and
-    y [rad/s] (the roll and pitch rates for small tilts)."""
-    rot = pose.rotation
+    y [rad/s] (the roll and pitch rates for small tilts). ``rotation`` and ``translation``:
+    the pose's, where the caller holds them already."""
+    rot = pose.rotation if rotation is None else rotation
+    z = (pose.translation if translation is None else translation)[2]
     velocity, omega = rot @ v[:3], rot @ v[3:6]
     rpy = pin.rpy.matrixToRpy(rot)
-    return np.array([pose.translation[2], velocity[2], rpy[0], omega[0], rpy[1], omega[1]])
+    return np.array([z, velocity[2], rpy[0], omega[0], rpy[1], omega[1]])
 
 
 def trunk_acceleration(rot: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
