@@ -6,7 +6,10 @@
 # Optional by design: without a C++ compiler (or its headers) the package installs
 # without it and runs the Python path, which says so once (`l1wbc --version`).
 # Headers come from the build requirements' wheels: Eigen from cmeel-eigen, ProxSuite's
-# header-only C++ from the proxsuite wheel (both under cmeel's prefix), nanobind's own.
+# header-only C++ from the proxsuite wheel, Pinocchio's (header-only use: nothing of the pin
+# wheel is linked) and Boost's from libpinocchio and cmeel-boost (all under cmeel's
+# prefix), nanobind's own. Without Pinocchio's headers the seam is built alone and the
+# compiled Pinocchio pass (robots/native/) is left out.
 cmake_minimum_required(VERSION 3.18)
 project(l1wbc LANGUAGES NONE)
 
@@ -27,6 +30,8 @@ execute_process(
   OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
 find_path(EIGEN_INCLUDE Eigen/Dense HINTS "${CMEEL_PREFIX}/include/eigen3")
 find_path(PROXSUITE_INCLUDE proxsuite/proxqp/dense/dense.hpp HINTS "${CMEEL_PREFIX}/include")
+find_path(PINOCCHIO_INCLUDE pinocchio/multibody.hpp HINTS "${CMEEL_PREFIX}/include")
+find_path(BOOST_INCLUDE boost/variant.hpp HINTS "${CMEEL_PREFIX}/include")
 find_package(nanobind CONFIG QUIET)
 if(NOT EIGEN_INCLUDE OR NOT PROXSUITE_INCLUDE OR NOT nanobind_FOUND)
   message(WARNING "l1wbc: Eigen (${EIGEN_INCLUDE}), ProxSuite (${PROXSUITE_INCLUDE}) or "
@@ -48,4 +53,16 @@ target_include_directories(_l1wbc_tick SYSTEM PRIVATE "${EIGEN_INCLUDE}" "${PROX
 # no -ffast-math, no FMA contraction (bit-for-bit repeatable runs on every machine).
 target_compile_options(_l1wbc_tick PRIVATE -ffp-contract=off)
 target_compile_definitions(_l1wbc_tick PRIVATE EIGEN_MPL2_ONLY)
+if(PINOCCHIO_INCLUDE AND BOOST_INCLUDE)
+  # One translation unit holds all of Pinocchio (its templates are instantiated there
+  # only); Boost.MPL's limits as Pinocchio's own CMake config sets them.
+  target_sources(_l1wbc_tick PRIVATE robots/native/dynamics_pass.cpp)
+  target_include_directories(_l1wbc_tick SYSTEM PRIVATE "${PINOCCHIO_INCLUDE}" "${BOOST_INCLUDE}")
+  set_source_files_properties(robots/native/dynamics_pass.cpp PROPERTIES COMPILE_DEFINITIONS
+    "BOOST_MPL_LIMIT_LIST_SIZE=30;BOOST_MPL_LIMIT_VECTOR_SIZE=30;BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS;BOOST_FUSION_INVOKE_MAX_ARITY=12")
+  target_compile_definitions(_l1wbc_tick PRIVATE L1WBC_WITH_PINOCCHIO)
+else()
+  message(WARNING "l1wbc: Pinocchio's or Boost's headers not found (${PINOCCHIO_INCLUDE}, "
+                  "${BOOST_INCLUDE}); building the seam without the compiled Pinocchio pass")
+endif()
 install(TARGETS _l1wbc_tick LIBRARY DESTINATION .)

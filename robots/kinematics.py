@@ -250,6 +250,11 @@ class Kinematics:
             self._mass = self.robot.mass_matrix(self.q)
         return self._mass
 
+    def use_dynamics(self, mass_matrix: np.ndarray, nonlinear_effects: np.ndarray) -> None:
+        """Take M(q) and h(q, v) computed elsewhere at this object's (q, v) (the compiled
+        pass, :mod:`robots.compiled_pass`) instead of computing them here."""
+        self._mass, self._nle = mass_matrix, nonlinear_effects
+
     def nonlinear_effects(self) -> np.ndarray:
         """h(q, v) = C(q, v) v + g(q), so that M a + h = S^T tau + J_c^T f."""
         if self._nle is None:

@@ -139,12 +139,15 @@ class TickArrays:
     @classmethod
     def of_formulation(cls, form, ctx, structure: TickStructure, swing_tasks,
                        force_plan: np.ndarray | None,
-                       posture_acceleration: np.ndarray) -> TickArrays:
+                       posture_acceleration: np.ndarray,
+                       contact_jacobian: np.ndarray | None = None,
+                       contact_bias: np.ndarray | None = None) -> TickArrays:
         """This tick's arrays from ``qp_wbc``'s formulation ``form`` at ``ctx`` (its
         ``mass_matrix``, ``nonlinear_effects``, ``force`` and kinematics): every contact's
-        stance flag, Jacobian and Jdot v; the targets of the swing tasks whose feet are in
-        the air; the planned forces (zeros for contacts of the user's after the feet); the
-        joint-limit bounds."""
+        stance flag, Jacobian and Jdot v (``contact_jacobian`` and ``contact_bias`` when the
+        caller has them stacked already: the compiled pass); the targets of the swing tasks
+        whose feet are in the air; the planned forces (zeros for contacts of the user's
+        after the feet); the joint-limit bounds."""
         kin, task, contacts = ctx.kin, ctx.task, form.contacts
         swing_target = np.full((len(contacts), 3), np.nan)
         for swing in swing_tasks:
@@ -155,12 +158,14 @@ class TickArrays:
                                          np.zeros(structure.nf - force_plan.shape[0])])
         limits = form.joint_limits
         lower, upper = limits.bounds(ctx) if limits.active else (_EMPTY, _EMPTY)
+        if contact_jacobian is None or contact_bias is None:
+            contact_jacobian = (np.vstack([c.jacobian(kin) for c in contacts]) if contacts
+                                else np.zeros((0, structure.nv)))
+            contact_bias = np.concatenate([c.bias(kin) for c in contacts]) if contacts \
+                else _EMPTY
         return cls(
             ctx.mass_matrix, ctx.nonlinear_effects, ctx.force, task.jacobian,
-            task.bias_acceleration,
-            (np.vstack([c.jacobian(kin) for c in contacts]) if contacts
-             else np.zeros((0, structure.nv))),
-            np.concatenate([c.bias(kin) for c in contacts]) if contacts else _EMPTY,
+            task.bias_acceleration, contact_jacobian, contact_bias,
             np.array([c.active for c in contacts], dtype=bool), swing_target,
             posture_acceleration, force_plan, lower, upper)
 

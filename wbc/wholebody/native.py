@@ -11,62 +11,21 @@ ProxQP with the settings of the Python backend. :class:`CompiledTick` is the twi
 same :class:`~wbc.wholebody.arrays.TickSolution`, tested equal tick by tick and over whole
 runs (``tests/test_native_tick.py``).
 
-The compiled path is active when the extension was built at install (a C++ compiler was
-there), its ProxSuite headers are the installed ProxSuite's version (the two paths then
-run the same solver code), and ``L1WBC_TICK`` is not ``python``. :func:`active_path`
-names the path and, for the Python one, why; ``l1wbc --version`` prints it.
+Which path is active, and why, is :mod:`robots.extension`'s (re-exported here):
+:func:`active_path`, :func:`extension`, ``L1WBC_TICK``.
 """
 
 from __future__ import annotations
 
-import functools
-import os
-from types import ModuleType
-
 import numpy as np
 
+from robots.extension import PATH_VARIABLE, active_path, extension
 from wbc.qp.problem import DenseQP
 from wbc.qp.shortcuts import PATHS
 from wbc.qp.solvers import ProxsuiteSolver, SolveResult
 from wbc.wholebody.arrays import Reference, TickArrays, TickSolution, TickStructure, ToolMapping
 
-PATH_VARIABLE = "L1WBC_TICK"
-"""Environment variable: ``python`` runs the reference path even where the extension is
-built (``compiled``, or unset, takes the extension when it can)."""
-
-
-@functools.cache
-def _load() -> tuple[ModuleType | None, str]:
-    """(the extension, "") or (None, why the Python path runs)."""
-    choice = os.environ.get(PATH_VARIABLE, "").strip().lower()
-    if choice == "python":
-        return None, f"{PATH_VARIABLE}=python"
-    if choice not in ("", "compiled"):
-        return None, f"{PATH_VARIABLE}={choice!r} is neither 'python' nor 'compiled'"
-    try:
-        import _l1wbc_tick as _tick
-    except ImportError as exc:
-        return None, f"the extension _l1wbc_tick is not built ({exc})"
-    import proxsuite
-
-    if proxsuite.__version__ != _tick.PROXSUITE_VERSION:
-        return None, (f"_l1wbc_tick was built against ProxSuite {_tick.PROXSUITE_VERSION}, "
-                      f"ProxSuite {proxsuite.__version__} is installed")
-    return _tick, ""
-
-
-def extension() -> ModuleType | None:
-    """The compiled module when the compiled path is active, else None."""
-    return _load()[0]
-
-
-def active_path() -> str:
-    """``compiled (...)`` or ``python (why)``: the path ``qp_wbc``'s built-in tick takes."""
-    module, why = _load()
-    if module is None:
-        return f"python ({why})"
-    return (f"compiled (_l1wbc_tick: ProxSuite {module.PROXSUITE_VERSION}, "
-            f"Eigen {module.EIGEN_VERSION})")
+__all__ = ["PATH_VARIABLE", "CompiledTick", "active_path", "extension", "supports"]
 
 
 def supports(solver: object) -> bool:

@@ -1,4 +1,5 @@
-// Python bindings of the compiled seam (nanobind): _l1wbc_tick.Tick.
+// Python bindings of the compiled seam (nanobind): _l1wbc_tick.Tick, and the compiled
+// Pinocchio pass _l1wbc_tick.DynamicsPass (robots/native/, wrapped by robots/compiled_pass.py).
 //
 // One call per tick: the tick's arrays in (numpy, read in place), a tuple of fresh numpy
 // arrays and scalars out (wbc/wholebody/native.py turns it into a TickSolution). The QP
@@ -13,6 +14,9 @@
 #include <proxsuite/config.hpp>
 
 #include "tick.hpp"
+#ifdef L1WBC_WITH_PINOCCHIO
+#include "../../../robots/native/dynamics_pass.hpp"
+#endif
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -148,6 +152,50 @@ class PyTick {
   l1wbc::Solution out_;
 };
 
+#ifdef L1WBC_WITH_PINOCCHIO
+class PyDynamicsPass {
+ public:
+  PyDynamicsPass(std::vector<int> kinds, std::vector<int> parents, std::vector<double> placements,
+                 std::vector<double> axes, std::vector<double> inertias,
+                 std::vector<double> armature, std::vector<double> gravity,
+                 std::vector<int> frame_joints, std::vector<double> frame_placements, int nq,
+                 int nv)
+      : pass_([&] {
+          if (gravity.size() != 3) throw nb::value_error("gravity: 3 values");
+          l1wbc::ModelSpec s;
+          s.kinds = std::move(kinds); s.parents = std::move(parents);
+          s.placements = std::move(placements); s.axes = std::move(axes);
+          s.inertias = std::move(inertias); s.armature = std::move(armature);
+          s.gravity = Eigen::Vector3d(gravity[0], gravity[1], gravity[2]);
+          s.frame_joints = std::move(frame_joints);
+          s.frame_placements = std::move(frame_placements);
+          s.nq = nq; s.nv = nv;
+          return s;
+        }()) {}
+
+  /// One pass at (q, v): a fresh buffer laid out as DynamicsPass::size() says.
+  nb::object compute(const In1& q, const In1& v) {
+    if (q.shape(0) != size_t(pass_.nq()) || v.shape(0) != size_t(pass_.nv()))
+      throw nb::value_error("DynamicsPass.compute: q or v has the wrong size");
+    const size_t total = pass_.size();
+    auto* data = new double[total];
+    {
+      nb::gil_scoped_release release;
+      pass_.compute(q.data(), v.data(), data);
+    }
+    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
+  }
+
+  int nq() const { return pass_.nq(); }
+  int nv() const { return pass_.nv(); }
+  int frames() const { return pass_.frames(); }
+
+ private:
+  l1wbc::DynamicsPass pass_;
+};
+#endif
+
 }  // namespace
 
 NB_MODULE(_l1wbc_tick, m) {
@@ -168,4 +216,16 @@ NB_MODULE(_l1wbc_tick, m) {
       .def("reset", &PyTick::reset)
       .def_prop_ro("initializations", &PyTick::initializations)
       .def_prop_ro("cold_retries", &PyTick::cold_retries);
+#ifdef L1WBC_WITH_PINOCCHIO
+  nb::class_<PyDynamicsPass>(m, "DynamicsPass")
+      .def(nb::init<std::vector<int>, std::vector<int>, std::vector<double>, std::vector<double>,
+                    std::vector<double>, std::vector<double>, std::vector<double>,
+                    std::vector<int>, std::vector<double>, int, int>(),
+           "kinds"_a, "parents"_a, "placements"_a, "axes"_a, "inertias"_a, "armature"_a,
+           "gravity"_a, "frame_joints"_a, "frame_placements"_a, "nq"_a, "nv"_a)
+      .def("compute", &PyDynamicsPass::compute, "q"_a, "v"_a)
+      .def_prop_ro("nq", &PyDynamicsPass::nq)
+      .def_prop_ro("nv", &PyDynamicsPass::nv)
+      .def_prop_ro("frames", &PyDynamicsPass::frames);
+#endif
 }

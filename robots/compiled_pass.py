@@ -1,0 +1,119 @@
+"""The controller model's per-tick Pinocchio quantities in one compiled call.
+
+:class:`CompiledPass` rebuilds a ``pin.Model`` joint by joint in the extension
+(``_l1wbc_tick.DynamicsPass``, sources in ``robots/native/``: Pinocchio's own algorithms,
+compiled header-only) from the model's numbers: joint kinds, parents, placements, axes,
+link inertias, armature and gravity. :meth:`CompiledPass.compute` then runs, at one
+(q, v), what :class:`~robots.kinematics.Kinematics` and :class:`~robots.robot.Robot` compute
+in several calls: forward kinematics with a = 0, the joint Jacobians, and for each
+requested frame its origin's position, LOCAL_WORLD_ALIGNED linear Jacobian and classical
+bias acceleration Jdot v; CRBA (symmetric) and the nonlinear effects h(q, v) on a second
+data. The results are views of one fresh buffer (:class:`PassResult`), equal to the Python
+calls' to rounding (``tests/test_compiled_pass.py``).
+
+Models with joints outside :data:`JOINT_KINDS` (mimic, composite, helical, ...) are not
+rebuilt: :func:`unsupported_joints` names them and the caller keeps the Python calls.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from robots.extension import extension, has_dynamics_pass
+
+JOINT_KINDS = (
+    "JointModelFreeFlyer", "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX",
+    "JointModelPY", "JointModelPZ", "JointModelRUBX", "JointModelRUBY", "JointModelRUBZ",
+    "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned", "JointModelSpherical",
+    "JointModelTranslation", "JointModelPlanar")
+"""The joints the compiled pass rebuilds, in the order of ``robots/native/dynamics_pass.hpp``'s
+``JointKind`` (an unbounded joint about an unaligned axis is not among them: Pinocchio's
+Python binding does not expose its axis)."""
+_AXIS = {"JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"}
+
+
+def unsupported_joints(model: pin.Model) -> list[str]:
+    """The names of ``model``'s joints the compiled pass cannot rebuild (empty: it can)."""
+    return [f"{name} ({joint.shortname()})"
+            for name, joint in zip(model.names[1:], model.joints[1:], strict=True)
+            if joint.shortname() not in JOINT_KINDS]
+
+
+@dataclass(slots=True)
+class PassResult:
+    """One pass at (q, v): read-only views of one buffer.
+
+    Attributes:
+        mass_matrix: M(q) (nv, nv), symmetric. nonlinear_effects: h(q, v) (nv,) [N, N m].
+        positions: each frame's origin, world frame (frames, 3) [m].
+        jacobians: the frames' linear Jacobians, world axes, stacked (3 frames, nv).
+        biases: the frames' Jdot v (classical, no gravity), stacked (3 frames,) [m/s^2].
+    """
+
+    mass_matrix: np.ndarray
+    nonlinear_effects: np.ndarray
+    positions: np.ndarray
+    jacobians: np.ndarray
+    biases: np.ndarray
+
+
+def _placement(se3: pin.SE3) -> list[float]:
+    return [*se3.rotation.reshape(-1).tolist(), *se3.translation.tolist()]
+
+
+class CompiledPass:
+    """The compiled pass of one model and a fixed list of frames (see the module docstring).
+
+    Args:
+        model: the Pinocchio model (its joints all in :data:`JOINT_KINDS`).
+        frames: the frame indices whose origins the pass reports, in this order.
+
+    Raises:
+        RuntimeError: the extension or its Pinocchio pass is not available.
+        ValueError: a joint the pass cannot rebuild.
+    """
+
+    def __init__(self, model: pin.Model, frames: Sequence[int]) -> None:
+        if not has_dynamics_pass():
+            raise RuntimeError("the compiled Pinocchio pass is not built")
+        bad = unsupported_joints(model)
+        if bad:
+            raise ValueError(f"the compiled pass cannot rebuild the joints {', '.join(bad)}")
+        kinds, parents, placements, axes, inertias = [], [], [], [], []
+        for i in range(1, model.njoints):
+            joint = model.joints[i]
+            name = joint.shortname()
+            kinds.append(JOINT_KINDS.index(name))
+            parents.append(int(model.parents[i]))
+            placements += _placement(model.jointPlacements[i])
+            axes += (joint.extract().axis.tolist() if name in _AXIS else [0.0, 0.0, 0.0])
+            body = model.inertias[i]
+            inertia = body.inertia
+            inertias += [body.mass, *body.lever.tolist(), inertia[0, 0], inertia[0, 1],
+                         inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2]]
+        self.frames = tuple(int(f) for f in frames)
+        frame_joints, frame_placements = [], []
+        for f in self.frames:
+            frame_joints.append(int(model.frames[f].parentJoint))
+            frame_placements += _placement(model.frames[f].placement)
+        self.nv = model.nv
+        self._pass = extension().DynamicsPass(
+            kinds, parents, placements, axes, inertias, model.armature.tolist(),
+            model.gravity.linear.tolist(), frame_joints, frame_placements, model.nq, model.nv)
+        nv, k = model.nv, 3 * len(self.frames)
+        ends = np.cumsum([nv * nv, nv, k, k * nv, k]).tolist()
+        self._slices = [slice(end - size, end)
+                        for size, end in zip([nv * nv, nv, k, k * nv, k], ends, strict=True)]
+
+    def compute(self, q: np.ndarray, v: np.ndarray) -> PassResult:
+        """The pass at configuration ``q`` (nq,) and velocity ``v`` (nv,)."""
+        buffer = self._pass.compute(q, v)
+        buffer.setflags(write=False)
+        m, h, p, j, b = self._slices
+        nv = self.nv
+        return PassResult(buffer[m].reshape(nv, nv), buffer[h], buffer[p].reshape(-1, 3),
+                          buffer[j].reshape(-1, nv), buffer[b])

@@ -1,0 +1,138 @@
+// See dynamics_pass.hpp. The only translation unit that includes Pinocchio.
+#include "dynamics_pass.hpp"
+
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+
+#include <stdexcept>
+#include <string>
+
+namespace l1wbc {
+
+namespace {
+
+pinocchio::SE3 placement(const std::vector<double>& values, size_t i) {
+  const double* p = values.data() + 12 * i;
+  Eigen::Matrix3d rotation;
+  rotation << p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8];
+  return pinocchio::SE3(rotation, Eigen::Vector3d(p[9], p[10], p[11]));
+}
+
+pinocchio::JointModel joint(JointKind kind, const Eigen::Vector3d& axis) {
+  using namespace pinocchio;
+  switch (kind) {
+    case JointKind::FreeFlyer: return JointModelFreeFlyer();
+    case JointKind::RX: return JointModelRX();
+    case JointKind::RY: return JointModelRY();
+    case JointKind::RZ: return JointModelRZ();
+    case JointKind::PX: return JointModelPX();
+    case JointKind::PY: return JointModelPY();
+    case JointKind::PZ: return JointModelPZ();
+    case JointKind::RUBX: return JointModelRUBX();
+    case JointKind::RUBY: return JointModelRUBY();
+    case JointKind::RUBZ: return JointModelRUBZ();
+    case JointKind::RevoluteUnaligned: return JointModelRevoluteUnaligned(axis);
+    case JointKind::PrismaticUnaligned: return JointModelPrismaticUnaligned(axis);
+    case JointKind::Spherical: return JointModelSpherical();
+    case JointKind::Translation: return JointModelTranslation();
+    case JointKind::Planar: return JointModelPlanar();
+  }
+  throw std::invalid_argument("unknown joint kind " + std::to_string(int(kind)));
+}
+
+}  // namespace
+
+struct DynamicsPass::Impl {
+  pinocchio::Model model;
+  pinocchio::Data kinematics, dynamics;
+  std::vector<pinocchio::JointIndex> frame_joints;
+  std::vector<pinocchio::SE3> frame_placements;
+  Eigen::VectorXd zero;
+  pinocchio::Data::Matrix6x jacobian;
+
+  explicit Impl(const ModelSpec& s) {
+    const size_t joints = s.kinds.size();
+    if (s.parents.size() != joints || s.placements.size() != 12 * joints ||
+        s.axes.size() != 3 * joints || s.inertias.size() != 10 * joints)
+      throw std::invalid_argument("DynamicsPass: the joint arrays disagree in length");
+    for (size_t i = 0; i < joints; ++i) {
+      const Eigen::Vector3d axis(s.axes[3 * i], s.axes[3 * i + 1], s.axes[3 * i + 2]);
+      const auto id = model.addJoint(pinocchio::JointIndex(s.parents[i]),
+                                     joint(JointKind(s.kinds[i]), axis), placement(s.placements, i),
+                                     "joint" + std::to_string(i + 1));
+      const double* m = s.inertias.data() + 10 * i;
+      Eigen::Matrix3d inertia;
+      inertia << m[4], m[5], m[6], m[5], m[7], m[8], m[6], m[8], m[9];
+      model.inertias[id] = pinocchio::Inertia(m[0], Eigen::Vector3d(m[1], m[2], m[3]),
+                                              pinocchio::Symmetric3(inertia));
+    }
+    if (model.nq != s.nq || model.nv != s.nv || int(s.armature.size()) != model.nv)
+      throw std::invalid_argument("DynamicsPass: the rebuilt model's nq/nv differ from the "
+                                  "Python model's");
+    model.armature = Eigen::Map<const Eigen::VectorXd>(s.armature.data(), model.nv);
+    model.gravity.linear(s.gravity);
+    model.gravity.angular().setZero();
+    const size_t frames = s.frame_joints.size();
+    if (s.frame_placements.size() != 12 * frames)
+      throw std::invalid_argument("DynamicsPass: the frame arrays disagree in length");
+    for (size_t f = 0; f < frames; ++f) {
+      if (s.frame_joints[f] < 0 || s.frame_joints[f] >= model.njoints)
+        throw std::invalid_argument("DynamicsPass: a frame's joint is out of range");
+      frame_joints.push_back(pinocchio::JointIndex(s.frame_joints[f]));
+      frame_placements.push_back(placement(s.frame_placements, f));
+    }
+    kinematics = pinocchio::Data(model);
+    dynamics = pinocchio::Data(model);
+    zero = Eigen::VectorXd::Zero(model.nv);
+    jacobian = pinocchio::Data::Matrix6x::Zero(6, model.nv);
+  }
+};
+
+DynamicsPass::DynamicsPass(const ModelSpec& spec)
+    : impl_(std::make_unique<Impl>(spec)),
+      nq_(spec.nq), nv_(spec.nv), frames_(int(spec.frame_joints.size())) {}
+
+DynamicsPass::~DynamicsPass() = default;
+
+void DynamicsPass::compute(const double* q_data, const double* v_data, double* out) {
+  Impl& p = *impl_;
+  const Eigen::Map<const Eigen::VectorXd> q(q_data, nq_), v(v_data, nv_);
+  using RowMap = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                          Eigen::RowMajor>>;
+  const Eigen::Index nv = nv_;
+  const Eigen::Index frames = Eigen::Index(p.frame_joints.size());
+  double* positions = out + nv * nv + nv;
+  double* jacobians = positions + 3 * frames;
+  double* biases = jacobians + 3 * frames * nv;
+  pinocchio::forwardKinematics(p.model, p.kinematics, q, v, p.zero);
+  pinocchio::computeJointJacobians(p.model, p.kinematics);
+  for (Eigen::Index f = 0; f < frames; ++f) {
+    const auto joint = p.frame_joints[f];
+    const pinocchio::SE3& placement = p.frame_placements[f];
+    const pinocchio::SE3 world = p.kinematics.oMi[joint] * placement;
+    Eigen::Map<Eigen::Vector3d> position(positions + 3 * f);
+    position = world.translation();
+    p.jacobian.setZero();
+    pinocchio::getFrameJacobian(p.model, p.kinematics, joint, placement,
+                                pinocchio::LOCAL_WORLD_ALIGNED, p.jacobian);
+    RowMap jacobian(jacobians + 3 * f * nv, 3, nv);
+    jacobian = p.jacobian.topRows<3>();
+    Eigen::Map<Eigen::Vector3d> bias(biases + 3 * f);
+    bias = pinocchio::getFrameClassicalAcceleration(p.model, p.kinematics, joint, placement,
+                                                    pinocchio::LOCAL_WORLD_ALIGNED).linear();
+  }
+  // CRBA fills the upper half; the lower one is copied as Pinocchio's Python binding does
+  pinocchio::crba(p.model, p.dynamics, q, pinocchio::Convention::LOCAL);
+  p.dynamics.M.triangularView<Eigen::StrictlyLower>() =
+      p.dynamics.M.transpose().triangularView<Eigen::StrictlyLower>();
+  RowMap mass(out, nv, nv);
+  mass = p.dynamics.M;
+  Eigen::Map<Eigen::VectorXd> nonlinear(out + nv * nv, nv);
+  nonlinear = pinocchio::nonLinearEffects(p.model, p.dynamics, q, v);
+}
+
+}  // namespace l1wbc

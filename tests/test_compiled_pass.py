@@ -1,0 +1,98 @@
+"""The compiled Pinocchio pass (``_l1wbc_tick.DynamicsPass``) gives Pinocchio's Python
+numbers: M, h, and each frame's position, linear Jacobian and Jdot v, on the library's
+robots (free flyer, revolute, prismatic, unbounded joints) and on random unaligned-axis
+joints; a joint it cannot rebuild is refused by name."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robots.compiled_pass import CompiledPass, unsupported_joints
+from robots.extension import has_dynamics_pass
+from robots.library import PRESETS
+from robots.planar_arm import PlanarArmParams, planar_arm
+from robots.urdf import build_urdf_robot
+
+pytestmark = pytest.mark.skipif(not has_dynamics_pass(),
+                                reason="the compiled Pinocchio pass is not built")
+
+
+def _python_pass(model: pin.Model, frames: list[int], q: np.ndarray, v: np.ndarray):
+    """What robots.kinematics.Kinematics and robots.robot.Robot compute, call by call."""
+    data, dynamics = model.createData(), model.createData()
+    pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+    pin.computeJointJacobians(model, data)
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    positions, jacobians, biases = [], [], []
+    for f in frames:
+        positions.append(pin.updateFramePlacement(model, data, f).translation.copy())
+        jacobians.append(pin.getFrameJacobian(model, data, f, lwa)[:3])
+        biases.append(pin.getFrameClassicalAcceleration(model, data, f, lwa).linear.copy())
+    return (pin.crba(model, dynamics, q).copy(), pin.nonLinearEffects(model, dynamics, q, v),
+            np.array(positions), np.vstack(jacobians), np.concatenate(biases))
+
+
+def _compare(model: pin.Model, frames: list[int], states: int = 6, seed: int = 0) -> float:
+    """The largest difference between the two passes over random states, relative to
+    each quantity's size."""
+    rng = np.random.default_rng(seed)
+    compiled = CompiledPass(model, frames)
+    lower = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -1.0)
+    upper = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, 1.0)
+    worst = 0.0
+    for _ in range(states):
+        q = pin.randomConfiguration(model, np.maximum(lower, -3.0), np.minimum(upper, 3.0))
+        v = rng.standard_normal(model.nv)
+        out = compiled.compute(q, v)
+        ref = _python_pass(model, frames, q, v)
+        got = (out.mass_matrix, out.nonlinear_effects, out.positions, out.jacobians,
+               out.biases)
+        for name, a, b in zip(("M", "h", "positions", "jacobians", "biases"), got, ref,
+                              strict=True):
+            assert a.shape == b.shape, name
+            scale = max(1.0, float(np.abs(b).max()))
+            worst = max(worst, float(np.abs(a - b).max()) / scale)
+        assert np.array_equal(out.mass_matrix, out.mass_matrix.T)
+    return worst
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_the_compiled_pass_equals_pinocchios_python_calls_on_the_library_robots(name):
+    robot, _ = build_urdf_robot(PRESETS[name], 1.5)
+    frames = [robot.frame_id(f) for f in (robot.ee_frame, *robot.contact_frames)]
+    assert _compare(robot.model, frames) < 1e-13
+
+
+def test_the_compiled_pass_on_the_papers_robot_and_unaligned_joints():
+    robot = planar_arm(PlanarArmParams())
+    assert _compare(robot.model, [robot.ee_frame_id]) < 1e-13
+    # a chain of every rebuilt joint kind with random axes, placements and inertias
+    rng = np.random.default_rng(4)
+    model = pin.Model()
+    kinds = [pin.JointModelFreeFlyer(), pin.JointModelRX(), pin.JointModelPY(),
+             pin.JointModelRUBZ(), pin.JointModelSpherical(), pin.JointModelTranslation(),
+             pin.JointModelPlanar()]
+    for axis_kind in (pin.JointModelRevoluteUnaligned, pin.JointModelPrismaticUnaligned):
+        axis = rng.standard_normal(3)
+        kinds.append(axis_kind(*(axis / np.linalg.norm(axis))))
+    parent = 0
+    for i, joint in enumerate(kinds):
+        placement = pin.SE3(pin.exp3(rng.standard_normal(3)), rng.standard_normal(3))
+        parent = model.addJoint(parent if i % 3 else max(parent - 1, 0), joint, placement,
+                                f"j{i}")
+        model.appendBodyToJoint(parent, pin.Inertia.Random(), pin.SE3.Identity())
+        model.addFrame(pin.Frame(f"f{i}", parent, pin.SE3.Random(), pin.FrameType.OP_FRAME))
+    model.armature = rng.uniform(0.0, 0.1, model.nv)
+    frames = [model.getFrameId(f"f{i}") for i in range(len(kinds))]
+    assert not unsupported_joints(model)
+    assert _compare(model, frames, states=10) < 1e-12
+
+
+def test_a_joint_the_pass_cannot_rebuild_is_named():
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelHZ(0.1), pin.SE3.Identity(), "screw")
+    assert unsupported_joints(model) == ["screw (JointModelHZ)"]
+    with pytest.raises(ValueError, match="screw"):
+        CompiledPass(model, [])
