@@ -3,13 +3,14 @@
 :class:`CompiledPass` rebuilds a ``pin.Model`` joint by joint in the extension
 (``_l1wbc_tick.DynamicsPass``, sources in ``robots/native/``: Pinocchio's own algorithms,
 compiled header-only) from the model's numbers: joint kinds, parents, placements, axes,
-link inertias, armature and gravity. :meth:`CompiledPass.compute` then runs, at one
-(q, v), what :class:`~robots.kinematics.Kinematics` and :class:`~robots.robot.Robot` compute
-in several calls: forward kinematics with a = 0, the joint Jacobians, and for each
-requested frame its origin's position, LOCAL_WORLD_ALIGNED linear Jacobian and classical
-bias acceleration Jdot v; CRBA (symmetric) and the nonlinear effects h(q, v) on a second
-data. The results are views of one fresh buffer (:class:`PassResult`), equal to the Python
-calls' to rounding (``tests/test_compiled_pass.py``).
+link inertias, armature and gravity. At one (q, v) it then runs, in one call each, what
+:class:`~robots.kinematics.Kinematics` and :class:`~robots.robot.Robot` compute in several:
+:meth:`CompiledPass.kinematics` (forward kinematics with a = 0, the joint Jacobians, and
+for each requested frame its origin's position, velocity, LOCAL_WORLD_ALIGNED linear
+Jacobian and classical bias acceleration Jdot v: :class:`FramePass`) and
+:meth:`CompiledPass.dynamics` (CRBA, symmetric, and the nonlinear effects h(q, v) on a
+second data). Results are views of one fresh buffer per call, equal to the Python
+calls' bit for bit on the robots tested (``tests/test_compiled_pass.py``).
 
 Models with joints outside :data:`JOINT_KINDS` (mimic, composite, helical, ...) are not
 rebuilt: :func:`unsupported_joints` names them and the caller keeps the Python calls.
@@ -44,19 +45,19 @@ def unsupported_joints(model: pin.Model) -> list[str]:
 
 
 @dataclass(slots=True)
-class PassResult:
-    """One pass at (q, v): read-only views of one buffer.
+class FramePass:
+    """The requested frames at one (q, v): read-only views of one buffer, world axes.
 
     Attributes:
-        mass_matrix: M(q) (nv, nv), symmetric. nonlinear_effects: h(q, v) (nv,) [N, N m].
-        positions: each frame's origin, world frame (frames, 3) [m].
-        jacobians: the frames' linear Jacobians, world axes, stacked (3 frames, nv).
-        biases: the frames' Jdot v (classical, no gravity), stacked (3 frames,) [m/s^2].
+        positions: each frame's origin (frames, 3) [m].
+        velocities: each origin's velocity (frames, 3) [m/s].
+        jacobians: the origins' linear Jacobians stacked (3 frames, nv) (frame i: rows
+            3 i to 3 i + 3).
+        biases: the origins' Jdot v (classical, no gravity) stacked (3 frames,) [m/s^2].
     """
 
-    mass_matrix: np.ndarray
-    nonlinear_effects: np.ndarray
     positions: np.ndarray
+    velocities: np.ndarray
     jacobians: np.ndarray
     biases: np.ndarray
 
@@ -104,16 +105,25 @@ class CompiledPass:
         self._pass = extension().DynamicsPass(
             kinds, parents, placements, axes, inertias, model.armature.tolist(),
             model.gravity.linear.tolist(), frame_joints, frame_placements, model.nq, model.nv)
+        self.index = {f: i for i, f in enumerate(self.frames)}
+        """Each frame's position in :attr:`frames` (its rows in a :class:`FramePass`)."""
         nv, k = model.nv, 3 * len(self.frames)
-        ends = np.cumsum([nv * nv, nv, k, k * nv, k]).tolist()
+        sizes = [k, k, k * nv, k]
         self._slices = [slice(end - size, end)
-                        for size, end in zip([nv * nv, nv, k, k * nv, k], ends, strict=True)]
+                        for size, end in zip(sizes, np.cumsum(sizes).tolist(), strict=True)]
+        self._dynamics_split = nv * nv
 
-    def compute(self, q: np.ndarray, v: np.ndarray) -> PassResult:
-        """The pass at configuration ``q`` (nq,) and velocity ``v`` (nv,)."""
-        buffer = self._pass.compute(q, v)
+    def kinematics(self, q: np.ndarray, v: np.ndarray) -> FramePass:
+        """The frames' kinematics at configuration ``q`` (nq,) and velocity ``v`` (nv,)."""
+        buffer = self._pass.kinematics(q, v)
         buffer.setflags(write=False)
-        m, h, p, j, b = self._slices
-        nv = self.nv
-        return PassResult(buffer[m].reshape(nv, nv), buffer[h], buffer[p].reshape(-1, 3),
-                          buffer[j].reshape(-1, nv), buffer[b])
+        p, w, j, b = self._slices
+        return FramePass(buffer[p].reshape(-1, 3), buffer[w].reshape(-1, 3),
+                         buffer[j].reshape(-1, self.nv), buffer[b])
+
+    def dynamics(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M(q) (nv, nv), symmetric; h(q, v) (nv,) [N, N m]): views of a fresh buffer,
+        the caller's to keep."""
+        buffer = self._pass.dynamics(q, v)
+        split = self._dynamics_split
+        return buffer[:split].reshape(self.nv, self.nv), buffer[split:]

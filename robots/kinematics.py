@@ -16,6 +16,8 @@ after that is a lookup by frame name, cached for the tick:
 
 Joint-space dynamics of the same (q, v), M(q) and h(q, v), are computed on demand on a
 second ``pin.Data`` (Pinocchio's dynamics algorithms overwrite the kinematic buffers).
+Where the robot has a compiled pass (:mod:`robots.compiled_pass`), the pass and the
+dynamics are one compiled call each, with the same numbers.
 """
 
 from __future__ import annotations
@@ -124,6 +126,13 @@ def interleave(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
 class Kinematics:
     """A robot's kinematics at one measured (q, v): one pass, then lookups by frame name.
 
+    Where the robot has a compiled pass (:meth:`robots.robot.Robot.compiled_pass`: the
+    extension is built and the model's joints can be rebuilt), the pass is that one call:
+    the task frame's and the contact frames' positions, velocities, Jacobians and Jdot v,
+    and on demand M and h, all bit for bit Pinocchio's Python results. Any other lookup
+    (another frame, a rotation, a spatial quantity) runs Pinocchio's Python pass on
+    ``robot.data`` the first time it is needed in the tick.
+
     Args:
         robot: the model whose ``data`` this pass writes (each tick's object is valid
             until the next :class:`Kinematics` of the same robot is built).
@@ -133,15 +142,20 @@ class Kinematics:
     """
 
     __slots__ = ("robot", "q", "v", "t", "_pass", "_frames", "_jacobians", "_biases", "_task",
-                 "_mass", "_nle")
+                 "_mass", "_nle", "_compiled", "_computed", "_python_done")
 
     def __init__(self, robot: KinematicModel, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> None:
         self.robot, self.q, self.v, self.t = robot, q, v, t
         robot.kinematics_pass += 1
         self._pass = robot.kinematics_pass
-        model, data = robot.model, robot.data
-        pin.forwardKinematics(model, data, q, v, robot.zero_v)
-        pin.computeJointJacobians(model, data)
+        compiled = getattr(robot, "compiled_pass", None)
+        self._compiled = compiled() if compiled is not None else None
+        if self._compiled is not None:
+            self._computed = self._compiled.kinematics(q, v)
+            self._python_done = False
+        else:
+            self._computed = None
+            self._python_pass()
         self._frames: dict[int, pin.SE3] = {}
         self._jacobians: dict[int, np.ndarray] = {}
         self._biases: dict[int, np.ndarray] = {}
@@ -149,12 +163,36 @@ class Kinematics:
         self._mass: np.ndarray | None = None
         self._nle: np.ndarray | None = None
 
-    # --- frames --------------------------------------------------------------------
+    def _python_pass(self) -> None:
+        """Pinocchio's Python pass on ``robot.data``: placements, velocities, zero-
+        acceleration accelerations and the joint Jacobians."""
+        robot = self.robot
+        pin.forwardKinematics(robot.model, robot.data, self.q, self.v, robot.zero_v)
+        pin.computeJointJacobians(robot.model, robot.data)
+        self._python_done = True
 
-    def _placement(self, frame_id: int) -> pin.SE3:
+    def _check(self) -> None:
         if self._pass != self.robot.kinematics_pass:
             raise RuntimeError("this Kinematics is stale: a newer pass of the same robot has "
                                "overwritten its buffers (build one per tick and use it)")
+
+    def _row(self, frame_id: int) -> int:
+        """The frame's index in the compiled pass, or -1 (then the Python pass is run)."""
+        self._check()
+        if self._compiled is not None:
+            row = self._compiled.index.get(frame_id, -1)
+            if row >= 0:
+                return row
+            if not self._python_done:
+                self._python_pass()
+        return -1
+
+    # --- frames --------------------------------------------------------------------
+
+    def _placement(self, frame_id: int) -> pin.SE3:
+        self._check()
+        if not self._python_done:
+            self._python_pass()
         placement = self._frames.get(frame_id)
         if placement is None:
             placement = pin.updateFramePlacement(self.robot.model, self.robot.data, frame_id)
@@ -163,7 +201,11 @@ class Kinematics:
 
     def position(self, frame: str | int) -> np.ndarray:
         """Origin of ``frame`` in the world frame [m], shape (3,)."""
-        return self._placement(self.robot.frame_id(frame)).translation.copy()
+        fid = self.robot.frame_id(frame)
+        row = self._row(fid)
+        if row >= 0:
+            return self._computed.positions[row].copy()
+        return self._placement(fid).translation.copy()
 
     def rotation(self, frame: str | int) -> np.ndarray:
         """Orientation of ``frame`` (world_R_frame), shape (3, 3)."""
@@ -174,6 +216,9 @@ class Kinematics:
 
         Cached for the tick and read-only (copy it to modify it)."""
         fid = self.robot.frame_id(frame)
+        row = self._row(fid)
+        if row >= 0:
+            return self._computed.jacobians[3 * row:3 * row + 3]
         cached = self._jacobians.get(fid)
         if cached is None:
             self._placement(fid)
@@ -191,6 +236,9 @@ class Kinematics:
     def velocity(self, frame: str | int) -> np.ndarray:
         """Velocity of the origin of ``frame``, world axes [m/s], shape (3,)."""
         fid = self.robot.frame_id(frame)
+        row = self._row(fid)
+        if row >= 0:
+            return self._computed.velocities[row].copy()
         self._placement(fid)
         return pin.getFrameVelocity(self.robot.model, self.robot.data, fid, _LWA).linear.copy()
 
@@ -205,6 +253,9 @@ class Kinematics:
 
         Cached for the tick and read-only."""
         fid = self.robot.frame_id(frame)
+        row = self._row(fid)
+        if row >= 0:
+            return self._computed.biases[3 * row:3 * row + 3]
         cached = self._biases.get(fid)
         if cached is None:
             self._placement(fid)
@@ -222,6 +273,22 @@ class Kinematics:
         acc = pin.getFrameClassicalAcceleration(self.robot.model, self.robot.data, fid, _LWA)
         return np.concatenate([acc.linear, acc.angular])
 
+    def stacked(self, frames: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """The linear Jacobians (3 n, nv) and Jdot v (3 n,) of the frames (indices) stacked:
+        views of the compiled pass where the frames are consecutive in it (a robot's
+        contact frames are), else stacked from the lookups."""
+        computed = self._computed
+        if computed is not None and frames:
+            self._check()
+            first = self._compiled.index.get(frames[0], -1)
+            if first >= 0 and self._compiled.frames[first:first + len(frames)] == frames:
+                rows = slice(3 * first, 3 * (first + len(frames)))
+                return computed.jacobians[rows], computed.biases[rows]
+        if not frames:
+            return np.zeros((0, self.robot.model.nv)), np.zeros(0)
+        return (np.vstack([self.jacobian(f) for f in frames]),
+                np.concatenate([self.bias_acceleration(f) for f in frames]))
+
     # --- the task point ------------------------------------------------------------
 
     @property
@@ -230,6 +297,15 @@ class Kinematics:
         if self._task is None:
             robot = self.robot
             fid, axes = robot.ee_frame_id, robot.axes_rows
+            row = self._row(fid)
+            if row >= 0:
+                c = self._computed
+                jac = c.jacobians[3 * row:3 * row + 3][axes]
+                self._task = TaskKinematics(
+                    position=c.positions[row][axes].copy(),
+                    velocity=c.velocities[row][axes].copy(), jacobian=jac,
+                    bias_acceleration=c.biases[3 * row:3 * row + 3][axes].copy())
+                return self._task
             model, data = robot.model, robot.data
             placement = self._placement(fid)
             jac = pin.getFrameJacobian(model, data, fid, _LWA)[axes]
@@ -247,16 +323,17 @@ class Kinematics:
     def mass_matrix(self) -> np.ndarray:
         """M(q) of this robot model, symmetric (nv, nv)."""
         if self._mass is None:
-            self._mass = self.robot.mass_matrix(self.q)
+            if self._compiled is not None:
+                self._mass, self._nle = self._compiled.dynamics(self.q, self.v)
+            else:
+                self._mass = self.robot.mass_matrix(self.q)
         return self._mass
-
-    def use_dynamics(self, mass_matrix: np.ndarray, nonlinear_effects: np.ndarray) -> None:
-        """Take M(q) and h(q, v) computed elsewhere at this object's (q, v) (the compiled
-        pass, :mod:`robots.compiled_pass`) instead of computing them here."""
-        self._mass, self._nle = mass_matrix, nonlinear_effects
 
     def nonlinear_effects(self) -> np.ndarray:
         """h(q, v) = C(q, v) v + g(q), so that M a + h = S^T tau + J_c^T f."""
         if self._nle is None:
-            self._nle = self.robot.nonlinear_effects(self.q, self.v)
+            if self._compiled is not None:
+                self._mass, self._nle = self._compiled.dynamics(self.q, self.v)
+            else:
+                self._nle = self.robot.nonlinear_effects(self.q, self.v)
         return self._nle

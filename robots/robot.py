@@ -18,7 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from robots.compiled_pass import CompiledPass, unsupported_joints
 from robots.errors import ConfigError, close_matches
+from robots.extension import has_dynamics_pass
 from robots.kinematics import Kinematics, TaskKinematics, interleave
 
 AXIS_NAMES = ("x", "y", "z")
@@ -53,6 +55,9 @@ class Robot:
     effort_limit_override: np.ndarray | None = None
     data: pin.Data = field(init=False, repr=False)
     ee_frame_id: int = field(init=False)
+    compiled_kinematics: bool = field(default=True, kw_only=True)
+    """Run each :class:`Kinematics` pass through the compiled pass where it can
+    (:meth:`compiled_pass`); False keeps Pinocchio's Python calls (the same numbers)."""
     base_joint_id: int = field(init=False)
 
     def __post_init__(self) -> None:
@@ -167,6 +172,34 @@ class Robot:
         return np.where(limit > 0.0, limit, np.inf)
 
     # --- kinematics and dynamics -----------------------------------------------------
+
+    def compiled_pass(self) -> CompiledPass | None:
+        """The model's compiled pass (the task frame, then the contact frames), built at the
+        first call from the model as it is then (a model changed afterwards needs
+        :meth:`forget_compiled_pass`); None where the extension lacks it, a joint cannot be
+        rebuilt (:func:`~robots.compiled_pass.unsupported_joints`) or
+        :attr:`compiled_kinematics` is off."""
+        if not self.compiled_kinematics:
+            return None
+        built = self.__dict__.get("_compiled_pass", False)
+        if built is False:
+            built = None
+            if has_dynamics_pass() and not unsupported_joints(self.model):
+                frames = [self.ee_frame_id] + [f for f in self.contact_frame_ids
+                                               if f != self.ee_frame_id]
+                built = CompiledPass(self.model, frames)
+            self.__dict__["_compiled_pass"] = built
+        return built
+
+    def forget_compiled_pass(self) -> None:
+        """Rebuild the compiled pass at the next :meth:`kinematics` (after a change of the
+        model's inertias, placements or gravity)."""
+        self.__dict__.pop("_compiled_pass", None)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state.pop("_compiled_pass", None)  # (an extension object: rebuilt where unpickled)
+        return state
 
     def kinematics(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> Kinematics:
         """One kinematics pass at (q, v) measured at time t [s] (see

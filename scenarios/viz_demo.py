@@ -55,7 +55,7 @@ def demo_log(controller: str = "pd", object_mass: float = 10.0, duration: float 
         tau = kin.task.jacobian.T @ u
         if controller == "pd_gcomp":
             tau = tau + ctrl_robot.gravity(q)
-        ee = ctrl_robot.data.oMf[ctrl_robot.ee_frame_id].translation.copy()
+        ee = kin.position(ctrl_robot.ee_frame_id)
         for key, value in (("t", t), ("q", q), ("v", v), ("X", kin.task.state), ("r", r),
                            ("r_pd", np.ravel(np.column_stack([r, rdot]))), ("u", u),
                            ("tau", tau), ("push", push(t)), ("ee", ee)):

@@ -1,7 +1,8 @@
 """The compiled Pinocchio pass (``_l1wbc_tick.DynamicsPass``) gives Pinocchio's Python
-numbers: M, h, and each frame's position, linear Jacobian and Jdot v, on the library's
-robots (free flyer, revolute, prismatic, unbounded joints) and on random unaligned-axis
-joints; a joint it cannot rebuild is refused by name."""
+numbers: M, h, and each frame's position, velocity, linear Jacobian and Jdot v, on the
+library's robots (free flyer, revolute, prismatic joints) and on random chains of every
+joint kind it rebuilds (unaligned axes included); a joint it cannot rebuild is refused by
+name; a Kinematics object answers every lookup as Pinocchio's Python pass does."""
 
 from __future__ import annotations
 
@@ -25,13 +26,15 @@ def _python_pass(model: pin.Model, frames: list[int], q: np.ndarray, v: np.ndarr
     pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
     pin.computeJointJacobians(model, data)
     lwa = pin.LOCAL_WORLD_ALIGNED
-    positions, jacobians, biases = [], [], []
+    positions, velocities, jacobians, biases = [], [], [], []
     for f in frames:
         positions.append(pin.updateFramePlacement(model, data, f).translation.copy())
+        velocities.append(pin.getFrameVelocity(model, data, f, lwa).linear.copy())
         jacobians.append(pin.getFrameJacobian(model, data, f, lwa)[:3])
         biases.append(pin.getFrameClassicalAcceleration(model, data, f, lwa).linear.copy())
     return (pin.crba(model, dynamics, q).copy(), pin.nonLinearEffects(model, dynamics, q, v),
-            np.array(positions), np.vstack(jacobians), np.concatenate(biases))
+            np.array(positions), np.array(velocities), np.vstack(jacobians),
+            np.concatenate(biases))
 
 
 def _compare(model: pin.Model, frames: list[int], states: int = 6, seed: int = 0) -> float:
@@ -45,16 +48,16 @@ def _compare(model: pin.Model, frames: list[int], states: int = 6, seed: int = 0
     for _ in range(states):
         q = pin.randomConfiguration(model, np.maximum(lower, -3.0), np.minimum(upper, 3.0))
         v = rng.standard_normal(model.nv)
-        out = compiled.compute(q, v)
+        out = compiled.kinematics(q, v)
+        m, h = compiled.dynamics(q, v)
         ref = _python_pass(model, frames, q, v)
-        got = (out.mass_matrix, out.nonlinear_effects, out.positions, out.jacobians,
-               out.biases)
-        for name, a, b in zip(("M", "h", "positions", "jacobians", "biases"), got, ref,
-                              strict=True):
+        got = (m, h, out.positions, out.velocities, out.jacobians, out.biases)
+        for name, a, b in zip(("M", "h", "positions", "velocities", "jacobians", "biases"),
+                              got, ref, strict=True):
             assert a.shape == b.shape, name
             scale = max(1.0, float(np.abs(b).max()))
             worst = max(worst, float(np.abs(a - b).max()) / scale)
-        assert np.array_equal(out.mass_matrix, out.mass_matrix.T)
+        assert np.array_equal(m, m.T)
     return worst
 
 
@@ -96,3 +99,34 @@ def test_a_joint_the_pass_cannot_rebuild_is_named():
     assert unsupported_joints(model) == ["screw (JointModelHZ)"]
     with pytest.raises(ValueError, match="screw"):
         CompiledPass(model, [])
+
+
+@pytest.mark.parametrize("name", ["b1z1", "anymal-kinova"])
+def test_kinematics_on_the_compiled_pass_answers_as_pinocchios_python_pass(name):
+    robot, q0 = build_urdf_robot(PRESETS[name], 1.5)
+    reference, _ = build_urdf_robot(PRESETS[name], 1.5)
+    reference.compiled_kinematics = False
+    assert robot.compiled_pass() is not None and reference.compiled_pass() is None
+    rng = np.random.default_rng(2)
+    q = pin.integrate(robot.model, q0, 0.1 * rng.standard_normal(robot.model.nv))
+    v = rng.standard_normal(robot.model.nv)
+    fast, slow = robot.kinematics(q, v), reference.kinematics(q, v)
+    for frame in ("tool", *robot.contact_frames, robot.base_joint):  # (the base: Python)
+        if not robot.model.existFrame(frame):
+            continue
+        for lookup in ("position", "velocity", "jacobian", "bias_acceleration", "rotation",
+                       "spatial_jacobian", "angular_velocity"):
+            np.testing.assert_array_equal(getattr(fast, lookup)(frame),
+                                          getattr(slow, lookup)(frame), err_msg=lookup)
+    for part in ("position", "velocity", "jacobian", "bias_acceleration", "state"):
+        np.testing.assert_array_equal(getattr(fast.task, part), getattr(slow.task, part))
+    np.testing.assert_array_equal(fast.mass_matrix(), slow.mass_matrix())
+    np.testing.assert_array_equal(fast.nonlinear_effects(), slow.nonlinear_effects())
+    jacobians, biases = fast.stacked(robot.contact_frame_ids)
+    np.testing.assert_array_equal(jacobians, np.vstack([slow.jacobian(f)
+                                                        for f in robot.contact_frames]))
+    np.testing.assert_array_equal(biases, np.concatenate(
+        [slow.bias_acceleration(f) for f in robot.contact_frames]))
+    robot.kinematics(q, v)
+    with pytest.raises(RuntimeError, match="stale"):
+        fast.position("tool")  # an older pass refuses lookups, compiled or not

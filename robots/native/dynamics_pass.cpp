@@ -98,33 +98,40 @@ DynamicsPass::DynamicsPass(const ModelSpec& spec)
 
 DynamicsPass::~DynamicsPass() = default;
 
-void DynamicsPass::compute(const double* q_data, const double* v_data, double* out) {
+using RowMap =
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
+
+void DynamicsPass::kinematics(const double* q_data, const double* v_data, double* out) {
   Impl& p = *impl_;
   const Eigen::Map<const Eigen::VectorXd> q(q_data, nq_), v(v_data, nv_);
-  using RowMap = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
-                                          Eigen::RowMajor>>;
-  const Eigen::Index nv = nv_;
-  const Eigen::Index frames = Eigen::Index(p.frame_joints.size());
-  double* positions = out + nv * nv + nv;
-  double* jacobians = positions + 3 * frames;
+  const Eigen::Index nv = nv_, frames = frames_;
+  double* positions = out;
+  double* velocities = positions + 3 * frames;
+  double* jacobians = velocities + 3 * frames;
   double* biases = jacobians + 3 * frames * nv;
   pinocchio::forwardKinematics(p.model, p.kinematics, q, v, p.zero);
   pinocchio::computeJointJacobians(p.model, p.kinematics);
+  constexpr auto lwa = pinocchio::LOCAL_WORLD_ALIGNED;
   for (Eigen::Index f = 0; f < frames; ++f) {
     const auto joint = p.frame_joints[f];
     const pinocchio::SE3& placement = p.frame_placements[f];
-    const pinocchio::SE3 world = p.kinematics.oMi[joint] * placement;
-    Eigen::Map<Eigen::Vector3d> position(positions + 3 * f);
-    position = world.translation();
+    Eigen::Map<Eigen::Vector3d> position(positions + 3 * f), velocity(velocities + 3 * f),
+        bias(biases + 3 * f);
+    position = (p.kinematics.oMi[joint] * placement).translation();
+    velocity = pinocchio::getFrameVelocity(p.model, p.kinematics, joint, placement, lwa).linear();
     p.jacobian.setZero();
-    pinocchio::getFrameJacobian(p.model, p.kinematics, joint, placement,
-                                pinocchio::LOCAL_WORLD_ALIGNED, p.jacobian);
+    pinocchio::getFrameJacobian(p.model, p.kinematics, joint, placement, lwa, p.jacobian);
     RowMap jacobian(jacobians + 3 * f * nv, 3, nv);
     jacobian = p.jacobian.topRows<3>();
-    Eigen::Map<Eigen::Vector3d> bias(biases + 3 * f);
     bias = pinocchio::getFrameClassicalAcceleration(p.model, p.kinematics, joint, placement,
-                                                    pinocchio::LOCAL_WORLD_ALIGNED).linear();
+                                                    lwa).linear();
   }
+}
+
+void DynamicsPass::dynamics(const double* q_data, const double* v_data, double* out) {
+  Impl& p = *impl_;
+  const Eigen::Map<const Eigen::VectorXd> q(q_data, nq_), v(v_data, nv_);
+  const Eigen::Index nv = nv_;
   // CRBA fills the upper half; the lower one is copied as Pinocchio's Python binding does
   pinocchio::crba(p.model, p.dynamics, q, pinocchio::Convention::LOCAL);
   p.dynamics.M.triangularView<Eigen::StrictlyLower>() =

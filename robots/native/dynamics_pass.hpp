@@ -34,9 +34,10 @@ struct ModelSpec {
   int nq = 0, nv = 0;              // what the Python model says (checked)
 };
 
-/// FK(q, v, a = 0), the joint Jacobians, then per frame (LOCAL_WORLD_ALIGNED) the origin's
-/// position, linear Jacobian and classical bias acceleration Jdot v; CRBA (symmetric) and
-/// the nonlinear effects h(q, v) on a second data, as Robot.mass_matrix and
+/// kinematics(): FK(q, v, a = 0), the joint Jacobians, then per frame (LOCAL_WORLD_ALIGNED)
+/// the origin's position, velocity, linear Jacobian and classical bias acceleration Jdot v,
+/// as robots.kinematics.Kinematics computes them. dynamics(): CRBA (symmetric) and the
+/// nonlinear effects h(q, v) on a second data, as Robot.mass_matrix and
 /// Robot.nonlinear_effects compute them.
 class DynamicsPass {
  public:
@@ -48,10 +49,14 @@ class DynamicsPass {
   int nq() const { return nq_; }
   int nv() const { return nv_; }
   int frames() const { return frames_; }
-  /// Doubles compute() writes: M (nv x nv, row-major), h (nv), the frames' positions
-  /// (3 each), their linear Jacobians stacked (3 rows each, row-major), their biases (3 each).
-  size_t size() const { return size_t(nv_) * nv_ + nv_ + size_t(frames_) * (6 + 3 * nv_); }
-  void compute(const double* q, const double* v, double* out);
+  /// Doubles kinematics() writes: the frames' positions (3 each), their origins'
+  /// velocities (3 each), their linear Jacobians stacked (3 rows each, row-major), their
+  /// biases (3 each).
+  size_t kinematics_size() const { return size_t(frames_) * (9 + 3 * nv_); }
+  void kinematics(const double* q, const double* v, double* out);
+  /// Doubles dynamics() writes: M (nv x nv, row-major), then h (nv).
+  size_t dynamics_size() const { return size_t(nv_) * nv_ + nv_; }
+  void dynamics(const double* q, const double* v, double* out);
 
  private:
   struct Impl;

@@ -111,7 +111,7 @@ class LeggedController:
             self.tracker = TrunkTracker(pose, self.sway, self.trunk_kp, self.trunk_kd, drift,
                                         self.trunk_l1)
         if self.stepper is not None:
-            stance, swing = self.stepper.update(kin, t, q[:2], (pose.rotation @ v[:3])[:2])
+            stance, swing = self.stepper.update(kin, t, q[:2], pose.rotation.dot(v[:3])[:2])
         else:
             stance, swing = np.ones(len(self.feet), dtype=bool), {}
         trunk = self.tracker.acceleration(pose, v, t)

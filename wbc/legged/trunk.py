@@ -109,7 +109,9 @@ class TrunkTracker:
         loop, height, roll and pitch come from it (its wrench is updated).
 
         Runs every tick: the still reference (a stand) skips the sway's zero terms, and
-        the pose's rotation and translation are read once (each read copies)."""
+        the pose's rotation and translation are read once (each read copies), and
+        the 3 x 3 products are ``ndarray.dot`` (half the cost of ``@`` at this size, the
+        same numbers)."""
         rot, translation = pose.rotation, pose.translation
         rot_t = rot.T
         v_lin, omega = v[:3], v[3:6]
@@ -122,20 +124,20 @@ class TrunkTracker:
             height = angles = rates = None
             p_ref = self._start_translation + np.array([drift, 0.0, 0.0])
             acc_world = (self.kp * (p_ref - translation)
-                         + self.kd * (np.array([drift_rate, 0.0, 0.0]) - rot @ v_lin))
+                         + self.kd * (np.array([drift_rate, 0.0, 0.0]) - rot.dot(v_lin)))
             rot_ref, feed = self._start_rotation, None
-            angular = self.kp * pin.log3(rot_t @ rot_ref) - self.kd * omega
+            angular = self.kp * pin.log3(rot_t.dot(rot_ref)) - self.kd * omega
         else:
             height, angles, rates, accels = self.sway.at(t)
             p_ref = start.translation + np.array([drift, 0.0, height[0]])
             v_ref = np.array([drift_rate, 0.0, height[1]])
-            rot_ref = start.rotation @ pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0)
-            acc_world = (self.kp * (p_ref - translation) + self.kd * (v_ref - rot @ v_lin)
+            rot_ref = start.rotation.dot(pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0))
+            acc_world = (self.kp * (p_ref - translation) + self.kd * (v_ref - rot.dot(v_lin))
                          + np.array([0.0, 0.0, height[2]]))
-            omega_ref = start.rotation @ np.array([rates[0], rates[1], 0.0])
-            feed = rot_t @ (start.rotation @ np.array([accels[0], accels[1], 0.0]))
-            angular = (self.kp * pin.log3(rot_t @ rot_ref) + self.kd * (rot_t @ omega_ref - omega)
-                       + feed)
+            omega_ref = start.rotation.dot(np.array([rates[0], rates[1], 0.0]))
+            feed = rot_t.dot(start.rotation.dot(np.array([accels[0], accels[1], 0.0])))
+            angular = (self.kp * pin.log3(rot_t.dot(rot_ref))
+                       + self.kd * (rot_t.dot(omega_ref) - omega) + feed)
         if self.loop is not None:  # height, roll and pitch from the L1 loop
             rpy = self.start_rpy
             if height is None:
@@ -150,7 +152,7 @@ class TrunkTracker:
             acc_world[2] = loop[0] if height is None else loop[0] + height[2]
             angular[:2] = loop[1:] if feed is None else loop[1:] + feed[:2]
         a = np.empty(6)
-        a[:3] = rot_t @ acc_world - coriolis
+        a[:3] = rot_t.dot(acc_world) - coriolis
         a[3:6] = angular
         return a
 
@@ -163,7 +165,7 @@ def trunk_state(pose: pin.SE3, v: np.ndarray, rotation: np.ndarray | None = None
     the pose's, where the caller holds them already."""
     rot = pose.rotation if rotation is None else rotation
     z = (pose.translation if translation is None else translation)[2]
-    velocity, omega = rot @ v[:3], rot @ v[3:6]
+    velocity, omega = rot.dot(v[:3]), rot.dot(v[3:6])
     rpy = pin.rpy.matrixToRpy(rot)
     return np.array([z, velocity[2], rpy[0], omega[0], rpy[1], omega[1]])
 
@@ -176,7 +178,7 @@ def trunk_acceleration(rot: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndar
     classical = a[:3] + np.array([omega[1] * lin[2] - omega[2] * lin[1],
                                   omega[2] * lin[0] - omega[0] * lin[2],
                                   omega[0] * lin[1] - omega[1] * lin[0]])
-    return np.array([(rot @ classical)[2], a[3], a[4]])
+    return np.array([rot.dot(classical)[2], a[3], a[4]])
 
 
 def trunk_pose(q: np.ndarray) -> pin.SE3:

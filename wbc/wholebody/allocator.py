@@ -62,8 +62,6 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robots.compiled_pass import CompiledPass, unsupported_joints
-from robots.extension import has_dynamics_pass
 from robots.kinematics import TaskKinematics
 from robots.robot import Robot
 from wbc.allocation import AllocationResult
@@ -142,7 +140,6 @@ class WholeBodyAllocator(QPAllocator):
         self._user_contacts: dict[str, Contact] = {}
         self.tick_solver = TickSolver()
         """Solves the lean path's ticks from their arrays: compiled where active."""
-        self.compiled_pass: CompiledPass | None = None
 
     # -- the user's additions -------------------------------------------------------------
 
@@ -244,13 +241,7 @@ class WholeBodyAllocator(QPAllocator):
         self._last_tau: np.ndarray | None = None
         self._reference = None
         self.tick_solver.forget()
-        self.compiled_pass = (
-            CompiledPass(robot.model, [robot.frame_id(f) for f in robot.contact_frames])
-            if self.compiled and has_dynamics_pass() and not unsupported_joints(robot.model)
-            else None)
-        """The controller model's compiled Pinocchio pass (M, h, the feet's Jacobians and
-        Jdot v in one call, :mod:`robots.compiled_pass`), used on the :attr:`compiled_path`;
-        None where the extension lacks it or a joint is not rebuilt."""
+        self._feet_frames = tuple(robot.contact_frame_ids)
         self.plan = None
         self._form = form
         self._index_contacts()
@@ -296,10 +287,6 @@ class WholeBodyAllocator(QPAllocator):
         computes them with the solution."""
         kin = ctx.kin
         structure = self._tick_structure()
-        computed = None
-        if self.compiled_pass is not None and self.compiled_path:
-            computed = self.compiled_pass.compute(kin.q, kin.v)
-            kin.use_dynamics(computed.mass_matrix, computed.nonlinear_effects)
         m = ctx.mass_matrix = kin.mass_matrix()
         if self._q_nominal is None:
             self._q_nominal = kin.q.copy()
@@ -317,7 +304,7 @@ class WholeBodyAllocator(QPAllocator):
             form, ctx, structure, self.swing_tasks,
             plan.force_reference if plan is not None else None,
             self._posture_acceleration(kin, plan),
-            *((computed.jacobians, computed.biases) if computed is not None else ()))
+            *(kin.stacked(self._feet_frames) if self.lean_path else ()))
         """The latest tick's arrays (the seam of :mod:`wbc.wholebody.tick`)."""
         if self.lean_path:
             return

@@ -173,18 +173,14 @@ class PyDynamicsPass {
           return s;
         }()) {}
 
-  /// One pass at (q, v): a fresh buffer laid out as DynamicsPass::size() says.
-  nb::object compute(const In1& q, const In1& v) {
-    if (q.shape(0) != size_t(pass_.nq()) || v.shape(0) != size_t(pass_.nv()))
-      throw nb::value_error("DynamicsPass.compute: q or v has the wrong size");
-    const size_t total = pass_.size();
-    auto* data = new double[total];
-    {
-      nb::gil_scoped_release release;
-      pass_.compute(q.data(), v.data(), data);
-    }
-    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
-    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
+  /// The frames' kinematics at (q, v): a fresh buffer (DynamicsPass::kinematics_size()).
+  nb::object kinematics(const In1& q, const In1& v) {
+    return run(q, v, pass_.kinematics_size(), &l1wbc::DynamicsPass::kinematics);
+  }
+
+  /// M and h at (q, v): a fresh buffer (DynamicsPass::dynamics_size()).
+  nb::object dynamics(const In1& q, const In1& v) {
+    return run(q, v, pass_.dynamics_size(), &l1wbc::DynamicsPass::dynamics);
   }
 
   int nq() const { return pass_.nq(); }
@@ -192,6 +188,19 @@ class PyDynamicsPass {
   int frames() const { return pass_.frames(); }
 
  private:
+  using Step = void (l1wbc::DynamicsPass::*)(const double*, const double*, double*);
+  nb::object run(const In1& q, const In1& v, size_t total, Step step) {
+    if (q.shape(0) != size_t(pass_.nq()) || v.shape(0) != size_t(pass_.nv()))
+      throw nb::value_error("DynamicsPass: q or v has the wrong size");
+    auto* data = new double[total];
+    {
+      nb::gil_scoped_release release;
+      (pass_.*step)(q.data(), v.data(), data);
+    }
+    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
+  }
+
   l1wbc::DynamicsPass pass_;
 };
 #endif
@@ -223,7 +232,8 @@ NB_MODULE(_l1wbc_tick, m) {
                     std::vector<int>, std::vector<double>, int, int>(),
            "kinds"_a, "parents"_a, "placements"_a, "axes"_a, "inertias"_a, "armature"_a,
            "gravity"_a, "frame_joints"_a, "frame_placements"_a, "nq"_a, "nv"_a)
-      .def("compute", &PyDynamicsPass::compute, "q"_a, "v"_a)
+      .def("kinematics", &PyDynamicsPass::kinematics, "q"_a, "v"_a)
+      .def("dynamics", &PyDynamicsPass::dynamics, "q"_a, "v"_a)
       .def_prop_ro("nq", &PyDynamicsPass::nq)
       .def_prop_ro("nv", &PyDynamicsPass::nv)
       .def_prop_ro("frames", &PyDynamicsPass::frames);
