@@ -140,6 +140,8 @@ class WholeBodyAllocator(QPAllocator):
         self._user_contacts: dict[str, Contact] = {}
         self.tick_solver = TickSolver()
         """Solves the lean path's ticks from their arrays: compiled where active."""
+        self._reference: Reference | None = None
+        self._targets_written = True
 
     # -- the user's additions -------------------------------------------------------------
 
@@ -240,6 +242,7 @@ class WholeBodyAllocator(QPAllocator):
         self._q_nominal: np.ndarray | None = None
         self._last_tau: np.ndarray | None = None
         self._reference = None
+        self._targets_written = True
         self.tick_solver.forget()
         self._feet_frames = tuple(robot.contact_frame_ids)
         self.plan = None
@@ -268,6 +271,7 @@ class WholeBodyAllocator(QPAllocator):
         :class:`~wbc.qp.problem.DenseQP`): what the tick solved, for inspection; on the
         lean path (:attr:`lean_path`) nothing else assembles it."""
         self.dynamics  # noqa: B018 - brought up to date for the terms
+        self.sync_targets()
         return self._form.build(self._ctx)
 
     def efforts(self, x: np.ndarray) -> np.ndarray:
@@ -313,9 +317,18 @@ class WholeBodyAllocator(QPAllocator):
         self._write_targets(tool, ref)
         form.dynamics.update(ctx)  # M, h and the contact Jacobians, for the terms
 
+    def sync_targets(self) -> None:
+        """Write the latest tick's a_des and references into the built-in tasks' and
+        contacts' ``target`` attributes. Off the lean path every tick does; on it nothing
+        reads them, so they are written on demand: by :meth:`formulation_qp`, or call this
+        before reading a task's target."""
+        if not self._targets_written and self._reference is not None:
+            self._write_targets(self._tool, self._reference)
+
     def _write_targets(self, tool: ToolMapping, ref: Reference) -> None:
         """The tick's a_des and references into the built-in tasks' and contacts' targets
         (what the formulation's terms read)."""
+        self._targets_written = True
         self.tool_task.target[:] = tool.acceleration
         if self.trunk_task is not None:
             self.trunk_task.target[:] = ref.a_ref[self.trunk_task.indices]
@@ -346,7 +359,7 @@ class WholeBodyAllocator(QPAllocator):
             return None
         solution, qp = self.tick_solver.solve(self.tick_arrays, self.shortcuts)
         self._tool, self._reference = solution.tool, solution.reference
-        self._write_targets(solution.tool, solution.reference)
+        self._targets_written = False  # (the terms read them: sync_targets writes them)
         self.last_tick = solution
         """The latest lean tick's :class:`~wbc.wholebody.tick.TickSolution`."""
         return (solution.result, qp if solution.path == "qp" else None,
