@@ -18,6 +18,8 @@ from scenarios.runner import PROGRESS_EVERY_S, simulate
 from tests.cli_helpers import EXE, installed
 
 RUN = ["run", "b1z1-reach", "--controller", "l1pd", "--set", "duration=2.4"]
+LONG_RUN = [*RUN[:-1], "duration=8"]
+"""Long enough in wall-clock time (over PROGRESS_DELAY_S) on a fast machine for the bar."""
 
 
 def _in_a_terminal(args: list[str], cwd: Path, timeout: float = 240) -> tuple[int, str]:
@@ -54,9 +56,9 @@ def test_a_run_reports_its_simulated_time_to_a_callback() -> None:
 
 
 def test_the_installed_run_draws_a_bar_on_a_terminal_only(tmp_path: Path) -> None:
-    code, text = _in_a_terminal([*RUN, "--out", "shown"], tmp_path)
+    code, text = _in_a_terminal([*LONG_RUN, "--out", "shown"], tmp_path)
     assert code == 0, text
-    assert "b1z1-reach l1pd:" in text and "s simulated" in text and "/2.40 s" in text
+    assert "b1z1-reach l1pd:" in text and "s simulated" in text and "/8.00 s" in text
     piped = installed(*RUN, "--out", "piped", cwd=tmp_path)
     assert piped.returncode == 0, piped.stderr
     assert "s simulated" not in piped.stderr + piped.stdout  # a log file gets no bar

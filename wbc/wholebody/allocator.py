@@ -73,7 +73,7 @@ from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
 from wbc.qp.allocators import QPAllocator
 from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
-from wbc.wholebody.arrays import Reference, TickArrays, TickStructure, ToolMapping
+from wbc.wholebody.arrays import Reference, TickArrays, TickSolution, TickStructure, ToolMapping
 from wbc.wholebody.contacts import Contact, PointContact
 from wbc.wholebody.formulation import WholeBodyFormulation
 from wbc.wholebody.terms import (
@@ -142,6 +142,8 @@ class WholeBodyAllocator(QPAllocator):
         """Solves the lean path's ticks from their arrays: compiled where active."""
         self._reference: Reference | None = None
         self._targets_written = True
+        self.last_tick: TickSolution | None = None
+        """The latest lean tick's :class:`~wbc.wholebody.arrays.TickSolution`."""
 
     # -- the user's additions -------------------------------------------------------------
 
@@ -244,6 +246,7 @@ class WholeBodyAllocator(QPAllocator):
         self._reference = None
         self._targets_written = True
         self.tick_solver.forget()
+        self.last_tick = None
         self._feet_frames = tuple(robot.contact_frame_ids)
         self.plan = None
         self._form = form
@@ -278,6 +281,9 @@ class WholeBodyAllocator(QPAllocator):
         """tau = S (M a + h - J_c^T f) at this tick for the decision x = [a; f] (na,)."""
         ref = self._reference
         if self.lean_path and ref is not None:
+            tick = self.last_tick
+            if tick is not None and x is tick.result.x:  # the tick's own solution
+                return tick.tau
             return efforts(self.tick_solver.structure, self.tick_arrays, ref.dynamics, x)
         return self._form.dynamics.efforts(x)
 
@@ -360,8 +366,7 @@ class WholeBodyAllocator(QPAllocator):
         solution, qp = self.tick_solver.solve(self.tick_arrays, self.shortcuts)
         self._tool, self._reference = solution.tool, solution.reference
         self._targets_written = False  # (the terms read them: sync_targets writes them)
-        self.last_tick = solution
-        """The latest lean tick's :class:`~wbc.wholebody.tick.TickSolution`."""
+        self.last_tick = solution  # (the latest lean tick's TickSolution)
         return (solution.result, qp if solution.path == "qp" else None,
                 solution.assembly_time_s)
 
