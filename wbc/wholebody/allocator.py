@@ -74,24 +74,14 @@ from wbc.qp.allocators import QPAllocator
 from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
 from wbc.wholebody.arrays import Reference, TickArrays, TickSolution, TickStructure, ToolMapping
-from wbc.wholebody.contacts import Contact, PointContact
+from wbc.wholebody.builtin import add_builtin_terms, projection_inverse_weight
+from wbc.wholebody.contacts import Contact
 from wbc.wholebody.formulation import WholeBodyFormulation
-from wbc.wholebody.terms import (
-    AccelerationTargetTask,
-    EffortTargetTask,
-    SwingFootTask,
-    ToolAccelerationTask,
-    WholeBodyGains,
-)
+from wbc.wholebody.terms import WholeBodyGains
 from wbc.wholebody.tick import consistent_reference, efforts, tool_acceleration
 from wbc.wholebody.tick_solver import TickSolver
 
 logger = logging.getLogger(__name__)
-
-LEG_PROJECTION_WEIGHT = 1e-2
-"""Weight of a leg joint's posture target in the projection (arm joints: 1, trunk rows:
-trunk_weight / posture_weight)."""
-
 
 class WholeBodyAllocator(QPAllocator):
     """``qp_wbc`` (see the module docstring).
@@ -203,44 +193,24 @@ class WholeBodyAllocator(QPAllocator):
         planned = self.gait is not None and self.gait.mpc.enabled and robot.floating_base
         force_weight = self.gait.mpc.tracking_weight if planned else g.force_weight
         form = WholeBodyFormulation(robot, self.limit, self.joint_limit_horizon)
-        feet = [form.add_contact(frame, PointContact(frame, g.friction, g.min_normal_force,
-                                                     g.max_normal_force, force_weight))
-                for frame in robot.contact_frames]
-        self.feet = feet
-        self.tool_task = form.add_task("tool", ToolAccelerationTask(robot.task_dim),
-                                       g.tool_weight)
-        base = np.arange(6) if robot.floating_base else np.zeros(0, dtype=int)
-        self.trunk_task = (form.add_task("trunk", AccelerationTargetTask(base), g.trunk_weight)
-                           if base.size else None)
-        self.posture_task = form.add_task("posture", AccelerationTargetTask(robot.actuated),
-                                          g.posture_weight)
-        self.effort_task = form.add_task("effort", EffortTargetTask(), g.effort_weight)
+        walking = self.gait is not None and robot.floating_base and bool(robot.contact_frames)
+        terms = add_builtin_terms(form, robot, g, force_weight, walking)
+        self.feet, self.swing_tasks = terms.feet, terms.swing
+        self.tool_task, self.trunk_task = terms.tool, terms.trunk
+        self.posture_task, self.effort_task = terms.posture, terms.effort
         self.legged = None
-        if robot.floating_base and feet:
-            first = feet[0]
+        if robot.floating_base and self.feet:
+            first = self.feet[0]
             lower, upper = first.stance_bounds
             self.legged = LeggedController(
                 robot.model, tuple(robot.contact_frames), self.gait, self.trunk, g.trunk_kp,
                 g.trunk_kd, self.trunk_loop, self.control_period,
                 ForceCone(first.pyramid, lower, upper))
-        self.swing_tasks = []
-        if self.stepper is not None:
-            self.swing_tasks = [form.add_task(f"swing[{c.name}]", SwingFootTask(c),
-                                              g.swing_weight) for c in feet]
         for name, contact in self._user_contacts.items():
             form.add_contact(name, contact)
         for name, (task, weight) in self._user_tasks.items():
             form.add_task(name, task, weight)
-        # the projection onto the tool and contact constraints is weighted like the tasks,
-        # so the trunk keeps its reference and the arm does the reaching; a leg's joints
-        # follow from its foot and the trunk (3 joints, 3 foot coordinates), so their
-        # posture targets get a hundredth of the weight: they never pull the trunk
-        weight = np.ones(nv)
-        weight[base] = g.trunk_weight / max(g.posture_weight, 1e-12)
-        if robot.floating_base:
-            legs = np.setdiff1d(robot.actuated, robot.manipulator)
-            weight[legs] = LEG_PROJECTION_WEIGHT
-        self._projection_inverse_weight = 1.0 / weight
+        self._projection_inverse_weight = projection_inverse_weight(robot, g)
         self._q_nominal: np.ndarray | None = None
         self._last_tau: np.ndarray | None = None
         self._reference = None
