@@ -53,15 +53,17 @@ def _twin_solutions(name: str, ticks: int):
             structure = alloc.tick_solver.workspace.structure
             python = TickWorkspace(structure, ProxsuiteSolver(initial_guess="equality"))
             compiled = CompiledTick(structure, ProxsuiteSolver(initial_guess="equality"))
-        yield solve_tick(alloc.tick_arrays, python), compiled.solve(alloc.tick_arrays)
+        yield (solve_tick(alloc.tick_arrays, python), compiled.solve(alloc.tick_arrays),
+               alloc.tick_arrays)
 
 
 @pytest.mark.parametrize(("name", "ticks"), [("b1z1-reach", 150), ("b1z1-walk-carry", 700),
                                              ("z1-rail-reach", 150)])
 def test_each_tick_equals_the_python_reference(name: str, ticks: int) -> None:
-    """Same path, and x, tau, a_des and the references to 1e-9 (scaled by 1 + max |.|)."""
+    """Same path, and x, tau, a_des, the references and the applied force to 1e-9 (scaled
+    by 1 + max |.|); the applied force is the paper mapping's F of x."""
     paths: collections.Counter = collections.Counter()
-    for py, comp in _twin_solutions(name, ticks):
+    for py, comp, arrays in _twin_solutions(name, ticks):
         assert comp.path == py.path
         assert comp.result.success == py.result.success and comp.result.status == py.result.status
         for mine, reference in ((comp.result.x, py.result.x), (comp.tau, py.tau),
@@ -69,10 +71,15 @@ def test_each_tick_equals_the_python_reference(name: str, ticks: int) -> None:
                                 (comp.tool.inverse_lambda, py.tool.inverse_lambda),
                                 (comp.reference.f_ref, py.reference.f_ref),
                                 (comp.reference.tau_ref, py.reference.tau_ref),
-                                (comp.reference.dynamics, py.reference.dynamics)):
+                                (comp.reference.dynamics, py.reference.dynamics),
+                                (comp.applied_force, py.applied_force)):
             np.testing.assert_allclose(mine, reference, rtol=0,
                                        atol=1e-9 * (1 + np.abs(reference).max(initial=0)))
         assert comp.result.objective == pytest.approx(py.result.objective, rel=1e-9, abs=1e-9)
+        # the applied force's paper mapping gives the solution's tool acceleration
+        a, tool = py.result.x[:arrays.mass_matrix.shape[0]], py.tool
+        np.testing.assert_allclose(tool.inverse_lambda @ py.applied_force,
+                                   arrays.tool_jacobian @ a + tool.drift, atol=1e-9)
         paths[py.path] += 1
     if name == "b1z1-walk-carry":  # every path was compared
         assert paths["reference"] and paths["equality"] and paths["qp"], paths

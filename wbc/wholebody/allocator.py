@@ -387,6 +387,10 @@ class WholeBodyAllocator(QPAllocator):
             self.legged.observe(self._ctx.kin.v, a)
         if a is None or not np.isfinite(a).all() or tool is None:
             return np.zeros(kin.jacobian.shape[0])
+        tick = self.last_tick
+        if not fallback and tick is not None and tick.applied_force is not None \
+                and result is tick.result:  # the lean tick computed it with its solution
+            return tick.applied_force
         return tool.force(kin.jacobian, a)
 
     def _result(self, kin: TaskKinematics, tau: np.ndarray, result: SolveResult | None,

@@ -223,6 +223,8 @@ class TickSolution:
         tau: the efforts E x + e (na,) [N m], unclipped.
         tool, reference: steps 1 and 2 of the module docstring.
         assembly_time_s: the time spent writing the QP (0 when none was written) [s].
+        applied_force: the F whose paper mapping gives the tool acceleration of
+            ``result.x`` (:meth:`ToolMapping.force`) [N]; None where x is not finite.
     """
 
     result: SolveResult
@@ -231,6 +233,7 @@ class TickSolution:
     tool: ToolMapping
     reference: Reference
     assembly_time_s: float = 0.0
+    applied_force: np.ndarray | None = None
 
 
 def _stack(parts: list[np.ndarray]) -> np.ndarray:

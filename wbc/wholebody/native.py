@@ -24,6 +24,7 @@ from wbc.qp.problem import DenseQP
 from wbc.qp.shortcuts import PATHS
 from wbc.qp.solvers import ProxsuiteSolver, SolveResult
 from wbc.wholebody.arrays import Reference, TickArrays, TickSolution, TickStructure, ToolMapping
+from wbc.wholebody.tick import applied_force
 
 __all__ = ["PATH_VARIABLE", "CompiledTick", "active_path", "extension", "supports"]
 
@@ -96,21 +97,25 @@ class CompiledTick:
         views = self._views.get(m)
         if views is None:
             views = self._views[m] = self._layout(t.tool_force.shape[0], m)
-        (a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, inverse_lambda,
-         rows, dynamics) = [buffer[part] if shape is None else buffer[part].reshape(shape)
-                            for part, shape in views]
+        (a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, applied,
+         inverse_lambda, rows, dynamics) = [
+            buffer[part] if shape is None else buffer[part].reshape(shape)
+            for part, shape in views]
         result = SolveResult(x, success, status, iterations, solve_time, objective)
-        return TickSolution(result, PATHS[path], tau, ToolMapping(a_des, inverse_lambda, drift),
+        tool = ToolMapping(a_des, inverse_lambda, drift)
+        if not np.isfinite(applied[0]):  # (not PD, or x not finite): as the Python path does
+            applied = applied_force(tool, t, x)
+        return TickSolution(result, PATHS[path], tau, tool,
                             Reference(a_ref, f_ref, tau_ref, x_ref, rows, rhs, row_weights,
-                                      dynamics), assembly_time)
+                                      dynamics), assembly_time, applied)
 
     def _layout(self, k: int, m: int) -> list[tuple[slice, tuple[int, int] | None]]:
         """Where each array sits in the buffer a tick returns (wbc/wholebody/native/
         module.cpp): the vectors, then the matrices row by row; m: the projection's rows."""
         s = self.structure
         nv, nf, n, na = s.nv, s.nf, s.n, s.na
-        sizes = (k, k, nv, nf, na, n, m, m, n, na, k * k, m * nv, nv * n)
-        shapes = (None,) * 10 + ((k, k), (m, nv), (nv, n))
+        sizes = (k, k, nv, nf, na, n, m, m, n, na, k, k * k, m * nv, nv * n)
+        shapes = (None,) * 11 + ((k, k), (m, nv), (nv, n))
         ends = np.cumsum(sizes).tolist()
         return [(slice(end - size, end), shape)
                 for size, end, shape in zip(sizes, ends, shapes, strict=True)]

@@ -215,7 +215,17 @@ def solve_from_reference(t: TickArrays, tool: ToolMapping, ref: Reference,
             result = ((solve_with_shortcuts(qp, None) if shortcuts else None)
                       or workspace.solver.solve(qp))
     tau = efforts(s, t, ref.dynamics, result.x)
-    return TickSolution(result, path_of(result), tau, tool, ref, assembly)
+    return TickSolution(result, path_of(result), tau, tool, ref, assembly,
+                        applied_force(tool, t, result.x))
+
+
+def applied_force(tool: ToolMapping, t: TickArrays, x: np.ndarray) -> np.ndarray | None:
+    """The F [N] whose paper mapping gives the tool acceleration of the solution x (the
+    force the tool's L1 predictor is told), or None where x is not finite."""
+    a = x[:t.mass_matrix.shape[0]]
+    if not np.isfinite(a).all():
+        return None
+    return tool.force(t.tool_jacobian, a)
 
 
 @dataclass(frozen=True)

@@ -113,7 +113,7 @@ class PyTick {
     // in the order of wbc/wholebody/native.py's _LAYOUT
     const auto& o = out_;
     const Vector* vectors[] = {&o.a_des, &o.drift, &o.a_ref, &o.f_ref, &o.tau_ref, &o.x_ref,
-                               &o.rhs, &o.row_weights, &o.x, &o.tau};
+                               &o.rhs, &o.row_weights, &o.x, &o.tau, &o.applied_force};
     const Matrix* matrices[] = {&o.inverse_lambda, &o.rows, &o.dynamics};
     size_t total = 0;
     for (const Vector* v : vectors) total += v->size();

@@ -475,6 +475,14 @@ void Tick::solve(const Arrays& t, bool shortcuts, Solution& out) {
   }
   const int first = s_.nv - s_.na;
   out.tau = out.dynamics.bottomRows(s_.na) * out.x + t.nonlinear_effects.segment(first, s_.na);
+  // ToolMapping.force: F = (J_m M_mm^-1 J_m^T)^-1 (J a + drift)
+  const Eigen::Index k = out.a_des.size();
+  out.applied_force.setConstant(k, std::numeric_limits<double>::quiet_NaN());
+  if (out.x.allFinite()) {
+    const Eigen::LLT<Matrix> llt(out.inverse_lambda);
+    if (llt.info() == Eigen::Success)
+      out.applied_force = llt.solve(t.tool_jacobian * out.x.head(s_.nv) + out.drift);
+  }
 }
 
 }  // namespace l1wbc

@@ -100,6 +100,9 @@ struct Solution {
   Vector a_ref, f_ref, tau_ref, x_ref;
   Matrix rows; Vector rhs, row_weights; Matrix dynamics;
   Vector x, tau;
+  // the F whose paper mapping gives the tool acceleration of x (NaN where x is not finite
+  // or J_m M_mm^-1 J_m^T is not positive definite: the Python side then decides)
+  Vector applied_force;
   bool success = false;
   std::string status;
   int iterations = 0;
