@@ -20,8 +20,10 @@ phase is then the shortcut's check: standing, every tick). It is what the tick s
 compiled code it cannot skip today, not a bound on a compiled tick (docs/performance.md).
 The ticks per solve path are printed under each table. BLAS runs on one thread, as in a run.
 
-``--path`` times the seam's compiled implementation (``_l1wbc_tick``), the numpy reference,
-or both (the default where the extension is built), repeats interleaved in one process.
+``--path`` times the compiled tick (``_l1wbc_tick``: the Pinocchio pass of the
+controller's model and the seam), the Python reference (Pinocchio's Python calls and the
+numpy seam), or both (the default where the extension is built), repeats interleaved in
+one process.
 
 ``--json FILE`` writes ``{"standing": {"median_us", "p99_us"}, "walking": {...},
 "floor_us": {"standing", "walking"}, "phases": {...}, "paths": {...}, "mpc_us":
@@ -71,13 +73,15 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000,
     tick ``offset`` on, the seam on ``path`` (``compiled`` or ``python``)."""
     WholeBodyAllocator.compiled = path == "compiled"
     try:
-        return _tick_phases(scenario, ticks, offset)
+        return _tick_phases(scenario, ticks, offset, path == "compiled")
     finally:
         WholeBodyAllocator.compiled = True
 
 
-def _tick_phases(scenario: str, ticks: int, offset: int) -> dict[str, np.ndarray]:
+def _tick_phases(scenario: str, ticks: int, offset: int,
+                 compiled: bool) -> dict[str, np.ndarray]:
     run = replay(load_scenario(scenario, [f"duration={(ticks + offset) / 1000 + 0.01}"]))
+    run.robot.compiled_kinematics = compiled  # the python path: Pinocchio's Python calls too
     log, robot, ctrl, alloc, reference = (run.log, run.robot, run.controller, run.allocator,
                                           run.reference)
     out = {name: np.empty(ticks) for name in (*PHASES, FLOOR)}
@@ -186,7 +190,7 @@ def run(args: argparse.Namespace) -> dict:
     if "compiled" in paths and "python" in paths:
         for key in ("standing", "walking"):
             ratio = by_path["python"][key]["median_us"] / by_path["compiled"][key]["median_us"]
-            print(f"{key}: the compiled seam's tick is {ratio:.2f}x faster (median)")
+            print(f"{key}: the compiled tick is {ratio:.2f}x faster (median)")
     return {**by_path[paths[0]], "by_path": by_path}
 
 

@@ -6,6 +6,10 @@ name; a Kinematics object answers every lookup as Pinocchio's Python pass does."
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -130,3 +134,14 @@ def test_kinematics_on_the_compiled_pass_answers_as_pinocchios_python_pass(name)
     robot.kinematics(q, v)
     with pytest.raises(RuntimeError, match="stale"):
         fast.position("tool")  # an older pass refuses lookups, compiled or not
+
+
+def test_l1wbc_tick_python_turns_the_compiled_pass_off(tmp_path):
+    code = ("from robots.library import PRESETS; from robots.urdf import build_urdf_robot; "
+            "r, q = build_urdf_robot(PRESETS['z1-rail'], 1.5); "
+            "print(r.compiled_pass() is None, r.kinematics(q, 0 * q)._compiled is None)")
+    for value, expected in (("python", "True True"), ("compiled", "False False")):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             cwd=tmp_path, env={**os.environ, "L1WBC_TICK": value},
+                             check=True, timeout=120)
+        assert out.stdout.strip() == expected, (value, out.stdout, out.stderr)

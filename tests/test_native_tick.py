@@ -163,3 +163,4 @@ def test_the_api_pages_example_names_the_path(tmp_path) -> None:
     out = subprocess.run([sys.executable, "example.py"], capture_output=True, text=True,
                          cwd=tmp_path, check=True, timeout=120)
     assert out.stdout.startswith("compiled (_l1wbc_tick: ProxSuite "), out.stdout
+    assert "Pinocchio pass" in out.stdout, out.stdout
