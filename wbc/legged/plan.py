@@ -97,6 +97,8 @@ class LeggedController:
         self.trunk_l1: TrunkL1 | None = None
         """The trunk's L1 loop of the current run (built at its first tick)."""
         self._pose: pin.SE3 | None = None
+        self._all_down = np.ones(len(self.feet), dtype=bool)
+        self._all_down.setflags(write=False)
 
     def plan(self, kin, mass_matrix: np.ndarray) -> LeggedPlan:
         """This tick's plan from the controller model's kinematics ``kin`` (at the measured
@@ -113,7 +115,7 @@ class LeggedController:
         if self.stepper is not None:
             stance, swing = self.stepper.update(kin, t, q[:2], pose.rotation.dot(v[:3])[:2])
         else:
-            stance, swing = np.ones(len(self.feet), dtype=bool), {}
+            stance, swing = self._all_down, {}
         trunk = self.tracker.acceleration(pose, v, t)
         forces = None
         if self.force_planner is not None:  # the MPC's forces of this step

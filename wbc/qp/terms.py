@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robots.robot import Robot
+from robots.robot import Robot, index_rows
 from wbc.qp.problem import TickContext, VariableLayout
 
 FINITE_LIMIT = 1e10
@@ -176,6 +176,8 @@ class JointLimitAccelerationBound:
         self._q_min = np.where(np.abs(lower) < FINITE_LIMIT, lower, -np.inf)
         self._q_max = np.where(np.abs(upper) < FINITE_LIMIT, upper, np.inf)
         self._iv = np.asarray(iv, dtype=int)
+        # read per tick: basic slices where the entries are consecutive (no copy)
+        self._q_rows, self._v_rows = index_rows(iq), index_rows(iv)
 
     @property
     def active(self) -> bool:
@@ -185,5 +187,5 @@ class JointLimitAccelerationBound:
     def bounds(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
         """Acceleration bounds at the measured (q, v)."""
         t = self.horizon
-        drift = ctx.q[self._iq] + ctx.v[self._iv] * t
+        drift = ctx.q[self._q_rows] + ctx.v[self._v_rows] * t
         return 2.0 * (self._q_min - drift) / t**2, 2.0 * (self._q_max - drift) / t**2

@@ -149,10 +149,18 @@ class TickArrays:
         whose feet are in the air; the planned forces (zeros for contacts of the user's
         after the feet); the joint-limit bounds."""
         kin, task, contacts = ctx.kin, ctx.task, form.contacts
-        swing_target = np.full((len(contacts), 3), np.nan)
-        for swing in swing_tasks:
-            if swing.target is not None and not swing.contact.active:
+        swinging = [swing for swing in swing_tasks
+                    if swing.target is not None and not swing.contact.active]
+        if swinging:
+            swing_target = np.full((len(contacts), 3), np.nan)
+            for swing in swinging:
                 swing_target[swing.contact.index] = swing.target
+        else:  # (no foot in the air: one read-only array per structure)
+            swing_target = structure.cache.get("no_swing")
+            if swing_target is None or swing_target.shape[0] != len(contacts):
+                swing_target = np.full((len(contacts), 3), np.nan)
+                swing_target.setflags(write=False)
+                structure.cache["no_swing"] = swing_target
         if force_plan is not None and structure.nf != force_plan.shape[0]:
             force_plan = np.concatenate([force_plan,
                                          np.zeros(structure.nf - force_plan.shape[0])])
