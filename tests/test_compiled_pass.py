@@ -145,3 +145,30 @@ def test_l1wbc_tick_python_turns_the_compiled_pass_off(tmp_path):
                              cwd=tmp_path, env={**os.environ, "L1WBC_TICK": value},
                              check=True, timeout=120)
         assert out.stdout.strip() == expected, (value, out.stdout, out.stderr)
+
+
+def test_a_robot_pickles_and_copies_without_its_compiled_pass_and_rebuilds_it():
+    import copy
+    import pickle
+
+    robot, q0 = build_urdf_robot(PRESETS["z1-rail"], 1.5)
+    v = np.linspace(-0.3, 0.3, robot.model.nv)
+    before = robot.kinematics(q0, v).mass_matrix().copy()
+    assert robot.compiled_pass() is not None
+    for twin in (pickle.loads(pickle.dumps(robot)), copy.deepcopy(robot)):
+        assert "_compiled_pass" not in twin.__dict__
+        np.testing.assert_array_equal(twin.kinematics(q0, v).mass_matrix(), before)
+        rebuilt = twin.compiled_pass()
+        assert rebuilt is not None and rebuilt is not robot.compiled_pass()
+
+
+def test_a_changed_model_is_seen_after_forget_compiled_pass():
+    robot, q0 = build_urdf_robot(PRESETS["z1-rail"], 1.5)
+    v = np.zeros(robot.model.nv)
+    m0 = robot.kinematics(q0, v).mass_matrix().copy()
+    inertia = robot.model.inertias[2]
+    robot.model.inertias[2] = pin.Inertia(2.0 * inertia.mass, inertia.lever, inertia.inertia)
+    robot.forget_compiled_pass()
+    m1 = robot.kinematics(q0, v).mass_matrix()
+    assert not np.array_equal(m0, m1)
+    np.testing.assert_array_equal(m1, pin.crba(robot.model, robot.model.createData(), q0))
