@@ -128,7 +128,6 @@ def record(scenario: str, ticks: int, offset: int) -> dict[str, np.ndarray]:
         q, v = kin.q, kin.v
         paths.append(result.info.get("path", "qp"))
         out["q"][i], out["v"][i] = q, v
-        alloc.sync_targets()
         out["tool_acc"][i] = alloc.tool_task.target
         out["trunk_acc"][i] = alloc.trunk_task.target
         out["trunk_world_acc"][i] = trunk_world_acceleration(model, data, q, v,

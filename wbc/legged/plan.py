@@ -74,17 +74,20 @@ class LeggedController:
         trunk_loop: the trunk's L1 loop (``adaptive`` true), or None for the PD.
         control_period: dt [s] (the loop's discretization).
         cone: a stance foot's force limits (for the force planner).
+        compiled: the trunk PD's compiled call where the extension has it
+            (:class:`~wbc.legged.trunk.TrunkTracker`); False keeps numpy.
     """
 
     def __init__(self, model: pin.Model, feet: tuple[str, ...], gait: GaitPlan | None,
                  sway: TrunkSway, trunk_kp: float, trunk_kd: float,
                  trunk_loop: TrunkLoopGains | None, control_period: float,
-                 cone: ForceCone) -> None:
+                 cone: ForceCone, compiled: bool = True) -> None:
         self.model, self.feet = model, tuple(feet)
         self.gait = gait if gait is not None and gait.walking else None
         self.sway, self.trunk_kp, self.trunk_kd = sway, trunk_kp, trunk_kd
         self.trunk_loop = trunk_loop if trunk_loop is not None and trunk_loop.adaptive else None
         self.control_period = float(control_period)
+        self.compiled = compiled
         self.stepper = Stepper(self.gait, self.feet) if self.gait is not None and feet \
             else None
         planned = self.gait is not None and self.gait.mpc.enabled
@@ -111,12 +114,12 @@ class LeggedController:
                                         self.trunk_kd, self.trunk_loop, self.control_period)
             drift = self.stepper.trunk_drift if self.stepper is not None else None
             self.tracker = TrunkTracker(pose, self.sway, self.trunk_kp, self.trunk_kd, drift,
-                                        self.trunk_l1)
+                                        self.trunk_l1, self.compiled)
         if self.stepper is not None:
             stance, swing = self.stepper.update(kin, t, q[:2], pose.rotation.dot(v[:3])[:2])
         else:
             stance, swing = self._all_down, {}
-        trunk = self.tracker.acceleration(pose, v, t)
+        trunk = self.tracker.acceleration(pose, v, t, q)
         forces = None
         if self.force_planner is not None:  # the MPC's forces of this step
             wrench = None

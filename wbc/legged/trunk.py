@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from robots.extension import extension
 from wbc.legged.trunk_loop import TrunkL1
 from wbc.task_space import Reference
 
@@ -79,12 +80,18 @@ class TrunkTracker:
     """
 
     def __init__(self, start: pin.SE3, sway: TrunkSway, kp: float, kd: float,
-                 drift: Drift | None = None, loop: TrunkL1 | None = None) -> None:
+                 drift: Drift | None = None, loop: TrunkL1 | None = None,
+                 compiled: bool = True) -> None:
         self.start, self.sway, self.kp, self.kd = start, sway, float(kp), float(kd)
         self.start_rpy = pin.rpy.matrixToRpy(start.rotation)
-        self._start_rotation, self._start_translation = start.rotation, start.translation
+        self._start_rotation = np.ascontiguousarray(start.rotation)
+        self._start_translation = np.ascontiguousarray(start.translation)
         self.drift = drift or _no_drift
         self.loop = loop
+        module = extension() if compiled else None
+        self._compiled_pd = getattr(module, "trunk_pd", None) if sway.still else None
+        """The extension's trunk PD of a still reference (``wbc/legged/native/``: the same
+        formulas in one call), or None: numpy."""
 
     def path(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                       np.ndarray, np.ndarray]:
@@ -103,15 +110,30 @@ class TrunkTracker:
         rpy = self.start_rpy + np.array([angles[0], angles[1], 0.0])
         return rpy, np.array([rates[0], rates[1], 0.0]), position, velocity
 
-    def acceleration(self, pose: pin.SE3, v: np.ndarray, t: float) -> np.ndarray:
+    def acceleration(self, pose: pin.SE3, v: np.ndarray, t: float,
+                     q: np.ndarray | None = None) -> np.ndarray:
         """The trunk rows (6,) of the posture reference at the measured ``pose`` and free-flyer
         velocity ``v[:6]``: spatial accelerations in the base frame [m/s^2, rad/s^2]. With a
         loop, height, roll and pitch come from it (its wrench is updated).
 
-        Runs every tick: the still reference (a stand) skips the sway's zero terms, and
-        the pose's rotation and translation are read once (each read copies), and
-        the 3 x 3 products are ``ndarray.dot`` (half the cost of ``@`` at this size, the
-        same numbers)."""
+        Runs every tick. Given ``q`` (whose first 7 entries are ``pose``), a still
+        reference's PD is the extension's one call where it is built (the same formulas,
+        to rounding: a test). In numpy, the still reference skips the sway's zero terms,
+        the pose's rotation and translation are read once (each read copies), and the
+        3 x 3 products are ``ndarray.dot`` (half the cost of ``@`` at this size, the same
+        numbers)."""
+        if self._compiled_pd is not None and q is not None:
+            drift, drift_rate = self.drift(t)
+            loop = None
+            if self.loop is not None:
+                rpy = self.start_rpy
+                loop = self.loop.acceleration(
+                    trunk_state(pose, v), Reference(
+                        np.array([self._start_translation[2], rpy[0], rpy[1]]), _ZERO3))
+            return self._compiled_pd(np.ascontiguousarray(q), np.ascontiguousarray(v),
+                                     float(drift), float(drift_rate),
+                                     self._start_translation, self._start_rotation,
+                                     self.kp, self.kd, loop)
         rot, translation = pose.rotation, pose.translation
         rot_t = rot.T
         v_lin, omega = v[:3], v[3:6]

@@ -63,7 +63,7 @@ import numpy as np
 import pinocchio as pin
 
 from robots.kinematics import TaskKinematics
-from robots.robot import Robot
+from robots.robot import Robot, index_rows
 from wbc.allocation import AllocationResult
 from wbc.failures import LATER_FAILURES, failure_level
 from wbc.legged.plan import ForceCone, LeggedController, LeggedPlan
@@ -131,7 +131,6 @@ class WholeBodyAllocator(QPAllocator):
         self.tick_solver = TickSolver()
         """Solves the lean path's ticks from their arrays: compiled where active."""
         self._reference: Reference | None = None
-        self._targets_written = True
         self.last_tick: TickSolution | None = None
         """The latest lean tick's :class:`~wbc.wholebody.arrays.TickSolution`."""
 
@@ -198,6 +197,8 @@ class WholeBodyAllocator(QPAllocator):
         self.feet, self.swing_tasks = terms.feet, terms.swing
         self.tool_task, self.trunk_task = terms.tool, terms.trunk
         self.posture_task, self.effort_task = terms.posture, terms.effort
+        self._trunk_rows = index_rows(terms.trunk.indices.tolist()) if terms.trunk else None
+        self._posture_rows = index_rows(terms.posture.indices.tolist())
         self.legged = None
         if robot.floating_base and self.feet:
             first = self.feet[0]
@@ -205,7 +206,7 @@ class WholeBodyAllocator(QPAllocator):
             self.legged = LeggedController(
                 robot.model, tuple(robot.contact_frames), self.gait, self.trunk, g.trunk_kp,
                 g.trunk_kd, self.trunk_loop, self.control_period,
-                ForceCone(first.pyramid, lower, upper))
+                ForceCone(first.pyramid, lower, upper), self.compiled and self.lean)
         for name, contact in self._user_contacts.items():
             form.add_contact(name, contact)
         for name, (task, weight) in self._user_tasks.items():
@@ -214,7 +215,6 @@ class WholeBodyAllocator(QPAllocator):
         self._q_nominal: np.ndarray | None = None
         self._last_tau: np.ndarray | None = None
         self._reference = None
-        self._targets_written = True
         self.tick_solver.forget()
         self.last_tick = None
         self._feet_frames = tuple(robot.contact_frame_ids)
@@ -244,7 +244,6 @@ class WholeBodyAllocator(QPAllocator):
         :class:`~wbc.qp.problem.DenseQP`): what the tick solved, for inspection; on the
         lean path (:attr:`lean_path`) nothing else assembles it."""
         self.dynamics  # noqa: B018 - brought up to date for the terms
-        self.sync_targets()
         return self._form.build(self._ctx)
 
     def efforts(self, x: np.ndarray) -> np.ndarray:
@@ -293,22 +292,14 @@ class WholeBodyAllocator(QPAllocator):
         self._write_targets(tool, ref)
         form.dynamics.update(ctx)  # M, h and the contact Jacobians, for the terms
 
-    def sync_targets(self) -> None:
-        """Write the latest tick's a_des and references into the built-in tasks' and
-        contacts' ``target`` attributes. Off the lean path every tick does; on it nothing
-        reads them, so they are written on demand: by :meth:`formulation_qp`, or call this
-        before reading a task's target."""
-        if not self._targets_written and self._reference is not None:
-            self._write_targets(self._tool, self._reference)
-
     def _write_targets(self, tool: ToolMapping, ref: Reference) -> None:
         """The tick's a_des and references into the built-in tasks' and contacts' targets
-        (what the formulation's terms read)."""
-        self._targets_written = True
+        (what the formulation's terms read, and what a user inspects: every tick, on
+        either path; slices where the indices are consecutive)."""
         self.tool_task.target[:] = tool.acceleration
         if self.trunk_task is not None:
-            self.trunk_task.target[:] = ref.a_ref[self.trunk_task.indices]
-        self.posture_task.target[:] = ref.a_ref[self.posture_task.indices]
+            self.trunk_task.target[:] = ref.a_ref[self._trunk_rows]
+        self.posture_task.target[:] = ref.a_ref[self._posture_rows]
         for contact, rows in self._force_rows:
             contact.target[:] = ref.f_ref[rows]
         self.effort_task.target[:] = ref.tau_ref
@@ -335,7 +326,7 @@ class WholeBodyAllocator(QPAllocator):
             return None
         solution, qp = self.tick_solver.solve(self.tick_arrays, self.shortcuts)
         self._tool, self._reference = solution.tool, solution.reference
-        self._targets_written = False  # (the terms read them: sync_targets writes them)
+        self._write_targets(solution.tool, solution.reference)
         self.last_tick = solution  # (the latest lean tick's TickSolution)
         return (solution.result, qp if solution.path == "qp" else None,
                 solution.assembly_time_s)

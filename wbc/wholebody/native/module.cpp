@@ -5,6 +5,8 @@
 // arrays and scalars out (wbc/wholebody/native.py turns it into a TickSolution). The QP
 // buffers are the caller's DenseQP arrays, written in place, so the Python side checks a
 // solution against the QP it solved exactly as on its own path.
+#include <memory>
+
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/string.h>
@@ -16,6 +18,7 @@
 #include "tick.hpp"
 #ifdef L1WBC_WITH_PINOCCHIO
 #include "../../../robots/native/dynamics_pass.hpp"
+#include "../../legged/native/trunk_pd.hpp"
 #endif
 
 namespace nb = nanobind;
@@ -192,17 +195,33 @@ class PyDynamicsPass {
   nb::object run(const In1& q, const In1& v, size_t total, Step step) {
     if (q.shape(0) != size_t(pass_.nq()) || v.shape(0) != size_t(pass_.nv()))
       throw nb::value_error("DynamicsPass: q or v has the wrong size");
-    auto* data = new double[total];
-    {
-      nb::gil_scoped_release release;
-      (pass_.*step)(q.data(), v.data(), data);
-    }
+    std::unique_ptr<double[]> buffer(new double[total]);
+    // the GIL stays held: the pass writes its own pinocchio::Data, shared by every caller
+    // of this robot, and takes a few microseconds (nothing to gain by releasing it)
+    (pass_.*step)(q.data(), v.data(), buffer.get());
+    double* data = buffer.release();
     nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
     return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
   }
 
   l1wbc::DynamicsPass pass_;
 };
+
+nb::object trunk_pd(const In1& q, const In1& v, double drift, double drift_rate,
+                    const In1& start_translation, const In2& start_rotation, double kp,
+                    double kd, std::optional<In1> loop) {
+  if (q.shape(0) < 7 || v.shape(0) < 6 || start_translation.shape(0) != 3 ||
+      start_rotation.shape(0) != 3 || start_rotation.shape(1) != 3 ||
+      (loop && loop->shape(0) != 3))
+    throw nb::value_error("trunk_pd: q needs 7 entries, v 6, the start pose 3 and 3 x 3, "
+                          "the loop 3");
+  std::unique_ptr<double[]> buffer(new double[6]);
+  l1wbc::trunk_pd(q.data(), v.data(), drift, drift_rate, start_translation.data(),
+                  start_rotation.data(), kp, kd, loop ? loop->data() : nullptr, buffer.get());
+  double* data = buffer.release();
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {6}, owner));
+}
 #endif
 
 }  // namespace
@@ -237,5 +256,7 @@ NB_MODULE(_l1wbc_tick, m) {
       .def_prop_ro("nq", &PyDynamicsPass::nq)
       .def_prop_ro("nv", &PyDynamicsPass::nv)
       .def_prop_ro("frames", &PyDynamicsPass::frames);
+  m.def("trunk_pd", &trunk_pd, "q"_a, "v"_a, "drift"_a, "drift_rate"_a,
+        "start_translation"_a, "start_rotation"_a, "kp"_a, "kd"_a, "loop"_a.none());
 #endif
 }

@@ -1,0 +1,56 @@
+"""The trunk PD of a still reference: the extension's one call equals the numpy
+formulas (with the gait's drift, with and without the trunk's L1 loop), and the PD pulls
+the trunk back: a trunk displaced or rotated from its reference is accelerated towards it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robots.extension import extension
+from wbc.legged.trunk import TrunkSway, TrunkTracker
+from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
+
+START = pin.SE3(pin.rpy.rpyToMatrix(0.01, -0.02, 0.3), np.array([0.1, 0.2, 0.5]))
+
+
+def _tracker(compiled: bool, loop: bool) -> TrunkTracker:
+    trunk_l1 = (TrunkL1(np.array([60.0, 2.0, 5.0]), 400.0, 40.0, TrunkLoopGains(True), 1e-3)
+                if loop else None)
+    return TrunkTracker(START, TrunkSway(), 400.0, 40.0, lambda t: (0.3 * t, 0.3), trunk_l1,
+                        compiled)
+
+
+@pytest.mark.skipif(getattr(extension(), "trunk_pd", None) is None,
+                    reason="the extension's trunk PD is not built")
+@pytest.mark.parametrize("loop", [False, True])
+def test_the_compiled_trunk_pd_equals_numpy(loop: bool) -> None:
+    compiled, reference = _tracker(True, loop), _tracker(False, loop)
+    assert compiled._compiled_pd is not None and reference._compiled_pd is None
+    rng = np.random.default_rng(5)
+    for k in range(300):
+        q = np.concatenate([START.translation + 0.02 * rng.standard_normal(3),
+                            pin.Quaternion(pin.rpy.rpyToMatrix(*(0.05 * rng.standard_normal(3))))
+                            .coeffs(), rng.standard_normal(4)])
+        v = rng.standard_normal(10)
+        pose, t = pin.XYZQUATToSE3(q[:7]), 1e-3 * k
+        a, b = compiled.acceleration(pose, v, t, q), reference.acceleration(pose, v, t, q)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * (1 + np.abs(b).max()))
+        if loop:  # both loops are told the same realized accelerations
+            compiled.loop.observe(a[2:5])
+            reference.loop.observe(a[2:5])
+
+
+def test_the_trunk_pd_pulls_the_trunk_back_to_its_reference() -> None:
+    tracker = TrunkTracker(START, TrunkSway(), 400.0, 40.0)  # no drift
+    q = np.concatenate([START.translation + [0.0, 0.0, -0.01],
+                        pin.Quaternion(START.rotation).coeffs()])
+    a = tracker.acceleration(pin.XYZQUATToSE3(q), np.zeros(6), 0.0, q)
+    # 1 cm low, at rest: kp * 0.01 up, in the base frame
+    np.testing.assert_allclose(START.rotation @ a[:3], [0.0, 0.0, 4.0], atol=1e-12)
+    np.testing.assert_allclose(a[3:], 0.0, atol=1e-12)
+    rolled = pin.SE3(START.rotation @ pin.rpy.rpyToMatrix(0.02, 0.0, 0.0), START.translation)
+    q = np.concatenate([rolled.translation, pin.Quaternion(rolled.rotation).coeffs()])
+    a = tracker.acceleration(rolled, np.zeros(6), 0.0, q)
+    np.testing.assert_allclose(a[3:], [-400.0 * 0.02, 0.0, 0.0], atol=1e-9)

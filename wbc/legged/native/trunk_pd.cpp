@@ -1,0 +1,34 @@
+// See trunk_pd.hpp. Pinocchio's log3 (header-only, spatial algebra only).
+#include "trunk_pd.hpp"
+
+#include <pinocchio/spatial.hpp>
+
+namespace l1wbc {
+
+void trunk_pd(const double* q7, const double* v6, double drift, double drift_rate,
+              const double* start_translation, const double* start_rotation, double kp,
+              double kd, const double* loop, double* out) {
+  using Eigen::Vector3d;
+  const Eigen::Quaterniond quaternion(q7[6], q7[3], q7[4], q7[5]);  // (w, x, y, z)
+  const Eigen::Matrix3d rotation = quaternion.toRotationMatrix();
+  const Eigen::Map<const Vector3d> position(q7), v_lin(v6), omega(v6 + 3),
+      start(start_translation);
+  const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> rot_ref(start_rotation);
+  const Vector3d p_ref = start + Vector3d(drift, 0.0, 0.0);
+  Vector3d acc_world = kp * (p_ref - position) +
+                       kd * (Vector3d(drift_rate, 0.0, 0.0) - rotation * v_lin);
+  Vector3d angular = kp * pinocchio::log3(Eigen::Matrix3d(rotation.transpose() * rot_ref)) -
+                     kd * omega;
+  if (loop != nullptr) {
+    acc_world[2] = loop[0];
+    angular[0] = loop[1];
+    angular[1] = loop[2];
+  }
+  const Vector3d linear = rotation.transpose() * acc_world - omega.cross(v_lin);
+  for (int i = 0; i < 3; ++i) {
+    out[i] = linear[i];
+    out[3 + i] = angular[i];
+  }
+}
+
+}  // namespace l1wbc
