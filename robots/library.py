@@ -15,6 +15,11 @@
   ``LH_FOOT``, ``RH_FOOT``, ordered FL, FR, RL, RR), the SRDF's ``standing_with_arm_up``
   settled onto flat ground; the tool point is the arm's ``j2s6s200_end_effector``. A second
   legged manipulator, of another maker, joint layout and mass (about 36 kg).
+* ``go2``: Unitree's Go2 quadruped, no arm (about 15 kg), free-flyer trunk, the feet
+  found by name (``FL_foot``, ...), standing by inverse kinematics (no SRDF pose: each foot
+  below its hip, :mod:`robots.standing`) settled onto flat ground. The tool point is the
+  trunk's ``base`` frame: the tool task is the trunk's position, carried by the legs
+  (:attr:`~robots.robot.Robot.tool_on_trunk`), and an object is a load on the trunk.
 """
 
 from __future__ import annotations
@@ -43,5 +48,8 @@ PRESETS: dict[str, UrdfRobotSpec] = {
         srdf="anymal_b_simple_description/srdf/anymal-kinova.srdf",
         keyframe="standing_with_arm_up", root_joint="free_flyer",
         tool_frame="j2s6s200_end_effector", contact_frames=("auto",)),
+    "go2": UrdfRobotSpec(
+        name="go2", urdf="go2_description/urdf/go2.urdf", root_joint="free_flyer",
+        tool_frame="base", contact_frames=("auto",)),
 }
 """Built-in robot descriptions by name."""

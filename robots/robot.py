@@ -86,9 +86,15 @@ class Robot:
         start = 6 if self.floating_base else 0
         self.actuated = np.arange(start, self.model.nv)
         self.selection = np.eye(self.model.nv)[self.actuated]
+        self.tool_on_trunk = bool(self.floating_base and self.model.frames[
+            self.ee_frame_id].parentJoint == 1)
+        """The tool frame is on the free-flyer trunk itself (a robot without an arm): the
+        tool task is then a point of the trunk, carried by the legs."""
         self.manipulator = self._manipulator_columns()
         """Entries of v of the joints that carry the tool (a free-flyer root excluded):
-        rail + arm, or the arm on a legged trunk."""
+        rail + arm, or the arm on a legged trunk; the free flyer's 6 when
+        :attr:`tool_on_trunk` (the paper's mapping then moves the whole robot, its legs
+        held, as one rigid body under F)."""
         self.manipulator_rows = index_rows(self.manipulator.tolist())
         """``manipulator`` as a slice where it can be (:func:`index_rows`)."""
         if self.effort_limit_override is not None:
@@ -154,6 +160,8 @@ class Robot:
 
     def _manipulator_columns(self) -> np.ndarray:
         model = self.model
+        if self.tool_on_trunk:
+            return np.arange(6)
         columns: list[int] = []
         for jid in model.supports[model.frames[self.ee_frame_id].parentJoint][1:]:
             if self.floating_base and jid == 1:

@@ -20,7 +20,7 @@ import numpy as np
 from l1.checks import CheckResult, DesignReport, design_report
 from robots.errors import ConfigError
 from robots.linearize import linearize
-from scenarios import build, models
+from scenarios import build, models, preflight
 from scenarios.config import Scenario
 from scenarios.validation import split_controller_spec
 
@@ -69,7 +69,7 @@ def trunk_loop_report(s: Scenario) -> DesignReport | None:
     the scenario runs no trunk loop. Closed-loop checks do not apply (the QP runs it)."""
     if not s.controller.trunk.adaptive or s.robot.kind == "planar_arm":
         return None
-    loop = build.trunk_loop(s, models.controller_robot(s), models.initial_configuration(s))
+    loop = preflight.trunk_loop(s, models.controller_robot(s), models.initial_configuration(s))
     report = design_report(loop.design, loop.controller.k_pd, "pd", None,
                            tuple(s.controller.l1.omega_range))
     report.not_applicable.update({

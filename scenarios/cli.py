@@ -21,7 +21,7 @@ import traceback
 from pathlib import Path
 
 from robots.errors import ConfigError
-from scenarios import build, plot_dir
+from scenarios import plot_dir, preflight
 from scenarios.build import load_scenario
 from scenarios.files import builtin_names, read_raw
 from scenarios.output import (
@@ -37,7 +37,8 @@ from scenarios.validation import check_controller_spec
 PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7")
 ROBOT_SCENARIOS = ("z1-rail-reach", "z1-rail-mass", "z1-rail-push", "panda-reach",
                    "anymal-kinova-reach", "b1z1-reach", "b1z1-mass", "b1z1-sway", "b1z1-push",
-                   "b1z1-walk-world", "b1z1-walk", "b1z1-walk-carry")
+                   "b1z1-walk-world", "b1z1-walk", "b1z1-walk-carry", "go2-stand-load",
+                   "go2-trot")
 CROSSCHECK_SCENARIOS = ("b1z1-reach", "b1z1-mass", "b1z1-walk", "b1z1-walk-carry")
 """Rerun on the other contact plant (MuJoCo) by ``l1wbc robots``."""
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VIEWER, EXIT_INTERNAL = 0, 1, 2, 3, 4
@@ -199,7 +200,7 @@ def _main(argv: list[str] | None) -> int:
             return _list()
         if args.command == "check":
             scenario = load_scenario(args.scenario, args.set)
-            build.check_runnable(scenario, scenario.controllers)  # allocators and solvers too
+            preflight.check_runnable(scenario, scenario.controllers)  # allocators and solvers too
             from scenarios.checks import design_report_text  # the design stack, on demand
 
             print(design_report_text(scenario))
@@ -349,7 +350,7 @@ def _paper(args: argparse.Namespace) -> int:
     out: Path = args.out
     scenarios = [load_scenario(name, args.set) for name in PAPER_SCENARIOS]  # bad input first
     for scenario in scenarios:
-        build.check_runnable(scenario, scenario.controllers)
+        preflight.check_runnable(scenario, scenario.controllers)
     if args.html:
         check_folder_destination(args.html, "--html")
     summary, failed = {}, False
@@ -390,7 +391,7 @@ def _robots(args: argparse.Namespace) -> int:
             raise ConfigError("--only", name, f"must be one of {ROBOT_SCENARIOS}")
     scenarios = {name: load_scenario(name, args.set) for name in names}  # bad input first
     for scenario in scenarios.values():
-        build.check_runnable(scenario, scenario.controllers)
+        preflight.check_runnable(scenario, scenario.controllers)
     summary, crosscheck, failed = {}, {}, False
     with OutputFolder(out, {"command": "robots", "scenarios": names}) as folder:
         for name, scenario in scenarios.items():

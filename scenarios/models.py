@@ -15,6 +15,7 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from robots.library import PRESETS
 from robots.planar_arm import PlanarArmParams, configuration, planar_arm
@@ -111,6 +112,18 @@ def controller_robot(s: Scenario) -> Robot:
     robot, _ = _urdf_robot(robot_spec(s), c.expected_mass, 1.0 + c.model_mass_error,
                            s.plant.gravity * (1.0 + c.model_gravity_error), limit_tuple(s))
     return _fresh(robot)
+
+
+def l1_design_mass(s: Scenario) -> float:
+    """m_hat of the tool's L1 design [kg]: ``controller.expected_mass``, the object's mass;
+    with the tool on the trunk of a robot without an arm
+    (:attr:`~robots.robot.Robot.tool_on_trunk`), the mass of the controllers' whole model,
+    the expected load included: the mass the tool force F then moves."""
+    if s.robot.kind == "urdf":
+        robot = controller_robot(s)
+        if robot.tool_on_trunk:
+            return float(pin.computeTotalMass(robot.model))
+    return s.controller.expected_mass
 
 
 def replace_limits(robot: Robot, limit: list[float]) -> Robot:

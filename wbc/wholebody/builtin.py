@@ -53,7 +53,8 @@ def add_builtin_terms(form: WholeBodyFormulation, robot: Robot, gains: WholeBody
                                                  g.max_normal_force, force_weight))
             for frame in robot.contact_frames]
     tool = form.add_task("tool", ToolAccelerationTask(robot.task_dim), g.tool_weight)
-    trunk = (form.add_task("trunk", AccelerationTargetTask(np.arange(6)), g.trunk_weight)
+    trunk = (form.add_task("trunk", AccelerationTargetTask(np.arange(6)),
+                           trunk_weight(robot, g.trunk_weight))
              if robot.floating_base else None)
     posture = form.add_task("posture", AccelerationTargetTask(robot.actuated),
                             g.posture_weight)
@@ -61,6 +62,16 @@ def add_builtin_terms(form: WholeBodyFormulation, robot: Robot, gains: WholeBody
     swing = ([form.add_task(f"swing[{c.name}]", SwingFootTask(c), g.swing_weight)
               for c in feet] if walking else [])
     return BuiltinTerms(feet, tool, trunk, posture, effort, swing)
+
+
+def trunk_weight(robot: Robot, weight: float) -> float | np.ndarray:
+    """The trunk task's weight: ``weight`` on its 6 rows, or, with the tool on the trunk
+    (:attr:`~robots.robot.Robot.tool_on_trunk`), on its 3 angular rows only (the tool
+    task owns the trunk's position; a second target on it would pull against the tool's
+    L1 command)."""
+    if not robot.tool_on_trunk:
+        return weight
+    return np.array([0.0, 0.0, 0.0, weight, weight, weight])
 
 
 def projection_inverse_weight(robot: Robot, gains: WholeBodyGains) -> np.ndarray:

@@ -1,0 +1,289 @@
+"""The checks before a run that need the robot model: shapes per task axis and actuator,
+effort limits, reach, the legged options a robot can take, the allocators a scenario's
+controllers name and the size of the log. Each raises one
+:class:`~scenarios.schema.ScenarioError` naming the key the user gave.
+:func:`~scenarios.build.load_scenario` runs :func:`check_robot`; a run, a sweep and a
+report run :func:`check_runnable` on the controllers they were given.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from l1.errors import L1DesignError
+from robots.errors import ConfigError
+from robots.planar_arm import configuration, planar_arm
+from robots.robot import Robot
+from robots.urdf import pose_key
+from scenarios.build import allocator, l1_design
+from scenarios.config import Scenario
+from scenarios.models import (
+    controller_robot,
+    initial_configuration,
+    limit_tuple,
+    plant_params,
+    plant_robot,
+    robot_spec,
+    urdf_effort_limit,
+)
+from scenarios.output import safe_stem
+from scenarios.reach import check_reach
+from scenarios.schema import ScenarioError
+from scenarios.validation import split_controller_spec, value_at
+from wbc.errors import AllocatorSpecError
+
+if TYPE_CHECKING:
+    from wbc.legged.trunk_loop import TrunkL1
+
+_TRUNK_DESIGN_KEYS = {"a_m": "controller.trunk.a_m_block", "k": "controller.trunk.k",
+                      "expected_mass": "controller.model_mass_error",
+                      "adaptation_period": "controller.trunk.adaptation_period",
+                      "control_period": "controller.control_period"}
+
+
+def check_robot(s: Scenario) -> Robot:
+    """Shapes per task axis and actuator, effort limits, reach; raises ScenarioError.
+    Returns the plant's robot it checked."""
+    try:
+        robot = plant_robot(s)
+        q0 = initial_configuration(s)
+    except ScenarioError:
+        raise
+    except ConfigError as exc:  # a robot-layer error: name the scenario key
+        key = exc.key if exc.key.startswith(("robot.", "plant.")) else f"robot.{exc.key}"
+        raise ScenarioError(key, exc.value, exc.reason) from None
+    k, na = robot.task_dim, robot.na
+    c = s.controller
+    if len(robot.manipulator) < k:
+        raise ScenarioError("robot.locked_joints", s.robot.locked_joints,
+                            f"leave {robot.name!r} {len(robot.manipulator)} joints to move its "
+                            f"tool along {k} task axes {robot.axis_names}: unlock joints or "
+                            "track fewer axes (robot.task_axes)")
+    if len(s.command.delta) != k:
+        raise ScenarioError("command.delta", s.command.delta, f"needs {k} entries, one per "
+                            f"task axis {robot.axis_names} [m]")
+    if c.kpd is not None and (len(c.kpd) != k or any(len(row) != 2 * k for row in c.kpd)):
+        lengths = sorted({len(row) for row in c.kpd})
+        got = "no rows" if not c.kpd else f"{len(c.kpd)} x {lengths[0]}" if len(
+            lengths) == 1 else f"{len(c.kpd)} rows of {' and '.join(map(str, lengths))} numbers"
+        raise ScenarioError("controller.kpd", c.kpd, f"must be a {k} x {2 * k} matrix "
+                            f"({k} rows of {2 * k} numbers) on the interleaved error of axes "
+                            f"{robot.axis_names}; got {got}")
+    if s.plant.effort_limit is not None:
+        if len(s.plant.effort_limit) != na:
+            names = ", ".join(robot.actuated_joint_names)
+            raise ScenarioError("plant.effort_limit", s.plant.effort_limit,
+                                f"needs {na} entries, one per actuated joint ({names})")
+        if s.robot.kind == "urdf":
+            urdf = urdf_effort_limit(s)
+            above = np.nonzero(np.asarray(s.plant.effort_limit) > urdf + 1e-9)[0]
+            if above.size:
+                i = int(above[0])
+                raise ScenarioError(f"plant.effort_limit[{i}]", s.plant.effort_limit[i],
+                                    f"exceeds the URDF's limit {urdf[i]:g} of "
+                                    f"{robot.actuated_joint_names[i]} (it may only lower it)")
+    check_log_size(s, robot)
+    sway = [k for k in ("height_amplitude", "roll_amplitude_deg", "pitch_amplitude_deg",
+                        "frequency") if getattr(s.trunk, k)]
+    if sway and not robot.floating_base:
+        raise ScenarioError(f"trunk.{sway[0]}", getattr(s.trunk, sway[0]),
+                            f"sways a legged robot's trunk: {robot.name!r} has none")
+    if s.plant.trunk_load > 0.0 and not robot.floating_base:
+        raise ScenarioError("plant.trunk_load", s.plant.trunk_load,
+                            f"needs a legged robot's trunk: {robot.name!r} has no free-flyer root")
+    if robot.tool_on_trunk:
+        _check_tool_on_trunk(s, robot)
+    if s.controller.trunk.adaptive:
+        trunk_loop(s, controller_robot(s), q0)  # the model the QP runs it on
+    if s.gait.walking and not robot.contact_frames:
+        raise ScenarioError("gait.kind", s.gait.kind, f"needs a legged robot: {robot.name!r} "
+                            "has no contact frames")
+    if s.gait.walking and len(robot.contact_frames) != 4:
+        raise ScenarioError("robot.contact_frames", list(robot.contact_frames),
+                            f"a {s.gait.kind} steps 4 feet (FL, FR, RL, RR order), not "
+                            f"{len(robot.contact_frames)}")
+    check_allocators(s, robot, s.controllers)  # the file's own list (a run's: check_runnable)
+    if s.robot.kind == "planar_arm":
+        check_effort_limits(s)
+    else:
+        # a walking trunk carries the tool: what the arm must reach is the command's end
+        # relative to where the trunk reference has moved by then
+        walked = s.gait.speed * max(s.command.t_end - s.gait.start_time, 0.0) \
+            if s.gait.walking and robot.floating_base else 0.0
+        delta = np.asarray(s.command.delta, float)
+        check_reach(robot, q0, delta - _along_x(robot, walked), reported=delta,
+                    pose=pose_key(robot_spec(s)))
+    return robot
+
+
+def _check_tool_on_trunk(s: Scenario, robot: Robot) -> None:
+    """The tool task on the trunk owns its position: refuse a second loop on it."""
+    why = (f"acts on the trunk's height, which the tool task already tracks with its L1 "
+           f"loop (robot.tool_frame = {robot_spec(s).tool_frame!r} is on the trunk of "
+           f"{robot.name!r})")
+    if s.controller.trunk.adaptive:
+        raise ScenarioError("controller.trunk.adaptive", True, why + ": leave it false")
+    if s.trunk.height_amplitude:
+        raise ScenarioError("trunk.height_amplitude", s.trunk.height_amplitude,
+                            why + ": command the height with command.delta instead")
+
+
+def _along_x(robot: Robot, distance: float) -> np.ndarray:
+    """A task vector (k entries, one per task axis) with ``distance`` [m] on the world x
+    axis and zero on the others (all zero when x is not a task axis)."""
+    offset = np.zeros(robot.task_dim)
+    if 0 in robot.task_axes:
+        offset[list(robot.task_axes).index(0)] = distance
+    return offset
+
+
+def trunk_loop(s: Scenario, robot: Robot, q0: np.ndarray) -> TrunkL1:
+    """The trunk's L1 loop of ``controller.trunk`` as the whole-body QP builds it: on the
+    composite inertias of ``robot`` along z, roll and pitch at ``q0`` [kg, kg m^2];
+    :class:`ScenarioError` naming the ``controller.trunk`` key a design error comes from."""
+    from wbc.legged.trunk_loop import TrunkL1  # noqa: F811 - the QP layer loads on use
+
+    if not robot.floating_base:
+        raise ScenarioError("controller.trunk.adaptive", True,
+                            f"needs a legged robot's trunk: {robot.name!r} has none")
+    inertia = np.diag(robot.mass_matrix(q0))[2:5]
+    try:
+        return TrunkL1(inertia, s.controller.wbc.trunk_kp, s.controller.wbc.trunk_kd,
+                       s.controller.trunk, s.controller.control_period)
+    except L1DesignError as exc:  # name the key the user set, and the value they gave
+        key = _TRUNK_DESIGN_KEYS.get(exc.key)
+        if key is None:
+            raise
+        reason = exc.reason.replace("all eigenvalues",
+                                    "every eigenvalue of A_m = blockdiag(a_m_block, ...)")
+        if exc.key == "expected_mass":  # the loop's "masses" are the trunk's inertias
+            reason = (f"makes the trunk loop's inertias (z, roll, pitch) {exc.value!r} "
+                      f"[kg, kg m^2]: {reason}")
+        raise ScenarioError(key, value_at(s, key), reason) from None
+
+
+MAX_LOG_BYTES = 2 << 30
+"""A run whose logs would exceed this [bytes] (per controller) is refused before it starts."""
+
+
+def check_log_size(s: Scenario, robot: Robot) -> None:
+    """Refuse a run whose per-step logs cannot fit in memory (see :data:`MAX_LOG_BYTES`)."""
+    k, nc = robot.task_dim, len(robot.contact_frames)
+    floats = 1 + robot.model.nq + robot.model.nv + 11 * k + robot.na + 6
+    if nc:
+        floats += 5 * nc + 6
+    steps = s.duration / s.controller.control_period
+    size = steps * floats * 8
+    if size > MAX_LOG_BYTES:
+        raise ScenarioError("duration", s.duration, f"would log {size / 2**30:.1f} GiB per "
+                            f"controller ({steps:.3g} steps of {robot.name!r}); at most "
+                            f"{MAX_LOG_BYTES / 2**30:.0f} GiB: shorten the run or lengthen "
+                            "controller.control_period")
+
+
+def check_effort_limits(s: Scenario) -> None:
+    """Reject ``plant.effort_limit`` below the true gravity load of a hold (planar robot).
+
+    The holds at the start and at the end of the command must be feasible: the limit
+    must exceed |g(q)| of the TRUE plant (its object mass) at both configurations.
+    """
+    if s.plant.effort_limit is None or s.robot.kind != "planar_arm":
+        return
+    params = plant_params(s)
+    robot = planar_arm(params)
+    limit = np.asarray(s.plant.effort_limit, float)
+    start = initial_configuration(s)
+    z_end = params.arm_length * math.sin(start[1]) + s.command.delta[1]
+    end = configuration(0.0, math.asin(z_end / params.arm_length))
+    for label, q in (("start", start), ("end", end)):
+        load = np.abs(robot.gravity(q))
+        if np.any(load >= limit):
+            raise ScenarioError(
+                "plant.effort_limit", s.plant.effort_limit,
+                f"is below the gravity load at rest at the {label} of the command "
+                f"(theta = {math.degrees(q[1]):.1f} deg needs [{load[0]:.1f} N, "
+                f"{load[1]:.1f} N m] with the {params.object_mass} kg object)")
+
+
+def _spec_key(key: str, i: int) -> str:
+    """Where the i-th controller spec came from, for messages: ``controllers[i]`` in a
+    scenario or sweep file, the flag itself (``--controller``) on the command line."""
+    return f"{key}[{i}]" if key == "controllers" else key
+
+
+def check_unique(controllers: list[str] | tuple[str, ...], key: str = "controllers") -> None:
+    """Every controller of a run must be named once, and their log files
+    (:func:`~scenarios.output.safe_stem`) must differ: two plug-ins of the same class in
+    files of the same name in two folders would write one file over the other."""
+    stems: dict[str, str] = {}
+    for i, spec in enumerate(controllers):
+        where = _spec_key(key, i)
+        stem = safe_stem(spec)
+        if spec in stems.values():
+            raise ScenarioError(where, spec, "is named twice (a run simulates each "
+                                "controller once)")
+        if stem in stems:
+            raise ScenarioError(where, spec, f"would write its log {stem}.npz over that of "
+                                f"{stems[stem]!r}: rename the plug-in's file or class")
+        stems[stem] = spec
+
+
+FIXED_BASE_ALLOCATORS = ("jt", "qp_force", "qp_dynamics")
+"""Allocators that cannot balance a floating base on its feet (they have no contacts)."""
+
+
+def check_allocators(s: Scenario, robot: Robot, controllers: list[str] | tuple[str, ...],
+                     key: str = "controllers") -> None:
+    """Each controller's allocator (its ``@ALLOCATOR`` or ``controller.allocator``) must
+    suit the robot: no fixed-base allocator on a floating base, and ``qp_wbc`` (which owns
+    the contact switching) for a walking gait. :func:`check_robot` checks the file's
+    ``controllers`` (a scenario must run as written), :func:`check_runnable` those of the
+    run (``--controller`` specs)."""
+    for i, spec in enumerate(controllers):
+        own = split_controller_spec(spec)[1]
+        alloc = own or s.controller.allocator
+        where = _spec_key(key, i) if own else "controller.allocator"
+        if robot.floating_base and alloc in FIXED_BASE_ALLOCATORS:
+            raise ScenarioError(where, spec if own else alloc,
+                                f"cannot balance the floating-base robot {robot.name!r} on "
+                                "its feet; use 'qp_wbc' (the whole-body QP with contacts)")
+        if s.gait.walking and alloc != "qp_wbc":
+            raise ScenarioError(where, spec if own else alloc,
+                                "must use 'qp_wbc' for a walking gait (it owns the contact "
+                                "switching)")
+
+
+def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
+                   built: set[tuple] | None = None, key: str = "controllers") -> None:
+    """Everything a run of ``controllers`` on ``s`` would only find out once running:
+    the robot checks, the L1 design, and every controller's allocator and QP solver.
+
+    Called before the first run (``l1wbc run``, every sweep case). ``built`` holds the
+    (allocator, effort limit, solver) triples already constructed: they are all that
+    :func:`allocator` depends on, so across sweep cases each is built once. ``key`` names
+    where the controller specs came from in messages (``"--controller"`` on the CLI).
+    """
+    built = set() if built is None else built
+    robot = check_robot(s)
+    check_unique(controllers, key)
+    check_allocators(s, robot, controllers, key)
+    names = [split_controller_spec(spec) for spec in controllers]
+    if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
+        l1_design(s)
+    limit = limit_tuple(s)
+    for i, (spec, (_, spec_allocator)) in enumerate(zip(controllers, names, strict=True)):
+        triple = (spec_allocator or s.controller.allocator, limit, s.controller.qp_solver,
+                  repr(s.robot))
+        if triple in built:
+            continue
+        try:
+            allocator(s, spec_allocator)
+        except AllocatorSpecError as exc:
+            if spec_allocator is None:  # the scenario's controller.allocator: key says so
+                raise
+            raise ScenarioError(_spec_key(key, i), spec,
+                                f"{exc.field} = {exc.value!r}: {exc.reason}") from None
+        built.add(triple)

@@ -1,0 +1,85 @@
+"""A quadruped without an arm (the ``go2`` preset): the tool task sits on its trunk, the
+legs carry it, and an unknown load on the trunk is what L1 + PD removes and PD alone
+sags under, by the laws the arm robots follow."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from scenarios import models
+from scenarios.build import allocator, load_scenario
+from scenarios.runner import simulate
+from tests.cli_helpers import installed, one_error_line
+
+SHORT = ["--set", "command.t_start=0.3", "--set", "command.t_end=0.8",
+         "--set", "duration=3.0"]
+"""The stand with its ramp early: the steady window [1.0, 3.0] s starts at the ramp's end."""
+
+
+def test_a_tool_on_the_trunk_is_carried_by_the_whole_robot() -> None:
+    """The paper's mapping moves the free flyer's 6 coordinates (the legs held), and the
+    trunk task keeps only its orientation rows, so it cannot pull against the tool."""
+    s = load_scenario("go2-stand-load")
+    robot = models.controller_robot(s)
+    assert robot.tool_on_trunk and robot.contact_frames[0] == "FL_foot"
+    assert robot.manipulator.tolist() == [0, 1, 2, 3, 4, 5]
+    assert not models.controller_robot(load_scenario("b1z1-reach")).tool_on_trunk
+    alloc = allocator(s, controller="l1pd")
+    alloc.reset(robot)
+    weight = alloc._tick_structure().trunk_weight  # what both tick paths solve with
+    assert weight[:3].tolist() == [0.0, 0.0, 0.0] and (weight[3:] > 0.0).all()
+    # the L1 design's nominal mass is the mass F moves: the whole model, load included
+    assert models.l1_design_mass(s) == pytest.approx(
+        pin.computeTotalMass(robot.model)) == pytest.approx(18.585, abs=1e-3)
+
+
+def test_the_installed_l1wbc_stands_the_go2_and_the_laws_hold(tmp_path: Path) -> None:
+    """From another folder: PD's steady sag is the plant's weight over k_p (the trunk
+    carries the robot, 21.1 kg with the load: 25.9 mm at k_p = 8000 N/m); L1 + PD's is
+    A_m's residual (m_hat / k_p) p_z, 0.71 mm, the law of the arm robots; the feet hold."""
+    out = tmp_path / "out"
+    result = installed("run", "go2-stand-load", *SHORT, "--out", str(out), cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    s = load_scenario("go2-stand-load")
+    weight = pin.computeTotalMass(models.plant_robot(s).model) * s.plant.gravity
+    kp = s.controller.kpd[2][4]
+    pd, l1pd = metrics["pd"], metrics["l1pd"]
+    assert pd["status"] == l1pd["status"] == "ok"
+    assert pd["ss_error_mm"][2] == pytest.approx(1e3 * weight / kp, rel=0.02)
+    held_z = models.initial_configuration(s)[2] + s.command.delta[2]
+    residual = 1e3 * models.l1_design_mass(s) / kp * held_z
+    assert abs(l1pd["ss_error_mm"][2]) == pytest.approx(residual, rel=0.05)
+    assert l1pd["ss_error_norm_mm"] < 1.0 < 20.0 < pd["ss_error_norm_mm"]
+    for m in (pd, l1pd):
+        assert m["friction_violations"] == 0 and m["lift_offs"] == 0
+        assert m["max_slip_mm"] < 0.1 and m["qp_failures"] == 0
+
+
+def test_the_go2_trots_with_its_unknown_load() -> None:
+    """The first 1.5 s of the trot: both stay up with no QP failure, L1 + PD tracks the
+    moving trunk reference at a fifth of PD's error."""
+    errors = {}
+    for controller in ("pd", "l1pd"):
+        log = simulate(load_scenario("go2-trot", ["duration=1.5"]), controller)
+        assert log.status == "ok", log.message
+        walking = log.t >= 1.0  # after the first steps
+        error = np.linalg.norm(log.X[walking][:, 0::2] - log.r[walking], axis=1)
+        errors[controller] = float(np.sqrt(np.mean(error ** 2)))
+    assert errors["l1pd"] < 6e-3 and errors["l1pd"] < 0.2 * errors["pd"], errors
+
+
+@pytest.mark.parametrize("setting, key", [
+    ("controller.trunk.adaptive=true", "controller.trunk.adaptive"),
+    ("trunk.height_amplitude=0.02", "trunk.height_amplitude"),
+])
+def test_a_second_loop_on_the_trunks_height_is_refused(tmp_path: Path, setting: str,
+                                                        key: str) -> None:
+    result = installed("check", "go2-stand-load", "--set", setting, cwd=tmp_path)
+    one_error_line(result, f"{key} = ")
+    assert "robot.tool_frame = 'base' is on the trunk" in result.stderr
