@@ -46,6 +46,8 @@ DRIVE_OF = {"l1": "kg", "l1pd": "pd", "l1pd_ff": "pd+kg"}
 """Drive term of each L1 controller name (``pd`` has no L1 part)."""
 PAPER_KP, PAPER_KD = 1000.0, 100.0
 """The paper's per-axis Cartesian PD gains [N/m, N s/m] (the default of every axis)."""
+PAPER_MASS = 5.0
+"""The paper's expected object mass [kg], the mass its gains move (14 rad/s, 0.71)."""
 
 
 def load_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
@@ -59,9 +61,15 @@ def load_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()
 
 
 def kpd(s: Scenario, task_dim: int) -> np.ndarray:
-    """K_PD (k, 2k): the file's matrix, or the paper's [1000, 100] on every axis."""
+    """K_PD (k, 2k): the file's matrix, or the paper's [1000, 100] on every axis; with the
+    tool on a trunk (a robot without an arm), the paper's gains per kilogram of the mass
+    they move, ``[1000, 100] / 5 kg * m_hat`` (the same 14 rad/s and damping ratio 0.71 on
+    the whole robot's mass that the paper's gains give its 5 kg object)."""
     if s.controller.kpd is not None:
         return np.asarray(s.controller.kpd, float)
+    if s.robot.kind == "urdf" and controller_robot(s).tool_on_trunk:
+        return per_axis_pd(PAPER_KP / PAPER_MASS, PAPER_KD / PAPER_MASS,
+                           scale=l1_design_mass(s), axes=task_dim)
     return per_axis_pd(PAPER_KP, PAPER_KD, axes=task_dim)
 
 

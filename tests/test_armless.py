@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 
 from scenarios import models
-from scenarios.build import allocator, load_scenario
+from scenarios.build import allocator, kpd, load_scenario
 from scenarios.runner import simulate
 from tests.cli_helpers import installed, one_error_line
 
@@ -83,3 +83,70 @@ def test_a_second_loop_on_the_trunks_height_is_refused(tmp_path: Path, setting: 
     result = installed("check", "go2-stand-load", "--set", setting, cwd=tmp_path)
     one_error_line(result, f"{key} = ")
     assert "robot.tool_frame = 'base' is on the trunk" in result.stderr
+
+
+QUADRUPEDS = [  # example-robot-data's quadrupeds without an arm, and their trunk link
+    ("a1_description/urdf/a1.urdf", "base"),
+    ("go1_description/urdf/go1.urdf", "base"),
+    ("laikago_description/urdf/laikago.urdf", "trunk"),
+    ("hyq_description/robots/hyq_no_sensors.urdf", "base_link"),
+    ("anymal_b_simple_description/robots/anymal.urdf", "base"),
+    ("b1_description/urdf/b1.urdf", "base"),
+]
+
+
+def _stand_file(folder: Path, urdf: str, trunk: str) -> Path:
+    """A user's scenario file for a quadruped of example-robot-data: no gains, no pose."""
+    path = folder / "stand.toml"
+    path.write_text(f'''name = "stand"
+controllers = ["l1pd"]
+duration = 1.5
+
+[robot]
+kind = "urdf"
+urdf = "{urdf}"
+root_joint = "free_flyer"
+tool_frame = "{trunk}"
+contact_frames = ["auto"]
+
+[plant]
+object_mass = 3.0
+
+[command]
+delta = [0.0, 0.0, 0.02]
+t_start = 0.2
+t_end = 0.6
+
+[controller]
+expected_mass = 1.5
+allocator = "qp_wbc"
+''')
+    return path
+
+
+@pytest.mark.parametrize("urdf, trunk", QUADRUPEDS, ids=[u.split("_")[0] for u, _ in QUADRUPEDS])
+def test_any_quadruped_stands_with_an_unknown_load_untuned(tmp_path: Path, urdf: str,
+                                                           trunk: str) -> None:
+    """15-88 kg, four makers: with only the keys above (standing pose by inverse
+    kinematics, feet found by name, the default gains scaled by the mass they move) L1 + PD
+    raises the trunk 2 cm with a 3 kg load it expects at 1.5 kg and holds it at A_m's
+    residual, (m_hat / k_p) p_z = p_z / 200 with these gains (1.40-2.76 mm), to 2 %
+    (0.4 % measured)."""
+    s = load_scenario(str(_stand_file(tmp_path, urdf, trunk)))
+    assert models.controller_robot(s).tool_on_trunk
+    log = simulate(s, "l1pd")
+    assert log.status == "ok", log.message
+    held = log.t >= 1.2
+    error = log.X[held][:, 4] - log.r[held][:, 2]  # along z
+    residual = models.l1_design_mass(s) / kpd(s, 3)[2, 4] * log.r[-1, 2]
+    assert residual == pytest.approx(log.r[-1, 2] / 200.0)
+    assert -error.mean() == pytest.approx(residual, rel=0.02), (urdf, error.mean(), residual)
+    assert np.ptp(error) < 0.1 * residual  # settled
+
+
+def test_a_quadruped_with_a_broken_inertia_is_refused_before_the_run(tmp_path: Path) -> None:
+    """ANYmal C's camera link breaks the triangle inequality: one line naming the link."""
+    path = _stand_file(tmp_path, "anymal_c_simple_description/urdf/anymal.urdf", "base")
+    result = installed("check", str(path), cwd=tmp_path)
+    one_error_line(result, "robot.urdf = ")
+    assert "depth_camera_front_camera" in result.stderr and "triangle" in result.stderr
