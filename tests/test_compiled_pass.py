@@ -172,3 +172,27 @@ def test_a_changed_model_is_seen_after_forget_compiled_pass():
     m1 = robot.kinematics(q0, v).mass_matrix()
     assert not np.array_equal(m0, m1)
     np.testing.assert_array_equal(m1, pin.crba(robot.model, robot.model.createData(), q0))
+
+
+def test_the_feet_read_at_once_are_the_lookups_on_either_pass() -> None:
+    """``Kinematics.points`` (what the gait's stepper reads every tick): read-only views of
+    the compiled pass, the same numbers as the one-frame lookups and as Pinocchio's Python
+    pass; a frame order that is not the pass's is stacked from the lookups."""
+    robot, q0 = build_urdf_robot(PRESETS["b1z1"], 1.5)
+    v = np.random.default_rng(3).standard_normal(robot.model.nv)
+    feet = tuple(robot.contact_frame_ids)
+    answers = {}
+    for compiled in (True, False):
+        robot.compiled_kinematics = compiled
+        kin = robot.kinematics(q0, v)
+        positions, velocities = kin.points(feet)
+        assert positions.shape == velocities.shape == (4, 3)
+        np.testing.assert_array_equal(positions, [kin.position(f) for f in feet])
+        np.testing.assert_array_equal(velocities, [kin.velocity(f) for f in feet])
+        backwards = kin.points(feet[::-1])[0]
+        np.testing.assert_array_equal(backwards, positions[::-1])
+        if compiled:
+            assert not positions.flags.writeable and not velocities.flags.writeable
+        answers[compiled] = positions, velocities
+    for a, b in zip(answers[True], answers[False], strict=True):
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-12)

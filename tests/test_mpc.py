@@ -137,16 +137,27 @@ def test_bad_settings_are_refused_with_the_key_named(changes: dict, key: str) ->
 
 
 class _Feet:
-    """Kinematics stand-in: fixed foot positions by frame name."""
+    """Kinematics stand-in: fixed foot positions by frame name (the frames' indices are
+    their order; ``robot.frame_id`` and ``points`` as :class:`~robots.kinematics.Kinematics`
+    has them)."""
 
     def __init__(self, positions: dict[str, np.ndarray]) -> None:
         self.positions = positions
+        self.robot = self  # (frame_id)
+        self._names = list(positions)
+
+    def frame_id(self, frame: str) -> int:
+        return self._names.index(frame)
 
     def position(self, frame: str) -> np.ndarray:
         return self.positions[frame]
 
     def velocity(self, frame: str) -> np.ndarray:
         return np.zeros(3)
+
+    def points(self, frames: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        return (np.array([self.positions[self._names[f]] for f in frames]),
+                np.zeros((len(frames), 3)))
 
 
 def test_the_horizon_follows_the_schedule_and_lands_a_swing_on_its_touchdown() -> None:

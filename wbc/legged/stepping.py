@@ -112,18 +112,24 @@ class Stepper:
         its reference is brought back over the footprint rather than followed by it; the
         measured velocity enters through Raibert's correction."""
         if self._offsets is None:  # the standing footprint, relative to the trunk
-            positions = [kin.position(f) for f in self.feet]
+            self._frames = tuple(kin.robot.frame_id(f) for f in self.feet)
+            positions = kin.points(self._frames)[0]
             self._trunk0 = np.asarray(trunk_xy, float).copy()
-            self._offsets = np.array([p[:2] - trunk_xy for p in positions])
-            self._ground = np.array([p[2] for p in positions])
+            self._offsets = positions[:, :2] - self._trunk0
+            self._ground = positions[:, 2].copy()
+            self._ground_list = self._ground.tolist()
+            self._phase_offsets = tuple(float(o) for o in self.schedule.offsets)
+        positions, velocities = kin.points(self._frames)
         clock = t - self.plan.start_time
+        # per foot in Python floats: four feet cost less than numpy's per-call overhead
+        # (the same operations as Gait.phase / stance_of / progress_of, so the same numbers)
         if clock >= 0.0 and self.plan.walking:
-            phase = self.schedule.phase(clock)  # once per tick, for stance and progress
-            stance = self._with_early_touchdowns(kin, phase, self.schedule.stance_of(phase))
+            stance = self._stance_at(clock, positions)
         else:
-            stance = np.ones(len(self.feet), dtype=bool)
-        lifting = np.flatnonzero(self._stance & ~stance)
-        if lifting.size:  # lift-off now: plan the swing
+            stance = [True] * len(self.feet)
+        previous = self._stance
+        lifting = [i for i, down in enumerate(stance) if previous[i] and not down]
+        if lifting:  # lift-off now: plan the swing
             reference_xy = self._trunk0 + [self.trunk_drift(t)[0], 0.0]
             command = np.array([self.plan.speed, 0.0])
         for i in lifting:
@@ -131,35 +137,45 @@ class Stepper:
                                         command, self.schedule.swing_time,
                                         self.schedule.stance_time)
             end = np.array([landing[0], landing[1], self._ground[i]])
-            self._swings[i] = SwingTrajectory(kin.position(self.feet[i]), end,
+            self._swings[i] = SwingTrajectory(positions[i].copy(), end,
                                               self.schedule.swing_time, self.plan.step_height)
             self._lift_off[i] = t
-        self._stance = stance
+        self._stance = stance_array = np.array(stance)
         targets: dict[int, np.ndarray] = {}
         kp, kd = self.plan.swing_kp, self.plan.swing_kd
-        for i in np.flatnonzero(~stance):  # only swing feet are looked up after the first tick
-            position = kin.position(self.feet[i])
+        for i, down in enumerate(stance):
+            if down:
+                continue
             swing = self._swings.get(i)
             if swing is None:  # swinging from the first tick: start where the foot is
                 swing = self._swings[i] = SwingTrajectory(
-                    position, position, self.schedule.swing_time, self.plan.step_height)
+                    positions[i].copy(), positions[i].copy(), self.schedule.swing_time,
+                    self.plan.step_height)
                 self._lift_off[i] = t
             p_ref, v_ref, a_ref = swing.at(t - self._lift_off[i])
-            p_ref -= position
-            v_ref -= kin.velocity(self.feet[i])
-            targets[int(i)] = a_ref + kp * p_ref + kd * v_ref
-        return stance, targets
+            p_ref -= positions[i]
+            v_ref -= velocities[i]
+            targets[i] = a_ref + kp * p_ref + kd * v_ref
+        return stance_array, targets
 
-    def _with_early_touchdowns(self, kin, phase: np.ndarray, stance: np.ndarray) -> np.ndarray:
-        """The schedule's stance (feet at ``phase``), plus the swing feet that have landed
-        early (kept down until the schedule's own stance begins)."""
-        self._early &= ~stance  # the schedule has caught up
-        progress = self.schedule.progress_of(phase)
-        for i in np.flatnonzero(~stance & ~self._early & (progress >= TOUCHDOWN_PROGRESS)):
-            if kin.position(self.feet[i])[2] <= self._ground[i] + TOUCHDOWN_HEIGHT_M:
-                self._early[i] = True
+    def _stance_at(self, clock: float, positions: np.ndarray) -> list[bool]:
+        """The schedule's stance at ``clock`` (time since the gait started [s]), plus the
+        swing feet that have landed early (kept down until the schedule's own stance
+        begins); ``positions``: the feet's (n, 3) [m]."""
+        schedule = self.schedule
+        period, duty = schedule.period, schedule.duty_factor
+        base = clock / period
+        phases = [(base + offset) % 1.0 for offset in self._phase_offsets]
+        stance = [True] * len(phases) if duty >= 1.0 else [p < duty for p in phases]
+        early = self._early
+        for i, down in enumerate(stance):
+            if down:
+                early[i] = False  # the schedule has caught up
+            elif not early[i] and (phases[i] - duty) / (1.0 - duty) >= TOUCHDOWN_PROGRESS \
+                    and positions[i, 2] <= self._ground_list[i] + TOUCHDOWN_HEIGHT_M:
+                early[i] = True
                 self.early_touchdowns += 1
-        return stance | self._early
+        return [down or bool(early[i]) for i, down in enumerate(stance)]
 
     def horizon(self, kin, t: float, steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(stance (steps, nf) bool, foot positions (steps, nf, 3) [m, world]) over
