@@ -54,3 +54,22 @@ def test_the_trunk_pd_pulls_the_trunk_back_to_its_reference() -> None:
     q = np.concatenate([rolled.translation, pin.Quaternion(rolled.rotation).coeffs()])
     a = tracker.acceleration(rolled, np.zeros(6), 0.0, q)
     np.testing.assert_allclose(a[3:], [-400.0 * 0.02, 0.0, 0.0], atol=1e-9)
+
+
+@pytest.mark.skipif(getattr(extension(), "trunk_state", None) is None,
+                    reason="the extension's trunk helpers are not built")
+def test_the_compiled_trunk_state_and_realized_acceleration_equal_numpy() -> None:
+    """What the trunk's L1 loop measures (height, roll, pitch and their rates) and what it
+    is told the solution realizes, from q, v and a in one call each: numpy's numbers."""
+    from wbc.legged.trunk import trunk_acceleration, trunk_state
+
+    module, rng = extension(), np.random.default_rng(8)
+    for _ in range(300):
+        q = np.concatenate([rng.standard_normal(3), pin.Quaternion(pin.rpy.rpyToMatrix(
+            *(0.6 * rng.standard_normal(3)))).coeffs(), rng.standard_normal(5)])
+        v, a = rng.standard_normal(11), rng.standard_normal(11)
+        pose = pin.XYZQUATToSE3(q[:7])
+        np.testing.assert_allclose(module.trunk_state(q, v), trunk_state(pose, v),
+                                   rtol=0, atol=1e-13)
+        np.testing.assert_allclose(module.trunk_acceleration(q, v, a),
+                                   trunk_acceleration(pose.rotation, v, a), rtol=0, atol=1e-13)

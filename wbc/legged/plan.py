@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from robots.extension import extension
 from wbc.legged.force_plan import ForcePlanner
 from wbc.legged.stepping import GaitPlan, Stepper
 from wbc.legged.trunk import TrunkSway, TrunkTracker, trunk_acceleration, trunk_pose
@@ -100,6 +101,9 @@ class LeggedController:
         self.trunk_l1: TrunkL1 | None = None
         """The trunk's L1 loop of the current run (built at its first tick)."""
         self._pose: pin.SE3 | None = None
+        self._q: np.ndarray | None = None
+        self._compiled_acceleration = compiled and hasattr(extension(), "trunk_acceleration")
+        """Use the extension's :func:`~wbc.legged.trunk.trunk_acceleration` (from q, v, a)."""
         self._all_down = np.ones(len(self.feet), dtype=bool)
         self._all_down.setflags(write=False)
 
@@ -108,6 +112,7 @@ class LeggedController:
         q, v, t) and its mass matrix (the trunk loop's inertias, on the first tick)."""
         q, v, t = kin.q, kin.v, kin.t
         pose = self._pose = trunk_pose(q)
+        self._q = q
         if self.tracker is None:  # the run's first tick: the start pose is the reference
             if self.trunk_loop is not None:  # composite inertias along z, roll, pitch
                 self.trunk_l1 = TrunkL1(np.diag(mass_matrix)[2:5], self.trunk_kp,
@@ -134,4 +139,9 @@ class LeggedController:
         """Tell the trunk's L1 loop the generalized accelerations ``a`` the whole-body
         solution commits to at this tick's velocity ``v`` (no wind-up)."""
         if self.trunk_l1 is not None and self._pose is not None and np.isfinite(a).all():
-            self.trunk_l1.observe(trunk_acceleration(self._pose.rotation, v, a))
+            if self._compiled_acceleration:  # (the same formula, in one call)
+                realized = extension().trunk_acceleration(np.ascontiguousarray(self._q),
+                                                          np.ascontiguousarray(v), a)
+            else:
+                realized = trunk_acceleration(self._pose.rotation, v, a)
+            self.trunk_l1.observe(realized)

@@ -92,6 +92,11 @@ class TrunkTracker:
         self._compiled_pd = getattr(module, "trunk_pd", None) if sway.still else None
         """The extension's trunk PD of a still reference (``wbc/legged/native/``: the same
         formulas in one call), or None: numpy."""
+        self._compiled_state = getattr(module, "trunk_state", None)
+        """The extension's :func:`trunk_state` from q and v, or None."""
+        self._loop_reference = Reference(np.array(
+            [self._start_translation[2], self.start_rpy[0], self.start_rpy[1]]), _ZERO3)
+        """A still reference's target of the loop (height, roll, pitch), the same each tick."""
 
     def path(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                       np.ndarray, np.ndarray]:
@@ -125,13 +130,12 @@ class TrunkTracker:
         if self._compiled_pd is not None and q is not None:
             drift, drift_rate = self.drift(t)
             loop = None
+            q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
             if self.loop is not None:
-                rpy = self.start_rpy
-                loop = self.loop.acceleration(
-                    trunk_state(pose, v), Reference(
-                        np.array([self._start_translation[2], rpy[0], rpy[1]]), _ZERO3))
-            return self._compiled_pd(np.ascontiguousarray(q), np.ascontiguousarray(v),
-                                     float(drift), float(drift_rate),
+                state = (self._compiled_state(q, v) if self._compiled_state is not None
+                         else trunk_state(pose, v))
+                loop = self.loop.acceleration(state, self._loop_reference)
+            return self._compiled_pd(q, v, float(drift), float(drift_rate),
                                      self._start_translation, self._start_rotation,
                                      self.kp, self.kd, loop)
         rot, translation = pose.rotation, pose.translation

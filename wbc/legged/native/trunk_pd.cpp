@@ -1,16 +1,47 @@
 // See trunk_pd.hpp. Pinocchio's log3 (header-only, spatial algebra only).
 #include "trunk_pd.hpp"
 
+#include <pinocchio/math.hpp>
 #include <pinocchio/spatial.hpp>
 
 namespace l1wbc {
+
+namespace {
+
+Eigen::Matrix3d rotation_of(const double* q7) {
+  const Eigen::Quaterniond quaternion(q7[6], q7[3], q7[4], q7[5]);  // (w, x, y, z)
+  return quaternion.toRotationMatrix();
+}
+
+}  // namespace
+
+void trunk_state(const double* q7, const double* v6, double* out) {
+  const Eigen::Matrix3d rotation = rotation_of(q7);
+  const Eigen::Map<const Eigen::Vector3d> v_lin(v6), omega(v6 + 3);
+  const Eigen::Vector3d velocity = rotation * v_lin, rates = rotation * omega;
+  const Eigen::Vector3d rpy = pinocchio::rpy::matrixToRpy(rotation);
+  out[0] = q7[2];
+  out[1] = velocity[2];
+  out[2] = rpy[0];
+  out[3] = rates[0];
+  out[4] = rpy[1];
+  out[5] = rates[1];
+}
+
+void trunk_acceleration(const double* q7, const double* v6, const double* a6, double* out) {
+  const Eigen::Matrix3d rotation = rotation_of(q7);
+  const Eigen::Map<const Eigen::Vector3d> v_lin(v6), omega(v6 + 3), a_lin(a6);
+  const Eigen::Vector3d classical = a_lin + omega.cross(v_lin);
+  out[0] = rotation.row(2).dot(classical);
+  out[1] = a6[3];
+  out[2] = a6[4];
+}
 
 void trunk_pd(const double* q7, const double* v6, double drift, double drift_rate,
               const double* start_translation, const double* start_rotation, double kp,
               double kd, const double* loop, double* out) {
   using Eigen::Vector3d;
-  const Eigen::Quaterniond quaternion(q7[6], q7[3], q7[4], q7[5]);  // (w, x, y, z)
-  const Eigen::Matrix3d rotation = quaternion.toRotationMatrix();
+  const Eigen::Matrix3d rotation = rotation_of(q7);
   const Eigen::Map<const Vector3d> position(q7), v_lin(v6), omega(v6 + 3),
       start(start_translation);
   const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> rot_ref(start_rotation);

@@ -16,4 +16,12 @@ void trunk_pd(const double* q7, const double* v6, double drift, double drift_rat
               const double* start_translation, const double* start_rotation, double kp,
               double kd, const double* loop, double* out);
 
+/// wbc/legged/trunk.py's trunk_state: [z, zdot, roll, world omega_x, pitch, world omega_y]
+/// (world height and vertical speed, Pinocchio's roll-pitch-yaw of R, R omega).
+void trunk_state(const double* q7, const double* v6, double* out);
+
+/// wbc/legged/trunk.py's trunk_acceleration for the generalized accelerations a6 of the
+/// free flyer: [(R (a_lin + omega x v_lin))_z, a_ang_x, a_ang_y].
+void trunk_acceleration(const double* q7, const double* v6, const double* a6, double* out);
+
 }  // namespace l1wbc

@@ -222,6 +222,28 @@ nb::object trunk_pd(const In1& q, const In1& v, double drift, double drift_rate,
   nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
   return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {6}, owner));
 }
+
+nb::object owned_vector(std::unique_ptr<double[]> buffer, size_t size) {
+  double* data = buffer.release();
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {size}, owner));
+}
+
+nb::object trunk_state(const In1& q, const In1& v) {
+  if (q.shape(0) < 7 || v.shape(0) < 6)
+    throw nb::value_error("trunk_state: q needs 7 entries, v 6");
+  std::unique_ptr<double[]> buffer(new double[6]);
+  l1wbc::trunk_state(q.data(), v.data(), buffer.get());
+  return owned_vector(std::move(buffer), 6);
+}
+
+nb::object trunk_acceleration(const In1& q, const In1& v, const In1& a) {
+  if (q.shape(0) < 7 || v.shape(0) < 6 || a.shape(0) < 6)
+    throw nb::value_error("trunk_acceleration: q needs 7 entries, v and a 6");
+  std::unique_ptr<double[]> buffer(new double[3]);
+  l1wbc::trunk_acceleration(q.data(), v.data(), a.data(), buffer.get());
+  return owned_vector(std::move(buffer), 3);
+}
 #endif
 
 }  // namespace
@@ -258,5 +280,7 @@ NB_MODULE(_l1wbc_tick, m) {
       .def_prop_ro("frames", &PyDynamicsPass::frames);
   m.def("trunk_pd", &trunk_pd, "q"_a, "v"_a, "drift"_a, "drift_rate"_a,
         "start_translation"_a, "start_rotation"_a, "kp"_a, "kd"_a, "loop"_a.none());
+  m.def("trunk_state", &trunk_state, "q"_a, "v"_a);
+  m.def("trunk_acceleration", &trunk_acceleration, "q"_a, "v"_a, "a"_a);
 #endif
 }
