@@ -254,7 +254,7 @@ def test_the_force_planner_replans_when_the_stance_changes_and_carries_a_wrench(
     alloc, kin = _planner_at_rest()
     planner = alloc.force_planner
     alloc.allocate(np.zeros(3), kin)  # the first tick sets the trunk reference up
-    t, reference = 0.0, alloc.legged.tracker.reference
+    t, reference = 0.0, alloc.legged.tracker.references
     assert planner.solves == 1
     stance = np.array([True, False, True, True])  # FR leaves the ground
     forces = planner.forces(kin, t, stance, reference).reshape(4, 3)

@@ -32,7 +32,7 @@ def _planner(*overrides: str):
     alloc.reset(robot)
     kin = robot.kinematics(models.initial_configuration(s), np.zeros(robot.model.nv), 0.0)
     alloc.allocate(np.zeros(3), kin)  # the first tick sets the trunk reference up
-    return alloc.force_planner, alloc.legged.tracker.reference, kin
+    return alloc.force_planner, alloc.legged.tracker.references, kin
 
 
 @pytest.mark.parametrize("worker", ["true", "false"])

@@ -73,3 +73,18 @@ def test_the_compiled_trunk_state_and_realized_acceleration_equal_numpy() -> Non
                                    rtol=0, atol=1e-13)
         np.testing.assert_allclose(module.trunk_acceleration(q, v, a),
                                    trunk_acceleration(pose.rotation, v, a), rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("sway", [TrunkSway(), TrunkSway(height_amplitude=0.02,
+                                                         roll_amplitude_deg=3.0, frequency=0.5)])
+def test_the_reference_over_a_horizon_is_the_reference_time_by_time(sway: TrunkSway) -> None:
+    """What the force planner reads over its horizon in one call: exactly the reference at
+    each time, still or swaying, before and after the gait's drift starts."""
+    tracker = TrunkTracker(START, sway, 400.0, 40.0,
+                           lambda t: (0.3 * max(t - 0.05, 0.0), 0.3 if t >= 0.05 else 0.0))
+    times = 0.01 + np.arange(11) * 0.02
+    together = tracker.references(times)
+    one_by_one = [np.array(part) for part in zip(*map(tracker.reference, times), strict=True)]
+    for a, b in zip(together, one_by_one, strict=True):
+        assert a.shape == (11, 3)
+        np.testing.assert_array_equal(a, b)

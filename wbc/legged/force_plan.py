@@ -53,9 +53,10 @@ LOOKAHEAD_STEPS = 2
 """While the plan for a new stance is being solved, the current plan's steps up to this
 many ahead that were made for that stance serve [-]."""
 
-TrunkReference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
-"""t [s] -> the trunk reference at t: (roll, pitch, yaw) [rad], their rates [rad/s], the
-trunk's position [m] and its velocity [m/s], world frame."""
+TrunkReference = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+"""times (n,) [s] -> the trunk reference at those times, each (n, 3): (roll, pitch, yaw)
+[rad], their rates [rad/s], the trunk's position [m] and its velocity [m/s], world frame
+(:meth:`~wbc.legged.trunk.TrunkTracker.references`)."""
 
 
 class ForcePlanner:
@@ -186,12 +187,11 @@ class ForcePlanner:
         offset = com - q[:3]  # the CoM rides with the trunk at its current offset
         n = s.horizon
         # the trunk reference at the start of each step and at the end of the last (n + 1)
-        path = [trunk_reference(tk) for tk in t + np.arange(n + 1) * s.step]
-        reference = np.array([np.concatenate([angles, position + offset, rates, velocity])
-                              for angles, rates, position, velocity in path[1:]])
+        angles, rates, positions, velocities = trunk_reference(t + np.arange(n + 1) * s.step)
+        reference = np.hstack([angles[1:], positions[1:] + offset, rates[1:], velocities[1:]])
         stance, feet = self.stepper.horizon(kin, t, n, s.step)
         # feet relative to the CoM as it will be when each step starts, from where it is now
-        com_path = np.array([position + offset for _, _, position, _ in path[:-1]])
+        com_path = positions[:-1] + offset
         com_path += com - com_path[0]
         return (x0, reference, feet - com_path[:, None, :], stance, float(data.Ig.mass),
                 data.Ig.inertia.copy(), wrench)

@@ -131,7 +131,7 @@ class LeggedController:
             if self.trunk_l1 is not None:  # the loop's command, as a wrench on the body
                 u = self.trunk_l1.wrench
                 wrench = -np.array([0.0, 0.0, u[0], u[1], u[2], 0.0])
-            forces = self.force_planner.forces(kin, t, stance, self.tracker.reference, wrench)
+            forces = self.force_planner.forces(kin, t, stance, self.tracker.references, wrench)
         return LeggedPlan(stance=np.asarray(stance, bool), swing_acceleration=swing,
                           trunk_acceleration=trunk, force_reference=forces, trunk_pose=pose)
 

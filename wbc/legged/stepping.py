@@ -15,6 +15,7 @@ Before ``start_time`` all feet stand; the schedule's clock starts then.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -190,21 +191,52 @@ class Stepper:
         at the same tick."""
         schedule, nf = self.schedule, len(self.feet)
         start, period, duty = self.plan.start_time, schedule.period, schedule.duty_factor
-        now = np.array([kin.position(f) for f in self.feet])
+        now = kin.points(self._frames)[0].tolist() if self._offsets is not None else \
+            [list(kin.position(f)) for f in self.feet]
+        # in Python floats, step by step and foot by foot: steps x 4 feet cost less than
+        # numpy's per-call overhead (the same operations, so the same numbers)
         clock_now = t - start
-        starts = t + np.arange(steps) * dt  # when each step starts
-        clocks = starts - start
-        stance = np.ones((steps, nf), dtype=bool)
+        starts = [t + k * dt for k in range(steps)]  # when each step starts
+        positions = [[list(p) for p in now] for _ in range(steps)]
         walking = self.plan.walking and duty < 1.0
-        positions = np.empty((steps, nf, 3))
-        positions[:] = now
-        if walking:
-            phases = schedule.phase(clocks[:, None])  # (steps, nf): every step's at once
-            moving = clocks >= 0.0
-            stance[moving] = phases[moving] < duty
-        stance[0] = self._stance
+        current = [bool(down) for down in self._stance]
         if not walking:
-            return stance, positions
+            stance = [[True] * nf for _ in range(steps)]
+            stance[0] = current
+            return np.array(stance, dtype=bool).reshape(steps, nf), np.array(positions)
+        offsets = self._phase_offsets
+        phases = [[((k_start - start) / period + o) % 1.0 for o in offsets] for k_start in starts]
+        stance = [[(k_start - start < 0.0) or p < duty for p in row]
+                  for k_start, row in zip(starts, phases, strict=True)]
+        stance[0] = current
+        base_now = max(clock_now, 0.0) / period  # before the start: at the start
+        speed, half_stance = self.plan.speed, 0.5 * schedule.stance_time
+        for i in range(nf):
+            phase_now = (base_now + offsets[i]) % 1.0
+            if current[i]:  # the current stance ends at the next lift-off
+                lift_off = max(t, start) + ((duty - phase_now) % 1.0) * period
+                if clock_now < 0.0 and phase_now >= duty:  # swings from the start
+                    lift_off = start
+                for k in range(steps):
+                    if starts[k] < lift_off:
+                        stance[k][i] = True  # a foot that landed early stands on
+                first_landing = math.inf
+            else:
+                lift_off = t
+                first_landing = t + (1.0 - phase_now) * period
+            swing = self._swings.get(i)
+            for k in range(steps):
+                if not (stance[k][i] and starts[k] > lift_off):
+                    continue
+                landing = starts[k] - phases[k][i] * period
+                if swing is not None and abs(landing - first_landing) < 0.5 * dt:
+                    positions[k][i] = swing.end.tolist()
+                else:  # under the nominal foot position of a trunk on its reference
+                    drift = speed * max(landing + half_stance - start, 0.0)  # trunk_drift's
+                    positions[k][i] = [(self._trunk0[0] + drift) + self._offsets[i, 0],
+                                       (self._trunk0[1] + 0.0) + self._offsets[i, 1],
+                                       self._ground_list[i]]
+        return np.array(stance, dtype=bool), np.array(positions)
         phases_now = schedule.phase(max(clock_now, 0.0))  # before the start: at the start
         for i in range(nf):
             phase_now = phases_now[i]

@@ -115,6 +115,24 @@ class TrunkTracker:
         rpy = self.start_rpy + np.array([angles[0], angles[1], 0.0])
         return rpy, np.array([rates[0], rates[1], 0.0]), position, velocity
 
+    def references(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                      np.ndarray]:
+        """:meth:`reference` at each of ``times`` (n,) [s], stacked (n, 3) each: what a force
+        planner reads over its horizon. A still reference's in a few array operations (the
+        same numbers), a swaying one's time by time."""
+        if not self.sway.still:
+            return tuple(np.array(part) for part in zip(*map(self.reference, times), strict=True))
+        drifts = np.array([self.drift(t) for t in times]).reshape(len(times), 2)
+        n = len(times)
+        position = np.empty((n, 3))
+        position[:] = self.start.translation
+        position[:, 0] += drifts[:, 0]  # (the still sway's height is 0)
+        velocity = np.zeros((n, 3))
+        velocity[:, 0] = drifts[:, 1]
+        rpy = np.empty((n, 3))
+        rpy[:] = self.start_rpy + 0.0  # (+ the still sway's zero angles, as reference adds)
+        return rpy, np.zeros((n, 3)), position, velocity
+
     def acceleration(self, pose: pin.SE3, v: np.ndarray, t: float,
                      q: np.ndarray | None = None) -> np.ndarray:
         """The trunk rows (6,) of the posture reference at the measured ``pose`` and free-flyer
