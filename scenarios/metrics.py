@@ -22,8 +22,12 @@ All errors are end-effector position errors P_e - r in the world frame:
 * runs with ``qp_wbc``'s force MPC add ``mpc_plans`` (plans that arrived) and
   ``mpc_failures`` (of them, those the MPC failed to solve), with one warning when any;
 * every run adds ``axes`` (task axis names), ``ss_error_norm_mm`` (mean Euclidean error
-  over the steady window) and ``peak_effort_ratio`` (the largest max |effort| / limit over
-  the actuators; 0 when no actuator has a limit);
+  over the steady window), ``peak_effort_ratio`` (the largest max |effort| / limit over
+  the actuators; 0 when no actuator has a limit) and ``steady_saturation`` (the largest
+  share, over the actuators, of the steady window's ticks on which an actuator's effort
+  is within 1 % of its limit; null without a steady window or limits), with a warning
+  naming the actuator when it is at least ``SATURATED_SHARE``: the steady error is then
+  what the limit leaves, not what the controller achieves;
 * robots with ground contacts add ``min_normal_force_n`` (smallest normal force of a
   stance foot, over the run), ``friction_violations`` (control ticks on which some stance
   foot's tangential force exceeded mu times its normal force by more than 1 %),
@@ -47,6 +51,11 @@ SETTLE_BAND_M = 0.005
 """Settling band of the Euclidean tool error [m]."""
 SETTLE_HOLD_S = 1.0
 """A settle time counts only if the error then stays in the band this long [s]."""
+SATURATION_LEVEL = 0.99
+"""An effort at least this fraction of its limit is on the limit [-]."""
+SATURATED_SHARE = 0.05
+"""An actuator on its limit for at least this share of the steady window is reported [-]:
+held against it, or hitting it on every cycle of an oscillation (a limit cycle)."""
 
 
 def compute_metrics(log: RunLog) -> dict:
@@ -100,9 +109,35 @@ def compute_metrics(log: RunLog) -> dict:
     finite = np.isfinite(limit)
     out["peak_effort_ratio"] = (float(np.max(np.abs(log.tau[:, finite]) / limit[finite]))
                                 if finite.any() and len(t) else 0.0)
+    out["steady_saturation"], saturation_note = _steady_saturation(log, steady, limit)
+    if saturation_note:
+        warnings.append(saturation_note)
     if "contact_force" in log.arrays:
         out.update(_contact_metrics(log))
     return out
+
+
+def _steady_saturation(log: RunLog, steady: np.ndarray, limit: np.ndarray
+                       ) -> tuple[float | None, str]:
+    """(the largest share of the steady window an actuator spends on its limit, a warning
+    when it is at least SATURATED_SHARE, else "")."""
+    finite = np.isfinite(limit) & (limit > 0.0)
+    if not steady.any() or not finite.any():
+        return None, ""
+    on_limit = np.abs(log.tau[steady][:, finite]) >= SATURATION_LEVEL * limit[finite]
+    share = on_limit.mean(axis=0)
+    worst = int(np.argmax(share))
+    if share[worst] < SATURATED_SHARE:
+        return float(share[worst]), ""
+    names = log.meta.get("actuators") or [f"actuator {i}" for i in range(len(limit))]
+    name = np.asarray(names, dtype=object)[finite][worst]
+    t = log.t[steady]
+    return float(share[worst]), (
+        f"{name} is on its effort limit ({limit[finite][worst]:g}) on "
+        f"{100 * share[worst]:.0f} % of the steady window's ticks [{t[0]:.3g}, {t[-1]:.3g}] s "
+        "(held against it, or hit on every cycle of an oscillation): the steady error is the "
+        "limit's, not what the controller achieves; a lighter object, a start pose with less "
+        "gravity load, a smaller command or lower gains would free it")
 
 
 def _contact_metrics(log: RunLog) -> dict:

@@ -44,3 +44,24 @@ def test_a_settle_too_close_to_the_end_is_not_a_settle_time() -> None:
     metrics = compute_metrics(log_with_error(8.0, 3.5, lambda t: 0.02 if t < late else 0.0))
     assert metrics["settle_time_s"] is None
     assert any("less than 1 s before the end" in w for w in metrics["warnings"])
+
+
+def test_an_actuator_on_its_limit_through_the_steady_window_is_reported() -> None:
+    """The second actuator sits on its 10 N m limit from t = 7 s, through all of the
+    steady window [8, 10] s: a warning names it; at 98 % of the limit, none."""
+    def log(level: float) -> RunLog:
+        run = log_with_error(10.0, 3.0, lambda t: 0.01)
+        tau = run.tau.copy()
+        tau[run.t >= 7.0, 1] = -level * 10.0
+        arrays = {name: getattr(run, name) for name in ("t", "r", "ee", "q")}
+        return RunLog("l1pd", run.scenario, {**arrays, "tau": tau},
+                      meta={"axes": ["x", "z"], "effort_limit": [50.0, 10.0],
+                            "actuators": ["base", "elbow"]})
+    saturated = compute_metrics(log(1.0))
+    assert saturated["steady_saturation"] == pytest.approx(1.0)
+    said = [w for w in saturated["warnings"] if "on its effort limit" in w]
+    assert len(said) == 1 and said[0].startswith("elbow is on its effort limit (10) on 100 %")
+    below = compute_metrics(log(0.98))
+    assert below["steady_saturation"] == 0.0 and below["warnings"] == []
+    assert compute_metrics(log_with_error(10.0, 3.0, lambda t: 0.0))["steady_saturation"] \
+        is None  # no limits given
