@@ -91,4 +91,30 @@ def design_report_text(s: Scenario, controllers: list[str] | None = None) -> str
     if trunk is not None:
         blocks.append(f"\n[trunk loop of the L1 controllers (height, roll, pitch)]\n"
                       f"{trunk.format()}")
+    legs = load_bound_text(s)
+    if legs:
+        blocks.append(legs)
     return "\n".join(blocks)
+
+
+def load_bound_text(s: Scenario) -> str:
+    """The heaviest load the legs carry at the start pose, per number of stance feet (a
+    floating base with feet only; wbc/legged/load_bound.py), or ""."""
+    if s.robot.kind != "urdf":
+        return ""
+    robot = models.controller_robot(s)
+    if not robot.floating_base or not robot.contact_frames:
+        return ""
+    from wbc.legged.load_bound import load_bound
+
+    q0 = models.initial_configuration(s)
+    lines = ["", "[legs: the heaviest load at the start pose, quasi-static, equal shares]"]
+    for down in range(len(robot.contact_frames), 1, -1):
+        bound = load_bound(robot, q0, down)
+        leg = bound.limiting
+        lines.append(f"{down} feet down: {bound.load:.1f} kg beyond the model's "
+                     f"{bound.robot_mass:.1f} kg ({leg.foot} at most {leg.force:.0f} N, "
+                     f"{leg.joint} on its limit {abs(leg.joint_torque):g} N m)")
+    lines.append("a gait falls below it (the stance feet also accelerate the trunk): a "
+                 "trot has 2 feet down, a crawl 3")
+    return "\n".join(lines)
