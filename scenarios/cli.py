@@ -37,8 +37,8 @@ from scenarios.validation import check_controller_spec
 PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "paper-fig7")
 ROBOT_SCENARIOS = ("z1-rail-reach", "z1-rail-mass", "z1-rail-push", "panda-reach",
                    "anymal-kinova-reach", "b1z1-reach", "b1z1-mass", "b1z1-sway", "b1z1-push",
-                   "b1z1-walk-world", "b1z1-walk", "b1z1-walk-carry", "go2-stand-load",
-                   "go2-trot")
+                   "b1z1-walk-world", "b1z1-walk", "b1z1-walk-carry", "b1z1-walk-heavy",
+                   "go2-stand-load", "go2-trot")
 CROSSCHECK_SCENARIOS = ("b1z1-reach", "b1z1-mass", "b1z1-walk", "b1z1-walk-carry")
 """Rerun on the other contact plant (MuJoCo) by ``l1wbc robots``."""
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VIEWER, EXIT_INTERNAL = 0, 1, 2, 3, 4

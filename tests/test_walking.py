@@ -96,6 +96,21 @@ def test_l1_on_the_trunk_carries_an_unknown_load_while_walking() -> None:
     assert l1pd.slip[-1].max() < SLIP_LIMIT_M
 
 
+def test_a_crawl_walks_with_the_robots_own_mass_on_the_trunk() -> None:
+    """``b1z1-walk-heavy``'s first 2.5 s (2 s of crawling, 62 kg unknown on the trunk):
+    both stay up and walk their 0.2 m within 5 %; the trunk L1 loop keeps the height at
+    least 3x closer than the trunk PD, under 1 cm, and no foot slips 2 cm."""
+    logs = {c: simulate(load_scenario("b1z1-walk-heavy", ["duration=2.5"]), c)
+            for c in ("pd", "l1pd")}
+    for log in logs.values():
+        assert log.status == "ok", log.message
+        walked = log.trunk[-1, 0] - log.trunk[0, 0]
+        assert walked == pytest.approx(0.1 * 2.0, rel=0.05)
+    assert 3.0 * _height_rms(logs["l1pd"]) < _height_rms(logs["pd"])
+    assert _height_rms(logs["l1pd"]) < 0.01
+    assert logs["l1pd"].slip[-1].max() < SLIP_LIMIT_M
+
+
 def test_without_the_force_mpc_the_pure_trot_falls_under_the_load() -> None:
     # the same scenario with the least-norm split of the trunk's wrench instead of the MPC:
     # two diagonal feet cannot hold the trunk's moments tick by tick, the legs saturate
