@@ -4,7 +4,8 @@ One place turns configuration into the command, the push, the L1 design, the tas
 controllers and the allocator (the robots come from :mod:`scenarios.models`), so the
 runner, the design checks and the sweeps agree. :func:`load_scenario` is the public entry
 point: it reads a file (or a built-in name), applies overrides and runs every check that
-needs the robot model (:mod:`scenarios.preflight`).
+needs the robot model (:mod:`scenarios.preflight`); :func:`check_runnable` builds a run's
+L1 designs and allocators once, before the run, to find what only they would find.
 """
 
 from __future__ import annotations
@@ -25,11 +26,14 @@ from scenarios.files import read_scenario
 from scenarios.models import (
     controller_robot,
     l1_design_mass,
+    limit_tuple,
     task_dim,
 )
+from scenarios.preflight import check_allocators, check_robot, check_unique, spec_key
 from scenarios.schema import ScenarioError
-from scenarios.validation import value_at
+from scenarios.validation import split_controller_spec, value_at
 from wbc.allocation import Allocator
+from wbc.errors import AllocatorSpecError
 from wbc.registry import make_allocator
 from wbc.task_space import (
     CartesianPD,
@@ -53,8 +57,6 @@ PAPER_MASS = 5.0
 def load_scenario(name_or_file: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
     """Read, override, type-check and validate a scenario, its robot included
     (:func:`scenarios.preflight.check_robot`)."""
-    from scenarios.preflight import check_robot  # (it builds what this module describes)
-
     s = read_scenario(name_or_file, overrides)
     check_robot(s)
     return s
@@ -199,3 +201,39 @@ def allocator(s: Scenario, name: str | None = None, controller: str = "pd") -> A
                    "control_period": s.controller.control_period,
                    "trunk_loop": s.controller.trunk if controller in DRIVE_OF else None}
     return make_allocator(name, limit, s.controller.qp_solver, **options)
+
+
+# --- what a run would only find out once running -------------------------------------
+
+
+def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
+                   built: set[tuple] | None = None, key: str = "controllers") -> None:
+    """Everything a run of ``controllers`` on ``s`` would only find out once running:
+    the robot checks, the L1 design, and every controller's allocator and QP solver.
+
+    Called before the first run (``l1wbc run``, every sweep case). ``built`` holds the
+    (allocator, effort limit, solver) triples already constructed: they are all that
+    :func:`allocator` depends on, so across sweep cases each is built once. ``key`` names
+    where the controller specs came from in messages (``"--controller"`` on the CLI).
+    """
+    built = set() if built is None else built
+    robot = check_robot(s)
+    check_unique(controllers, key)
+    check_allocators(s, robot, controllers, key)
+    names = [split_controller_spec(spec) for spec in controllers]
+    if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
+        l1_design(s)
+    limit = limit_tuple(s)
+    for i, (spec, (_, spec_allocator)) in enumerate(zip(controllers, names, strict=True)):
+        triple = (spec_allocator or s.controller.allocator, limit, s.controller.qp_solver,
+                  repr(s.robot))
+        if triple in built:
+            continue
+        try:
+            allocator(s, spec_allocator)
+        except AllocatorSpecError as exc:
+            if spec_allocator is None:  # the scenario's controller.allocator: key says so
+                raise
+            raise ScenarioError(spec_key(key, i), spec,
+                                f"{exc.field} = {exc.value!r}: {exc.reason}") from None
+        built.add(triple)

@@ -21,7 +21,7 @@ import traceback
 from pathlib import Path
 
 from robots.errors import ConfigError
-from scenarios import plot_dir, preflight
+from scenarios import build, plot_dir
 from scenarios.build import load_scenario
 from scenarios.files import builtin_names, read_raw
 from scenarios.output import (
@@ -200,7 +200,7 @@ def _main(argv: list[str] | None) -> int:
             return _list()
         if args.command == "check":
             scenario = load_scenario(args.scenario, args.set)
-            preflight.check_runnable(scenario, scenario.controllers)  # allocators and solvers too
+            build.check_runnable(scenario, scenario.controllers)  # allocators and solvers too
             from scenarios.checks import design_report_text  # the design stack, on demand
 
             print(design_report_text(scenario))
@@ -350,7 +350,7 @@ def _paper(args: argparse.Namespace) -> int:
     out: Path = args.out
     scenarios = [load_scenario(name, args.set) for name in PAPER_SCENARIOS]  # bad input first
     for scenario in scenarios:
-        preflight.check_runnable(scenario, scenario.controllers)
+        build.check_runnable(scenario, scenario.controllers)
     if args.html:
         check_folder_destination(args.html, "--html")
     summary, failed = {}, False
@@ -391,7 +391,7 @@ def _robots(args: argparse.Namespace) -> int:
             raise ConfigError("--only", name, f"must be one of {ROBOT_SCENARIOS}")
     scenarios = {name: load_scenario(name, args.set) for name in names}  # bad input first
     for scenario in scenarios.values():
-        preflight.check_runnable(scenario, scenario.controllers)
+        build.check_runnable(scenario, scenario.controllers)
     summary, crosscheck, failed = {}, {}, False
     with OutputFolder(out, {"command": "robots", "scenarios": names}) as folder:
         for name, scenario in scenarios.items():

@@ -3,7 +3,8 @@ effort limits, reach, the legged options a robot can take, the allocators a scen
 controllers name and the size of the log. Each raises one
 :class:`~scenarios.schema.ScenarioError` naming the key the user gave.
 :func:`~scenarios.build.load_scenario` runs :func:`check_robot`; a run, a sweep and a
-report run :func:`check_runnable` on the controllers they were given.
+report run :func:`~scenarios.build.check_runnable` on the controllers they were given,
+which also builds their L1 designs and allocators.
 """
 
 from __future__ import annotations
@@ -18,12 +19,10 @@ from robots.errors import ConfigError
 from robots.planar_arm import configuration, planar_arm
 from robots.robot import Robot
 from robots.urdf import pose_key
-from scenarios.build import allocator, l1_design
 from scenarios.config import Scenario
 from scenarios.models import (
     controller_robot,
     initial_configuration,
-    limit_tuple,
     plant_params,
     plant_robot,
     robot_spec,
@@ -33,7 +32,6 @@ from scenarios.output import safe_stem
 from scenarios.reach import check_reach
 from scenarios.schema import ScenarioError
 from scenarios.validation import split_controller_spec, value_at
-from wbc.errors import AllocatorSpecError
 
 if TYPE_CHECKING:
     from wbc.legged.trunk_loop import TrunkL1
@@ -208,7 +206,7 @@ def check_effort_limits(s: Scenario) -> None:
                 f"{load[1]:.1f} N m] with the {params.object_mass} kg object)")
 
 
-def _spec_key(key: str, i: int) -> str:
+def spec_key(key: str, i: int) -> str:
     """Where the i-th controller spec came from, for messages: ``controllers[i]`` in a
     scenario or sweep file, the flag itself (``--controller``) on the command line."""
     return f"{key}[{i}]" if key == "controllers" else key
@@ -220,7 +218,7 @@ def check_unique(controllers: list[str] | tuple[str, ...], key: str = "controlle
     files of the same name in two folders would write one file over the other."""
     stems: dict[str, str] = {}
     for i, spec in enumerate(controllers):
-        where = _spec_key(key, i)
+        where = spec_key(key, i)
         stem = safe_stem(spec)
         if spec in stems.values():
             raise ScenarioError(where, spec, "is named twice (a run simulates each "
@@ -245,7 +243,7 @@ def check_allocators(s: Scenario, robot: Robot, controllers: list[str] | tuple[s
     for i, spec in enumerate(controllers):
         own = split_controller_spec(spec)[1]
         alloc = own or s.controller.allocator
-        where = _spec_key(key, i) if own else "controller.allocator"
+        where = spec_key(key, i) if own else "controller.allocator"
         if robot.floating_base and alloc in FIXED_BASE_ALLOCATORS:
             raise ScenarioError(where, spec if own else alloc,
                                 f"cannot balance the floating-base robot {robot.name!r} on "
@@ -254,36 +252,3 @@ def check_allocators(s: Scenario, robot: Robot, controllers: list[str] | tuple[s
             raise ScenarioError(where, spec if own else alloc,
                                 "must use 'qp_wbc' for a walking gait (it owns the contact "
                                 "switching)")
-
-
-def check_runnable(s: Scenario, controllers: list[str] | tuple[str, ...],
-                   built: set[tuple] | None = None, key: str = "controllers") -> None:
-    """Everything a run of ``controllers`` on ``s`` would only find out once running:
-    the robot checks, the L1 design, and every controller's allocator and QP solver.
-
-    Called before the first run (``l1wbc run``, every sweep case). ``built`` holds the
-    (allocator, effort limit, solver) triples already constructed: they are all that
-    :func:`allocator` depends on, so across sweep cases each is built once. ``key`` names
-    where the controller specs came from in messages (``"--controller"`` on the CLI).
-    """
-    built = set() if built is None else built
-    robot = check_robot(s)
-    check_unique(controllers, key)
-    check_allocators(s, robot, controllers, key)
-    names = [split_controller_spec(spec) for spec in controllers]
-    if any(name != "pd" for name, _ in names):  # every other controller is an L1 design
-        l1_design(s)
-    limit = limit_tuple(s)
-    for i, (spec, (_, spec_allocator)) in enumerate(zip(controllers, names, strict=True)):
-        triple = (spec_allocator or s.controller.allocator, limit, s.controller.qp_solver,
-                  repr(s.robot))
-        if triple in built:
-            continue
-        try:
-            allocator(s, spec_allocator)
-        except AllocatorSpecError as exc:
-            if spec_allocator is None:  # the scenario's controller.allocator: key says so
-                raise
-            raise ScenarioError(_spec_key(key, i), spec,
-                                f"{exc.field} = {exc.value!r}: {exc.reason}") from None
-        built.add(triple)

@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from scenarios import build, preflight
+from scenarios import build
 from scenarios.build import load_scenario
 from scenarios.checks import controller_reports
 from scenarios.config import Scenario
@@ -53,7 +53,7 @@ def run_scenario(s: Scenario, controllers: list[str], out: Path, key: str = "con
     bar per controller on a terminal's stderr (simulated time, its rate and the time
     left), from :data:`PROGRESS_DELAY_S` into a run.
     """
-    preflight.check_runnable(s, controllers, key=key)  # bad input fails before any run
+    build.check_runnable(s, controllers, key=key)  # bad input fails before any run
     if not publish:
         return _write_run(s, controllers, Path(out), progress)
     with OutputFolder(out, {"scenario": s.name, "controllers": list(controllers)}) as folder:

@@ -73,7 +73,7 @@ def test_legged_settings_that_cannot_work_are_refused(scenario: str, override: s
 ])
 def test_errors_name_the_key_and_the_value_the_user_gave(scenario: str, override: str,
                                                          says: str) -> None:
-    from scenarios.preflight import check_runnable
+    from scenarios.build import check_runnable
 
     with pytest.raises(ConfigError) as caught:
         check_runnable(load_scenario(scenario, [override]), ["l1pd"])

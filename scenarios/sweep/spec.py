@@ -237,7 +237,7 @@ def expand(axes: tuple[Axis, ...], sampling: tuple[str, int, int] | None, base_r
     grid_axes = [a for a in axes if a.values is not None]
     points = sample_points(axes, *sampling) if sampling else [{}]
     cases, seen = [], set()
-    built: set[tuple] = set()  # allocators already built once (see preflight.check_runnable)
+    built: set[tuple] = set()  # allocators already built once (see build.check_runnable)
     for combo in itertools.product(*(a.values for a in grid_axes)):
         for point in points:
             given = dict(zip((a.key for a in grid_axes), combo, strict=True)) | point
@@ -265,9 +265,9 @@ def _scenario(base_raw: dict, params: dict[str, Any], controllers: tuple[str, ..
     try:
         scenario = from_dict(Scenario, raw)
         validate(scenario)
-        from scenarios import preflight  # needs Pinocchio; it imports scenarios.config
+        from scenarios import build  # needs Pinocchio; build imports scenarios.config
 
-        preflight.check_runnable(scenario, controllers, set() if built is None else built)
+        build.check_runnable(scenario, controllers, set() if built is None else built)
     except (ScenarioError, AllocatorSpecError, L1DesignError) as exc:
         key, value, reason = _parts(exc)
         raise ScenarioError(key, value, f"{reason} (in the sweep case "

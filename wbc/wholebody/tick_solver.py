@@ -17,9 +17,8 @@ import numpy as np
 
 from wbc.qp.problem import DenseQP
 from wbc.qp.solvers import QPSolver
-from wbc.wholebody import native
 from wbc.wholebody.arrays import TickArrays, TickSolution, TickStructure
-from wbc.wholebody.native import CompiledTick
+from wbc.wholebody.native import CompiledTick, supports
 from wbc.wholebody.tick import TickWorkspace, solve_tick
 
 logger = logging.getLogger("wbc.wholebody.allocator")
@@ -56,7 +55,7 @@ class TickSolver:
         self.structure = structure = TickStructure.of_formulation(
             form, effort_limit, projection_inverse_weight, swing_task)
         self.workspace = TickWorkspace(structure, solver)
-        usable = use_compiled and native.supports(solver)
+        usable = use_compiled and supports(solver)
         self.compiled = CompiledTick(structure, solver) if usable and not python_only else None
         if usable and python_only and not self._said_python:
             self._said_python = True
