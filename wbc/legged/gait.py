@@ -56,6 +56,12 @@ class Gait:
         """Each foot's phase in [0, 1) at time t [s]; stance is phase < duty_factor."""
         return np.mod(t / self.period + np.asarray(self.offsets), 1.0)
 
+    def phases(self, t: float) -> list[float]:
+        """:meth:`phase` at one time, as Python floats (the same numbers): for the per-tick
+        code, where four feet cost less than numpy's per-call overhead."""
+        base = t / self.period
+        return [(base + offset) % 1.0 for offset in self.offsets]
+
     def in_stance(self, t: float) -> np.ndarray:
         """Which feet are in stance at time t (bool, one per foot)."""
         return self.stance_of(self.phase(t))

@@ -117,13 +117,11 @@ class Stepper:
             positions = kin.points(self._frames)[0]
             self._trunk0 = np.asarray(trunk_xy, float).copy()
             self._offsets = positions[:, :2] - self._trunk0
-            self._ground = positions[:, 2].copy()
-            self._ground_list = self._ground.tolist()
-            self._phase_offsets = tuple(float(o) for o in self.schedule.offsets)
+            self._ground = positions[:, 2].tolist()
         positions, velocities = kin.points(self._frames)
         clock = t - self.plan.start_time
         # per foot in Python floats: four feet cost less than numpy's per-call overhead
-        # (the same operations as Gait.phase / stance_of / progress_of, so the same numbers)
+        # (Gait.phases; the same operations as stance_of / progress_of, the same numbers)
         if clock >= 0.0 and self.plan.walking:
             stance = self._stance_at(clock, positions)
         else:
@@ -163,17 +161,15 @@ class Stepper:
         """The schedule's stance at ``clock`` (time since the gait started [s]), plus the
         swing feet that have landed early (kept down until the schedule's own stance
         begins); ``positions``: the feet's (n, 3) [m]."""
-        schedule = self.schedule
-        period, duty = schedule.period, schedule.duty_factor
-        base = clock / period
-        phases = [(base + offset) % 1.0 for offset in self._phase_offsets]
+        duty = self.schedule.duty_factor
+        phases = self.schedule.phases(clock)
         stance = [True] * len(phases) if duty >= 1.0 else [p < duty for p in phases]
         early = self._early
         for i, down in enumerate(stance):
             if down:
                 early[i] = False  # the schedule has caught up
             elif not early[i] and (phases[i] - duty) / (1.0 - duty) >= TOUCHDOWN_PROGRESS \
-                    and positions[i, 2] <= self._ground_list[i] + TOUCHDOWN_HEIGHT_M:
+                    and positions[i, 2] <= self._ground[i] + TOUCHDOWN_HEIGHT_M:
                 early[i] = True
                 self.early_touchdowns += 1
         return [down or bool(early[i]) for i, down in enumerate(stance)]
@@ -203,16 +199,15 @@ class Stepper:
         if not walking:
             stance = [[True] * nf for _ in range(steps)]
             stance[0] = current
-            return np.array(stance, dtype=bool).reshape(steps, nf), np.array(positions)
-        offsets = self._phase_offsets
-        phases = [[((k_start - start) / period + o) % 1.0 for o in offsets] for k_start in starts]
+            return np.array(stance, dtype=bool), np.array(positions)
+        phases = [schedule.phases(k_start - start) for k_start in starts]
         stance = [[(k_start - start < 0.0) or p < duty for p in row]
                   for k_start, row in zip(starts, phases, strict=True)]
         stance[0] = current
-        base_now = max(clock_now, 0.0) / period  # before the start: at the start
+        phases_now = schedule.phases(max(clock_now, 0.0))  # before the start: at the start
         speed, half_stance = self.plan.speed, 0.5 * schedule.stance_time
         for i in range(nf):
-            phase_now = (base_now + offsets[i]) % 1.0
+            phase_now = phases_now[i]
             if current[i]:  # the current stance ends at the next lift-off
                 lift_off = max(t, start) + ((duty - phase_now) % 1.0) * period
                 if clock_now < 0.0 and phase_now >= duty:  # swings from the start
@@ -235,34 +230,5 @@ class Stepper:
                     drift = speed * max(landing + half_stance - start, 0.0)  # trunk_drift's
                     positions[k][i] = [(self._trunk0[0] + drift) + self._offsets[i, 0],
                                        (self._trunk0[1] + 0.0) + self._offsets[i, 1],
-                                       self._ground_list[i]]
+                                       self._ground[i]]
         return np.array(stance, dtype=bool), np.array(positions)
-        phases_now = schedule.phase(max(clock_now, 0.0))  # before the start: at the start
-        for i in range(nf):
-            phase_now = phases_now[i]
-            if self._stance[i]:  # the current stance ends at the next lift-off
-                lift_off = max(t, start) + ((duty - phase_now) % 1.0) * period
-                if clock_now < 0.0 and phase_now >= duty:  # swings from the start
-                    lift_off = start
-                stance[starts < lift_off, i] = True  # a foot that landed early stands on
-                first_landing = np.inf
-            else:
-                lift_off = t
-                first_landing = t + (1.0 - phase_now) * period
-            later = np.flatnonzero(stance[:, i] & (starts > lift_off))
-            if not later.size:
-                continue
-            landing = starts[later] - phases[later, i] * period
-            swing = self._swings.get(i)
-            planned = np.abs(landing - first_landing) < 0.5 * dt
-            if swing is None:
-                planned[:] = False
-            positions[later[planned], i] = swing.end if swing is not None else 0.0
-            # elsewhere under the nominal foot position of a trunk on its reference
-            nominal = later[~planned]
-            middle = landing[~planned] + 0.5 * schedule.stance_time
-            drift = self.plan.speed * np.maximum(middle - start, 0.0)  # trunk_drift's
-            positions[nominal, i, 0] = (self._trunk0[0] + drift) + self._offsets[i, 0]
-            positions[nominal, i, 1] = (self._trunk0[1] + 0.0) + self._offsets[i, 1]
-            positions[nominal, i, 2] = self._ground[i]
-        return stance, positions
