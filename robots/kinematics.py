@@ -273,19 +273,27 @@ class Kinematics:
         acc = pin.getFrameClassicalAcceleration(self.robot.model, self.robot.data, fid, _LWA)
         return np.concatenate([acc.linear, acc.angular])
 
+    def _first_row(self, frames: tuple[int, ...]) -> int:
+        """The compiled pass's row of ``frames[0]`` when the frames are consecutive rows of
+        it (a robot's contact frames are), else -1."""
+        if self._computed is None or not frames:
+            return -1
+        self._check()
+        first = self._compiled.index.get(frames[0], -1)
+        if first >= 0 and self._compiled.frames[first:first + len(frames)] == frames:
+            return first
+        return -1
+
     def points(self, frames: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """The origins' positions [m] and velocities [m/s] (len(frames), 3), world axes, of
         the frames (indices): read-only views of the compiled pass where the frames are
         consecutive in it (a robot's contact frames are), else stacked from the lookups."""
-        computed = self._computed
-        if computed is not None and frames:
-            self._check()
-            first = self._compiled.index.get(frames[0], -1)
-            if first >= 0 and self._compiled.frames[first:first + len(frames)] == frames:
-                rows = slice(first, first + len(frames))
-                positions, velocities = computed.positions[rows], computed.velocities[rows]
-                positions.flags.writeable = velocities.flags.writeable = False
-                return positions, velocities
+        computed, first = self._computed, self._first_row(frames)
+        if first >= 0:
+            rows = slice(first, first + len(frames))
+            positions, velocities = computed.positions[rows], computed.velocities[rows]
+            positions.flags.writeable = velocities.flags.writeable = False
+            return positions, velocities
         if not frames:
             return np.zeros((0, 3)), np.zeros((0, 3))
         return (np.array([self.position(f) for f in frames]),
@@ -295,13 +303,10 @@ class Kinematics:
         """The linear Jacobians (3 n, nv) and Jdot v (3 n,) of the frames (indices) stacked:
         views of the compiled pass where the frames are consecutive in it (a robot's
         contact frames are), else stacked from the lookups."""
-        computed = self._computed
-        if computed is not None and frames:
-            self._check()
-            first = self._compiled.index.get(frames[0], -1)
-            if first >= 0 and self._compiled.frames[first:first + len(frames)] == frames:
-                rows = slice(3 * first, 3 * (first + len(frames)))
-                return computed.jacobians[rows], computed.biases[rows]
+        computed, first = self._computed, self._first_row(frames)
+        if first >= 0:
+            rows = slice(3 * first, 3 * (first + len(frames)))
+            return computed.jacobians[rows], computed.biases[rows]
         if not frames:
             return np.zeros((0, self.robot.model.nv)), np.zeros(0)
         return (np.vstack([self.jacobian(f) for f in frames]),

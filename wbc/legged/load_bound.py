@@ -69,28 +69,36 @@ def leg_capacity(robot: Robot, q: np.ndarray, foot: str) -> LegCapacity:
     """The vertical capacity of the leg ending at frame ``foot`` at configuration ``q``
     (see the module docstring): the leg's joints are the actuated ones supporting the
     foot."""
+    return _capacities(robot, q, (foot,))[0]
+
+
+def _capacities(robot: Robot, q: np.ndarray, feet: tuple[str, ...]) -> list[LegCapacity]:
+    """:func:`leg_capacity` of each of ``feet``, from one gravity and Jacobian pass."""
     model = robot.model
     data = model.createData()
     gravity = pin.computeGeneralizedGravity(model, data, q)
     pin.computeJointJacobians(model, data, q)
     pin.framesForwardKinematics(model, data, q)
-    frame = robot.frame_id(foot)
-    vertical = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)[2]
     limit = np.full(model.nv, np.inf)
     limit[robot.actuated] = robot.effort_limit
-    best = LegCapacity(foot, np.inf, "", 0.0)
-    for joint in model.supports[model.frames[frame].parentJoint][1:]:
-        for row in range(model.idx_vs[joint], model.idx_vs[joint] + model.nvs[joint]):
-            jz = vertical[row]
-            if row not in robot.actuated or abs(jz) < 1e-12 or not np.isfinite(limit[row]):
-                continue
-            # tau = g - jz f within [-limit, limit]: the largest f >= 0 it allows
-            edge = (gravity[row] + limit[row]) / jz if jz > 0 else \
-                (gravity[row] - limit[row]) / jz
-            if edge < best.force:
-                best = LegCapacity(foot, float(edge), model.names[joint],
-                                   float(gravity[row] - jz * edge))
-    return best
+    out = []
+    for foot in feet:
+        frame = robot.frame_id(foot)
+        vertical = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)[2]
+        best = LegCapacity(foot, np.inf, "", 0.0)
+        for joint in model.supports[model.frames[frame].parentJoint][1:]:
+            for row in range(model.idx_vs[joint], model.idx_vs[joint] + model.nvs[joint]):
+                jz = vertical[row]
+                if row not in robot.actuated or abs(jz) < 1e-12 or not np.isfinite(limit[row]):
+                    continue
+                # tau = g - jz f within [-limit, limit]: the largest f >= 0 it allows
+                edge = (gravity[row] + limit[row]) / jz if jz > 0 else \
+                    (gravity[row] - limit[row]) / jz
+                if edge < best.force:
+                    best = LegCapacity(foot, float(edge), model.names[joint],
+                                       float(gravity[row] - jz * edge))
+        out.append(best)
+    return out
 
 
 def load_bound(robot: Robot, q: np.ndarray, feet_down: int,
@@ -102,7 +110,7 @@ def load_bound(robot: Robot, q: np.ndarray, feet_down: int,
     if not 1 <= feet_down <= len(robot.contact_frames):
         raise ValueError(f"feet_down must lie in [1, {len(robot.contact_frames)}], "
                          f"got {feet_down}")
-    legs = [leg_capacity(robot, q, foot) for foot in robot.contact_frames]
+    legs = _capacities(robot, q, tuple(robot.contact_frames))
     weakest = min(legs, key=lambda leg: leg.force)
     mass = float(pin.computeTotalMass(robot.model))
     return LoadBound(feet_down, feet_down * weakest.force / gravity - mass, mass, weakest)

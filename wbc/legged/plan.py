@@ -100,8 +100,8 @@ class LeggedController:
         """The trunk reference and its PD of the current run (built at its first tick)."""
         self.trunk_l1: TrunkL1 | None = None
         """The trunk's L1 loop of the current run (built at its first tick)."""
-        self._pose: pin.SE3 | None = None
         self._q: np.ndarray | None = None
+        """This tick's q (the trunk loop's feedback reads the trunk pose from it)."""
         self._compiled_acceleration = compiled and hasattr(extension(), "trunk_acceleration")
         """Use the extension's :func:`~wbc.legged.trunk.trunk_acceleration` (from q, v, a)."""
         self._all_down = np.ones(len(self.feet), dtype=bool)
@@ -111,7 +111,7 @@ class LeggedController:
         """This tick's plan from the controller model's kinematics ``kin`` (at the measured
         q, v, t) and its mass matrix (the trunk loop's inertias, on the first tick)."""
         q, v, t = kin.q, kin.v, kin.t
-        pose = self._pose = trunk_pose(q)
+        pose = trunk_pose(q)
         self._q = q
         if self.tracker is None:  # the run's first tick: the start pose is the reference
             if self.trunk_loop is not None:  # composite inertias along z, roll, pitch
@@ -138,10 +138,10 @@ class LeggedController:
     def observe(self, v: np.ndarray, a: np.ndarray) -> None:
         """Tell the trunk's L1 loop the generalized accelerations ``a`` the whole-body
         solution commits to at this tick's velocity ``v`` (no wind-up)."""
-        if self.trunk_l1 is not None and self._pose is not None and np.isfinite(a).all():
+        if self.trunk_l1 is not None and self._q is not None and np.isfinite(a).all():
             if self._compiled_acceleration:  # (the same formula, in one call)
                 realized = extension().trunk_acceleration(np.ascontiguousarray(self._q),
                                                           np.ascontiguousarray(v), a)
             else:
-                realized = trunk_acceleration(self._pose.rotation, v, a)
+                realized = trunk_acceleration(trunk_pose(self._q).rotation, v, a)
             self.trunk_l1.observe(realized)

@@ -96,7 +96,8 @@ class TrunkTracker:
         """The extension's :func:`trunk_state` from q and v, or None."""
         self._loop_reference = Reference(np.array(
             [self._start_translation[2], self.start_rpy[0], self.start_rpy[1]]), _ZERO3)
-        """A still reference's target of the loop (height, roll, pitch), the same each tick."""
+        """A still reference's target of the loop (height, roll, pitch), the same each tick
+        (read, never written, by the loop)."""
 
     def path(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                       np.ndarray, np.ndarray]:
@@ -185,8 +186,7 @@ class TrunkTracker:
         if self.loop is not None:  # height, roll and pitch from the L1 loop
             rpy = self.start_rpy
             if height is None:
-                reference = Reference(np.array([self._start_translation[2], rpy[0], rpy[1]]),
-                                      _ZERO3)
+                reference = self._loop_reference
             else:
                 reference = Reference(
                     np.array([start.translation[2] + height[0], rpy[0] + angles[0],
