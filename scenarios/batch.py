@@ -96,23 +96,29 @@ class _Batch:
         self._rk_vel, self._rk_acc = np.empty((4, b, 2)), np.empty((4, b, 2))
 
     def _push(self, scenarios: list[Scenario]) -> None:
-        """Per-case push parameters of build.push: f(t) = (A sin(w t) + step [t >= t_s]) d_x."""
+        """Per-case push parameters of build.push: f(t) = (A sin(w t) + step [t >= t_s]
+        + pulse [t_p <= t < t_p + T_p]) d_x."""
         rows = []
         for s in scenarios:
             d = s.disturbance
             direction = np.asarray(d.direction, float) / np.linalg.norm(d.direction)
             rows.append((d.amplitude, 2.0 * math.pi * d.frequency, d.step_amplitude,
-                         d.step_time, *direction))
+                         d.step_time, d.pulse_amplitude, d.pulse_time,
+                         d.pulse_time + d.pulse_duration, *direction))
         p = np.array(rows)
         self.push_amp, self.push_omega, self.push_step, self.push_time = p[:, :4].T
-        self.push_dir = p[:, 4:]
-        self.any_push = bool(((p[:, 0] != 0.0) | (p[:, 2] != 0.0)).any())
+        self.pulse_amp, self.pulse_start, self.pulse_end = p[:, 4:7].T
+        self.push_dir = p[:, 7:]
+        self.any_push = bool(((p[:, 0] != 0.0) | (p[:, 2] != 0.0)
+                              | ((p[:, 4] != 0.0) & (p[:, 6] > p[:, 5]))).any())
 
     def push_force(self, t: float | np.ndarray) -> np.ndarray:
         """Push magnitudes (B,) [N] at time t (times the direction gives the force); a
         column of times (T, 1) gives (T, B)."""
         return (self.push_amp * np.sin(self.push_omega * t)
-                + np.where(t >= self.push_time, self.push_step, 0.0))
+                + np.where(t >= self.push_time, self.push_step, 0.0)
+                + np.where((t >= self.pulse_start) & (t < self.pulse_end), self.pulse_amp,
+                           0.0))
 
     # --- the run ---------------------------------------------------------------------
 

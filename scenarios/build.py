@@ -17,6 +17,7 @@ from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 
 from l1.design import L1Design, cartesian_design
 from l1.errors import L1DesignError
@@ -31,9 +32,12 @@ from scenarios.models import (
 )
 from scenarios.preflight import check_allocators, check_robot, check_unique, spec_key
 from scenarios.schema import ScenarioError
+from scenarios.tool_command import PathCommand
 from scenarios.validation import split_controller_spec, value_at
 from wbc.allocation import Allocator
 from wbc.errors import AllocatorSpecError
+from wbc.legged.trunk import trunk_pose
+from wbc.legged.velocity import PlacedPath
 from wbc.registry import make_allocator
 from wbc.task_space import (
     CartesianPD,
@@ -113,10 +117,20 @@ class RampCommand:
         return position, velocity
 
 
-def command(s: Scenario, start: np.ndarray) -> RampCommand:
-    """The scenario's command, starting at the initial tool position ``start``."""
+def command(s: Scenario, start: np.ndarray, q0: np.ndarray | None = None
+            ) -> RampCommand | PathCommand:
+    """The scenario's command, starting at the initial tool position ``start``; with
+    ``command.follow_path``, carried along the trunk path of the gait from the controller
+    robot's start configuration ``q0`` (:mod:`scenarios.tool_command`)."""
     c = s.command
-    return RampCommand(np.asarray(start, float), np.asarray(c.delta, float), c.t_start, c.t_end)
+    ramp = RampCommand(np.asarray(start, float), np.asarray(c.delta, float), c.t_start,
+                       c.t_end)
+    if not c.follow_path:
+        return ramp
+    if q0 is None:
+        raise ValueError("a command that follows the trunk's path needs the start q0")
+    yaw0 = float(pin.rpy.matrixToRpy(trunk_pose(q0).rotation)[2])  # as the legged layer's
+    return PathCommand(ramp, PlacedPath(s.gait.path, float(q0[0]), float(q0[1]), yaw0))
 
 
 def push(s: Scenario) -> Callable[[float], np.ndarray] | None:
@@ -124,12 +138,16 @@ def push(s: Scenario) -> Callable[[float], np.ndarray] | None:
     d = s.disturbance
     amp, omega = d.amplitude, 2.0 * math.pi * d.frequency
     step, t_step = d.step_amplitude, d.step_time
-    if amp == 0.0 and step == 0.0:
+    pulse, pulse_start, pulse_end = (d.pulse_amplitude, d.pulse_time,
+                                     d.pulse_time + d.pulse_duration)
+    if amp == 0.0 and step == 0.0 and (pulse == 0.0 or d.pulse_duration == 0.0):
         return None
     direction = np.asarray(d.direction, float) / np.linalg.norm(d.direction)
 
     def force(t: float) -> np.ndarray:
         f = amp * math.sin(omega * t) + (step if t >= t_step else 0.0)
+        if pulse_start <= t < pulse_end:
+            f += pulse
         return f * direction
 
     return force

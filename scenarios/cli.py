@@ -21,7 +21,7 @@ import traceback
 from pathlib import Path
 
 from robots.errors import ConfigError
-from scenarios import build, plot_dir
+from scenarios import build, plot_dir, push_limit
 from scenarios.build import load_scenario
 from scenarios.files import builtin_names, read_raw
 from scenarios.output import (
@@ -38,8 +38,10 @@ PAPER_SCENARIOS = ("paper-fig3", "paper-fig4", "paper-fig5", "paper-fig6", "pape
 ROBOT_SCENARIOS = ("z1-rail-reach", "z1-rail-mass", "z1-rail-push", "panda-reach",
                    "anymal-kinova-reach", "b1z1-reach", "b1z1-mass", "b1z1-sway", "b1z1-push",
                    "b1z1-walk-world", "b1z1-walk", "b1z1-walk-carry", "b1z1-walk-heavy",
-                   "go2-stand-load", "go2-trot")
-CROSSCHECK_SCENARIOS = ("b1z1-reach", "b1z1-mass", "b1z1-walk", "b1z1-walk-carry")
+                   "b1z1-walk-fast", "b1z1-turn", "b1z1-walk-push", "go2-stand-load",
+                   "go2-trot")
+CROSSCHECK_SCENARIOS = ("b1z1-reach", "b1z1-mass", "b1z1-walk", "b1z1-walk-carry",
+                        "b1z1-walk-fast", "b1z1-turn", "b1z1-walk-push")
 """Rerun on the other contact plant (MuJoCo) by ``l1wbc robots``."""
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VIEWER, EXIT_INTERNAL = 0, 1, 2, 3, 4
 """Exit codes: ok; a run diverged, fell or raised in a plug-in (results written); bad
@@ -110,6 +112,7 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list the built-in scenarios")
     sweep_cli.add_parsers(sub)
     plot_dir.add_parser(sub)
+    push_limit.add_parser(sub)
     return parser
 
 
@@ -213,6 +216,8 @@ def _main(argv: list[str] | None) -> int:
             return _robots(args)
         if args.command == "plot":
             return plot_dir.run(args)
+        if args.command == "push-limit":
+            return push_limit.run_cli(args)
         return _paper(args)
     except BAD_INPUT as exc:
         print(f"l1wbc: error: {exc}", file=sys.stderr)

@@ -114,11 +114,15 @@ class CommandConfig:
         delta: displacement of the command from the start point, one entry per task
             axis ((dx, dz) for the planar robot, (dx, dy, dz) in 3-D) [m], world frame.
         t_start, t_end: ramp start and end [s].
+        follow_path: on a walking legged robot, the command rides on the trunk's path
+            (``[gait]``): the tool's start offset from the trunk and ``delta`` are carried
+            along it and turned with its heading (false: a world-frame command).
     """
 
     delta: list[float] = field(default_factory=lambda: [0.20, 0.05])
     t_start: float = 1.0
     t_end: float = 3.0
+    follow_path: bool = False
 
 
 @dataclass(frozen=True)
@@ -128,6 +132,8 @@ class DisturbanceConfig:
     Attributes:
         amplitude, frequency: sinusoid amplitude * sin(2 pi frequency t) [N, Hz].
         step_amplitude, step_time: a constant push of step_amplitude from step_time on [N, s].
+        pulse_amplitude, pulse_time, pulse_duration: a push of pulse_amplitude over
+            [pulse_time, pulse_time + pulse_duration) [N, s, s] (an impulse-like shove).
         direction: world-frame direction of the push (normalized) [-].
     """
 
@@ -135,6 +141,9 @@ class DisturbanceConfig:
     frequency: float = 0.0
     step_amplitude: float = 0.0
     step_time: float = 0.0
+    pulse_amplitude: float = 0.0
+    pulse_time: float = 0.0
+    pulse_duration: float = 0.0
     direction: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
 
 

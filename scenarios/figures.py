@@ -18,7 +18,9 @@ the resolved scenario, never guessed from array shapes):
   ``qp_fallback`` arrays of a saved log (see :func:`qp_arrays`);
 * ``contacts``: normal force per foot [N] with the QP's minimum, cumulative slip [mm];
 * ``gait`` (walking runs, :mod:`scenarios.figures_gait`): the stance timeline per foot and
-  the trunk's height and roll/pitch errors.
+  the trunk's height and roll/pitch errors;
+* ``path`` (walking runs on a moving path, :mod:`scenarios.figures_gait`): the trunk's
+  track against the commanded path, heading, distance to the path, and speed.
 
 Every title names the controllers with their allocator; legends sit outside the axes.
 Importing this module does not import matplotlib (a run that writes no figure never does).
@@ -32,7 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from scenarios.figures_gait import gait_figure
+from scenarios.figures_gait import gait_figure, path_figure
 from scenarios.log import RunLog
 from scenarios.plots import (
     LEGEND,
@@ -302,7 +304,8 @@ def contacts_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure
 
 FIGURES: dict[str, Callable[[list[RunLog], list[str], str], Figure | None]] = {
     "error": error_figure, "efforts": efforts_figure, "sigma": sigma_figure,
-    "push": push_figure, "qp": qp_figure, "contacts": contacts_figure, "gait": gait_figure}
+    "push": push_figure, "qp": qp_figure, "contacts": contacts_figure, "gait": gait_figure,
+    "path": path_figure}
 """Figure kind -> builder; a builder returns None when the runs have nothing to show."""
 
 

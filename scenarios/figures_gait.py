@@ -1,9 +1,16 @@
-"""The ``gait`` figure of a walking run: when each foot stands, and what the trunk does.
+"""The figures of a walking run: when each foot stands, what the trunk does, where it went.
 
-Rows, one column per controller: the stance timeline of every foot (a bar where the foot
-touches the ground, as the contact plant reports it); the trunk height error against its
-start height [mm]; the trunk roll and pitch errors against the start pose [deg]. Drawn only
-for runs of a walking gait (``gait.kind`` other than ``"stand"``).
+``gait``, rows, one column per controller: the stance timeline of every foot (a bar where
+the foot touches the ground, as the contact plant reports it); the trunk height error
+against its start height [mm]; the trunk roll and pitch errors against the start pose
+[deg]. Drawn only for runs of a walking gait (``gait.kind`` other than ``"stand"``).
+
+``path``, for walking runs whose trunk path moves (``gait.speed`` or ``gait.velocity``):
+the trunk's track seen from above against its commanded path, with the shove
+(``disturbance.pulse_*``) drawn as an arrow where it struck; the heading against the
+command [deg]; the horizontal distance to the path's point of the same instant [mm], the
+shove's window shaded; and the trunk's mean speed over the last gait cycle against the
+command's [m/s].
 """
 
 from __future__ import annotations
@@ -17,9 +24,13 @@ from scenarios.plots import (
     finish_axes,
     foot_names,
     logs_with,
+    new_figure,
     panel_grid,
     runs,
 )
+from scenarios.schema import from_dict
+from wbc.legged.stepping import GaitPlan
+from wbc.legged.velocity import PlacedPath
 
 
 def gait_figure(logs: list[RunLog], labels: list[str], title: str):
@@ -53,3 +64,68 @@ def gait_figure(logs: list[RunLog], labels: list[str], title: str):
     finish_axes(axes)
     figure_title(fig, "gait", title, [p[0] for p in pairs], [p[1] for p in pairs])
     return fig
+
+
+def path_figure(logs: list[RunLog], labels: list[str], title: str):
+    """Track against the commanded path, heading, path error, speed (module docstring)."""
+    pairs = []
+    for log, label in logs_with(logs, labels, "trunk"):
+        gait = log.scenario.get("gait") or {}
+        if gait.get("kind", "stand") != "stand":
+            plan = from_dict(GaitPlan, gait, "gait")
+            if plan.path.moves:
+                pairs.append((log, label, plan))
+    if not pairs:
+        return None
+    fig = new_figure(figsize=(11.0, 7.0), layout="constrained")
+    top, heading, error, speed = fig.subplots(2, 2).flat
+    for k, (log, label, plan) in enumerate(pairs):
+        trunk, t = log.trunk, log.t
+        path = PlacedPath(plan.path, trunk[0, 0], trunk[0, 1], trunk[0, 5])
+        points = [path.at(float(time)) for time in t]
+        reference = np.array([[p.x, p.y, p.yaw, np.hypot(p.vx, p.vy)] for p in points])
+        color = f"C{k}"
+        if k == 0:
+            top.plot(reference[:, 0], reference[:, 1], "k--", lw=1.0, label="commanded")
+            heading.plot(t, np.degrees(reference[:, 2]), "k--", lw=1.0, label="commanded")
+            speed.plot(t, reference[:, 3], "k--", lw=1.0, label="commanded")
+        top.plot(trunk[:, 0], trunk[:, 1], color=color, lw=0.9, label=label)
+        heading.plot(t, np.degrees(np.unwrap(trunk[:, 5])), color=color, lw=0.9, label=label)
+        error.plot(t, 1e3 * np.hypot(*(trunk[:, :2] - reference[:, :2]).T), color=color,
+                   lw=0.9, label=label)
+        cycle = int(round(plan.period / float(t[1] - t[0]))) if len(t) > 1 else 0
+        if 0 < cycle < len(t):
+            mean = np.hypot(*(trunk[cycle:, :2] - trunk[:-cycle, :2]).T) / plan.period
+            speed.plot(t[cycle:], mean, color=color, lw=0.9, label=label)
+        _shove(log, top, error, trunk, k)
+    top.set_aspect("equal", adjustable="datalim")
+    top.set(xlabel="x [m]", ylabel="y [m]", title="trunk track, seen from above")
+    heading.set(xlabel="time [s]", ylabel="heading [deg]", title="trunk heading")
+    error.set(xlabel="time [s]", ylabel="distance [mm]",
+              title="distance to the commanded path")
+    speed.set(xlabel="time [s]", ylabel="speed [m/s]",
+              title="mean speed over the last gait cycle")
+    for ax in (top, heading, error, speed):
+        ax.grid(alpha=0.3)
+    for ax in (top, speed):
+        ax.legend(**LEGEND)
+    figure_title(fig, "path", title, [p[0] for p in pairs], [p[1] for p in pairs])
+    return fig
+
+
+def _shove(log: RunLog, top, error, trunk: np.ndarray, k: int) -> None:
+    """The shove of ``disturbance.pulse_*``: an arrow on the track, its window shaded."""
+    d = log.scenario.get("disturbance") or {}
+    amplitude, start = d.get("pulse_amplitude", 0.0), d.get("pulse_time", 0.0)
+    duration = d.get("pulse_duration", 0.0)
+    if not amplitude or not duration or start > log.t[-1]:
+        return
+    i = min(int(np.searchsorted(log.t, start)), len(log.t) - 1)
+    direction = np.asarray(d.get("direction", [1.0, 0.0, 0.0]), float)[:2]
+    if np.linalg.norm(direction) > 0.0:
+        arrow = 0.25 * np.sign(amplitude) * direction / np.linalg.norm(direction)
+        top.annotate("", xy=trunk[i, :2], xytext=trunk[i, :2] - arrow,
+                     arrowprops=dict(arrowstyle="->", color="C3", lw=1.5))
+    if k == 0:
+        top.plot([], [], color="C3", label=f"shove {abs(amplitude):g} N x {duration:g} s")
+        error.axvspan(start, start + duration, color="C3", alpha=0.15, lw=0)

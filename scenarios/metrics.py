@@ -34,7 +34,15 @@ All errors are end-effector position errors P_e - r in the world frame:
   ``max_slip_mm`` (largest cumulative slip of a foot), ``lift_offs`` (feet that lost
   contact), and the trunk's RMS errors against its reference (the start pose plus the
   scenario's sway), ``trunk_height_rms_mm`` and ``trunk_orientation_rms_deg`` (roll and
-  pitch, Euclidean).
+  pitch, Euclidean), and ``stance_share`` (per foot, the share of the ticks it stood);
+* walking runs add the trunk against its commanded path (:mod:`wbc.legged.velocity`):
+  ``commanded_distance_m`` (the path's length over the run), ``walked_distance_m`` (how far
+  along the path the trunk ended: the path's length up to its point nearest the trunk's
+  final position), ``distance_ratio`` (walked / commanded; null under 1 cm commanded),
+  ``commanded_turn_deg`` and ``heading_error_deg`` (final yaw minus the path's, unwrapped),
+  ``max_path_error_mm`` and ``final_path_error_mm`` (horizontal distance to the path's
+  point of the same instant) and ``speed_error_rms_m_s`` (the trunk's mean velocity over
+  each gait cycle against the path's, RMS over the cycles that fit in the run).
 """
 
 from __future__ import annotations
@@ -44,6 +52,9 @@ import collections
 import numpy as np
 
 from scenarios.log import RunLog
+from scenarios.schema import from_dict
+from wbc.legged.stepping import GaitPlan
+from wbc.legged.velocity import PlacedPath
 
 STEADY_WINDOW_S = 2.0
 """Length of the steady-state window at the end of a run [s]."""
@@ -114,7 +125,45 @@ def compute_metrics(log: RunLog) -> dict:
         warnings.append(saturation_note)
     if "contact_force" in log.arrays:
         out.update(_contact_metrics(log))
+        gait = log.scenario.get("gait", {})
+        if gait.get("kind", "stand") != "stand" and len(t):
+            out.update(path_metrics(log))
     return out
+
+
+def path_metrics(log: RunLog) -> dict:
+    """The walking trunk against its commanded path (see the module docstring)."""
+    plan = from_dict(GaitPlan, log.scenario["gait"], "gait")
+    trunk, t = log.trunk, log.t
+    path = PlacedPath(plan.path, trunk[0, 0], trunk[0, 1], trunk[0, 5])
+    points = [path.at(float(time)) for time in t]
+    reference = np.array([[p.x, p.y] for p in points])
+    planar = trunk[:, :2]
+    steps = np.hypot(*np.diff(reference, axis=0).T)
+    along = np.concatenate([[0.0], np.cumsum(steps)])  # the path's length up to each tick
+    nearest = int(np.argmin(np.hypot(*(reference - planar[-1]).T)))
+    commanded = float(along[-1])
+    error = np.hypot(*(planar - reference).T)
+    yaw = np.unwrap(trunk[:, 5])
+    cycle = int(round(plan.period / float(t[1] - t[0]))) if len(t) > 1 else 0
+    if 0 < cycle < len(t):  # the mean velocity over each gait cycle, measured and commanded
+        measured = (planar[cycle:] - planar[:-cycle])
+        commanded_shift = (reference[cycle:] - reference[:-cycle])
+        speed_error = float(np.sqrt(np.mean(np.sum((measured - commanded_shift) ** 2, axis=1)))
+                            / plan.period)
+    else:
+        speed_error = float("nan")
+    return {
+        "commanded_distance_m": commanded,
+        "walked_distance_m": float(along[nearest]),
+        "distance_ratio": float(along[nearest] / commanded) if commanded >= 0.01
+        else float("nan"),
+        "commanded_turn_deg": float(np.degrees(points[-1].yaw - path.yaw0)),
+        "heading_error_deg": float(np.degrees(yaw[-1] - points[-1].yaw)),
+        "max_path_error_mm": 1e3 * float(error.max()),
+        "final_path_error_mm": 1e3 * float(error[-1]),
+        "speed_error_rms_m_s": speed_error,
+    }
 
 
 def _steady_saturation(log: RunLog, steady: np.ndarray, limit: np.ndarray
@@ -163,6 +212,8 @@ def _contact_metrics(log: RunLog) -> dict:
         "lift_offs": int(lost.sum()),
         "trunk_height_rms_mm": 1e3 * float(np.sqrt(np.mean((trunk[:, 2] - height_ref) ** 2))),
         "trunk_orientation_rms_deg": float(np.degrees(np.sqrt(np.mean(tilt**2)))),
+        "stance_share": [float(x) for x in np.mean(stance, axis=0)] if len(t)
+        else [0.0] * stance.shape[1],
     }
 
 

@@ -104,15 +104,22 @@ def check_robot(s: Scenario) -> Robot:
                             f"a {s.gait.kind} steps 4 feet (FL, FR, RL, RR order), not "
                             f"{len(robot.contact_frames)}")
     check_allocators(s, robot, s.controllers)  # the file's own list (a run's: check_runnable)
+    walking = s.gait.walking and robot.floating_base
+    if s.command.follow_path and not (walking and robot.task_dim == 3):
+        raise ScenarioError("command.follow_path", True, "needs a walking legged robot "
+                            "([gait] kind trot or crawl) and a 3-D tool task")
     if s.robot.kind == "planar_arm":
         check_effort_limits(s)
     else:
         # a walking trunk carries the tool: what the arm must reach is the command's end
-        # relative to where the trunk reference has moved by then
-        walked = s.gait.speed * max(s.command.t_end - s.gait.start_time, 0.0) \
-            if s.gait.walking and robot.floating_base else 0.0
+        # relative to where the trunk reference has moved by then (none when the command
+        # rides on the path)
+        walked = (0.0, 0.0)
+        if walking and not s.command.follow_path:
+            point = s.gait.path.at(s.command.t_end)
+            walked = (point.x, point.y)
         delta = np.asarray(s.command.delta, float)
-        check_reach(robot, q0, delta - _along_x(robot, walked), reported=delta,
+        check_reach(robot, q0, delta - _planar(robot, *walked), reported=delta,
                     pose=pose_key(robot_spec(s)))
     return robot
 
@@ -129,12 +136,13 @@ def _check_tool_on_trunk(s: Scenario, robot: Robot) -> None:
                             why + ": command the height with command.delta instead")
 
 
-def _along_x(robot: Robot, distance: float) -> np.ndarray:
-    """A task vector (k entries, one per task axis) with ``distance`` [m] on the world x
-    axis and zero on the others (all zero when x is not a task axis)."""
+def _planar(robot: Robot, dx: float, dy: float) -> np.ndarray:
+    """A task vector (k entries, one per task axis) with (dx, dy) [m] on the world x and y
+    axes and zero on the others (those of them that are task axes)."""
     offset = np.zeros(robot.task_dim)
-    if 0 in robot.task_axes:
-        offset[list(robot.task_axes).index(0)] = distance
+    for axis, distance in ((0, dx), (1, dy)):
+        if axis in robot.task_axes:
+            offset[list(robot.task_axes).index(axis)] = distance
     return offset
 
 

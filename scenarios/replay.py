@@ -62,6 +62,7 @@ def replay(s: Scenario, controller: str = "l1pd") -> Replay:
     task_controller = build.task_controller(controller, s)
     allocator = build.allocator(s, controller=controller)
     allocator.reset(robot)
-    reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position)
+    reference = build.command(s, robot.kinematics(log.q[0], log.v[0]).task.position,
+                              log.q[0])
     task_controller.reset(log.X[0])
     return Replay(log, robot, task_controller, allocator, reference)

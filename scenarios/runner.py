@@ -127,7 +127,7 @@ def _simulate(s: Scenario, controller_name: str, progress: Progress | None = Non
     log = _allocate_log(steps, plant_robot.model, k, na, n_sigma, nc)
     # what does not depend on the state is computed for the whole run up front
     log["t"][:] = np.arange(steps) * dt
-    log["r"][:], r_dot = build.command(s, kin.task.position).trajectory(log["t"])
+    log["r"][:], r_dot = build.command(s, kin.task.position, kin.q).trajectory(log["t"])
     log["r_pd"][:, 0::2], log["r_pd"][:, 1::2] = log["r"], r_dot
     noise = _sensor_noise(s, steps, k)
     push = build.push(s)

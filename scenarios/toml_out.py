@@ -10,8 +10,9 @@ same double, so no precision is lost.
 
 The standard library only reads TOML (:mod:`tomllib`), so the writer is hand-made for
 the value types the schema uses: str, bool, int, float, lists (of lists) of those, tables
-of numbers by name as inline tables, and nested dataclasses as ``[table]`` /
-``[table.sub]`` headers.
+of numbers by name as inline tables, nested dataclasses as ``[table]`` /
+``[table.sub]`` headers, and lists of dataclasses (``[[gait.velocity]]``) as arrays of
+inline tables.
 """
 
 from __future__ import annotations
@@ -103,4 +104,7 @@ def _value(value: Any, key: str) -> str:
     if isinstance(value, dict):
         return "{ " + ", ".join(f"{_key(k)} = {_value(v, f'{key}.{k}')}"
                                 for k, v in value.items()) + " }"
+    if dataclasses.is_dataclass(value):  # an entry of a list of tables, inline
+        return _value({f.name: getattr(value, f.name) for f in dataclasses.fields(value)},
+                      key)
     raise ValueError(f"{key} = {value!r}: type {type(value).__name__} has no TOML form here")

@@ -78,6 +78,9 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "disturbance.frequency": (0.0, 1e4),
     "disturbance.step_amplitude": (-1e6, 1e6),
     "disturbance.step_time": (0.0, 1e5),
+    "disturbance.pulse_amplitude": (-1e6, 1e6),
+    "disturbance.pulse_time": (0.0, 1e5),
+    "disturbance.pulse_duration": (0.0, 1e5),
     "noise.position_std": (0.0, 1.0),
     "noise.velocity_std": (0.0, 100.0),
     "command.t_start": (0.0, 1e5),
@@ -265,6 +268,8 @@ def validate(s: Scenario) -> None:
     _non_negative("noise.position_std", s.noise.position_std)
     _non_negative("noise.velocity_std", s.noise.velocity_std)
     _non_negative("disturbance.step_time", s.disturbance.step_time)
+    _non_negative("disturbance.pulse_time", s.disturbance.pulse_time)
+    _non_negative("disturbance.pulse_duration", s.disturbance.pulse_duration)
     f = s.faults
     for name in ("sensor_delay_steps", "actuator_delay_steps"):
         if not 0 <= getattr(f, name) <= steps:

@@ -71,13 +71,18 @@ def test_swing_trajectory_ends_at_rest_and_its_derivatives_are_exact(dx, dy, dz,
         np.testing.assert_allclose(a, (vp - vm) / (2 * h), rtol=1e-5, atol=1e-4)
 
 
-def test_raibert_lands_under_the_mid_stance_trunk() -> None:
-    nominal, v = np.array([0.3, 0.15]), np.array([0.3, 0.0])
-    landing = raibert_touchdown(nominal, v, v, time_to_touchdown=0.1, stance_time=0.25)
-    # trunk at mid-stance: moved v * (0.1 + 0.125) = 0.0675 m
-    np.testing.assert_allclose(landing, nominal + [0.0675, 0.0], atol=1e-15)
-    faster = raibert_touchdown(nominal, v + [0.1, 0.0], v, 0.1, 0.25)
-    assert faster[0] > landing[0]  # too fast: step further ahead
+def test_raibert_lands_under_the_hip_with_its_corrections() -> None:
+    """On command, the foot lands under the hip's mid-stance position; a trunk faster than
+    commanded steps further ahead by gain x the excess; on a turn, the centripetal step
+    (h / 2 g) v x omega points out of the turn."""
+    hip, v = np.array([0.3, 0.15]), np.array([0.3, 0.0])
+    np.testing.assert_array_equal(raibert_touchdown(hip, v, v), hip)
+    faster = raibert_touchdown(hip, v + [0.1, 0.0], v, gain=0.03)
+    np.testing.assert_allclose(faster, hip + [0.003, 0.0], atol=1e-15)
+    turning = raibert_touchdown(hip, v, v, height=0.5, yaw_rate=0.6)  # to the left
+    # v x (0, 0, w) = (0, -v_x w): the foot steps right, out of a left turn
+    np.testing.assert_allclose(turning, hip + [0.0, -0.5 / (2 * 9.81) * 0.3 * 0.6],
+                               atol=1e-15)
 
 
 @pytest.mark.parametrize(("kwargs", "key"), [
@@ -86,7 +91,7 @@ def test_raibert_lands_under_the_mid_stance_trunk() -> None:
     ({"period": 5.0}, "gait.period"),
     ({"duty_factor": 0.4}, "gait.duty_factor"),
     ({"kind": "crawl", "duty_factor": 0.6}, "gait.duty_factor"),
-    ({"speed": 1.0}, "gait.speed"),
+    ({"speed": 1.6}, "gait.speed"),
     ({"speed": 0.5, "period": 1.0}, "gait.speed"),
     ({"step_height": 0.5}, "gait.step_height"),
 ])

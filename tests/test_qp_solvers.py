@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from robots.planar_arm import configuration, planar_arm
 from tests.qp_helpers import random_states, state
 from wbc.qp import ProxsuiteSolver, QPForceAllocator, available_solvers, make_qp_allocator
 from wbc.qp.problem import DenseQP
+from wbc.qp.solvers import make_solver
 from wbc.registry import AllocatorSpecError, make_allocator
 
 ROBOT = planar_arm()
@@ -215,3 +217,34 @@ def test_proxsuite_objective_is_the_formulations_task_cost() -> None:
         expected = qp.objective(result.x)
         assert result.objective == pytest.approx(expected, rel=1e-12, abs=1e-12)
     assert active >= 10  # the solutions do sit on inequality bounds
+
+
+def test_a_feasible_whole_body_qp_is_not_declared_infeasible() -> None:
+    """A B1 + Z1 whole-body QP of the tick a foot touched down on a turn (36 variables,
+    18 equalities, 34 inequalities): feasible (HiGHS finds a point), which ProxQP at its
+    default infeasibility thresholds (1e-4) declared primal infeasible after 5 iterations,
+    warm and cold. With the backend's thresholds it is solved, to its KKT conditions."""
+    from scipy.optimize import linprog
+
+    data = np.load(Path(__file__).parent / "data" / "wbc_qp_touchdown_on_a_turn.npz")
+    qp = DenseQP(**{k: data[k] for k in ("H", "g", "A", "b", "C", "l", "u", "lb", "ub")})
+    rows = np.vstack([qp.C, -qp.C])
+    sides = np.concatenate([qp.u, -qp.l])
+    finite = np.isfinite(sides)
+    feasible = linprog(np.zeros(qp.n), A_ub=rows[finite], b_ub=sides[finite], A_eq=qp.A,
+                       b_eq=qp.b, bounds=[(None if not np.isfinite(a) else a,
+                                           None if not np.isfinite(b) else b)
+                                          for a, b in zip(qp.lb, qp.ub, strict=True)],
+                       method="highs")
+    assert feasible.status == 0
+    result = ProxsuiteSolver().solve(qp)
+    assert result.success, result.status
+    x = result.x
+    np.testing.assert_allclose(qp.A @ x, qp.b, atol=1e-6)
+    c_x = qp.C @ x
+    assert (c_x <= qp.u + 1e-6).all() and (c_x >= qp.l - 1e-6).all()
+    assert (x <= qp.ub + 1e-6).all() and (x >= qp.lb - 1e-6).all()
+    # the optimum: an active-set solver's (H is positive definite: one minimizer)
+    exact = make_solver("qpsolvers:daqp").solve(qp)
+    assert exact.success
+    np.testing.assert_allclose(x, exact.x, atol=1e-5 * (1.0 + np.abs(exact.x).max()))

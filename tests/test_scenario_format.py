@@ -61,6 +61,8 @@ def _type_name(hint: Any) -> str:
     """How the reference table names a schema type (``list of floats``, ...)."""
     if typing.get_origin(hint) is dict:  # a table of values by name
         return f"table of {_type_name(typing.get_args(hint)[1])}s"
+    if dataclasses.is_dataclass(hint):  # an entry of a list of tables
+        return "table"
     if typing.get_origin(hint) is list:
         (item,) = typing.get_args(hint)
         inner = _type_name(item)

@@ -11,22 +11,27 @@ import pytest
 from robots.extension import extension
 from wbc.legged.trunk import TrunkSway, TrunkTracker
 from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
+from wbc.legged.velocity import PlacedPath, TrunkPath, VelocityKeyframe
 
 START = pin.SE3(pin.rpy.rpyToMatrix(0.01, -0.02, 0.3), np.array([0.1, 0.2, 0.5]))
+STRAIGHT = PlacedPath(TrunkPath([VelocityKeyframe(0.0, forward=0.3)]), 0.1, 0.2, 0.3).at
+TURNING = PlacedPath(TrunkPath([VelocityKeyframe(0.0), VelocityKeyframe(
+    0.2, forward=0.5, lateral=-0.1, yaw_rate=0.8)]), 0.1, 0.2, 0.3).at
+"""A path that ramps up its speed and its turn (the PD's feed-forward terms nonzero)."""
 
 
-def _tracker(compiled: bool, loop: bool) -> TrunkTracker:
+def _tracker(compiled: bool, loop: bool, path=STRAIGHT) -> TrunkTracker:
     trunk_l1 = (TrunkL1(np.array([60.0, 2.0, 5.0]), 400.0, 40.0, TrunkLoopGains(True), 1e-3)
                 if loop else None)
-    return TrunkTracker(START, TrunkSway(), 400.0, 40.0, lambda t: (0.3 * t, 0.3), trunk_l1,
-                        compiled)
+    return TrunkTracker(START, TrunkSway(), 400.0, 40.0, path, trunk_l1, compiled)
 
 
 @pytest.mark.skipif(getattr(extension(), "trunk_pd", None) is None,
                     reason="the extension's trunk PD is not built")
 @pytest.mark.parametrize("loop", [False, True])
-def test_the_compiled_trunk_pd_equals_numpy(loop: bool) -> None:
-    compiled, reference = _tracker(True, loop), _tracker(False, loop)
+@pytest.mark.parametrize("path", [STRAIGHT, TURNING], ids=["straight", "turning"])
+def test_the_compiled_trunk_pd_equals_numpy(loop: bool, path) -> None:
+    compiled, reference = _tracker(True, loop, path), _tracker(False, loop, path)
     assert compiled._compiled_pd is not None and reference._compiled_pd is None
     rng = np.random.default_rng(5)
     for k in range(300):
@@ -80,8 +85,8 @@ def test_the_compiled_trunk_state_and_realized_acceleration_equal_numpy() -> Non
 def test_the_reference_over_a_horizon_is_the_reference_time_by_time(sway: TrunkSway) -> None:
     """What the force planner reads over its horizon in one call: exactly the reference at
     each time, still or swaying, before and after the gait's drift starts."""
-    tracker = TrunkTracker(START, sway, 400.0, 40.0,
-                           lambda t: (0.3 * max(t - 0.05, 0.0), 0.3 if t >= 0.05 else 0.0))
+    tracker = TrunkTracker(START, sway, 400.0, 40.0, PlacedPath(TrunkPath([VelocityKeyframe(
+        0.05, forward=0.3, yaw_rate=0.4)]), 0.1, 0.2, 0.3).at)
     times = 0.01 + np.arange(11) * 0.02
     together = tracker.references(times)
     one_by_one = [np.array(part) for part in zip(*map(tracker.reference, times), strict=True)]

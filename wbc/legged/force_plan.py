@@ -9,8 +9,8 @@ and at once when the set of stance feet changes, on the controller's model:
 * the state is the trunk's roll, pitch and yaw, the CoM position and velocity and the
   trunk's angular velocity (world frame);
 * the reference is the trunk reference of ``qp_wbc`` along the horizon (start pose, the
-  gait's drift along x, the trunk sway), carried by the CoM at its current offset from the
-  trunk;
+  gait's path, the trunk sway), carried by the CoM at its current offset from the trunk;
+  the position and velocity weights apply along the reference's heading;
 * the schedule and the foot positions over the horizon come from the gait
   (:meth:`~wbc.legged.stepping.Stepper.horizon`, whose first step is the current stance);
 * an extra wrench on the body (from the trunk's L1 loop) enters the prediction as a known
@@ -188,10 +188,12 @@ class ForcePlanner:
         n = s.horizon
         # the trunk reference at the start of each step and at the end of the last (n + 1)
         angles, rates, positions, velocities = trunk_reference(t + np.arange(n + 1) * s.step)
+        # the measured yaw on the reference's branch (a path may turn past +-pi)
+        x0[2] += 2.0 * np.pi * np.round((angles[0, 2] - x0[2]) / (2.0 * np.pi))
         reference = np.hstack([angles[1:], positions[1:] + offset, rates[1:], velocities[1:]])
         stance, feet = self.stepper.horizon(kin, t, n, s.step)
         # feet relative to the CoM as it will be when each step starts, from where it is now
         com_path = positions[:-1] + offset
         com_path += com - com_path[0]
         return (x0, reference, feet - com_path[:, None, :], stance, float(data.Ig.mass),
-                data.Ig.inertia.copy(), wrench)
+                data.Ig.inertia.copy(), wrench, float(angles[0, 2]))

@@ -7,8 +7,8 @@ Three small pieces, each a pure function of time and state (no robot model):
   (diagonal pairs half a cycle apart) and ``crawl`` (one foot at a time) are the same class
   with other numbers (:func:`gait`).
 * :func:`raibert_touchdown` -- where a swing foot should land: under its nominal position
-  in the trunk frame at the middle of its next stance, plus a velocity-error correction
-  (Raibert's heuristic).
+  at the middle of its next stance, plus a velocity-error correction (Raibert's heuristic)
+  and a turn's centripetal term.
 * :class:`SwingTrajectory` -- lift-off to touchdown in a given time: a minimum-jerk blend
   of the two points plus a vertical bump of height ``step_height``, with zero velocity and
   acceleration at both ends (so a contact switch asks for no jump in acceleration).
@@ -24,12 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from robots.errors import ConfigError
+from wbc.legged.velocity import MAX_SPEED_M_S
 
 GAITS = ("stand", "trot", "crawl")
 PERIOD_RANGE_S = (0.2, 2.0)
 """Gait cycle periods the layer supports [s]."""
-MAX_SPEED_M_S = 0.6
-"""Largest commanded trunk speed [m/s]."""
 MAX_STEP_LENGTH_M = 0.3
 """Largest distance a foot may travel in one swing [m] (speed x cycle period)."""
 STEP_HEIGHT_RANGE_M = (0.02, 0.2)
@@ -137,19 +136,23 @@ def check_gait(kind: str, period: float, duty_factor: float, speed: float,
         raise ConfigError("gait.step_height", step_height, f"must lie in [{lo}, {hi}] m")
 
 
-def raibert_touchdown(nominal_xy: np.ndarray, trunk_velocity: np.ndarray,
-                      command_velocity: np.ndarray, time_to_touchdown: float,
-                      stance_time: float, gain: float = 0.03) -> np.ndarray:
-    """Touchdown point (x, y) [m] of a swing foot.
+def raibert_touchdown(hip_xy: np.ndarray, trunk_velocity: np.ndarray,
+                      command_velocity: np.ndarray, gain: float = 0.03,
+                      height: float = 0.0, yaw_rate: float = 0.0) -> np.ndarray:
+    """Touchdown point (x, y) [m, world] of a swing foot.
 
-    ``nominal_xy`` is where the foot stands under the trunk now (world frame); the trunk
-    moves at ``command_velocity`` [m/s] until touchdown and on for half a stance, so the
-    foot lands where the trunk will be above it at mid-stance, corrected by ``gain`` [s]
-    times the velocity error (a trunk moving too fast steps further ahead).
+    ``hip_xy`` is where the foot's nominal position will be at the middle of its next
+    stance for a trunk on its reference path (the caller moves it along the path); the
+    foot lands there, corrected by ``gain`` [s] times the velocity error (a trunk moving
+    faster than commanded steps further ahead: Raibert's heuristic) and, on a turn, by the
+    centripetal term (height / 2 g) v x omega of the commanded yaw rate [rad/s] at trunk
+    ``height`` [m] (the capture-point step of Di Carlo et al. 2018).
     """
-    command = np.asarray(command_velocity, float)
-    return (np.asarray(nominal_xy, float) + command * (time_to_touchdown + 0.5 * stance_time)
-            + gain * (np.asarray(trunk_velocity, float) - command))
+    velocity = np.asarray(trunk_velocity, float)
+    out = np.asarray(hip_xy, float) + gain * (velocity - np.asarray(command_velocity, float))
+    if yaw_rate != 0.0:  # v x (0, 0, w) = (v_y w, -v_x w)
+        out = out + (0.5 * height / 9.81 * yaw_rate) * np.array([velocity[1], -velocity[0]])
+    return out
 
 
 @dataclass(frozen=True)

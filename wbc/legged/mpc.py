@@ -150,6 +150,23 @@ class MPCPlan:
     solve_time_s: float
 
 
+def _in_heading_frame(gamma: np.ndarray, free: np.ndarray, reference: np.ndarray,
+                      heading: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The prediction and the reference with the CoM's position and velocity rows in the
+    frame turned by ``heading`` about the vertical (Rz(heading)^T applied to those rows)."""
+    n_steps = reference.shape[0]
+    rot_t = np.array([[math.cos(heading), math.sin(heading), 0.0],
+                      [-math.sin(heading), math.cos(heading), 0.0], [0.0, 0.0, 1.0]])
+    gamma = gamma.reshape(n_steps, 12, -1).copy()
+    free = free.reshape(n_steps, 12).copy()
+    reference = reference.copy()
+    for rows in (slice(3, 6), slice(9, 12)):
+        gamma[:, rows] = np.einsum("ab,kbn->kan", rot_t, gamma[:, rows])
+        free[:, rows] = free[:, rows] @ rot_t.T
+        reference[:, rows] = reference[:, rows] @ rot_t.T
+    return gamma.reshape(12 * n_steps, -1), free.reshape(-1), reference
+
+
 def cross_matrix(r: np.ndarray) -> np.ndarray:
     """[r]_x for r of shape (..., 3): [r]_x f = r x f, shape (..., 3, 3)."""
     out = np.zeros(r.shape[:-1] + (3, 3))
@@ -225,7 +242,7 @@ class ConvexMPC:
 
     def plan(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray,
              stance: np.ndarray, mass: float, inertia: np.ndarray,
-             wrench: np.ndarray | None = None) -> MPCPlan:
+             wrench: np.ndarray | None = None, heading: float = 0.0) -> MPCPlan:
         """Solve for the forces over the horizon.
 
         Args:
@@ -234,9 +251,15 @@ class ConvexMPC:
             feet: foot positions relative to the CoM at each step (N, nf, 3) [m], world.
             stance: whether each foot stands during each step (N, nf) bool.
             mass, inertia, wrench: see :meth:`prediction`.
+            heading: the reference's yaw [rad]: the position and velocity weights apply
+                along its heading (x forward, y to the left), not the world's axes.
         """
         start = time.perf_counter()
         gamma, free = self.prediction(x0, feet, mass, inertia, wrench)
+        world = gamma, free
+        reference = np.asarray(reference, float)
+        if heading != 0.0:
+            gamma, free, reference = _in_heading_frame(gamma, free, reference, heading)
         down = np.asarray(stance, bool).reshape(-1)
         # only the stance feet's forces are variables (a swing foot's are zero): half the
         # size for a trot, and a solve about 4x cheaper than bounding them to zero
@@ -246,7 +269,7 @@ class ConvexMPC:
         hessian = 2.0 * active.T @ weighted
         hessian[np.diag_indices_from(hessian)] += 2.0 * self.settings.force_weight
         nominal = self._nominal(stance, mass, wrench)[cols]
-        gradient = (2.0 * weighted.T @ (free - np.asarray(reference, float).reshape(-1))
+        gradient = (2.0 * weighted.T @ (free - reference.reshape(-1))
                     - 2.0 * self.settings.force_weight * nominal)
         scale = 1.0 / float(np.max(np.diag(hessian)))  # the same minimizer, better scaled
         hessian *= scale
@@ -261,7 +284,7 @@ class ConvexMPC:
             u.fill(np.nan)
         n_steps = self.settings.horizon
         return MPCPlan(forces=u.reshape(n_steps, self.feet, 3), stance=down.reshape(n_steps, -1),
-                       states=(gamma @ u + free).reshape(n_steps, 12),
+                       states=(world[0] @ u + world[1]).reshape(n_steps, 12),
                        success=result.success, status=result.status,
                        iterations=result.iterations,
                        solve_time_s=time.perf_counter() - start)

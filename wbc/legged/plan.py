@@ -117,8 +117,11 @@ class LeggedController:
             if self.trunk_loop is not None:  # composite inertias along z, roll, pitch
                 self.trunk_l1 = TrunkL1(np.diag(mass_matrix)[2:5], self.trunk_kp,
                                         self.trunk_kd, self.trunk_loop, self.control_period)
-            drift = self.stepper.trunk_drift if self.stepper is not None else None
-            self.tracker = TrunkTracker(pose, self.sway, self.trunk_kp, self.trunk_kd, drift,
+            path = None
+            if self.stepper is not None:  # the gait's path starts at the trunk's pose
+                self.stepper.place(q[0], q[1], pin.rpy.matrixToRpy(pose.rotation)[2], q[2])
+                path = self.stepper.reference
+            self.tracker = TrunkTracker(pose, self.sway, self.trunk_kp, self.trunk_kd, path,
                                         self.trunk_l1, self.compiled)
         if self.stepper is not None:
             stance, swing = self.stepper.update(kin, t, q[:2], pose.rotation.dot(v[:3])[:2])

@@ -7,8 +7,9 @@ tick by tick, into what the legged plan (:class:`~wbc.legged.plan.LeggedPlan`) n
 * for each swing foot, a desired acceleration [m/s^2, world] that tracks a
   :class:`~wbc.legged.gait.SwingTrajectory` planned at lift-off to a Raibert touchdown point,
   ``a = a_traj + kp (p_traj - p) + kd (v_traj - v)``;
-* the trunk's reference drift: the trunk moves at ``speed`` along the world x axis from
-  ``start_time`` on (the trunk PD tracks it, :mod:`wbc.legged.trunk`).
+* the trunk's reference path: the commanded twist (``speed`` along the trunk's heading
+  from ``start_time`` on, or the keyframes of ``velocity``) integrated from the trunk's
+  start pose (:mod:`wbc.legged.velocity`; the trunk PD tracks it, :mod:`wbc.legged.trunk`).
 
 Before ``start_time`` all feet stand; the schedule's clock starts then.
 """
@@ -17,12 +18,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from robots.errors import ConfigError
-from wbc.legged.gait import Gait, SwingTrajectory, check_gait, gait, raibert_touchdown
+from wbc.legged.gait import (
+    MAX_STEP_LENGTH_M,
+    Gait,
+    SwingTrajectory,
+    check_gait,
+    gait,
+    raibert_touchdown,
+)
 from wbc.legged.mpc import MPCSettings
+from wbc.legged.velocity import PathPoint, PlacedPath, TrunkPath, VelocityKeyframe, check_keyframes
 
 
 @dataclass(frozen=True)
@@ -33,7 +43,10 @@ class GaitPlan:
         kind: ``"stand"``, ``"trot"`` or ``"crawl"``.
         period: gait cycle [s].
         duty_factor: stance fraction of a cycle (None: 0.5 trot, 0.75 crawl, 1 stand).
-        speed: commanded trunk speed along world x [m/s] (0: stepping in place).
+        speed: commanded trunk speed along its start heading from ``start_time`` on [m/s]
+            (0: stepping in place); a shorthand for one ``velocity`` keyframe.
+        velocity: the commanded twist as keyframes in time (forward, lateral [m/s], yaw
+            rate [rad/s]; :mod:`wbc.legged.velocity`), instead of ``speed``.
         step_height: swing apex above the ground line [m].
         start_time: when stepping starts [s] (standing before).
         swing_kp, swing_kd: swing-foot tracking gains [1/s^2, 1/s].
@@ -49,6 +62,7 @@ class GaitPlan:
     start_time: float = 0.5
     swing_kp: float = 900.0
     swing_kd: float = 60.0
+    velocity: list[VelocityKeyframe] = field(default_factory=list)
     mpc: MPCSettings = field(default_factory=MPCSettings)
 
     @property
@@ -63,7 +77,36 @@ class GaitPlan:
                               "must lie in (0, 1] (a stand ignores it)")
         check_gait(self.kind, self.period, self.schedule.duty_factor, self.speed,
                    self.step_height)
+        if self.velocity:
+            if self.speed != 0.0:
+                raise ConfigError("gait.velocity", "[...]", "give either gait.speed or "
+                                  f"gait.velocity, not both (gait.speed = {self.speed})")
+            if self.kind == "stand":
+                raise ConfigError("gait.velocity", "[...]", "a stand cannot follow a velocity "
+                                  "command (its feet stay down): use a trot or a crawl")
+            check_keyframes(self.velocity)
+            for i, frame in enumerate(self.velocity):
+                step = math.hypot(frame.forward, frame.lateral) * self.period
+                if step > MAX_STEP_LENGTH_M:
+                    raise ConfigError(f"gait.velocity[{i}]", frame,
+                                      f"with a {self.period} s cycle makes steps of {step:.2f}"
+                                      f" m, more than {MAX_STEP_LENGTH_M} m (shorten "
+                                      "gait.period)")
         self.mpc.check()
+
+    @property
+    def keyframes(self) -> tuple[VelocityKeyframe, ...]:
+        """The velocity command: ``velocity``, or ``speed`` from ``start_time`` on."""
+        if self.velocity:
+            return tuple(self.velocity)
+        if self.speed != 0.0 and self.walking:
+            return (VelocityKeyframe(self.start_time, forward=self.speed),)
+        return ()
+
+    @cached_property
+    def path(self) -> TrunkPath:
+        """The trunk path the command integrates to (start heading frame)."""
+        return TrunkPath(self.keyframes)
 
     @property
     def walking(self) -> bool:
@@ -96,12 +139,36 @@ class Stepper:
         self._early = np.zeros(len(feet), dtype=bool)  # landed before the schedule said so
         self.early_touchdowns = 0
         """Touchdowns that came before the schedule's (the foot stood from then on)."""
+        self.placed: PlacedPath | None = None
+        """The command's path placed where the trunk starts (:meth:`place`)."""
+        self._height = 0.0  # the trunk's start height above the feet [m]
+        self._z0: float | None = None
 
-    def trunk_drift(self, t: float) -> tuple[float, float]:
-        """Displacement [m] and velocity [m/s] of the trunk reference along world x."""
-        elapsed = max(t - self.plan.start_time, 0.0)
-        moving = t >= self.plan.start_time
-        return self.plan.speed * elapsed, self.plan.speed if moving else 0.0
+    def place(self, x0: float, y0: float, yaw0: float, z0: float | None = None
+              ) -> PlacedPath:
+        """Start the trunk's path at (x0, y0) [m] with heading yaw0 [rad] (world), the
+        trunk at height z0 [m] (the footholds' turning term; None: left out): called at the
+        run's first tick (else :meth:`update` starts it at the trunk's position, heading
+        0)."""
+        self.placed = PlacedPath(self.plan.path, x0, y0, yaw0)
+        self._z0 = z0
+        return self.placed
+
+    def reference(self, t: float) -> PathPoint:
+        """The trunk path at time t [s], world frame (after :meth:`place`)."""
+        assert self.placed is not None, "the path is placed at the run's first tick"
+        return self.placed.at(t)
+
+    def _hip(self, i: int, t: float) -> tuple[float, float]:
+        """Where foot i's standing position is at time t [s] for a trunk on its path
+        (x, y) [m, world]: its start offset from the trunk, carried and turned along."""
+        point = self.placed.at(t)
+        ox, oy = self._offsets[i, 0], self._offsets[i, 1]
+        turn = point.yaw - self.placed.yaw0
+        if turn != 0.0:
+            c, s = math.cos(turn), math.sin(turn)
+            ox, oy = c * ox - s * oy, s * ox + c * oy
+        return point.x + ox, point.y + oy
 
     def update(self, kin, t: float, trunk_xy: np.ndarray, trunk_velocity_xy: np.ndarray
                ) -> tuple[np.ndarray, dict[int, np.ndarray]]:
@@ -118,6 +185,10 @@ class Stepper:
             self._trunk0 = np.asarray(trunk_xy, float).copy()
             self._offsets = positions[:, :2] - self._trunk0
             self._ground = positions[:, 2].tolist()
+            if self.placed is None:
+                self.place(float(self._trunk0[0]), float(self._trunk0[1]), 0.0)
+            if self._z0 is not None:
+                self._height = self._z0 - sum(self._ground) / len(self._ground)
         positions, velocities = kin.points(self._frames)
         clock = t - self.plan.start_time
         # per foot in Python floats: four feet cost less than numpy's per-call overhead
@@ -129,12 +200,13 @@ class Stepper:
         previous = self._stance
         lifting = [i for i, down in enumerate(stance) if previous[i] and not down]
         if lifting:  # lift-off now: plan the swing
-            reference_xy = self._trunk0 + [self.trunk_drift(t)[0], 0.0]
-            command = np.array([self.plan.speed, 0.0])
+            now = self.placed.at(t)
+            command, yaw_rate = (now.vx, now.vy), now.yaw_rate
+            # under the hip at the middle of the next stance, for a trunk on its path
+            middle = t + self.schedule.swing_time + 0.5 * self.schedule.stance_time
         for i in lifting:
-            landing = raibert_touchdown(reference_xy + self._offsets[i], trunk_velocity_xy,
-                                        command, self.schedule.swing_time,
-                                        self.schedule.stance_time)
+            landing = raibert_touchdown(self._hip(i, middle), trunk_velocity_xy, command,
+                                        height=self._height, yaw_rate=yaw_rate)
             end = np.array([landing[0], landing[1], self._ground[i]])
             self._swings[i] = SwingTrajectory(positions[i].copy(), end,
                                               self.schedule.swing_time, self.plan.step_height)
@@ -205,7 +277,7 @@ class Stepper:
                   for k_start, row in zip(starts, phases, strict=True)]
         stance[0] = current
         phases_now = schedule.phases(max(clock_now, 0.0))  # before the start: at the start
-        speed, half_stance = self.plan.speed, 0.5 * schedule.stance_time
+        half_stance = 0.5 * schedule.stance_time
         for i in range(nf):
             phase_now = phases_now[i]
             if current[i]:  # the current stance ends at the next lift-off
@@ -226,9 +298,7 @@ class Stepper:
                 landing = starts[k] - phases[k][i] * period
                 if swing is not None and abs(landing - first_landing) < 0.5 * dt:
                     positions[k][i] = swing.end.tolist()
-                else:  # under the nominal foot position of a trunk on its reference
-                    drift = speed * max(landing + half_stance - start, 0.0)  # trunk_drift's
-                    positions[k][i] = [(self._trunk0[0] + drift) + self._offsets[i, 0],
-                                       (self._trunk0[1] + 0.0) + self._offsets[i, 1],
-                                       self._ground[i]]
+                else:  # under the nominal foot position of a trunk on its path
+                    x, y = self._hip(i, landing + half_stance)
+                    positions[k][i] = [x, y, self._ground[i]]
         return np.array(stance, dtype=bool), np.array(positions)

@@ -1,9 +1,10 @@
-"""The trunk of a legged robot: its reference (start pose, the gait's drift, a sway) and the
+"""The trunk of a legged robot: its reference (start pose, the gait's path, a sway) and the
 trunk PD that tracks it, as accelerations of the free-flyer rows.
 
 Conventions: the free flyer's velocity v[:6] is Pinocchio's (linear, angular) in the base
-frame; world frame z up. The reference is the start pose, moved along world x by the gait's
-drift and swayed about it by :class:`TrunkSway`. :class:`TrunkTracker` computes the trunk
+frame; world frame z up. The reference is the start pose, carried along the gait's planar
+path (:mod:`wbc.legged.velocity`: moved and turned about the vertical) and swayed about it
+by :class:`TrunkSway`. :class:`TrunkTracker` computes the trunk
 rows of the whole-body QP's posture reference: a PD on position and orientation towards
 the reference, with its feed-forward, in the base frame (spatial accelerations, i.e. the
 classical acceleration minus omega x v).
@@ -20,6 +21,7 @@ import pinocchio as pin
 
 from robots.extension import extension
 from wbc.legged.trunk_loop import TrunkL1
+from wbc.legged.velocity import PathPoint
 from wbc.task_space import Reference
 
 
@@ -60,38 +62,46 @@ for _array in _STILL:
 _ZERO3 = np.zeros(3)
 _ZERO3.setflags(write=False)
 
-Drift = Callable[[float], tuple[float, float]]
-"""t [s] -> the trunk reference's displacement [m] and velocity [m/s] along world x."""
+PathAt = Callable[[float], PathPoint]
+"""t [s] -> the trunk path's point in the world (:meth:`~wbc.legged.velocity.PlacedPath.at`)."""
 
 
-def _no_drift(t: float) -> tuple[float, float]:
-    return 0.0, 0.0
+def _rz(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 class TrunkTracker:
     """The trunk reference of a run and the trunk PD (or L1 loop) that tracks it.
 
+    The reference is the start pose carried along the gait's planar path (its position in
+    the horizontal plane, turned about the vertical by the path's heading), swayed about
+    it: position (x_path, y_path, z_start + dz), orientation Rz(psi) R_start R_sway, with
+    their velocities and accelerations.
+
     Args:
         start: the trunk's world pose at the run's first tick.
-        sway: the sway about the start pose.
+        sway: the sway about the reference.
         kp, kd: trunk PD gains [1/s^2, 1/s] (position and orientation alike).
-        drift: the gait's drift along world x (none when standing).
+        path: the gait's planar path in the world (None: the start pose holds).
         loop: the trunk's L1 loop on (z, roll, pitch), or None for the PD alone.
     """
 
     def __init__(self, start: pin.SE3, sway: TrunkSway, kp: float, kd: float,
-                 drift: Drift | None = None, loop: TrunkL1 | None = None,
+                 path: PathAt | None = None, loop: TrunkL1 | None = None,
                  compiled: bool = True) -> None:
         self.start, self.sway, self.kp, self.kd = start, sway, float(kp), float(kd)
         self.start_rpy = pin.rpy.matrixToRpy(start.rotation)
         self._start_rotation = np.ascontiguousarray(start.rotation)
         self._start_translation = np.ascontiguousarray(start.translation)
-        self.drift = drift or _no_drift
+        self.path = path
+        self._held = (float(start.translation[0]), float(start.translation[1]),
+                      0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self.loop = loop
         module = extension() if compiled else None
         self._compiled_pd = getattr(module, "trunk_pd", None) if sway.still else None
-        """The extension's trunk PD of a still reference (``wbc/legged/native/``: the same
-        formulas in one call), or None: numpy."""
+        """The extension's trunk PD of a reference without sway (``wbc/legged/native/``: the
+        same formulas in one call), or None: numpy."""
         self._compiled_state = getattr(module, "trunk_state", None)
         """The extension's :func:`trunk_state` from q and v, or None."""
         self._loop_reference = Reference(np.array(
@@ -99,40 +109,47 @@ class TrunkTracker:
         """A still reference's target of the loop (height, roll, pitch), the same each tick
         (read, never written, by the loop)."""
 
-    def path(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                      np.ndarray, np.ndarray]:
-        """The reference at time t: the sway's (height, angles, rates, accels)
-        (:meth:`TrunkSway.at`) and the trunk's position [m] and velocity [m/s] (world):
-        its start plus the gait's drift along x and the sway's height."""
-        height, angles, rates, accels = self.sway.at(t)
-        drift, drift_rate = self.drift(t)
-        position = self.start.translation + np.array([drift, 0.0, height[0]])
-        return height, angles, rates, accels, position, np.array([drift_rate, 0.0, height[1]])
+    def planar(self, t: float) -> tuple[float, ...]:
+        """The path at time t, as the trunk PD reads it: (x, y [m], vx, vy [m/s], ax, ay
+        [m/s^2], world; psi [rad], its rate [rad/s] and acceleration [rad/s^2], the path's
+        turn since the start)."""
+        if self.path is None:
+            return self._held
+        p = self.path(t)
+        return (p.x, p.y, p.vx, p.vy, p.ax, p.ay, p.yaw - self.start_rpy[2], p.yaw_rate,
+                p.yaw_acceleration)
 
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The reference at time t for a force planner: (roll, pitch, yaw) [rad], their
-        rates [rad/s], position [m] and velocity [m/s], world frame."""
-        _, angles, rates, _, position, velocity = self.path(t)
-        rpy = self.start_rpy + np.array([angles[0], angles[1], 0.0])
-        return rpy, np.array([rates[0], rates[1], 0.0]), position, velocity
+        rates [rad/s] (the sway's, and the path's yaw rate), position [m] and velocity
+        [m/s], world frame."""
+        height, angles, rates, _ = self.sway.at(t)
+        x, y, vx, vy, _, _, psi, psi_rate, _ = self.planar(t)
+        rpy = self.start_rpy + np.array([angles[0], angles[1], psi])
+        position = np.array([x, y, self.start.translation[2] + height[0]])
+        return (rpy, np.array([rates[0], rates[1], psi_rate]), position,
+                np.array([vx, vy, height[1]]))
 
     def references(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                       np.ndarray]:
         """:meth:`reference` at each of ``times`` (n,) [s], stacked (n, 3) each: what a force
-        planner reads over its horizon. A still reference's in a few array operations (the
-        same numbers), a swaying one's time by time."""
+        planner reads over its horizon. A reference without sway in a few array operations
+        (the same numbers), a swaying one's time by time."""
         if not self.sway.still:
             return tuple(np.array(part) for part in zip(*map(self.reference, times), strict=True))
-        drifts = np.array([self.drift(t) for t in times]).reshape(len(times), 2)
         n = len(times)
+        planar = np.array([self.planar(t) for t in times]).reshape(n, 9)
         position = np.empty((n, 3))
-        position[:] = self.start.translation
-        position[:, 0] += drifts[:, 0]  # (the still sway's height is 0)
+        position[:, :2] = planar[:, :2]
+        position[:, 2] = self.start.translation[2]  # (+ the still sway's zero height)
         velocity = np.zeros((n, 3))
-        velocity[:, 0] = drifts[:, 1]
+        velocity[:, :2] = planar[:, 2:4]
         rpy = np.empty((n, 3))
-        rpy[:] = self.start_rpy + 0.0  # (+ the still sway's zero angles, as reference adds)
-        return rpy, np.zeros((n, 3)), position, velocity
+        rpy[:] = self.start_rpy
+        rpy[:, 2] += planar[:, 6]
+        rates = np.zeros((n, 3))
+        rates[:, 2] = planar[:, 7]
+        return rpy, rates, position, velocity
 
     def acceleration(self, pose: pin.SE3, v: np.ndarray, t: float,
                      q: np.ndarray | None = None) -> np.ndarray:
@@ -140,47 +157,53 @@ class TrunkTracker:
         velocity ``v[:6]``: spatial accelerations in the base frame [m/s^2, rad/s^2]. With a
         loop, height, roll and pitch come from it (its wrench is updated).
 
-        Runs every tick. Given ``q`` (whose first 7 entries are ``pose``), a still
-        reference's PD is the extension's one call where it is built (the same formulas,
-        to rounding: a test). In numpy, the still reference skips the sway's zero terms,
-        the pose's rotation and translation are read once (each read copies), and the
-        3 x 3 products are ``ndarray.dot`` (half the cost of ``@`` at this size, the same
-        numbers)."""
+        Runs every tick. Given ``q`` (whose first 7 entries are ``pose``), a reference
+        without sway is the extension's one call where it is built (the same formulas, to
+        rounding: a test). In numpy, the pose's rotation and translation are read once
+        (each read copies), and the 3 x 3 products are ``ndarray.dot`` (half the cost of
+        ``@`` at this size, the same numbers)."""
+        planar = self.planar(t)
         if self._compiled_pd is not None and q is not None:
-            drift, drift_rate = self.drift(t)
             loop = None
             q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
             if self.loop is not None:
                 state = (self._compiled_state(q, v) if self._compiled_state is not None
                          else trunk_state(pose, v))
                 loop = self.loop.acceleration(state, self._loop_reference)
-            return self._compiled_pd(q, v, float(drift), float(drift_rate),
-                                     self._start_translation, self._start_rotation,
-                                     self.kp, self.kd, loop)
+            return self._compiled_pd(q, v, planar, self._start_translation,
+                                     self._start_rotation, self.kp, self.kd, loop)
         rot, translation = pose.rotation, pose.translation
         rot_t = rot.T
         v_lin, omega = v[:3], v[3:6]
-        drift, drift_rate = self.drift(t)
-        start = self.start
+        x, y, vx, vy, ax, ay, psi, psi_rate, psi_acc = planar
+        turned = self._start_rotation if psi == 0.0 else _rz(psi).dot(self._start_rotation)
         w, u = omega, v_lin  # classical -> spatial: subtract omega x v (no np.cross: slow)
         coriolis = np.array([w[1] * u[2] - w[2] * u[1], w[2] * u[0] - w[0] * u[2],
                              w[0] * u[1] - w[1] * u[0]])
+        z_start = self._start_translation[2]
         if self.sway.still:
-            height = angles = rates = None
-            p_ref = self._start_translation + np.array([drift, 0.0, 0.0])
-            acc_world = (self.kp * (p_ref - translation)
-                         + self.kd * (np.array([drift_rate, 0.0, 0.0]) - rot.dot(v_lin)))
-            rot_ref, feed = self._start_rotation, None
-            angular = self.kp * pin.log3(rot_t.dot(rot_ref)) - self.kd * omega
+            height = None
+            acc_world = (self.kp * (np.array([x, y, z_start]) - translation)
+                         + self.kd * (np.array([vx, vy, 0.0]) - rot.dot(v_lin))
+                         + np.array([ax, ay, 0.0]))
+            feed = None
+            angular = (self.kp * pin.log3(rot_t.dot(turned))
+                       + self.kd * (rot_t.dot(np.array([0.0, 0.0, psi_rate])) - omega)
+                       + rot_t.dot(np.array([0.0, 0.0, psi_acc])))
         else:
             height, angles, rates, accels = self.sway.at(t)
-            p_ref = start.translation + np.array([drift, 0.0, height[0]])
-            v_ref = np.array([drift_rate, 0.0, height[1]])
-            rot_ref = start.rotation.dot(pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0))
+            p_ref = np.array([x, y, z_start + height[0]])
+            v_ref = np.array([vx, vy, height[1]])
+            rot_ref = turned.dot(pin.rpy.rpyToMatrix(angles[0], angles[1], 0.0))
             acc_world = (self.kp * (p_ref - translation) + self.kd * (v_ref - rot.dot(v_lin))
-                         + np.array([0.0, 0.0, height[2]]))
-            omega_ref = start.rotation.dot(np.array([rates[0], rates[1], 0.0]))
-            feed = rot_t.dot(start.rotation.dot(np.array([accels[0], accels[1], 0.0])))
+                         + np.array([ax, ay, height[2]]))
+            sway_rate = turned.dot(np.array([rates[0], rates[1], 0.0]))
+            omega_ref = sway_rate + np.array([0.0, 0.0, psi_rate])
+            # d/dt (Rz(psi) R_start rates) = Rz R_start accels + psi rate z x (its rate)
+            alpha_ref = (turned.dot(np.array([accels[0], accels[1], 0.0]))
+                         + np.array([-psi_rate * sway_rate[1], psi_rate * sway_rate[0],
+                                     psi_acc]))
+            feed = rot_t.dot(alpha_ref)
             angular = (self.kp * pin.log3(rot_t.dot(rot_ref))
                        + self.kd * (rot_t.dot(omega_ref) - omega) + feed)
         if self.loop is not None:  # height, roll and pitch from the L1 loop
@@ -189,8 +212,7 @@ class TrunkTracker:
                 reference = self._loop_reference
             else:
                 reference = Reference(
-                    np.array([start.translation[2] + height[0], rpy[0] + angles[0],
-                              rpy[1] + angles[1]]),
+                    np.array([z_start + height[0], rpy[0] + angles[0], rpy[1] + angles[1]]),
                     np.array([height[1], rates[0], rates[1]]))
             loop = self.loop.acceleration(trunk_state(pose, v, rot, translation), reference)
             acc_world[2] = loop[0] if height is None else loop[0] + height[2]
@@ -204,14 +226,17 @@ class TrunkTracker:
 def trunk_state(pose: pin.SE3, v: np.ndarray, rotation: np.ndarray | None = None,
                 translation: np.ndarray | None = None) -> np.ndarray:
     """[z, zdot, roll, roll rate, pitch, pitch rate] of a free-flyer trunk: world height and
-    vertical speed [m, m/s], roll and pitch [rad] and the world angular velocity about x and
-    y [rad/s] (the roll and pitch rates for small tilts). ``rotation`` and ``translation``:
+    vertical speed [m, m/s], roll and pitch [rad] and the angular velocity about the x and y
+    axes of the heading frame (world axes turned by the trunk's yaw) [rad/s]: the roll and
+    pitch rates for small tilts, at any heading. ``rotation`` and ``translation``:
     the pose's, where the caller holds them already."""
     rot = pose.rotation if rotation is None else rotation
     z = (pose.translation if translation is None else translation)[2]
     velocity, omega = rot.dot(v[:3]), rot.dot(v[3:6])
     rpy = pin.rpy.matrixToRpy(rot)
-    return np.array([z, velocity[2], rpy[0], omega[0], rpy[1], omega[1]])
+    c, s = math.cos(rpy[2]), math.sin(rpy[2])  # the rates in the heading frame
+    return np.array([z, velocity[2], rpy[0], c * omega[0] + s * omega[1], rpy[1],
+                     -s * omega[0] + c * omega[1]])
 
 
 def trunk_acceleration(rot: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:

@@ -12,8 +12,12 @@ Every backend solves a :class:`~wbc.qp.problem.DenseQP` and returns a
   checked every tick. A warm-started solve that fails is retried once from scratch in
   the same tick (``init`` without the previous result): far from the new optimum, e.g.
   when a foot touches down and its forces jump from zero to carrying weight, ProxQP's
-  infeasibility test can fire on a feasible QP. A failure that survives the cold retry
-  stands, and the next tick starts from scratch too. The data reach ProxQP through
+  infeasibility test can fire on a feasible QP. Its thresholds (``eps_primal_inf``,
+  ``eps_dual_inf``) are :data:`INFEASIBILITY_TOLERANCE` instead of ProxQP's 1e-4: at
+  1e-4 it declared feasible whole-body QPs infeasible from scratch too (a B1 + Z1 foot
+  touching down on a turn, solved in 6 iterations at 1e-5 and below; a test keeps that
+  QP). A failure that survives the cold retry stands, and the next tick starts from
+  scratch too. The data reach ProxQP through
   buffers of the backend aligned to 64 bytes: ProxQP's vectorized arithmetic depends in
   its last bits on where its input arrays start, and numpy's allocations start at
   addresses that differ from run to run, so a run would not repeat itself bit for bit.
@@ -43,6 +47,10 @@ from wbc.errors import AllocatorSpecError
 from wbc.qp.problem import DenseQP
 
 DEFAULT_SOLVER = "proxsuite"
+INFEASIBILITY_TOLERANCE = 1e-9
+"""ProxQP's ``eps_primal_inf`` and ``eps_dual_inf``: how small an infeasibility certificate
+must get before a problem is declared infeasible [-] (ProxQP's default, 1e-4, fired on
+feasible whole-body QPs; see the module docstring)."""
 QPSOLVERS_PREFIX = "qpsolvers:"
 
 # tolerances passed to qpsolvers backends so that they are comparable to proxsuite's
@@ -177,6 +185,7 @@ class ProxsuiteSolver:
         solver = proxqp.dense.QP(qp.n, qp.n_eq, qp.n_in, True)
         s = solver.settings
         s.eps_abs, s.eps_rel, s.max_iter = self.eps_abs, self.eps_rel, self.max_iter
+        s.eps_primal_inf = s.eps_dual_inf = INFEASIBILITY_TOLERANCE
         s.check_duality_gap = self.check_duality_gap
         if self.check_duality_gap:
             s.eps_duality_gap_abs, s.eps_duality_gap_rel = self.eps_abs, 0.0

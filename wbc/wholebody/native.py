@@ -22,7 +22,7 @@ import numpy as np
 from robots.extension import PATH_VARIABLE, active_path, extension
 from wbc.qp.problem import DenseQP
 from wbc.qp.shortcuts import PATHS
-from wbc.qp.solvers import ProxsuiteSolver, SolveResult
+from wbc.qp.solvers import INFEASIBILITY_TOLERANCE, ProxsuiteSolver, SolveResult
 from wbc.wholebody.arrays import Reference, TickArrays, TickSolution, TickStructure, ToolMapping
 from wbc.wholebody.tick import applied_force
 
@@ -64,7 +64,7 @@ class CompiledTick:
             f(s.effort_weight), f(s.swing_weight), f(s.projection_inverse_weight),
             f(s.effort_limit), np.asarray(s.joint_bounds, dtype=np.int64), s.floating_base,
             solver.eps_abs, solver.eps_rel, solver.max_iter, solver.check_duality_gap,
-            solver.warm_start, solver.initial_guess == "equality",
+            solver.warm_start, solver.initial_guess == "equality", INFEASIBILITY_TOLERANCE,
             qp.H, qp.g, qp.A, qp.b, qp.C, qp.l, qp.u, qp.lb, qp.ub)
         self._generation = solver.generation
         self._views: dict[int, list] = {}

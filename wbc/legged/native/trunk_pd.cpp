@@ -1,6 +1,8 @@
 // See trunk_pd.hpp. Pinocchio's log3 (header-only, spatial algebra only).
 #include "trunk_pd.hpp"
 
+#include <cmath>
+
 #include <pinocchio/math.hpp>
 #include <pinocchio/spatial.hpp>
 
@@ -20,12 +22,13 @@ void trunk_state(const double* q7, const double* v6, double* out) {
   const Eigen::Map<const Eigen::Vector3d> v_lin(v6), omega(v6 + 3);
   const Eigen::Vector3d velocity = rotation * v_lin, rates = rotation * omega;
   const Eigen::Vector3d rpy = pinocchio::rpy::matrixToRpy(rotation);
+  const double c = std::cos(rpy[2]), s = std::sin(rpy[2]);
   out[0] = q7[2];
   out[1] = velocity[2];
   out[2] = rpy[0];
-  out[3] = rates[0];
+  out[3] = c * rates[0] + s * rates[1];  // Rz(yaw)^T rates: the heading frame's
   out[4] = rpy[1];
-  out[5] = rates[1];
+  out[5] = -s * rates[0] + c * rates[1];
 }
 
 void trunk_acceleration(const double* q7, const double* v6, const double* a6, double* out) {
@@ -37,19 +40,27 @@ void trunk_acceleration(const double* q7, const double* v6, const double* a6, do
   out[2] = a6[4];
 }
 
-void trunk_pd(const double* q7, const double* v6, double drift, double drift_rate,
+void trunk_pd(const double* q7, const double* v6, const double* path9,
               const double* start_translation, const double* start_rotation, double kp,
               double kd, const double* loop, double* out) {
   using Eigen::Vector3d;
   const Eigen::Matrix3d rotation = rotation_of(q7);
-  const Eigen::Map<const Vector3d> position(q7), v_lin(v6), omega(v6 + 3),
-      start(start_translation);
-  const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> rot_ref(start_rotation);
-  const Vector3d p_ref = start + Vector3d(drift, 0.0, 0.0);
-  Vector3d acc_world = kp * (p_ref - position) +
-                       kd * (Vector3d(drift_rate, 0.0, 0.0) - rotation * v_lin);
-  Vector3d angular = kp * pinocchio::log3(Eigen::Matrix3d(rotation.transpose() * rot_ref)) -
-                     kd * omega;
+  const Eigen::Map<const Vector3d> position(q7), v_lin(v6), omega(v6 + 3);
+  const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> start_rot(start_rotation);
+  const Vector3d p_ref(path9[0], path9[1], start_translation[2]);
+  const Vector3d v_ref(path9[2], path9[3], 0.0), a_ref(path9[4], path9[5], 0.0);
+  Eigen::Matrix3d rot_ref = start_rot;
+  if (path9[6] != 0.0) {  // turned by psi about the world vertical
+    const double c = std::cos(path9[6]), s = std::sin(path9[6]);
+    Eigen::Matrix3d rz;
+    rz << c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0;
+    rot_ref = rz * start_rot;
+  }
+  const Vector3d w_ref(0.0, 0.0, path9[7]), dw_ref(0.0, 0.0, path9[8]);
+  Vector3d acc_world = kp * (p_ref - position) + kd * (v_ref - rotation * v_lin) + a_ref;
+  Vector3d angular = kp * pinocchio::log3(Eigen::Matrix3d(rotation.transpose() * rot_ref)) +
+                     kd * (rotation.transpose() * w_ref - omega) +
+                     rotation.transpose() * dw_ref;
   if (loop != nullptr) {
     acc_world[2] = loop[0];
     angular[0] = loop[1];

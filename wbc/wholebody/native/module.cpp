@@ -5,6 +5,7 @@
 // arrays and scalars out (wbc/wholebody/native.py turns it into a TickSolution). The QP
 // buffers are the caller's DenseQP arrays, written in place, so the Python side checks a
 // solution against the QP it solved exactly as on its own path.
+#include <array>
 #include <memory>
 
 #include <nanobind/nanobind.h>
@@ -12,6 +13,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 #include <nanobind/stl/optional.h>
+#include <nanobind/stl/array.h>
 
 #include <proxsuite/config.hpp>
 
@@ -56,7 +58,7 @@ class PyTick {
          const In1& projection_inverse_weight, const In1& effort_limit,
          const Ints& joint_bounds, bool floating_base, double eps_abs, double eps_rel,
          int max_iter, bool check_duality_gap, bool warm_start, bool equality_initial_guess,
-         Out2 H, Out1 g, Out2 A, Out1 b, Out2 C, Out1 l, Out1 u, Out1 lb, Out1 ub)
+         double eps_infeasible, Out2 H, Out1 g, Out2 A, Out1 b, Out2 C, Out1 l, Out1 u, Out1 lb, Out1 ub)
       : tick_(
             [&] {
               l1wbc::Structure s;
@@ -76,7 +78,7 @@ class PyTick {
               return s;
             }(),
             l1wbc::SolverSettings{eps_abs, eps_rel, max_iter, check_duality_gap, warm_start,
-                                  equality_initial_guess},
+                                  equality_initial_guess, eps_infeasible},
             l1wbc::QPBuffers{RowMap(H.data(), H.shape(0), H.shape(1)),
                              VectorMap(g.data(), g.shape(0)),
                              RowMap(A.data(), A.shape(0), A.shape(1)),
@@ -207,7 +209,7 @@ class PyDynamicsPass {
   l1wbc::DynamicsPass pass_;
 };
 
-nb::object trunk_pd(const In1& q, const In1& v, double drift, double drift_rate,
+nb::object trunk_pd(const In1& q, const In1& v, const std::array<double, 9>& path,
                     const In1& start_translation, const In2& start_rotation, double kp,
                     double kd, std::optional<In1> loop) {
   if (q.shape(0) < 7 || v.shape(0) < 6 || start_translation.shape(0) != 3 ||
@@ -216,7 +218,7 @@ nb::object trunk_pd(const In1& q, const In1& v, double drift, double drift_rate,
     throw nb::value_error("trunk_pd: q needs 7 entries, v 6, the start pose 3 and 3 x 3, "
                           "the loop 3");
   std::unique_ptr<double[]> buffer(new double[6]);
-  l1wbc::trunk_pd(q.data(), v.data(), drift, drift_rate, start_translation.data(),
+  l1wbc::trunk_pd(q.data(), v.data(), path.data(), start_translation.data(),
                   start_rotation.data(), kp, kd, loop ? loop->data() : nullptr, buffer.get());
   double* data = buffer.release();
   nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
@@ -258,7 +260,8 @@ NB_MODULE(_l1wbc_tick, m) {
       .def(nb::init<int, int, const Ints&, std::vector<int>, std::vector<In2>, const In1&,
                     const In1&, const In1&, const In1&, const In1&, const In1&, const In1&,
                     const In1&, const In1&, const In1&, const Ints&, bool, double, double, int,
-                    bool, bool, bool, Out2, Out1, Out2, Out1, Out2, Out1, Out1, Out1, Out1>())
+                    bool, bool, bool, double, Out2, Out1, Out2, Out1, Out2, Out1, Out1, Out1,
+                    Out1>())
       .def("solve", &PyTick::solve, "mass_matrix"_a, "nonlinear_effects"_a, "tool_force"_a,
            "tool_jacobian"_a, "tool_bias"_a, "contact_jacobian"_a, "contact_bias"_a,
            "stance"_a, "swing_target"_a, "posture_acceleration"_a, "force_plan"_a.none(),
@@ -278,7 +281,7 @@ NB_MODULE(_l1wbc_tick, m) {
       .def_prop_ro("nq", &PyDynamicsPass::nq)
       .def_prop_ro("nv", &PyDynamicsPass::nv)
       .def_prop_ro("frames", &PyDynamicsPass::frames);
-  m.def("trunk_pd", &trunk_pd, "q"_a, "v"_a, "drift"_a, "drift_rate"_a,
+  m.def("trunk_pd", &trunk_pd, "q"_a, "v"_a, "path"_a,
         "start_translation"_a, "start_rotation"_a, "kp"_a, "kd"_a, "loop"_a.none());
   m.def("trunk_state", &trunk_state, "q"_a, "v"_a);
   m.def("trunk_acceleration", &trunk_acceleration, "q"_a, "v"_a, "a"_a);

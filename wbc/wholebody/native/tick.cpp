@@ -374,6 +374,8 @@ bool Tick::proxqp_attempt(Solution& out) {
       st.eps_abs = settings_.eps_abs;
       st.eps_rel = settings_.eps_rel;
       st.max_iter = settings_.max_iter;
+      st.eps_primal_inf = settings_.eps_infeasible;
+      st.eps_dual_inf = settings_.eps_infeasible;
       st.check_duality_gap = settings_.check_duality_gap;
       if (settings_.check_duality_gap) {
         st.eps_duality_gap_abs = settings_.eps_abs;

@@ -59,6 +59,7 @@ struct SolverSettings {
   int max_iter = 1000;
   bool check_duality_gap = true, warm_start = true;
   bool equality_initial_guess = false;  // else the previous result
+  double eps_infeasible = 1e-9;  // ProxQP's eps_primal_inf and eps_dual_inf
 };
 
 // One tick's inputs (wbc.wholebody.arrays.TickArrays), as views of the caller's arrays.
