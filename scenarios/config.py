@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from robots.planar_arm import PlanarArmParams
 from scenarios.schema import to_dict
-from wbc.legged.stepping import GaitPlan
+from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.trunk import TrunkSway
 from wbc.legged.trunk_loop import TrunkLoopGains
 from wbc.wholebody.terms import WholeBodyGains

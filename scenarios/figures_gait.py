@@ -29,7 +29,7 @@ from scenarios.plots import (
     runs,
 )
 from scenarios.schema import from_dict
-from wbc.legged.stepping import GaitPlan
+from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.velocity import PlacedPath
 
 

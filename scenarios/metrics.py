@@ -35,6 +35,10 @@ All errors are end-effector position errors P_e - r in the world frame:
   contact), and the trunk's RMS errors against its reference (the start pose plus the
   scenario's sway), ``trunk_height_rms_mm`` and ``trunk_orientation_rms_deg`` (roll and
   pitch, Euclidean), and ``stance_share`` (per foot, the share of the ticks it stood);
+* runs of the whole-body QP on a legged robot add ``max_force_jump_n`` (the largest change,
+  from one tick to the next, of a foot's contact force in the QP's solution, Euclidean
+  [N]), ``max_force_jump_ratio`` (that over the mean total vertical force of the
+  solution, i.e. the weight the feet carry) and ``max_force_jump_time_s`` (when);
 * walking runs add the trunk against its commanded path (:mod:`wbc.legged.velocity`):
   ``commanded_distance_m`` (the path's length over the run), ``walked_distance_m`` (how far
   along the path the trunk ended: the path's length up to its point nearest the trunk's
@@ -53,7 +57,7 @@ import numpy as np
 
 from scenarios.log import RunLog
 from scenarios.schema import from_dict
-from wbc.legged.stepping import GaitPlan
+from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.velocity import PlacedPath
 
 STEADY_WINDOW_S = 2.0
@@ -125,10 +129,32 @@ def compute_metrics(log: RunLog) -> dict:
         warnings.append(saturation_note)
     if "contact_force" in log.arrays:
         out.update(_contact_metrics(log))
+        out.update(_force_jump(log))
         gait = log.scenario.get("gait", {})
         if gait.get("kind", "stand") != "stand" and len(t):
             out.update(path_metrics(log))
     return out
+
+
+def _force_jump(log: RunLog) -> dict:
+    """The largest one-tick change of a foot's commanded (whole-body QP) contact force."""
+    if "qp_contact_force" not in log.arrays or len(log.t) < 2:
+        return {}
+    forces = log.arrays["qp_contact_force"][:len(log.t)]
+    feet = log.in_contact.shape[1]
+    if forces.shape[1] != 3 * feet:
+        return {}
+    forces = forces.reshape(len(forces), feet, 3)
+    jumps = np.linalg.norm(np.diff(forces, axis=0), axis=2)
+    weight = float(np.nanmean(forces[:, :, 2].sum(axis=1)))
+    finite = np.isfinite(jumps)
+    if not finite.any():
+        return {}
+    worst = np.nanargmax(np.where(finite, jumps, -np.inf).max(axis=1))
+    largest = float(np.nanmax(jumps))
+    return {"max_force_jump_n": largest,
+            "max_force_jump_ratio": largest / weight if weight > 0.0 else float("nan"),
+            "max_force_jump_time_s": float(log.t[worst + 1])}
 
 
 def path_metrics(log: RunLog) -> dict:

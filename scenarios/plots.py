@@ -144,14 +144,21 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def qp_arrays(qp_info: list[dict]) -> dict[str, np.ndarray]:
     """Per-tick allocator diagnostics as arrays for :meth:`RunLog.save`: ``qp_solve_us``
     (solve time [us], NaN if unknown), ``qp_iterations`` (NaN if unknown), ``qp_fallback``
-    (bool: the QP failed and the fallback mapping was used)."""
+    (bool: the QP failed and the fallback mapping was used), and for the whole-body QP
+    ``qp_contact_force`` (T, the forces' size) [N, world], its solution's contact forces."""
     def number(info: dict, key: str, scale: float = 1.0) -> float:
         value = info.get(key)
         return float(value) * scale if isinstance(value, int | float) else np.nan
 
-    return {"qp_solve_us": np.array([number(i, "solve_time_s", 1e6) for i in qp_info], float),
-            "qp_iterations": np.array([number(i, "iterations") for i in qp_info], float),
-            "qp_fallback": np.array([bool(i.get("fallback", False)) for i in qp_info], bool)}
+    out = {"qp_solve_us": np.array([number(i, "solve_time_s", 1e6) for i in qp_info], float),
+           "qp_iterations": np.array([number(i, "iterations") for i in qp_info], float),
+           "qp_fallback": np.array([bool(i.get("fallback", False)) for i in qp_info], bool)}
+    sizes = {len(i["contact_forces"]) for i in qp_info if "contact_forces" in i}
+    if len(sizes) == 1:  # the whole-body QP's contact forces (NaN on a fallback tick)
+        size = sizes.pop()
+        out["qp_contact_force"] = np.array([i.get("contact_forces", np.full(size, np.nan))
+                                            for i in qp_info], float)
+    return out
 
 
 def qp_series(log: RunLog) -> dict[str, np.ndarray] | None:

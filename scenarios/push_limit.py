@@ -97,7 +97,7 @@ def trial(s: Scenario, controller: str, force: float) -> PushTrial:
     final, worst = m.get("final_path_error_mm", float("nan")), m.get("max_path_error_mm",
                                                                       float("nan"))
     if log.status != "ok":
-        reason = f"{log.status}: {log.message}"
+        reason = log.message or log.status
     elif m.get("max_slip_mm", 0.0) > 1e3 * SLIP_LIMIT_M:
         reason = f"a foot slipped {m['max_slip_mm']:.0f} mm"
     elif not final <= 1e3 * RECOVERY_PATH_ERROR_M:

@@ -104,7 +104,15 @@ def _value(value: Any, key: str) -> str:
     if isinstance(value, dict):
         return "{ " + ", ".join(f"{_key(k)} = {_value(v, f'{key}.{k}')}"
                                 for k, v in value.items()) + " }"
-    if dataclasses.is_dataclass(value):  # an entry of a list of tables, inline
-        return _value({f.name: getattr(value, f.name) for f in dataclasses.fields(value)},
-                      key)
+    if dataclasses.is_dataclass(value):  # an entry of a list of tables, inline (a None
+        # left out, as in a table: an absent key reads back as its default None)
+        entries = {}
+        for f in dataclasses.fields(value):
+            entry = getattr(value, f.name)
+            if entry is None and f.default is not None:
+                raise ValueError(f"{key}.{f.name} is None, but an absent key means "
+                                 f"{f.default!r}")
+            if entry is not None:
+                entries[f.name] = entry
+        return _value(entries, key)
     raise ValueError(f"{key} = {value!r}: type {type(value).__name__} has no TOML form here")

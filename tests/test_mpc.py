@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 
 from robots.errors import ConfigError
+from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.mpc import GRAVITY, ConvexMPC, MPCSettings, cross_matrix
-from wbc.legged.stepping import GaitPlan, Stepper
+from wbc.legged.stepping import Stepper
 from wbc.wholebody.contacts import PointContact
 
 MASS = 62.0

@@ -26,8 +26,8 @@ from scipy.integrate import solve_ivp
 from robots.errors import ConfigError
 from scenarios.build import RampCommand
 from scenarios.tool_command import PathCommand
+from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.mpc import ConvexMPC, MPCSettings
-from wbc.legged.stepping import GaitPlan
 from wbc.legged.trunk import TrunkSway, TrunkTracker
 from wbc.legged.velocity import PlacedPath, TrunkPath, VelocityKeyframe
 

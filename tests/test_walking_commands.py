@@ -77,7 +77,7 @@ def test_a_sideways_shove_while_trotting_is_recovered(controller: str) -> None:
 
 
 def test_the_push_search_brackets_the_largest_recovered_shove() -> None:
-    s = load_scenario("b1z1-walk-push", ["duration=4.5"])
+    s = load_scenario("b1z1-walk-push", ["duration=4.0"])
     limit = push_limit(s, "l1pd", high=400.0, resolution=100.0)
     assert limit.largest_recovered is not None and limit.largest_recovered >= 100.0
     assert limit.smallest_failed is not None
@@ -108,3 +108,19 @@ def test_the_bisection_finds_a_known_threshold() -> None:
     assert strong.largest_recovered == 400.0 and strong.smallest_failed is None
     weak = push_limit(s, "l1pd", high=400.0, resolution=5.0, run=oracle(-1.0))
     assert weak.largest_recovered is None and weak.smallest_failed == 0.0
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["b1z1-walk", "--high", "100"], "disturbance.pulse_duration"),
+    (["b1z1-walk-push", "--set", "disturbance.pulse_time=5.9"], "disturbance.pulse_time"),
+    (["b1z1-walk-push", "--high", "50", "--resolution", "60"], "--resolution"),
+    (["b1z1-walk-push", "--set", "gait.velocity=[]", "--set", "gait.kind='stand'",
+      "--set", "command.follow_path=false"], "gait.kind"),
+])
+def test_push_limit_refuses_what_it_cannot_search(tmp_path, args: list[str],
+                                                  needle: str) -> None:
+    """Bad input: one line naming the key, exit 2, before any run (from another folder)."""
+    from tests.cli_helpers import l1wbc, one_error_line
+
+    one_error_line(l1wbc("push-limit", *args, cwd=tmp_path), needle)
+    assert not any(tmp_path.iterdir())

@@ -299,6 +299,17 @@ METRIC_LABELS: dict[str, tuple[str, str]] = {
     "lift_offs": ("feet lifted off", "-"),
     "trunk_height_rms_mm": ("RMS trunk height error", "mm"),
     "trunk_orientation_rms_deg": ("RMS trunk tilt error", "deg"),
+    "max_force_jump_n": ("largest one-tick jump of a commanded foot force", "N"),
+    "max_force_jump_ratio": ("largest commanded foot-force jump / weight", "-"),
+    "max_force_jump_time_s": ("time of the largest foot-force jump", "s"),
+    "commanded_distance_m": ("commanded distance", "m"),
+    "walked_distance_m": ("distance walked along the path", "m"),
+    "distance_ratio": ("walked / commanded distance", "-"),
+    "commanded_turn_deg": ("commanded turn", "deg"),
+    "heading_error_deg": ("final heading error", "deg"),
+    "max_path_error_mm": ("max distance to the commanded path", "mm"),
+    "final_path_error_mm": ("final distance to the commanded path", "mm"),
+    "speed_error_rms_m_s": ("RMS error of the cycle-mean speed", "m/s"),
 }
 """Sweep result column -> (human name, unit) of the scalar metrics of
 :func:`scenarios.metrics.compute_metrics` (as :func:`scenarios.sweep.worker.flatten_metrics`
@@ -308,6 +319,7 @@ PER_COLUMN_METRICS: dict[str, tuple[str, str, str]] = {
     "ss_error_mm": ("steady-state error", "task axis", "mm"),
     "peak_effort": ("peak |effort|", "actuator", "N or N m"),
     "effort_std": ("steady-state effort std", "actuator", "N or N m"),
+    "stance_share": ("share of the ticks in stance", "foot", "-"),
 }
 """List metrics, flattened to ``NAME_x``/``NAME_z`` or ``NAME_0``, ``NAME_1``... columns:
 NAME -> (human name, what the suffix counts, unit)."""

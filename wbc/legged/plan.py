@@ -22,7 +22,8 @@ import pinocchio as pin
 
 from robots.extension import extension
 from wbc.legged.force_plan import ForcePlanner
-from wbc.legged.stepping import GaitPlan, Stepper
+from wbc.legged.gait_plan import GaitPlan
+from wbc.legged.stepping import Stepper
 from wbc.legged.trunk import TrunkSway, TrunkTracker, trunk_acceleration, trunk_pose
 from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
 

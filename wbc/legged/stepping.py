@@ -1,7 +1,8 @@
 """Stepping: the gait's per-tick state on a legged robot (the legged layer of ``qp_wbc``).
 
-:class:`GaitPlan` is what a scenario's ``[gait]`` table sets. :class:`Stepper` turns it,
-tick by tick, into what the legged plan (:class:`~wbc.legged.plan.LeggedPlan`) needs:
+:class:`~wbc.legged.gait_plan.GaitPlan` is what a scenario's ``[gait]`` table sets.
+:class:`Stepper` turns it, tick by tick, into what the legged plan
+(:class:`~wbc.legged.plan.LeggedPlan`) needs:
 
 * which feet are in stance;
 * for each swing foot, a desired acceleration [m/s^2, world] that tracks a
@@ -11,108 +12,20 @@ tick by tick, into what the legged plan (:class:`~wbc.legged.plan.LeggedPlan`) n
   from ``start_time`` on, or the keyframes of ``velocity``) integrated from the trunk's
   start pose (:mod:`wbc.legged.velocity`; the trunk PD tracks it, :mod:`wbc.legged.trunk`).
 
-Before ``start_time`` all feet stand; the schedule's clock starts then.
+Before ``start_time`` all feet stand; the schedule's clock starts then. From a gait
+switch's time on, no foot lifts off; once every foot is down, the switch's gait starts its
+clock (:mod:`wbc.legged.gait_plan`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from functools import cached_property
 
 import numpy as np
 
-from robots.errors import ConfigError
-from wbc.legged.gait import (
-    MAX_STEP_LENGTH_M,
-    Gait,
-    SwingTrajectory,
-    check_gait,
-    gait,
-    raibert_touchdown,
-)
-from wbc.legged.mpc import MPCSettings
-from wbc.legged.velocity import PathPoint, PlacedPath, TrunkPath, VelocityKeyframe, check_keyframes
-
-
-@dataclass(frozen=True)
-class GaitPlan:
-    """The gait of a legged robot (``[gait]``).
-
-    Attributes:
-        kind: ``"stand"``, ``"trot"`` or ``"crawl"``.
-        period: gait cycle [s].
-        duty_factor: stance fraction of a cycle (None: 0.5 trot, 0.75 crawl, 1 stand).
-        speed: commanded trunk speed along its start heading from ``start_time`` on [m/s]
-            (0: stepping in place); a shorthand for one ``velocity`` keyframe.
-        velocity: the commanded twist as keyframes in time (forward, lateral [m/s], yaw
-            rate [rad/s]; :mod:`wbc.legged.velocity`), instead of ``speed``.
-        step_height: swing apex above the ground line [m].
-        start_time: when stepping starts [s] (standing before).
-        swing_kp, swing_kd: swing-foot tracking gains [1/s^2, 1/s].
-        mpc: the stance forces' planner (:class:`~wbc.legged.mpc.MPCSettings`; off: the
-            least-norm split of the trunk's wrench at each tick).
-    """
-
-    kind: str = "stand"
-    period: float = 0.5
-    duty_factor: float | None = None
-    speed: float = 0.0
-    step_height: float = 0.08
-    start_time: float = 0.5
-    swing_kp: float = 900.0
-    swing_kd: float = 60.0
-    velocity: list[VelocityKeyframe] = field(default_factory=list)
-    mpc: MPCSettings = field(default_factory=MPCSettings)
-
-    @property
-    def schedule(self) -> Gait:
-        """The contact schedule (:func:`wbc.legged.gait.gait`)."""
-        return gait(self.kind, self.period, self.duty_factor)
-
-    def check(self) -> None:
-        """Refuse settings the gait layer does not support (ConfigError naming the key)."""
-        if self.duty_factor is not None and not 0.0 < self.duty_factor <= 1.0:
-            raise ConfigError("gait.duty_factor", self.duty_factor,
-                              "must lie in (0, 1] (a stand ignores it)")
-        check_gait(self.kind, self.period, self.schedule.duty_factor, self.speed,
-                   self.step_height)
-        if self.velocity:
-            if self.speed != 0.0:
-                raise ConfigError("gait.velocity", "[...]", "give either gait.speed or "
-                                  f"gait.velocity, not both (gait.speed = {self.speed})")
-            if self.kind == "stand":
-                raise ConfigError("gait.velocity", "[...]", "a stand cannot follow a velocity "
-                                  "command (its feet stay down): use a trot or a crawl")
-            check_keyframes(self.velocity)
-            for i, frame in enumerate(self.velocity):
-                step = math.hypot(frame.forward, frame.lateral) * self.period
-                if step > MAX_STEP_LENGTH_M:
-                    raise ConfigError(f"gait.velocity[{i}]", frame,
-                                      f"with a {self.period} s cycle makes steps of {step:.2f}"
-                                      f" m, more than {MAX_STEP_LENGTH_M} m (shorten "
-                                      "gait.period)")
-        self.mpc.check()
-
-    @property
-    def keyframes(self) -> tuple[VelocityKeyframe, ...]:
-        """The velocity command: ``velocity``, or ``speed`` from ``start_time`` on."""
-        if self.velocity:
-            return tuple(self.velocity)
-        if self.speed != 0.0 and self.walking:
-            return (VelocityKeyframe(self.start_time, forward=self.speed),)
-        return ()
-
-    @cached_property
-    def path(self) -> TrunkPath:
-        """The trunk path the command integrates to (start heading frame)."""
-        return TrunkPath(self.keyframes)
-
-    @property
-    def walking(self) -> bool:
-        """True when some foot ever leaves the ground."""
-        return self.kind != "stand"
-
+from wbc.legged.gait import SwingTrajectory, raibert_touchdown
+from wbc.legged.gait_plan import GaitPlan, GaitSwitch
+from wbc.legged.velocity import PathPoint, PlacedPath
 
 TOUCHDOWN_PROGRESS = 0.8
 """A swing foot this far through its swing [fraction] that is already on the ground has
@@ -132,6 +45,15 @@ class Stepper:
     def __init__(self, plan: GaitPlan, feet: tuple[str, ...]) -> None:
         self.plan, self.feet = plan, feet
         self.schedule = plan.schedule
+        """The contact schedule of the gait that runs now."""
+        self.origin = plan.start_time
+        """When that gait's clock started [s]."""
+        self.walking = plan.kind != "stand"
+        """Whether that gait lifts feet."""
+        self._switches: list[GaitSwitch] = list(plan.switch)
+        self._settling = False  # a switch has begun: no lift-offs until every foot is down
+        self.switches_done: list[tuple[float, float, str]] = []
+        """(switch time, when the new gait started [s], its kind) of each switch made."""
         self._offsets: np.ndarray | None = None
         self._swings: dict[int, SwingTrajectory] = {}
         self._lift_off: dict[int, float] = {}
@@ -190,14 +112,16 @@ class Stepper:
             if self._z0 is not None:
                 self._height = self._z0 - sum(self._ground) / len(self._ground)
         positions, velocities = kin.points(self._frames)
-        clock = t - self.plan.start_time
-        # per foot in Python floats: four feet cost less than numpy's per-call overhead
-        # (Gait.phases; the same operations as stance_of / progress_of, the same numbers)
-        if clock >= 0.0 and self.plan.walking:
-            stance = self._stance_at(clock, positions)
-        else:
-            stance = [True] * len(self.feet)
         previous = self._stance
+        if self._switches and not self._settling and t >= self._switches[0].time - 1e-12:
+            self._settling = True  # from now on no foot lifts off
+        stance = self._scheduled(t, positions)
+        if self._settling:
+            stance = [down or bool(before) for down, before in zip(stance, previous,
+                                                                  strict=True)]
+            if all(stance):  # every foot down: the new gait starts its cycle now
+                self._start(self._switches.pop(0), t)
+                stance = self._scheduled(t, positions)
         lifting = [i for i, down in enumerate(stance) if previous[i] and not down]
         if lifting:  # lift-off now: plan the swing
             now = self.placed.at(t)
@@ -229,6 +153,23 @@ class Stepper:
             targets[i] = a_ref + kp * p_ref + kd * v_ref
         return stance_array, targets
 
+    def _scheduled(self, t: float, positions: np.ndarray) -> list[bool]:
+        """The running gait's stance at time t (early landings included)."""
+        clock = t - self.origin
+        # per foot in Python floats: four feet cost less than numpy's per-call overhead
+        # (Gait.phases; the same operations as stance_of / progress_of, the same numbers)
+        if clock >= 0.0 and self.walking:
+            return self._stance_at(clock, positions)
+        return [True] * len(self.feet)
+
+    def _start(self, switch: GaitSwitch, t: float) -> None:
+        """Start ``switch``'s gait at time t [s] (every foot is down)."""
+        self.switches_done.append((switch.time, t, switch.kind))
+        self.schedule = self.plan.schedule_of(switch)
+        self.origin, self.walking = t, switch.kind != "stand"
+        self._settling = False
+        self._early[:] = False
+
     def _stance_at(self, clock: float, positions: np.ndarray) -> list[bool]:
         """The schedule's stance at ``clock`` (time since the gait started [s]), plus the
         swing feet that have landed early (kept down until the schedule's own stance
@@ -258,7 +199,7 @@ class Stepper:
         current ones (the planner gives swing feet no force). Call after :meth:`update`
         at the same tick."""
         schedule, nf = self.schedule, len(self.feet)
-        start, period, duty = self.plan.start_time, schedule.period, schedule.duty_factor
+        start, period, duty = self.origin, schedule.period, schedule.duty_factor
         now = kin.points(self._frames)[0].tolist() if self._offsets is not None else \
             [list(kin.position(f)) for f in self.feet]
         # in Python floats, step by step and foot by foot: steps x 4 feet cost less than
@@ -266,12 +207,16 @@ class Stepper:
         clock_now = t - start
         starts = [t + k * dt for k in range(steps)]  # when each step starts
         positions = [[list(p) for p in now] for _ in range(steps)]
-        walking = self.plan.walking and duty < 1.0
+        walking = self.walking and duty < 1.0
         current = [bool(down) for down in self._stance]
         if not walking:
             stance = [[True] * nf for _ in range(steps)]
             stance[0] = current
             return np.array(stance, dtype=bool), np.array(positions)
+        # from a switch on, no foot lifts off (the gait after it is not foreseen: its first
+        # lift-offs are a stance change, which replans at once)
+        cutoff = t if self._settling else (self._switches[0].time if self._switches
+                                           else math.inf)
         phases = [schedule.phases(k_start - start) for k_start in starts]
         stance = [[(k_start - start < 0.0) or p < duty for p in row]
                   for k_start, row in zip(starts, phases, strict=True)]
@@ -301,4 +246,15 @@ class Stepper:
                 else:  # under the nominal foot position of a trunk on its path
                     x, y = self._hip(i, landing + half_stance)
                     positions[k][i] = [x, y, self._ground[i]]
+            if cutoff < math.inf:  # down when its next lift-off would come after the cutoff
+                for k in range(steps):
+                    if not stance[k][i]:
+                        continue
+                    next_lift = lift_off if k == 0 and current[i] else \
+                        starts[k] + ((duty - phases[k][i]) % 1.0) * period
+                    if next_lift >= cutoff - 1e-12:
+                        for later in range(k + 1, steps):
+                            stance[later][i] = True
+                            positions[later][i] = positions[k][i]
+                        break
         return np.array(stance, dtype=bool), np.array(positions)

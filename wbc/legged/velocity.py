@@ -160,6 +160,14 @@ class TrunkPath:
         """The path at time t [s]."""
         return _evaluate(self._segments[bisect.bisect_right(self._starts, t) - 1], t)
 
+    def twist(self, t: float, before: bool = False) -> tuple[float, float, float]:
+        """The commanded (forward, lateral, yaw rate) at time t [s, m/s, rad/s]; with
+        ``before``, its limit from the left (the value just before a step at t)."""
+        find = bisect.bisect_left if before else bisect.bisect_right
+        segment = self._segments[max(find(self._starts, t) - 1, 0)]
+        tau = t - segment.start if segment.start > -math.inf else 0.0
+        return tuple(a + b * tau for a, b in zip(segment.twist, segment.slope, strict=True))
+
     def _grid(self, segment: _Segment) -> tuple[tuple[float, float], ...]:
         """Cumulative (x, y) at the ramp's nodes start + k GRID_S, up to its end."""
         count = max(int(math.ceil((segment.end - segment.start) / GRID_S)), 1)

@@ -66,8 +66,8 @@ from robots.kinematics import TaskKinematics
 from robots.robot import Robot, index_rows
 from wbc.allocation import AllocationResult
 from wbc.failures import LATER_FAILURES, failure_level
+from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.plan import ForceCone, LeggedController, LeggedPlan
-from wbc.legged.stepping import GaitPlan
 from wbc.legged.trunk import TrunkSway
 from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
 from wbc.qp.allocators import QPAllocator
@@ -386,9 +386,12 @@ class WholeBodyAllocator(QPAllocator):
 
     def _result(self, kin: TaskKinematics, tau: np.ndarray, result: SolveResult | None,
                 fallback: bool, status: str | None = None) -> AllocationResult:
-        """The tick's result, with ``info["mpc_plan"]`` (``"ok"`` or the failure) on the
-        ticks a force MPC plan arrived at."""
+        """The tick's result, with ``info["contact_forces"]`` (the solution's contact
+        forces, block ``"f"`` [N, world]; absent on a fallback) and ``info["mpc_plan"]``
+        (``"ok"`` or the failure) on the ticks a force MPC plan arrived at."""
         out = super()._result(kin, tau, result, fallback, status)
+        if result is not None and not fallback and self._form is not None:
+            out.info["contact_forces"] = result.x[self._form.layout.slice("f")].copy()
         planner = self.force_planner
         if planner is not None and planner.last_arrival is not None:
             out.info["mpc_plan"] = planner.last_arrival
