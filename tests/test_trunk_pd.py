@@ -14,9 +14,9 @@ from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
 from wbc.legged.velocity import PlacedPath, TrunkPath, VelocityKeyframe
 
 START = pin.SE3(pin.rpy.rpyToMatrix(0.01, -0.02, 0.3), np.array([0.1, 0.2, 0.5]))
-STRAIGHT = PlacedPath(TrunkPath([VelocityKeyframe(0.0, forward=0.3)]), 0.1, 0.2, 0.3).at
+STRAIGHT = PlacedPath(TrunkPath([VelocityKeyframe(0.0, forward=0.3)]), 0.1, 0.2, 0.3)
 TURNING = PlacedPath(TrunkPath([VelocityKeyframe(0.0), VelocityKeyframe(
-    0.2, forward=0.5, lateral=-0.1, yaw_rate=0.8)]), 0.1, 0.2, 0.3).at
+    0.2, forward=0.5, lateral=-0.1, yaw_rate=0.8)]), 0.1, 0.2, 0.3)
 """A path that ramps up its speed and its turn (the PD's feed-forward terms nonzero)."""
 
 
@@ -86,7 +86,7 @@ def test_the_reference_over_a_horizon_is_the_reference_time_by_time(sway: TrunkS
     """What the force planner reads over its horizon in one call: exactly the reference at
     each time, still or swaying, before and after the gait's drift starts."""
     tracker = TrunkTracker(START, sway, 400.0, 40.0, PlacedPath(TrunkPath([VelocityKeyframe(
-        0.05, forward=0.3, yaw_rate=0.4)]), 0.1, 0.2, 0.3).at)
+        0.05, forward=0.3, yaw_rate=0.4)]), 0.1, 0.2, 0.3))
     times = 0.01 + np.arange(11) * 0.02
     together = tracker.references(times)
     one_by_one = [np.array(part) for part in zip(*map(tracker.reference, times), strict=True)]

@@ -120,7 +120,7 @@ def _on_path(path: PlacedPath, start: pin.SE3, t: float) -> tuple[np.ndarray, np
 def test_a_trunk_on_a_turning_path_is_asked_for_the_paths_acceleration(compiled) -> None:
     start = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, 0.4), np.array([0.2, -0.1, 0.5]))
     path = PlacedPath(TrunkPath(SCHEDULE), 0.2, -0.1, 0.4)
-    tracker = TrunkTracker(start, TrunkSway(), 400.0, 40.0, path.at, compiled=compiled)
+    tracker = TrunkTracker(start, TrunkSway(), 400.0, 40.0, path, compiled=compiled)
     for t in (1.0, 2.0, 3.5, 5.0):
         q, v = _on_path(path, start, t)
         pose = pin.XYZQUATToSE3(q)
@@ -206,3 +206,4 @@ def test_bad_schedules_are_refused_naming_the_entry(plan: GaitPlan, key: str) ->
     with pytest.raises(ConfigError) as error:
         plan.check()
     assert error.value.key == key
+

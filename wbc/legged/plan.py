@@ -120,8 +120,8 @@ class LeggedController:
                                         self.trunk_kd, self.trunk_loop, self.control_period)
             path = None
             if self.stepper is not None:  # the gait's path starts at the trunk's pose
-                self.stepper.place(q[0], q[1], pin.rpy.matrixToRpy(pose.rotation)[2], q[2])
-                path = self.stepper.reference
+                path = self.stepper.place(q[0], q[1], pin.rpy.matrixToRpy(pose.rotation)[2],
+                                          q[2])
             self.tracker = TrunkTracker(pose, self.sway, self.trunk_kp, self.trunk_kd, path,
                                         self.trunk_l1, self.compiled)
         if self.stepper is not None:

@@ -84,13 +84,12 @@ class Stepper:
     def _hip(self, i: int, t: float) -> tuple[float, float]:
         """Where foot i's standing position is at time t [s] for a trunk on its path
         (x, y) [m, world]: its start offset from the trunk, carried and turned along."""
-        point = self.placed.at(t)
+        x, y, turn = self.placed.planar(t)[:3]
         ox, oy = self._offsets[i, 0], self._offsets[i, 1]
-        turn = point.yaw - self.placed.yaw0
         if turn != 0.0:
             c, s = math.cos(turn), math.sin(turn)
             ox, oy = c * ox - s * oy, s * ox + c * oy
-        return point.x + ox, point.y + oy
+        return x + ox, y + oy
 
     def update(self, kin, t: float, trunk_xy: np.ndarray, trunk_velocity_xy: np.ndarray
                ) -> tuple[np.ndarray, dict[int, np.ndarray]]:

@@ -13,7 +13,6 @@ classical acceleration minus omega x v).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +20,7 @@ import pinocchio as pin
 
 from robots.extension import extension
 from wbc.legged.trunk_loop import TrunkL1
-from wbc.legged.velocity import PathPoint
+from wbc.legged.velocity import PlacedPath
 from wbc.task_space import Reference
 
 
@@ -62,8 +61,6 @@ for _array in _STILL:
 _ZERO3 = np.zeros(3)
 _ZERO3.setflags(write=False)
 
-PathAt = Callable[[float], PathPoint]
-"""t [s] -> the trunk path's point in the world (:meth:`~wbc.legged.velocity.PlacedPath.at`)."""
 
 
 def _rz(angle: float) -> np.ndarray:
@@ -83,12 +80,13 @@ class TrunkTracker:
         start: the trunk's world pose at the run's first tick.
         sway: the sway about the reference.
         kp, kd: trunk PD gains [1/s^2, 1/s] (position and orientation alike).
-        path: the gait's planar path in the world (None: the start pose holds).
+        path: the gait's planar path, placed in the world where the trunk starts (None:
+            the start pose holds).
         loop: the trunk's L1 loop on (z, roll, pitch), or None for the PD alone.
     """
 
     def __init__(self, start: pin.SE3, sway: TrunkSway, kp: float, kd: float,
-                 path: PathAt | None = None, loop: TrunkL1 | None = None,
+                 path: PlacedPath | None = None, loop: TrunkL1 | None = None,
                  compiled: bool = True) -> None:
         self.start, self.sway, self.kp, self.kd = start, sway, float(kp), float(kd)
         self.start_rpy = pin.rpy.matrixToRpy(start.rotation)
@@ -115,9 +113,8 @@ class TrunkTracker:
         turn since the start)."""
         if self.path is None:
             return self._held
-        p = self.path(t)
-        return (p.x, p.y, p.vx, p.vy, p.ax, p.ay, p.yaw - self.start_rpy[2], p.yaw_rate,
-                p.yaw_acceleration)
+        x, y, turn, vx, vy, w, ax, ay, dw = self.path.planar(t)
+        return x, y, vx, vy, ax, ay, turn, w, dw
 
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The reference at time t for a force planner: (roll, pitch, yaw) [rad], their
@@ -138,7 +135,9 @@ class TrunkTracker:
         if not self.sway.still:
             return tuple(np.array(part) for part in zip(*map(self.reference, times), strict=True))
         n = len(times)
-        planar = np.array([self.planar(t) for t in times]).reshape(n, 9)
+        # (in Python floats: numpy scalars would make each float operation ~10x dearer)
+        planar = np.array([self.planar(t) for t in np.asarray(times, float).tolist()]
+                          ).reshape(n, 9)
         position = np.empty((n, 3))
         position[:, :2] = planar[:, :2]
         position[:, 2] = self.start.translation[2]  # (+ the still sway's zero height)

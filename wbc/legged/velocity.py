@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -110,10 +110,12 @@ class _Segment:
     slope: tuple[float, float, float]  # their rates of change [1/s]
     origin: tuple[float, float, float]  # x, y, yaw at start
     nodes: tuple[tuple[float, float], ...] = ()  # (x, y) at start + k GRID_S (ramps)
+    constant: bool = field(init=False)  # the twist holds over the segment
+    clock: float = field(init=False)  # where tau = t - clock counts from (0 before the first)
 
-    @property
-    def constant(self) -> bool:
-        return self.slope == (0.0, 0.0, 0.0)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "constant", self.slope == (0.0, 0.0, 0.0))
+        object.__setattr__(self, "clock", self.start if self.start > -math.inf else 0.0)
 
 
 class TrunkPath:
@@ -158,6 +160,11 @@ class TrunkPath:
 
     def at(self, t: float) -> PathPoint:
         """The path at time t [s]."""
+        return PathPoint(*self.state(t))
+
+    def state(self, t: float) -> tuple[float, ...]:
+        """:meth:`at` as a plain tuple, in :class:`PathPoint`'s field order (what the
+        per-tick code reads: no object built)."""
         return _evaluate(self._segments[bisect.bisect_right(self._starts, t) - 1], t)
 
     def twist(self, t: float, before: bool = False) -> tuple[float, float, float]:
@@ -165,7 +172,7 @@ class TrunkPath:
         ``before``, its limit from the left (the value just before a step at t)."""
         find = bisect.bisect_left if before else bisect.bisect_right
         segment = self._segments[max(find(self._starts, t) - 1, 0)]
-        tau = t - segment.start if segment.start > -math.inf else 0.0
+        tau = t - segment.clock
         return tuple(a + b * tau for a, b in zip(segment.twist, segment.slope, strict=True))
 
     def _grid(self, segment: _Segment) -> tuple[tuple[float, float], ...]:
@@ -183,8 +190,8 @@ class TrunkPath:
         """(x, y, yaw) at time t, the end of ``segment`` (before the next is built)."""
         if segment.start == -math.inf:
             return segment.origin
-        point = _evaluate(segment, t)
-        return point.x, point.y, point.yaw
+        x, y, yaw = _evaluate(segment, t)[:3]
+        return x, y, yaw
 
 
 class PlacedPath:
@@ -201,20 +208,27 @@ class PlacedPath:
 
     def at(self, t: float) -> PathPoint:
         """The path at time t [s], world frame."""
-        p, c, s = self.path.at(t), self._c, self._s
-        return PathPoint(self.x0 + (c * p.x - s * p.y), self.y0 + (s * p.x + c * p.y),
-                         self.yaw0 + p.yaw, c * p.vx - s * p.vy, s * p.vx + c * p.vy,
-                         p.yaw_rate, c * p.ax - s * p.ay, s * p.ax + c * p.ay,
-                         p.yaw_acceleration)
+        x, y, turn, vx, vy, w, ax, ay, dw = self.planar(t)
+        return PathPoint(x, y, self.yaw0 + turn, vx, vy, w, ax, ay, dw)
+
+    def planar(self, t: float) -> tuple[float, ...]:
+        """The path at time t [s] as a tuple: (x, y, turn, vx, vy, yaw rate, ax, ay, yaw
+        acceleration), world frame, ``turn`` the path's heading since the start (the world
+        heading less ``yaw0``) [m, rad, m/s, rad/s, m/s^2, rad/s^2]."""
+        # (in Python floats: a numpy scalar t would make each operation ~10x dearer)
+        x, y, turn, vx, vy, w, ax, ay, dw = self.path.state(float(t))
+        c, s = self._c, self._s
+        return (self.x0 + (c * x - s * y), self.y0 + (s * x + c * y), turn,
+                c * vx - s * vy, s * vx + c * vy, w, c * ax - s * ay, s * ax + c * ay, dw)
 
     def rotate(self, x: float, y: float) -> tuple[float, float]:
         """A vector (x, y) of the start heading frame in world coordinates."""
         return self._c * x - self._s * y, self._s * x + self._c * y
 
 
-def _evaluate(segment: _Segment, t: float) -> PathPoint:
-    """The path at time t on ``segment`` (t within it)."""
-    tau = t - segment.start if segment.start > -math.inf else 0.0
+def _evaluate(segment: _Segment, t: float) -> tuple[float, ...]:
+    """The path at time t on ``segment`` (t within it), in :class:`PathPoint`'s order."""
+    tau = t - segment.clock
     (vx0, vy0, w0), (dvx, dvy, dw) = segment.twist, segment.slope
     x0, y0, yaw0 = segment.origin
     w = w0 + dw * tau
@@ -230,8 +244,8 @@ def _evaluate(segment: _Segment, t: float) -> PathPoint:
     c, s = math.cos(yaw), math.sin(yaw)
     # world acceleration: Rz (dv + w z x v), dv and v in the heading frame
     ax_h, ay_h = dvx - w * vy, dvy + w * vx
-    return PathPoint(x, y, yaw, c * vx - s * vy, s * vx + c * vy, w,
-                     c * ax_h - s * ay_h, s * ax_h + c * ay_h, dw)
+    return (x, y, yaw, c * vx - s * vy, s * vx + c * vy, w,
+            c * ax_h - s * ay_h, s * ax_h + c * ay_h, dw)
 
 
 def _arc(x0: float, y0: float, yaw0: float, vx: float, vy: float, w: float,
