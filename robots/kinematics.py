@@ -145,7 +145,9 @@ class Kinematics:
                  "_mass", "_nle", "_compiled", "_computed", "_python_done")
 
     def __init__(self, robot: KinematicModel, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> None:
-        self.robot, self.q, self.v, self.t = robot, q, v, t
+        # t as a Python float (the same number): the legged layer's per-foot arithmetic
+        # on a numpy scalar costs several times more
+        self.robot, self.q, self.v, self.t = robot, q, v, float(t)
         robot.kinematics_pass += 1
         self._pass = robot.kinematics_pass
         compiled = getattr(robot, "compiled_pass", None)
