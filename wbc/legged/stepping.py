@@ -25,7 +25,7 @@ import numpy as np
 
 from wbc.legged.gait import SwingTrajectory, raibert_touchdown
 from wbc.legged.gait_plan import GaitPlan, GaitSwitch
-from wbc.legged.velocity import PathPoint, PlacedPath
+from wbc.legged.velocity import PlacedPath
 
 TOUCHDOWN_PROGRESS = 0.8
 """A swing foot this far through its swing [fraction] that is already on the ground has
@@ -75,11 +75,6 @@ class Stepper:
         self.placed = PlacedPath(self.plan.path, x0, y0, yaw0)
         self._z0 = z0
         return self.placed
-
-    def reference(self, t: float) -> PathPoint:
-        """The trunk path at time t [s], world frame (after :meth:`place`)."""
-        assert self.placed is not None, "the path is placed at the run's first tick"
-        return self.placed.at(t)
 
     def _hip(self, i: int, t: float) -> tuple[float, float]:
         """Where foot i's standing position is at time t [s] for a trunk on its path

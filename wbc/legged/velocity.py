@@ -221,10 +221,6 @@ class PlacedPath:
         return (self.x0 + (c * x - s * y), self.y0 + (s * x + c * y), turn,
                 c * vx - s * vy, s * vx + c * vy, w, c * ax - s * ay, s * ax + c * ay, dw)
 
-    def rotate(self, x: float, y: float) -> tuple[float, float]:
-        """A vector (x, y) of the start heading frame in world coordinates."""
-        return self._c * x - self._s * y, self._s * x + self._c * y
-
 
 def _evaluate(segment: _Segment, t: float) -> tuple[float, ...]:
     """The path at time t on ``segment`` (t within it), in :class:`PathPoint`'s order."""
