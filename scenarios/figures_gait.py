@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from scenarios.log import RunLog
+from scenarios.metrics import commanded_path
 from scenarios.plots import (
     LEGEND,
     figure_title,
@@ -30,7 +31,6 @@ from scenarios.plots import (
 )
 from scenarios.schema import from_dict
 from wbc.legged.gait_plan import GaitPlan
-from wbc.legged.velocity import PlacedPath
 
 
 def gait_figure(logs: list[RunLog], labels: list[str], title: str):
@@ -68,32 +68,26 @@ def gait_figure(logs: list[RunLog], labels: list[str], title: str):
 
 def path_figure(logs: list[RunLog], labels: list[str], title: str):
     """Track against the commanded path, heading, path error, speed (module docstring)."""
-    pairs = []
-    for log, label in logs_with(logs, labels, "trunk"):
-        gait = log.scenario.get("gait") or {}
-        if gait.get("kind", "stand") != "stand":
-            plan = from_dict(GaitPlan, gait, "gait")
-            if plan.path.moves:
-                pairs.append((log, label, plan))
+    pairs = [(log, label) for log, label in logs_with(logs, labels, "trunk")
+             if (log.scenario.get("gait") or {}).get("kind", "stand") != "stand"
+             and from_dict(GaitPlan, log.scenario["gait"], "gait").path.moves]
     if not pairs:
         return None
     fig = new_figure(figsize=(11.0, 7.0), layout="constrained")
     top, heading, error, speed = fig.subplots(2, 2).flat
-    for k, (log, label, plan) in enumerate(pairs):
+    for k, (log, label) in enumerate(pairs):
         trunk, t = log.trunk, log.t
-        path = PlacedPath(plan.path, trunk[0, 0], trunk[0, 1], trunk[0, 5])
-        points = [path.at(float(time)) for time in t]
-        reference = np.array([[p.x, p.y, p.yaw, np.hypot(p.vx, p.vy)] for p in points])
+        plan, reference, cycle = commanded_path(log)
         color = f"C{k}"
         if k == 0:
             top.plot(reference[:, 0], reference[:, 1], "k--", lw=1.0, label="commanded")
             heading.plot(t, np.degrees(reference[:, 2]), "k--", lw=1.0, label="commanded")
-            speed.plot(t, reference[:, 3], "k--", lw=1.0, label="commanded")
+            speed.plot(t, np.hypot(reference[:, 3], reference[:, 4]), "k--", lw=1.0,
+                       label="commanded")
         top.plot(trunk[:, 0], trunk[:, 1], color=color, lw=0.9, label=label)
         heading.plot(t, np.degrees(np.unwrap(trunk[:, 5])), color=color, lw=0.9, label=label)
         error.plot(t, 1e3 * np.hypot(*(trunk[:, :2] - reference[:, :2]).T), color=color,
                    lw=0.9, label=label)
-        cycle = int(round(plan.period / float(t[1] - t[0]))) if len(t) > 1 else 0
         if 0 < cycle < len(t):
             mean = np.hypot(*(trunk[cycle:, :2] - trunk[:-cycle, :2]).T) / plan.period
             speed.plot(t[cycle:], mean, color=color, lw=0.9, label=label)

@@ -147,23 +147,34 @@ def _force_jump(log: RunLog) -> dict:
     forces = forces.reshape(len(forces), feet, 3)
     jumps = np.linalg.norm(np.diff(forces, axis=0), axis=2)
     weight = float(np.nanmean(forces[:, :, 2].sum(axis=1)))
-    finite = np.isfinite(jumps)
-    if not finite.any():
+    per_tick = np.where(np.isfinite(jumps), jumps, -np.inf).max(axis=1)  # (fallbacks: NaN)
+    worst = int(np.argmax(per_tick))
+    largest = float(per_tick[worst])
+    if largest == -np.inf:
         return {}
-    worst = np.nanargmax(np.where(finite, jumps, -np.inf).max(axis=1))
-    largest = float(np.nanmax(jumps))
     return {"max_force_jump_n": largest,
             "max_force_jump_ratio": largest / weight if weight > 0.0 else float("nan"),
             "max_force_jump_time_s": float(log.t[worst + 1])}
 
 
-def path_metrics(log: RunLog) -> dict:
-    """The walking trunk against its commanded path (see the module docstring)."""
+def commanded_path(log: RunLog) -> tuple[GaitPlan, np.ndarray, int]:
+    """The gait of a walking log, its trunk path at each tick, placed where the logged
+    trunk started (rows x, y [m], world heading [rad], vx, vy [m/s]), and the ticks of one
+    gait cycle (0 when the log is shorter than two ticks)."""
     plan = from_dict(GaitPlan, log.scenario["gait"], "gait")
     trunk, t = log.trunk, log.t
     path = PlacedPath(plan.path, trunk[0, 0], trunk[0, 1], trunk[0, 5])
     points = [path.at(float(time)) for time in t]
-    reference = np.array([[p.x, p.y] for p in points])
+    reference = np.array([[p.x, p.y, p.yaw, p.vx, p.vy] for p in points]).reshape(-1, 5)
+    cycle = int(round(plan.period / float(t[1] - t[0]))) if len(t) > 1 else 0
+    return plan, reference, cycle
+
+
+def path_metrics(log: RunLog) -> dict:
+    """The walking trunk against its commanded path (see the module docstring)."""
+    plan, path, cycle = commanded_path(log)
+    trunk, t = log.trunk, log.t
+    reference = path[:, :2]
     planar = trunk[:, :2]
     steps = np.hypot(*np.diff(reference, axis=0).T)
     along = np.concatenate([[0.0], np.cumsum(steps)])  # the path's length up to each tick
@@ -171,7 +182,6 @@ def path_metrics(log: RunLog) -> dict:
     commanded = float(along[-1])
     error = np.hypot(*(planar - reference).T)
     yaw = np.unwrap(trunk[:, 5])
-    cycle = int(round(plan.period / float(t[1] - t[0]))) if len(t) > 1 else 0
     if 0 < cycle < len(t):  # the mean velocity over each gait cycle, measured and commanded
         measured = (planar[cycle:] - planar[:-cycle])
         commanded_shift = (reference[cycle:] - reference[:-cycle])
@@ -184,8 +194,8 @@ def path_metrics(log: RunLog) -> dict:
         "walked_distance_m": float(along[nearest]),
         "distance_ratio": float(along[nearest] / commanded) if commanded >= 0.01
         else float("nan"),
-        "commanded_turn_deg": float(np.degrees(points[-1].yaw - path.yaw0)),
-        "heading_error_deg": float(np.degrees(yaw[-1] - points[-1].yaw)),
+        "commanded_turn_deg": float(np.degrees(path[-1, 2] - trunk[0, 5])),
+        "heading_error_deg": float(np.degrees(yaw[-1] - path[-1, 2])),
         "max_path_error_mm": 1e3 * float(error.max()),
         "final_path_error_mm": 1e3 * float(error[-1]),
         "speed_error_rms_m_s": speed_error,

@@ -52,19 +52,30 @@ def _table(obj: Any, path: tuple[str, ...], lines: list[str]) -> None:
         lines.append("")
         lines.append("[" + ".".join(_key(p) for p in path) + "]")
     subtables = []
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        dotted = ".".join((*path, f.name))
+    for name, value in _written(obj, ".".join(path)):
         if dataclasses.is_dataclass(value):
-            subtables.append((f.name, value))
-        elif value is None:
-            if f.default is not None:  # omission would read back as the default, not None
-                raise ValueError(f"{dotted} is None, but an absent key means "
-                                 f"{f.default!r}")
+            subtables.append((name, value))
         else:
-            lines.append(f"{_key(f.name)} = {_value(value, dotted)}")
+            lines.append(f"{_key(name)} = {_value(value, '.'.join((*path, name)))}")
     for name, value in subtables:
         _table(value, (*path, name), lines)
+
+
+def _written(obj: Any, prefix: str) -> list[tuple[str, Any]]:
+    """(name, value) of the fields of dataclass ``obj`` that its table writes: a None is
+    left out (an absent key reads back as None), refused where the default is not None
+    (omission would read back as the default); ``prefix``: the table's dotted key."""
+    out = []
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if value is None:
+            if f.default is not None:
+                dotted = f"{prefix}.{f.name}" if prefix else f.name
+                raise ValueError(f"{dotted} is None, but an absent key means "
+                                 f"{f.default!r}")
+            continue
+        out.append((f.name, value))
+    return out
 
 
 def _key(name: str) -> str:
@@ -104,15 +115,6 @@ def _value(value: Any, key: str) -> str:
     if isinstance(value, dict):
         return "{ " + ", ".join(f"{_key(k)} = {_value(v, f'{key}.{k}')}"
                                 for k, v in value.items()) + " }"
-    if dataclasses.is_dataclass(value):  # an entry of a list of tables, inline (a None
-        # left out, as in a table: an absent key reads back as its default None)
-        entries = {}
-        for f in dataclasses.fields(value):
-            entry = getattr(value, f.name)
-            if entry is None and f.default is not None:
-                raise ValueError(f"{key}.{f.name} is None, but an absent key means "
-                                 f"{f.default!r}")
-            if entry is not None:
-                entries[f.name] = entry
-        return _value(entries, key)
+    if dataclasses.is_dataclass(value):  # an entry of a list of tables, inline
+        return _value(dict(_written(value, key)), key)
     raise ValueError(f"{key} = {value!r}: type {type(value).__name__} has no TOML form here")

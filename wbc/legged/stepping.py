@@ -79,7 +79,7 @@ class Stepper:
     def _hip(self, i: int, t: float) -> tuple[float, float]:
         """Where foot i's standing position is at time t [s] for a trunk on its path
         (x, y) [m, world]: its start offset from the trunk, carried and turned along."""
-        x, y, turn = self.placed.planar(t)[:3]
+        x, y, _, _, _, _, turn, _, _ = self.placed.planar(t)
         ox, oy = self._offsets[i, 0], self._offsets[i, 1]
         if turn != 0.0:
             c, s = math.cos(turn), math.sin(turn)

@@ -111,10 +111,7 @@ class TrunkTracker:
         """The path at time t, as the trunk PD reads it: (x, y [m], vx, vy [m/s], ax, ay
         [m/s^2], world; psi [rad], its rate [rad/s] and acceleration [rad/s^2], the path's
         turn since the start)."""
-        if self.path is None:
-            return self._held
-        x, y, turn, vx, vy, w, ax, ay, dw = self.path.planar(t)
-        return x, y, vx, vy, ax, ay, turn, w, dw
+        return self._held if self.path is None else self.path.planar(t)
 
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The reference at time t for a force planner: (roll, pitch, yaw) [rad], their

@@ -208,18 +208,19 @@ class PlacedPath:
 
     def at(self, t: float) -> PathPoint:
         """The path at time t [s], world frame."""
-        x, y, turn, vx, vy, w, ax, ay, dw = self.planar(t)
+        x, y, vx, vy, ax, ay, turn, w, dw = self.planar(t)
         return PathPoint(x, y, self.yaw0 + turn, vx, vy, w, ax, ay, dw)
 
     def planar(self, t: float) -> tuple[float, ...]:
-        """The path at time t [s] as a tuple: (x, y, turn, vx, vy, yaw rate, ax, ay, yaw
-        acceleration), world frame, ``turn`` the path's heading since the start (the world
-        heading less ``yaw0``) [m, rad, m/s, rad/s, m/s^2, rad/s^2]."""
+        """The path at time t [s] as a tuple: (x, y [m], vx, vy [m/s], ax, ay [m/s^2],
+        world; turn [rad], yaw rate [rad/s], yaw acceleration [rad/s^2]), ``turn`` the
+        path's heading since the start (the world heading less ``yaw0``): the order the
+        trunk PD reads (``path9`` of ``wbc/legged/native/trunk_pd.hpp``)."""
         # (in Python floats: a numpy scalar t would make each operation ~10x dearer)
         x, y, turn, vx, vy, w, ax, ay, dw = self.path.state(float(t))
         c, s = self._c, self._s
-        return (self.x0 + (c * x - s * y), self.y0 + (s * x + c * y), turn,
-                c * vx - s * vy, s * vx + c * vy, w, c * ax - s * ay, s * ax + c * ay, dw)
+        return (self.x0 + (c * x - s * y), self.y0 + (s * x + c * y),
+                c * vx - s * vy, s * vx + c * vy, c * ax - s * ay, s * ax + c * ay, turn, w, dw)
 
 
 def _evaluate(segment: _Segment, t: float) -> tuple[float, ...]:
