@@ -1,4 +1,9 @@
-"""Floating-base plant with unilateral frictional point contacts on the ground z = 0.
+"""Floating-base plant with unilateral frictional point contacts on the ground.
+
+The ground is z = 0 unless a :class:`robots.terrain.Ground` is given (a slope, bumps,
+steps): then each contact point is the sphere's point nearest the ground, its gap the
+distance along the ground's normal there, and its friction cone lies in the ground's
+contact frame (:meth:`~robots.terrain.Ground.frame`; section "Terrain" below).
 
 The default contact plant, built on Pinocchio 4.1's own frictional constraint machinery
 (``PointContactConstraintModel``, ``ConstraintCholeskyDecomposition``, the ADMM or PGS
@@ -29,6 +34,13 @@ predictive and inelastic) and +beta z/h for a penetrating one (Baumgarte-like, b
 0.2), makes a contact that is not needed carry exactly zero force, i.e. the foot lifts.
 Only the feet touch the ground: trunk, knees and arm do not collide with anything.
 
+Terrain. On a :class:`~robots.terrain.Ground` that is not flat, the sphere centre c's
+nearest ground point p* (normal n, distance d along n) gives the contact point c - r n,
+the gap d - r, and the constraint's frame ``joint1_placement`` = the ground's contact
+frame at p* (columns t1, t2, n): Pinocchio then expresses the contact point's velocity,
+the impulse and the Coulomb cone in that frame (normal last, as on flat ground). The
+report gives forces in world axes and the normal and tangential parts in the ground's.
+
 Solvers: ``ADMMConstraintSolver`` on the ``DelassusOperatorCholeskyExpression`` of a
 ``ConstraintCholeskyDecomposition`` (default), warm-started with the previous impulses;
 or ``PGSConstraintSolver`` on a ``DelassusOperatorDense``: in pin 4.1.0 PGS on the
@@ -53,6 +65,7 @@ import pinocchio as pin
 from robots.library import FEET
 from robots.plant import PlantState
 from robots.robot import frame_index
+from robots.terrain import Ground, frame_of_normal
 
 PushForce = Callable[[float], np.ndarray]
 """World-frame force [N] (3,) on the trunk (root joint origin) at time t [s]."""
@@ -126,9 +139,10 @@ class ContactReport:
         names: contact frame names (n,).
         position: contact point positions (n, 3) [m], world frame, at the start of the
             last internal step.
-        force: contact forces (n, 3) [N] on the robot, world frame (z normal).
-        normal_force: (n,) [N], >= 0 (unilateral).
-        tangential_force: (n, 2) [N], world x and y.
+        force: contact forces (n, 3) [N] on the robot, world frame.
+        normal_force: (n,) [N] along the ground's normal, >= 0 (unilateral).
+        tangential_force: (n, 2) [N] along the ground's tangent axes t1, t2 (world x and
+            y on flat ground).
         in_contact: (n,) normal force above ``CONTACT_FORCE_THRESHOLD``.
         slip: (n,) cumulative tangential motion [m] of the contact material point while
             in contact (integral of |v_t| dt).
@@ -168,6 +182,8 @@ class ContactPlantProtocol(Protocol):
 class _ContactLog:
     n: int
     force: np.ndarray = field(init=False)
+    normal: np.ndarray = field(init=False)
+    tangential: np.ndarray = field(init=False)
     position: np.ndarray = field(init=False)
     in_contact: np.ndarray = field(init=False)
     established: np.ndarray = field(init=False)
@@ -176,6 +192,8 @@ class _ContactLog:
 
     def __post_init__(self) -> None:
         self.force = np.zeros((self.n, 3))
+        self.normal = np.zeros(self.n)
+        self.tangential = np.zeros((self.n, 2))
         self.position = np.zeros((self.n, 3))
         self.in_contact = np.zeros(self.n, bool)
         self.established = np.zeros(self.n, bool)
@@ -183,15 +201,21 @@ class _ContactLog:
         self.lift_off_count = np.zeros(self.n, int)
 
     def update(self, force: np.ndarray, position: np.ndarray, v_tangent: np.ndarray,
-               h: float) -> None:
-        """Record one internal step: forces (n, 3) [N], points (n, 3) [m], v_t (n, 2)."""
-        contact = force[:, 2] > CONTACT_FORCE_THRESHOLD
+               h: float, frames: np.ndarray | None = None) -> None:
+        """Record one internal step: world forces (n, 3) [N], points (n, 3) [m], the
+        tangential velocities v_t (n, 2) [m/s] and the ground's contact frames (n, 3, 3)
+        (None: flat ground, the world's axes)."""
+        local = force if frames is None else np.einsum("nji,nj->ni", frames, force)
+        contact = local[:, 2] > CONTACT_FORCE_THRESHOLD
         self.lift_off_count += self.in_contact & ~contact
         self.established |= contact
         self.slip += np.where(contact, h * np.linalg.norm(v_tangent, axis=1), 0.0)
         self.in_contact = contact
+        self.normal = np.maximum(local[:, 2], 0.0)
+        self.tangential = np.array(local[:, :2], float)
         self.force = np.array(force, float)
-        self.force[:, 2] = np.maximum(self.force[:, 2], 0.0)
+        if frames is None:
+            self.force[:, 2] = self.normal
         self.position = np.array(position, float)
 
 
@@ -201,7 +225,7 @@ class ContactPlantBase:
     def __init__(self, model: pin.Model, contact_frames: Sequence[str], q0: np.ndarray,
                  v0: np.ndarray | None, mu: float, effort_limit: np.ndarray | None,
                  actuated: np.ndarray | None, push: PushForce | None, timestep: float,
-                 foot_radius: float) -> None:
+                 foot_radius: float, ground: Ground | None = None) -> None:
         if not mu >= 0.0:
             raise ValueError(f"mu must be >= 0, got {mu!r}")
         if not timestep > 0.0:
@@ -219,6 +243,8 @@ class ContactPlantBase:
         self.push = push
         self.timestep = float(timestep)
         self.foot_radius = float(foot_radius)
+        self.ground = ground
+        """The ground's shape (None: the plane z = 0)."""
         v0 = np.zeros(model.nv) if v0 is None else np.asarray(v0, float).copy()
         self.state = PlantState(np.asarray(q0, float).copy(), v0, 0.0)
         self.last_applied_effort = np.zeros(self.actuated.size)
@@ -243,8 +269,8 @@ class ContactPlantBase:
         log = self._log
         return ContactReport(
             t=self.state.t, names=self.contact_frames, position=log.position.copy(),
-            force=log.force.copy(), normal_force=log.force[:, 2].copy(),
-            tangential_force=log.force[:, :2].copy(), in_contact=log.in_contact.copy(),
+            force=log.force.copy(), normal_force=log.normal.copy(),
+            tangential_force=log.tangential.copy(), in_contact=log.in_contact.copy(),
             slip=log.slip.copy(), lift_off=log.established & ~log.in_contact,
             lift_off_count=log.lift_off_count.copy())
 
@@ -267,6 +293,7 @@ class ContactPlant(ContactPlantBase):
         solver: ``"admm"`` (default) or ``"pgs"``.
         tolerance: solver feasibility/complementarity tolerance [m/s, N s].
         baumgarte: fraction of a penetration corrected per step.
+        ground: the ground's shape (None, or a flat one: the plane z = 0).
     """
 
     def __init__(self, model: pin.Model, contact_frames: Sequence[str], q0: np.ndarray,
@@ -274,9 +301,11 @@ class ContactPlant(ContactPlantBase):
                  effort_limit: np.ndarray | None = None, actuated: np.ndarray | None = None,
                  push: PushForce | None = None, timestep: float = 5e-4,
                  foot_radius: float = FOOT_RADIUS, solver: str = "admm",
-                 tolerance: float = 1e-9, baumgarte: float = 0.2) -> None:
+                 tolerance: float = 1e-9, baumgarte: float = 0.2,
+                 ground: Ground | None = None) -> None:
         super().__init__(model, contact_frames, q0, v0, mu, effort_limit, actuated, push,
-                         timestep, foot_radius)
+                         timestep, foot_radius, None if ground is None or ground.flat
+                         else ground)
         if solver not in ("admm", "pgs"):
             raise ValueError(f"solver must be 'admm' or 'pgs', got {solver!r}")
         self.data = model.createData()
@@ -338,14 +367,18 @@ class ContactPlant(ContactPlantBase):
             self._fext[1] = pin.Force(rot.T @ np.asarray(self.push(t), float), np.zeros(3))
             fext = self._fext
         pin.crba(model, data, q, pin.Convention.WORLD)  # M(q) and data.oMi
-        points = np.empty((len(self._joints), 3))
-        for i, (j, off, pcm) in enumerate(zip(self._joints, self._offsets, self._points,
-                                              strict=True)):
-            oMj = data.oMi[j]
-            rot, pos = oMj.rotation, oMj.translation
-            local = off - self.foot_radius * rot[2]  # rot^T (-r e_z) = -r (row 2 of rot)
-            pcm.joint2_placement.translation = local
-            points[i] = pos + rot @ local
+        if self.ground is None:
+            points = np.empty((len(self._joints), 3))
+            for i, (j, off, pcm) in enumerate(zip(self._joints, self._offsets, self._points,
+                                                  strict=True)):
+                oMj = data.oMi[j]
+                rot, pos = oMj.rotation, oMj.translation
+                local = off - self.foot_radius * rot[2]  # rot^T (-r e_z) = -r (row 2 of rot)
+                pcm.joint2_placement.translation = local
+                points[i] = pos + rot @ local
+            gap, frames = points[:, 2], None
+        else:
+            points, gap, frames = self._place_on_ground(data)
         for cm, cd in zip(self._cmodels, self._cdatas, strict=True):
             cm.calc(model, data, cd)
         self._chol.compute(model, data, self._cmodels, self._cdatas, 1e-12)
@@ -353,7 +386,6 @@ class ContactPlant(ContactPlantBase):
         args = (model, data, q, v, self._tau) + ((fext,) if fext is not None else ())
         v_free = v + h * pin.aba(*args)
         g = jac @ v_free
-        gap = points[:, 2]
         g[2::3] += np.where(gap > 0.0, gap, self.baumgarte * gap) / h
         if self.solver_name == "admm":
             delassus = self._chol.getDelassusOperatorCholeskyExpression()
@@ -375,5 +407,24 @@ class ContactPlant(ContactPlantBase):
         q_next = pin.integrate(model, q, h * v_next)
         sigma = jac @ v_next
         force = impulse.reshape(-1, 3) / h
-        self._log.update(force, points, sigma.reshape(-1, 3)[:, :2], h)
+        if frames is not None:
+            force = np.einsum("nij,nj->ni", frames, force)  # the ground's axes -> world
+        self._log.update(force, points, sigma.reshape(-1, 3)[:, :2], h, frames)
         return q_next, v_next
+
+    def _place_on_ground(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each contact on a shaped ground (module docstring, "Terrain"): (contact points
+        (n, 3) [m], gaps (n,) [m], the ground's contact frames (n, 3, 3)); sets the
+        constraints' placements."""
+        oMjs = [data.oMi[j] for j in self._joints]
+        centres = np.array([m.translation + m.rotation @ off
+                            for m, off in zip(oMjs, self._offsets, strict=True)])
+        nearest, normals, distance = self.ground.closest_point(centres)
+        frames = frame_of_normal(normals)
+        points = centres - self.foot_radius * normals
+        for i, (oMj, off, pcm) in enumerate(zip(oMjs, self._offsets, self._points,
+                                                strict=True)):
+            pcm.joint1_placement = pin.SE3(frames[i], nearest[i])
+            pcm.joint2_placement.translation = off - self.foot_radius * (oMj.rotation.T
+                                                                         @ normals[i])
+        return points, distance - self.foot_radius, frames

@@ -7,6 +7,9 @@ dummy ``base`` link's off-diagonal inertia set to zero, collision meshes removed
 only the feet touch anything). Then, with ``mujoco.MjSpec``: a free joint on ``base``,
 the locked joints (the gripper) removed and their child bodies fixed at the locked angle,
 every geom made non-colliding except the foot spheres, a ground plane, elliptic cones.
+A shaped ground (:class:`robots.terrain.Ground`, not flat) becomes a height field
+sampled on the terrain's ``extent`` at its ``resolution`` instead of the plane: MuJoCo
+collides the spheres with its triangles, the Pinocchio plant with the smooth function.
 
 Contact point: as in :mod:`robots.contact_plant`, the lowest point of a sphere of radius
 ``foot_radius`` centred on the foot frame origin. A radius of 0 is modelled by a 0.1 mm
@@ -42,6 +45,7 @@ import pinocchio as pin
 
 from robots.contact_plant import FOOT_RADIUS, ContactPlantBase, PushForce
 from robots.plant import PlantState
+from robots.terrain import Ground, frame_of_normal, height_grid
 
 _MIN_RADIUS = 1e-4
 
@@ -69,8 +73,12 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
                        noslip_iterations: int = 10,
                        solref: tuple[float, float] = (0.005, 1.0),
                        point_masses: Mapping[str, tuple[Sequence[float], float]] | None = None,
+                       ground: Ground | None = None,
+                       ground_map: tuple[Sequence[float], float] | None = None,
                        ) -> mujoco.MjModel:
-    """Compile the URDF into a MuJoCo model standing on a plane (see module docstring).
+    """Compile the URDF into a MuJoCo model standing on a plane (see module docstring),
+    or on ``ground`` sampled over ``ground_map`` = (extent [x_min, x_max, y_min, y_max]
+    [m], grid spacing [m]) when ``ground`` is given and not flat.
 
     ``point_masses`` adds, per link name, a point mass [kg] at a position in that link's
     frame [m] (the object a robot carries at its tool; 1e-8 kg m^2 of rotational inertia,
@@ -116,14 +124,33 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
         body.add_geom(name=f"{name}_contact", type=mujoco.mjtGeom.mjGEOM_SPHERE,
                       size=[radius, 0, 0], contype=1, conaffinity=0, condim=3,
                       friction=[mu, 0, 0], group=3, solref=list(solref))
-    spec.worldbody.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE,
-                            size=[0, 0, 1], pos=[0, 0, foot_radius - radius], contype=0,
-                            conaffinity=1, condim=3, friction=[mu, 0, 0],
-                            solref=list(solref))
+    surface = dict(name="ground", contype=0, conaffinity=1, condim=3, friction=[mu, 0, 0],
+                   solref=list(solref))
+    if ground is None or ground.flat:
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
+                                pos=[0, 0, foot_radius - radius], **surface)
+    else:
+        _add_height_field(spec, ground, *(ground_map or ([-2.0, 8.0, -3.0, 3.0], 0.02)),
+                          foot_radius - radius, surface)
     spec.option.timestep = timestep
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.noslip_iterations = noslip_iterations
     return spec.compile()
+
+
+def _add_height_field(spec: mujoco.MjSpec, ground: Ground, extent: Sequence[float],
+                      resolution: float, lowered: float, surface: dict) -> None:
+    """The ground as an ``mjGEOM_HFIELD`` over ``extent``, its surface ``lowered`` [m]
+    (<= 0: the small sphere of a point foot) below the ground's (rows along y)."""
+    x, y, h = height_grid(ground, list(extent), resolution)
+    low, high = float(h.min()), float(h.max())
+    rise = max(high - low, 1e-6)
+    spec.add_hfield(name="ground", size=[0.5 * (x[-1] - x[0]), 0.5 * (y[-1] - y[0]), rise,
+                                         0.1],
+                    nrow=len(y), ncol=len(x), userdata=((h - low) / rise).ravel().tolist())
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="ground",
+                            pos=[0.5 * (x[0] + x[-1]), 0.5 * (y[0] + y[-1]), low + lowered],
+                            **surface)
 
 
 class MujocoContactPlant(ContactPlantBase):
@@ -134,6 +161,8 @@ class MujocoContactPlant(ContactPlantBase):
         locked_joints: joints of the URDF absent from ``model``, name -> angle [rad].
         noslip_iterations: MuJoCo's post-solve no-slip iterations (0 = pure soft model).
         point_masses: link name -> (position in the link frame [m], mass [kg]) to add.
+        ground, ground_map: the ground's shape (None: the plane z = 0) and, for a shaped
+            one, the height field's (extent [m], spacing [m]) (:func:`build_mujoco_model`).
     Default timestep 0.5 ms.
     """
 
@@ -145,13 +174,16 @@ class MujocoContactPlant(ContactPlantBase):
                  locked_joints: Mapping[str, float] | None = None,
                  noslip_iterations: int = 10,
                  point_masses: Mapping[str, tuple[Sequence[float], float]] | None = None,
-                 ) -> None:
+                 ground: Ground | None = None,
+                 ground_map: tuple[Sequence[float], float] | None = None) -> None:
         super().__init__(model, contact_frames, q0, v0, mu, effort_limit, actuated, push,
-                         timestep, foot_radius)
+                         timestep, foot_radius, None if ground is None or ground.flat
+                         else ground)
         self.mj_model = build_mujoco_model(Path(urdf), self.contact_frames, self.mu,
                                            self.foot_radius, self.timestep,
                                            locked_joints or {}, noslip_iterations,
-                                           point_masses=point_masses)
+                                           point_masses=point_masses, ground=self.ground,
+                                           ground_map=ground_map)
         self.mj_data = mujoco.MjData(self.mj_model)
         mj = self.mj_model
         if mj.nv != model.nv:
@@ -164,8 +196,8 @@ class MujocoContactPlant(ContactPlantBase):
             pin_v.append(model.joints[jid].idx_v)
             mj_q.append(mj.jnt_qposadr[jnt.id])
             mj_v.append(mj.jnt_dofadr[jnt.id])
-        self._pin_q, self._pin_v = np.array(pin_q), np.array(pin_v)
-        self._mj_q, self._mj_v = np.array(mj_q), np.array(mj_v)
+        self._pin_q, self._pin_v = np.array(pin_q, int), np.array(pin_v, int)
+        self._mj_q, self._mj_v = np.array(mj_q, int), np.array(mj_v, int)
         self._root = mj.body("base").id
         self._feet = [mj.body(f).id for f in self.contact_frames]
         self._foot_geoms = {mj.geom(f"{f}_contact").id: i
@@ -246,9 +278,15 @@ class MujocoContactPlant(ContactPlantBase):
             mujoco.mj_contactForce(mj, d, k, wrench)
             f_world = con.frame.reshape(3, 3).T @ wrench[:3]  # force on geom2 from geom1
             force[foot] += f_world if geoms[1] != self._ground else -f_world
-        points = self.foot_positions() - [0.0, 0.0, self.foot_radius]
+        centres = self.foot_positions()
+        if self.ground is None:
+            frames, points = None, centres - [0.0, 0.0, self.foot_radius]
+        else:
+            frames = frame_of_normal(self.ground.closest_point(centres)[1])
+            points = centres - self.foot_radius * frames[:, :, 2]
         v_t = np.zeros((n, 2))
         for i, body in enumerate(self._feet):
             mujoco.mj_jac(mj, d, self._jacp, None, points[i], body)
-            v_t[i] = (self._jacp @ d.qvel)[:2]
-        self._log.update(force, points, v_t, self.timestep)
+            v = self._jacp @ d.qvel
+            v_t[i] = v[:2] if frames is None else frames[i].T[:2] @ v
+        self._log.update(force, points, v_t, self.timestep, frames)

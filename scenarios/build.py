@@ -22,6 +22,7 @@ import pinocchio as pin
 from l1.design import L1Design, cartesian_design
 from l1.errors import L1DesignError
 from l1.filters import integrator_filter, second_order_filter
+from robots.terrain import Ground, make_ground
 from scenarios.config import Scenario
 from scenarios.files import read_scenario
 from scenarios.models import (
@@ -130,7 +131,8 @@ def command(s: Scenario, start: np.ndarray, q0: np.ndarray | None = None
     if q0 is None:
         raise ValueError("a command that follows the trunk's path needs the start q0")
     yaw0 = float(pin.rpy.matrixToRpy(trunk_pose(q0).rotation)[2])  # as the legged layer's
-    return PathCommand(ramp, PlacedPath(s.gait.path, float(q0[0]), float(q0[1]), yaw0))
+    return PathCommand(ramp, PlacedPath(s.gait.path, float(q0[0]), float(q0[1]), yaw0),
+                       ground(s))
 
 
 def push(s: Scenario) -> Callable[[float], np.ndarray] | None:
@@ -151,6 +153,11 @@ def push(s: Scenario) -> Callable[[float], np.ndarray] | None:
         return f * direction
 
     return force
+
+
+def ground(s: Scenario) -> Ground:
+    """The ground of ``[terrain]`` (:func:`robots.terrain.make_ground`)."""
+    return make_ground(s.terrain)
 
 
 # --- controllers and allocators --------------------------------------------------------
@@ -217,7 +224,8 @@ def allocator(s: Scenario, name: str | None = None, controller: str = "pd") -> A
     if name == "qp_wbc":
         options = {"gains": s.controller.wbc, "trunk": s.trunk, "gait": s.gait,
                    "control_period": s.controller.control_period,
-                   "trunk_loop": s.controller.trunk if controller in DRIVE_OF else None}
+                   "trunk_loop": s.controller.trunk if controller in DRIVE_OF else None,
+                   "ground": ground(s)}
     return make_allocator(name, limit, s.controller.qp_solver, **options)
 
 

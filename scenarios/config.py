@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from robots.planar_arm import PlanarArmParams
+from robots.terrain import TerrainSpec
 from scenarios.schema import to_dict
 from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.trunk import TrunkSway
@@ -239,6 +240,10 @@ TrunkConfig = TrunkSway
 """``[trunk]``: the trunk reference of a floating-base robot (:class:`TrunkSway`), a sway
 about the start pose as in a trot; zero amplitudes hold the start pose."""
 
+TerrainConfig = TerrainSpec
+"""``[terrain]``: the ground a legged robot walks on (:class:`~robots.terrain.TerrainSpec`);
+the default is flat. Both contact plants and the controller use the same ground."""
+
 GaitConfig = GaitPlan
 """``[gait]``: how a legged robot's feet step (:class:`~wbc.legged.stepping.GaitPlan`); the
 default stands."""
@@ -262,6 +267,7 @@ class Scenario:
     robot: RobotConfig = field(default_factory=RobotConfig)
     trunk: TrunkConfig = field(default_factory=TrunkConfig)
     gait: GaitConfig = field(default_factory=GaitConfig)
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
 
     def to_dict(self) -> dict:
         """Plain-dict form (what ``metrics.json`` and the npz files store)."""

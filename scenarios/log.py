@@ -25,6 +25,9 @@ and ``qp_fallback`` (N,) (True where the QP failed and the safe command was appl
 Robots with ground contacts (nc contact frames, named in ``meta["contacts"]``) add:
 
     contact_force (N, nc, 3)  contact force on each foot, world frame [N]
+    contact_normal_force (N, nc)  its part along the ground's normal [N] (logs written
+                              before terrain had none: the world z part is that on flat
+                              ground)
     in_contact    (N, nc)     whether each foot touches the ground
     slip          (N, nc)     cumulative tangential slip of each foot [m]
     trunk         (N, 6)      trunk pose [x, y, z (m), roll, pitch, yaw (rad)]

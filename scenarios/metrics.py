@@ -228,8 +228,13 @@ def _steady_saturation(log: RunLog, steady: np.ndarray, limit: np.ndarray
 def _contact_metrics(log: RunLog) -> dict:
     force, stance = log.contact_force, log.in_contact
     mu = float(log.scenario["plant"]["friction"])
-    normal = force[:, :, 2]
-    tangential = np.linalg.norm(force[:, :, :2], axis=2)
+    if "contact_normal_force" in log.arrays:  # along the ground's normal
+        normal = log.arrays["contact_normal_force"][:len(log.t)]
+        tangential = np.sqrt(np.maximum(np.einsum("tni,tni->tn", force, force)
+                                        - normal**2, 0.0))
+    else:  # (a log from before terrain: flat ground)
+        normal = force[:, :, 2]
+        tangential = np.linalg.norm(force[:, :, :2], axis=2)
     violated = stance & (tangential > 1.01 * mu * normal + 1e-6)
     trunk, t = log.trunk, log.t
     sway = log.scenario.get("trunk", {})

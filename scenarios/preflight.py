@@ -18,6 +18,7 @@ from l1.errors import L1DesignError
 from robots.errors import ConfigError
 from robots.planar_arm import configuration, planar_arm
 from robots.robot import Robot
+from robots.terrain import make_ground
 from robots.urdf import pose_key
 from scenarios.config import Scenario
 from scenarios.models import (
@@ -103,6 +104,7 @@ def check_robot(s: Scenario) -> Robot:
         raise ScenarioError("robot.contact_frames", list(robot.contact_frames),
                             f"a {s.gait.kind} steps 4 feet (FL, FR, RL, RR order), not "
                             f"{len(robot.contact_frames)}")
+    _check_terrain(s, robot, q0)
     check_allocators(s, robot, s.controllers)  # the file's own list (a run's: check_runnable)
     walking = s.gait.walking and robot.floating_base
     if s.command.follow_path and not (walking and robot.task_dim == 3):
@@ -122,6 +124,25 @@ def check_robot(s: Scenario) -> Robot:
         check_reach(robot, q0, delta - _planar(robot, *walked), reported=delta,
                     pose=pose_key(robot_spec(s)))
     return robot
+
+
+def _check_terrain(s: Scenario, robot: Robot, q0: np.ndarray) -> None:
+    """A shaped ground needs a legged robot, and its feet start on flat ground (z = 0,
+    where the start pose is settled)."""
+    if s.terrain.kind == "flat":
+        return
+    if not robot.contact_frames:
+        raise ScenarioError("terrain.kind", s.terrain.kind, f"shapes the ground under a "
+                            f"legged robot's feet: {robot.name!r} has no contact frames")
+    kin = robot.kinematics(q0, np.zeros(robot.model.nv))
+    feet = np.array([kin.position(f) for f in robot.contact_frames])
+    rise = np.abs(make_ground(s.terrain).height(feet[:, 0], feet[:, 1]))
+    if rise.max() > 1e-6:
+        foot = robot.contact_frames[int(rise.argmax())]
+        raise ScenarioError("terrain.start", s.terrain.start, f"puts {foot} (at x = "
+                            f"{feet[rise.argmax(), 0]:.3f} m) on shaped ground at the start: "
+                            "the robot starts on the flat ground z = 0, so begin the terrain "
+                            "ahead of its feet")
 
 
 def _check_tool_on_trunk(s: Scenario, robot: Robot) -> None:

@@ -45,6 +45,7 @@ if TYPE_CHECKING:
     from pinocchio import Model
 
     from robots.contact_plant import ContactPlantProtocol
+    from robots.terrain import Ground
 
 DIVERGENCE_ERROR_M = 1.0
 """A tool error above this [m] stops the run as diverged."""
@@ -65,11 +66,13 @@ def make_plant(s: Scenario, robot: Robot, q0: np.ndarray) -> Plant | ContactPlan
                      push=build.push(s), effort_limit=robot.effort_limit)
     common = dict(model=robot.model, contact_frames=list(robot.contact_frames), q0=q0,
                   mu=s.plant.friction, effort_limit=robot.effort_limit,
-                  actuated=robot.actuated, push=build.push(s), foot_radius=0.0)
+                  actuated=robot.actuated, push=build.push(s), foot_radius=0.0,
+                  ground=build.ground(s))
     if s.plant.contact_model == "mujoco":
         from robots.mujoco_plant import MujocoContactPlant
 
-        return MujocoContactPlant(**common, **models.mujoco_options(s))
+        return MujocoContactPlant(**common, **models.mujoco_options(s),
+                                  ground_map=(s.terrain.extent, s.terrain.resolution))
     from robots.contact_plant import ContactPlant
 
     return ContactPlant(**common)
@@ -123,6 +126,7 @@ def _simulate(s: Scenario, controller_name: str, progress: Progress | None = Non
     kin = ctrl_robot.kinematics(plant.state.q, plant.state.v)
     controller.reset(kin.task.state)
     trunk0 = _trunk(kin) if ctrl_robot.floating_base else None
+    ground = build.ground(s) if nc else None
     n_sigma = getattr(getattr(controller, "design", None), "n", 0)
     log = _allocate_log(steps, plant_robot.model, k, na, n_sigma, nc)
     # what does not depend on the state is computed for the whole run up front
@@ -200,7 +204,7 @@ def _simulate(s: Scenario, controller_name: str, progress: Progress | None = Non
             tau, applied = result.tau, result.applied_force
 
         u_log[i], ua_log[i], tau_log[i], sigma_log[i] = cmd.force, applied, tau, cmd.sigma
-        fell = _contacts(plant, ctrl_robot, kin, log, i, trunk0) if nc else ""
+        fell = _contacts(plant, ctrl_robot, kin, log, i, trunk0, ground) if nc else ""
         error = task.position - ref.position
         if fell or not _plausible(error, v, tau):
             status = "fell" if fell else "diverged"
@@ -260,7 +264,8 @@ def _allocate_log(steps: int, model: Model, k: int, na: int, n_sigma: int,
     if nc:
         log |= {"contact_force": np.zeros((steps, nc, 3)),
                 "in_contact": np.zeros((steps, nc), dtype=bool),
-                "slip": np.zeros((steps, nc)), "trunk": np.zeros((steps, 6))}
+                "slip": np.zeros((steps, nc)), "trunk": np.zeros((steps, 6)),
+                "contact_normal_force": np.zeros((steps, nc))}
     return log
 
 
@@ -286,15 +291,17 @@ def _plausible(error: np.ndarray, v: np.ndarray, tau: np.ndarray) -> bool:
 
 
 def _contacts(plant: ContactPlantProtocol, robot: Robot, kin: Kinematics,
-              log: dict[str, np.ndarray], i: int, trunk0: np.ndarray | None) -> str:
+              log: dict[str, np.ndarray], i: int, trunk0: np.ndarray | None,
+              ground: Ground) -> str:
     """Log the feet's contact report and the trunk pose at step i; why the robot fell
     (a fall or a slip beyond SLIP_LIMIT_M), or ""."""
     report = plant.contact_report()
     log["contact_force"][i] = report.force
+    log["contact_normal_force"][i] = report.normal_force
     log["in_contact"][i] = report.in_contact
     log["slip"][i] = report.slip
     trunk = log["trunk"][i] = _trunk(kin)
-    fell = _fall(trunk, trunk0)
+    fell = _fall(trunk, trunk0, ground)
     if not fell and report.slip.max() > SLIP_LIMIT_M:
         foot = robot.contact_frames[int(report.slip.argmax())]
         fell = f"{foot} slipped {1e3 * report.slip.max():.0f} mm: footing lost"
@@ -310,11 +317,20 @@ def _trunk(kin: Kinematics) -> np.ndarray:
     return np.concatenate([q[:3], rpy])
 
 
-def _fall(trunk: np.ndarray, start: np.ndarray | None) -> str:
+def _fall(trunk: np.ndarray, start: np.ndarray | None, ground: Ground) -> str:
+    """Why the trunk has fallen: its height above the ground below it under
+    FALL_HEIGHT_RATIO times the start's, or a tilt over FALL_TILT_DEG; or ""."""
     if start is None:
         return ""
-    if trunk[2] < FALL_HEIGHT_RATIO * start[2]:
-        return f"trunk height {trunk[2]:.3f} m < {FALL_HEIGHT_RATIO} x start {start[2]:.3f} m"
+    if ground.flat:
+        height, start_height, above = trunk[2], start[2], ""
+    else:
+        height = trunk[2] - float(ground.height(trunk[0], trunk[1]))
+        start_height = start[2] - float(ground.height(start[0], start[1]))
+        above = " above the ground"
+    if height < FALL_HEIGHT_RATIO * start_height:
+        return (f"trunk height{above} {height:.3f} m < {FALL_HEIGHT_RATIO} x start "
+                f"{start_height:.3f} m")
     tilt = np.degrees(np.max(np.abs(trunk[3:5])))
     if tilt > FALL_TILT_DEG:
         return f"trunk tilted {tilt:.0f} deg"

@@ -8,7 +8,9 @@ with its heading (:class:`~wbc.legged.velocity.PlacedPath`)::
     rdot(t) = (vx_path, vy_path, 0) + psi_rate z x Rz(psi) (r_ramp - p0) + Rz(psi) rdot_ramp
 
 with psi the path's turn since the start: a tool held ahead of a walking, turning trunk
-stays ahead of it. World frame, metres, seconds; 3-D tasks (x, y, z) only.
+stays ahead of it. On shaped ground (``[terrain]``) the command is also lifted by the
+ground's height h under the path's point, as the trunk's reference is (its z rate
+grad h . (vx, vy)). World frame, metres, seconds; 3-D tasks (x, y, z) only.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
+from robots.terrain import Ground
 from wbc.legged.velocity import PlacedPath
 from wbc.task_space import Reference
 
@@ -34,10 +37,12 @@ class PathCommand:
     Args:
         ramp: the world-frame command as if the trunk stood still.
         path: the trunk's path, placed where the trunk starts.
+        ground: the ground's shape (None or flat: no lift).
     """
 
-    def __init__(self, ramp: _Ramp, path: PlacedPath) -> None:
+    def __init__(self, ramp: _Ramp, path: PlacedPath, ground: Ground | None = None) -> None:
         self.ramp, self.path = ramp, path
+        self.ground = None if ground is None or ground.flat else ground
         self._origin = np.array([path.x0, path.y0, 0.0])
 
     def __call__(self, t: float) -> Reference:
@@ -63,4 +68,9 @@ class PathCommand:
         arm = rz @ (np.asarray(position, float) - self._origin)
         carried = np.array([point.x, point.y, 0.0]) + arm
         spin = point.yaw_rate * np.array([-arm[1], arm[0], 0.0])  # psi_rate z x arm
-        return carried, np.array([point.vx, point.vy, 0.0]) + spin + rz @ velocity
+        rate = np.array([point.vx, point.vy, 0.0]) + spin + rz @ velocity
+        if self.ground is not None:
+            h, hx, hy = self.ground.height_gradient(np.array(point.x), np.array(point.y))
+            carried[2] += float(h)
+            rate[2] += float(hx) * point.vx + float(hy) * point.vy
+        return carried, rate

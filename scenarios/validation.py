@@ -238,6 +238,7 @@ def validate(s: Scenario) -> None:
         if getattr(tr, name) > 20.0:
             raise ScenarioError(f"trunk.{name}", getattr(tr, name), "must be at most 20 deg")
     s.gait.check()
+    s.terrain.check()
     trunk_loop = ctl.trunk
     _positive("controller.trunk.k", trunk_loop.k)
     _positive("controller.trunk.adaptation_period", trunk_loop.adaptation_period)

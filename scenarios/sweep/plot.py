@@ -276,6 +276,17 @@ AXIS_LABELS: dict[str, tuple[str, str]] = {
     "gait.mpc.tracking_weight": ("weight of the force plan in the QP", "1/N^2"),
     "gait.mpc.force_weight": ("force MPC force regularization", "1/N^2"),
     "gait.mpc.latency": ("force MPC latency (control ticks)", "-"),
+    "terrain.start": ("terrain start", "m"),
+    "terrain.blend": ("terrain blend length", "m"),
+    "terrain.pitch_deg": ("slope pitch", "deg"),
+    "terrain.roll_deg": ("slope roll", "deg"),
+    "terrain.amplitude": ("terrain height (bumps) or step rise", "m"),
+    "terrain.wavelength": ("bump wavelength or step run", "m"),
+    "terrain.edge": ("step edge width", "m"),
+    "terrain.count": ("number of steps", "-"),
+    "terrain.seed": ("terrain seed", "-"),
+    "terrain.extent": ("mapped terrain area", "m"),
+    "terrain.resolution": ("height-field spacing", "m"),
 }
 """Dotted scenario key -> (human name, unit) of a sweep axis; ``"-"`` is dimensionless.
 

@@ -195,5 +195,7 @@ class ForcePlanner:
         # feet relative to the CoM as it will be when each step starts, from where it is now
         com_path = positions[:-1] + offset
         com_path += com - com_path[0]
+        ground = self.stepper.ground  # each foot's forces in the ground's axes under it
+        frames = None if ground is None else ground.frame(feet[..., 0], feet[..., 1])
         return (x0, reference, feet - com_path[:, None, :], stance, float(data.Ig.mass),
-                data.Ig.inertia.copy(), wrench, float(angles[0, 2]))
+                data.Ig.inertia.copy(), wrench, float(angles[0, 2]), frames)

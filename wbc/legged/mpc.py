@@ -28,7 +28,10 @@ from the previous plan, :data:`MPC_SOLVER_SETTINGS`)::
            f = 0                                                      (swing at step k)
 
 where U_nom shares the body's weight equally among each step's stance feet (so that
-standing at the reference, the plan is exactly the static split). The contact schedule
+standing at the reference, the plan is exactly the static split). On shaped ground each
+foot's force is a variable in the ground's contact frame under it, f = R f_local (columns
+t1, t2, n): the pyramid and the bounds above then hold along the ground's normal, and
+the plan's forces are turned back to world axes. The contact schedule
 and the foot positions over the horizon are inputs: the gait layer
 knows them (:mod:`wbc.legged.force_plan` builds them).
 """
@@ -242,7 +245,8 @@ class ConvexMPC:
 
     def plan(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray,
              stance: np.ndarray, mass: float, inertia: np.ndarray,
-             wrench: np.ndarray | None = None, heading: float = 0.0) -> MPCPlan:
+             wrench: np.ndarray | None = None, heading: float = 0.0,
+             frames: np.ndarray | None = None) -> MPCPlan:
         """Solve for the forces over the horizon.
 
         Args:
@@ -253,10 +257,16 @@ class ConvexMPC:
             mass, inertia, wrench: see :meth:`prediction`.
             heading: the reference's yaw [rad]: the position and velocity weights apply
                 along its heading (x forward, y to the left), not the world's axes.
+            frames: the ground's contact frame under each foot at each step (N, nf, 3, 3),
+                or None (flat ground: world axes).
         """
         start = time.perf_counter()
         gamma, free = self.prediction(x0, feet, mass, inertia, wrench)
         world = gamma, free
+        if frames is not None:  # the forces' columns in each foot's ground axes
+            n_steps = self.settings.horizon
+            gamma = np.einsum("rkia,kiac->rkic", gamma.reshape(-1, n_steps, self.feet, 3),
+                              frames).reshape(gamma.shape)
         reference = np.asarray(reference, float)
         if heading != 0.0:
             gamma, free, reference = _in_heading_frame(gamma, free, reference, heading)
@@ -268,7 +278,11 @@ class ConvexMPC:
         weighted = self._q[:, None] * active
         hessian = 2.0 * active.T @ weighted
         hessian[np.diag_indices_from(hessian)] += 2.0 * self.settings.force_weight
-        nominal = self._nominal(stance, mass, wrench)[cols]
+        nominal = self._nominal(stance, mass, wrench)
+        if frames is not None:
+            nominal = np.einsum("kiac,kia->kic", frames,
+                                nominal.reshape(-1, self.feet, 3)).reshape(-1)
+        nominal = nominal[cols]
         gradient = (2.0 * weighted.T @ (free - reference.reshape(-1))
                     - 2.0 * self.settings.force_weight * nominal)
         scale = 1.0 / float(np.max(np.diag(hessian)))  # the same minimizer, better scaled
@@ -283,7 +297,11 @@ class ConvexMPC:
         else:
             u.fill(np.nan)
         n_steps = self.settings.horizon
-        return MPCPlan(forces=u.reshape(n_steps, self.feet, 3), stance=down.reshape(n_steps, -1),
+        forces = u.reshape(n_steps, self.feet, 3)
+        if frames is not None:  # back to world axes
+            forces = np.einsum("kiac,kic->kia", frames, forces)
+            u = forces.reshape(-1)
+        return MPCPlan(forces=forces, stance=down.reshape(n_steps, -1),
                        states=(world[0] @ u + world[1]).reshape(n_steps, 12),
                        success=result.success, status=result.status,
                        iterations=result.iterations,

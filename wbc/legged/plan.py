@@ -21,9 +21,11 @@ import numpy as np
 import pinocchio as pin
 
 from robots.extension import extension
+from robots.terrain import Ground
 from wbc.legged.force_plan import ForcePlanner
 from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.stepping import Stepper
+from wbc.legged.terrain_follow import SwayOnTerrain, TerrainFollow
 from wbc.legged.trunk import TrunkSway, TrunkTracker, trunk_acceleration, trunk_pose
 from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
 
@@ -41,6 +43,8 @@ class LeggedPlan:
         force_reference: planned stance forces (3 nf,) [N, world] (zero for swing feet),
             or None when no plan fits the stance (the QP then splits the trunk's wrench).
         trunk_pose: the measured world pose of the trunk this tick.
+        contact_frames: the ground's contact frame under each foot (nf, 3, 3) (columns
+            t1, t2, n, world axes), or None on flat ground (the world's axes).
     """
 
     stance: np.ndarray
@@ -48,6 +52,7 @@ class LeggedPlan:
     trunk_acceleration: np.ndarray
     force_reference: np.ndarray | None
     trunk_pose: pin.SE3
+    contact_frames: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -78,20 +83,27 @@ class LeggedController:
         cone: a stance foot's force limits (for the force planner).
         compiled: the trunk PD's compiled call where the extension has it
             (:class:`~wbc.legged.trunk.TrunkTracker`); False keeps numpy.
+        ground: the ground's shape (None or flat: z = 0). On shaped ground the footholds
+            land on it, the trunk's reference follows it
+            (:mod:`wbc.legged.terrain_follow`), and each foot's forces, friction cone and
+            the MPC's are in the ground's contact frame under it.
     """
 
     def __init__(self, model: pin.Model, feet: tuple[str, ...], gait: GaitPlan | None,
                  sway: TrunkSway, trunk_kp: float, trunk_kd: float,
                  trunk_loop: TrunkLoopGains | None, control_period: float,
-                 cone: ForceCone, compiled: bool = True) -> None:
+                 cone: ForceCone, compiled: bool = True, ground: Ground | None = None
+                 ) -> None:
         self.model, self.feet = model, tuple(feet)
+        self.ground = None if ground is None or ground.flat else ground
+        self._foot_ids: tuple[int, ...] | None = None  # (on shaped ground, at the first tick)
         self.gait = gait if gait is not None and gait.walking else None
         self.sway, self.trunk_kp, self.trunk_kd = sway, trunk_kp, trunk_kd
         self.trunk_loop = trunk_loop if trunk_loop is not None and trunk_loop.adaptive else None
         self.control_period = float(control_period)
         self.compiled = compiled
-        self.stepper = Stepper(self.gait, self.feet) if self.gait is not None and feet \
-            else None
+        self.stepper = Stepper(self.gait, self.feet, self.ground) \
+            if self.gait is not None and feet else None
         planned = self.gait is not None and self.gait.mpc.enabled
         self.force_planner = (ForcePlanner(self.gait.mpc, model, len(self.feet), cone.pyramid,
                                            (cone.lower, cone.upper), self.stepper,
@@ -118,11 +130,14 @@ class LeggedController:
             if self.trunk_loop is not None:  # composite inertias along z, roll, pitch
                 self.trunk_l1 = TrunkL1(np.diag(mass_matrix)[2:5], self.trunk_kp,
                                         self.trunk_kd, self.trunk_loop, self.control_period)
-            path = None
+            path, sway = None, self.sway
             if self.stepper is not None:  # the gait's path starts at the trunk's pose
-                path = self.stepper.place(q[0], q[1], pin.rpy.matrixToRpy(pose.rotation)[2],
-                                          q[2])
-            self.tracker = TrunkTracker(pose, self.sway, self.trunk_kp, self.trunk_kd, path,
+                yaw0 = float(pin.rpy.matrixToRpy(pose.rotation)[2])
+                path = self.stepper.place(q[0], q[1], yaw0, q[2])
+                if self.ground is not None:
+                    sway = SwayOnTerrain(sway, TerrainFollow(
+                        self.ground, self.stepper.nominal_feet, _heading_path(path, yaw0)))
+            self.tracker = TrunkTracker(pose, sway, self.trunk_kp, self.trunk_kd, path,
                                         self.trunk_l1, self.compiled)
         if self.stepper is not None:
             stance, swing = self.stepper.update(kin, t, q[:2], pose.rotation.dot(v[:3])[:2])
@@ -136,8 +151,15 @@ class LeggedController:
                 u = self.trunk_l1.wrench
                 wrench = -np.array([0.0, 0.0, u[0], u[1], u[2], 0.0])
             forces = self.force_planner.forces(kin, t, stance, self.tracker.references, wrench)
+        frames = None
+        if self.ground is not None:
+            if self._foot_ids is None:
+                self._foot_ids = tuple(kin.robot.frame_id(f) for f in self.feet)
+            feet = kin.points(self._foot_ids)[0]
+            frames = self.ground.frame(feet[:, 0], feet[:, 1])
         return LeggedPlan(stance=np.asarray(stance, bool), swing_acceleration=swing,
-                          trunk_acceleration=trunk, force_reference=forces, trunk_pose=pose)
+                          trunk_acceleration=trunk, force_reference=forces, trunk_pose=pose,
+                          contact_frames=frames)
 
     def observe(self, v: np.ndarray, a: np.ndarray) -> None:
         """Tell the trunk's L1 loop the generalized accelerations ``a`` the whole-body
@@ -149,3 +171,11 @@ class LeggedController:
             else:
                 realized = trunk_acceleration(trunk_pose(self._q).rotation, v, a)
             self.trunk_l1.observe(realized)
+
+
+def _heading_path(path, yaw0: float):
+    """t -> (x, y [m], heading [rad]) of a placed path that starts at heading yaw0."""
+    def at(t: float) -> tuple[float, float, float]:
+        x, y, _, _, _, _, turn, _, _ = path.planar(t)
+        return x, y, yaw0 + turn
+    return at

@@ -23,13 +23,15 @@ import math
 
 import numpy as np
 
+from robots.terrain import Ground
 from wbc.legged.gait import SwingTrajectory, raibert_touchdown
 from wbc.legged.gait_plan import GaitPlan, GaitSwitch
 from wbc.legged.velocity import PlacedPath
 
 TOUCHDOWN_PROGRESS = 0.8
 """A swing foot this far through its swing [fraction] that is already on the ground has
-landed early: it stands from then on (flat ground, known from the standing footprint)."""
+landed early: it stands from then on (the ground's height known: the standing footprint
+on flat ground, plus the ground's shape where it is given)."""
 TOUCHDOWN_HEIGHT_M = 5e-4
 """On the ground: the foot within this of its ground line [m]."""
 
@@ -42,8 +44,11 @@ class Stepper:
     ahead of the clock, stands from that tick on: otherwise the swing task lifts it off
     again for the few milliseconds left, and it touches down twice."""
 
-    def __init__(self, plan: GaitPlan, feet: tuple[str, ...]) -> None:
+    def __init__(self, plan: GaitPlan, feet: tuple[str, ...],
+                 ground: Ground | None = None) -> None:
         self.plan, self.feet = plan, feet
+        self.ground = None if ground is None or ground.flat else ground
+        """The ground's shape the footholds land on (None: flat, z = 0)."""
         self.schedule = plan.schedule
         """The contact schedule of the gait that runs now."""
         self.origin = plan.start_time
@@ -86,6 +91,21 @@ class Stepper:
             ox, oy = c * ox - s * oy, s * ox + c * oy
         return x + ox, y + oy
 
+    def _ground_at(self, i: int, x: float, y: float) -> float:
+        """Foot i's frame height [m] standing at (x, y): the ground's height there plus the
+        frame's height above the ground at the start."""
+        if self.ground is None:
+            return self._ground[i]
+        return self._ground[i] + float(self.ground.height(x, y))
+
+    def nominal_feet(self, t: float) -> list[tuple[float, float]] | None:
+        """Each foot's standing position (x, y) [m, world] at time t for a trunk on its
+        path (its start offset carried and turned along), or None before the first
+        :meth:`update`."""
+        if self._offsets is None or self.placed is None:
+            return None
+        return [self._hip(i, t) for i in range(len(self.feet))]
+
     def update(self, kin, t: float, trunk_xy: np.ndarray, trunk_velocity_xy: np.ndarray
                ) -> tuple[np.ndarray, dict[int, np.ndarray]]:
         """(stance of each foot, {foot index: desired foot acceleration}) at time t.
@@ -100,7 +120,10 @@ class Stepper:
             positions = kin.points(self._frames)[0]
             self._trunk0 = np.asarray(trunk_xy, float).copy()
             self._offsets = positions[:, :2] - self._trunk0
-            self._ground = positions[:, 2].tolist()
+            self._ground = positions[:, 2].tolist()  # (above the ground, where shaped)
+            if self.ground is not None:
+                self._ground = (positions[:, 2] - self.ground.height(
+                    positions[:, 0], positions[:, 1])).tolist()
             if self.placed is None:
                 self.place(float(self._trunk0[0]), float(self._trunk0[1]), 0.0)
             if self._z0 is not None:
@@ -125,7 +148,8 @@ class Stepper:
         for i in lifting:
             landing = raibert_touchdown(self._hip(i, middle), trunk_velocity_xy, command,
                                         height=self._height, yaw_rate=yaw_rate)
-            end = np.array([landing[0], landing[1], self._ground[i]])
+            end = np.array([landing[0], landing[1],
+                            self._ground_at(i, landing[0], landing[1])])
             self._swings[i] = SwingTrajectory(positions[i].copy(), end,
                                               self.schedule.swing_time, self.plan.step_height)
             self._lift_off[i] = t
@@ -176,7 +200,9 @@ class Stepper:
             if down:
                 early[i] = False  # the schedule has caught up
             elif not early[i] and (phases[i] - duty) / (1.0 - duty) >= TOUCHDOWN_PROGRESS \
-                    and positions[i, 2] <= self._ground[i] + TOUCHDOWN_HEIGHT_M:
+                    and positions[i, 2] <= self._ground_at(i, positions[i, 0],
+                                                           positions[i, 1]) \
+                    + TOUCHDOWN_HEIGHT_M:
                 early[i] = True
                 self.early_touchdowns += 1
         return [down or bool(early[i]) for i, down in enumerate(stance)]
@@ -239,7 +265,7 @@ class Stepper:
                     positions[k][i] = swing.end.tolist()
                 else:  # under the nominal foot position of a trunk on its path
                     x, y = self._hip(i, landing + half_stance)
-                    positions[k][i] = [x, y, self._ground[i]]
+                    positions[k][i] = [x, y, self._ground_at(i, x, y)]
             if cutoff < math.inf:  # down when its next lift-off would come after the cutoff
                 for k in range(steps):
                     if not stance[k][i]:

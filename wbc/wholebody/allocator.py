@@ -64,6 +64,7 @@ import pinocchio as pin
 
 from robots.kinematics import TaskKinematics
 from robots.robot import Robot, index_rows
+from robots.terrain import Ground
 from wbc.allocation import AllocationResult
 from wbc.failures import LATER_FAILURES, failure_level
 from wbc.legged.gait_plan import GaitPlan
@@ -75,7 +76,7 @@ from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
 from wbc.wholebody.arrays import Reference, TickArrays, TickSolution, TickStructure, ToolMapping
 from wbc.wholebody.builtin import add_builtin_terms, projection_inverse_weight
-from wbc.wholebody.contacts import Contact
+from wbc.wholebody.contacts import Contact, to_contact_axes
 from wbc.wholebody.formulation import WholeBodyFormulation
 from wbc.wholebody.terms import WholeBodyGains
 from wbc.wholebody.tick import consistent_reference, efforts, tool_acceleration
@@ -98,6 +99,7 @@ class WholeBodyAllocator(QPAllocator):
             with ``adaptive`` true), or None for the trunk PD.
         control_period: dt [s] (the trunk loop's discretization).
         joint_limit_horizon: T [s] of the joint-limit acceleration bounds.
+        ground: the ground the feet stand on (:class:`robots.terrain.Ground`; None: flat).
     """
 
     name = "qp_wbc"
@@ -114,7 +116,8 @@ class WholeBodyAllocator(QPAllocator):
                  solver: str = DEFAULT_SOLVER, gains: WholeBodyGains | None = None,
                  trunk: TrunkSway | None = None, gait: GaitPlan | None = None,
                  trunk_loop: TrunkLoopGains | None = None, control_period: float = 1e-3,
-                 joint_limit_horizon: float = 0.05, feasibility_tol: float = 1e-4) -> None:
+                 joint_limit_horizon: float = 0.05, feasibility_tol: float = 1e-4,
+                 ground: Ground | None = None) -> None:
         super().__init__(effort_limit, solver, None, feasibility_tol)
         if isinstance(self.solver, ProxsuiteSolver):  # exact near a changed active set
             self.solver.initial_guess = "equality"
@@ -124,6 +127,7 @@ class WholeBodyAllocator(QPAllocator):
         self.trunk_loop = trunk_loop if trunk_loop is not None and trunk_loop.adaptive else None
         self.control_period = float(control_period)
         self.joint_limit_horizon = float(joint_limit_horizon)
+        self.ground = ground
         self.legged: LeggedController | None = None
         """The legged layer of the current run (floating-base robots with feet)."""
         self._user_tasks: dict[str, tuple[Any, float | np.ndarray]] = {}
@@ -206,7 +210,8 @@ class WholeBodyAllocator(QPAllocator):
             self.legged = LeggedController(
                 robot.model, tuple(robot.contact_frames), self.gait, self.trunk, g.trunk_kp,
                 g.trunk_kd, self.trunk_loop, self.control_period,
-                ForceCone(first.pyramid, lower, upper), self.compiled and self.lean)
+                ForceCone(first.pyramid, lower, upper), self.compiled and self.lean,
+                self.ground)
         for name, contact in self._user_contacts.items():
             form.add_contact(name, contact)
         for name, (task, weight) in self._user_tasks.items():
@@ -273,17 +278,27 @@ class WholeBodyAllocator(QPAllocator):
         plan = self.legged.plan(kin, m) if self.legged is not None else None
         self.plan: LeggedPlan | None = plan
         """The legged plan of the latest tick (None without a legged layer)."""
+        forces, stacked = None, kin.stacked(self._feet_frames) if self.lean_path else ()
         if plan is not None:
-            for contact, down in zip(self.feet, plan.stance, strict=True):
+            frames = plan.contact_frames
+            for i, (contact, down) in enumerate(zip(self.feet, plan.stance, strict=True)):
                 contact.active = bool(down)
+                contact.rotation = None if frames is None or not down else frames[i]
             for swing in self.swing_tasks:
                 swing.target = plan.swing_acceleration.get(swing.contact.index)
+            forces = plan.force_reference
+            if frames is not None:  # world -> each stance foot's ground axes
+                rotations = [c.rotation for c in self.feet]
+                dims = [c.force_dim for c in self.feet]
+                if forces is not None:
+                    forces = to_contact_axes(forces, rotations, dims)
+                if stacked:
+                    stacked = tuple(to_contact_axes(part, rotations, dims)
+                                    for part in stacked)
         form = self._form
         arrays = self.tick_arrays = TickArrays.of_formulation(
-            form, ctx, structure, self.swing_tasks,
-            plan.force_reference if plan is not None else None,
-            self._posture_acceleration(kin, plan),
-            *(kin.stacked(self._feet_frames) if self.lean_path else ()))
+            form, ctx, structure, self.swing_tasks, forces,
+            self._posture_acceleration(kin, plan), *stacked)
         """The latest tick's arrays (the seam of :mod:`wbc.wholebody.tick`)."""
         if self.lean_path:
             return
@@ -291,6 +306,10 @@ class WholeBodyAllocator(QPAllocator):
         ref = self._reference = consistent_reference(structure, arrays, tool.acceleration)
         self._write_targets(tool, ref)
         form.dynamics.update(ctx)  # M, h and the contact Jacobians, for the terms
+
+    def _rotations(self) -> list[np.ndarray | None]:
+        """Each contact's frame (:attr:`~wbc.wholebody.contacts.Contact.rotation`)."""
+        return [c.rotation for c in self._form.contacts]
 
     def _write_targets(self, tool: ToolMapping, ref: Reference) -> None:
         """The tick's a_des and references into the built-in tasks' and contacts' targets
@@ -387,11 +406,14 @@ class WholeBodyAllocator(QPAllocator):
     def _result(self, kin: TaskKinematics, tau: np.ndarray, result: SolveResult | None,
                 fallback: bool, status: str | None = None) -> AllocationResult:
         """The tick's result, with ``info["contact_forces"]`` (the solution's contact
-        forces, block ``"f"`` [N, world]; absent on a fallback) and ``info["mpc_plan"]``
+        forces, block ``"f"``, in world axes [N]; absent on a fallback) and ``info["mpc_plan"]``
         (``"ok"`` or the failure) on the ticks a force MPC plan arrived at."""
         out = super()._result(kin, tau, result, fallback, status)
         if result is not None and not fallback and self._form is not None:
-            out.info["contact_forces"] = result.x[self._form.layout.slice("f")].copy()
+            forces = result.x[self._form.layout.slice("f")]
+            out.info["contact_forces"] = to_contact_axes(
+                forces, self._rotations(), [c.force_dim for c in self._form.contacts],
+                inverse=True).copy()
         planner = self.force_planner
         if planner is not None and planner.last_arrival is not None:
             out.info["mpc_plan"] = planner.last_arrival

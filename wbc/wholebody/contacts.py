@@ -17,6 +17,13 @@ force block ``"f"`` (world axes [N, N m]), it brings four terms of fixed dimensi
 An inactive contact (a swing foot) keeps its rows: its motion rows become ``0 = 0`` and
 its forces are bounded to zero, so the QP's dimensions never change.
 
+Contact frames. A contact's forces, cone and bounds are in its :attr:`Contact.rotation`'s
+axes, the ground's contact frame where the foot stands (columns t1, t2, n: the normal
+last, :meth:`robots.terrain.Ground.frame`): its Jacobian and Jdot v are rotated into them,
+``R^T J_c`` (:func:`to_contact_axes`), so that ``J_c^T f`` and the motion rows stay what
+they are and the constant cone and bounds hold on any slope. None (flat ground, or a
+swing foot) means world axes, with no arithmetic at all.
+
 A new contact type is one subclass of :class:`Contact` that sets ``force_dim``, ``cone``
 and the stance bounds and implements :meth:`Contact.jacobian` and :meth:`Contact.bias`;
 :meth:`wbc.wholebody.formulation.WholeBodyFormulation.add_contact` takes it as it is.
@@ -58,7 +65,10 @@ class Contact:
         self.active = True
         """Whether the contact is in stance (switch it; the QP keeps its dimensions)."""
         self.target = np.zeros(self.force_dim)
-        """The force the regularization pulls towards (d,) [N, N m], world axes."""
+        """The force the regularization pulls towards (d,) [N, N m], contact axes."""
+        self.rotation: np.ndarray | None = None
+        """The contact frame (3, 3) whose axes the forces are in (columns t1, t2, n, world
+        axes): the ground's where the foot stands; None: the world's."""
         mu = self.friction / math.sqrt(2.0)
         self.pyramid = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu],
                                  [0.0, -1.0, -mu]])
@@ -116,12 +126,14 @@ class PointContact(Contact):
         return self.pyramid
 
     def jacobian(self, kin) -> np.ndarray:
-        """The frame origin's linear Jacobian (3, nv), world axes."""
-        return kin.jacobian(self.frame)
+        """The frame origin's linear Jacobian (3, nv), contact axes."""
+        jac = kin.jacobian(self.frame)
+        return jac if self.rotation is None else self.rotation.T.dot(jac)
 
     def bias(self, kin) -> np.ndarray:
-        """The frame origin's Jdot v (3,) [m/s^2], world axes."""
-        return kin.bias_acceleration(self.frame)
+        """The frame origin's Jdot v (3,) [m/s^2], contact axes."""
+        bias = kin.bias_acceleration(self.frame)
+        return bias if self.rotation is None else self.rotation.T.dot(bias)
 
 
 class SurfaceContact(Contact):
@@ -153,12 +165,33 @@ class SurfaceContact(Contact):
         return rows
 
     def jacobian(self, kin) -> np.ndarray:
-        """The frame's [linear; angular] Jacobian (6, nv), world axes."""
-        return kin.spatial_jacobian(self.frame)
+        """The frame's [linear; angular] Jacobian (6, nv), contact axes."""
+        return to_contact_axes(kin.spatial_jacobian(self.frame), (self.rotation,), (6,))
 
     def bias(self, kin) -> np.ndarray:
-        """The frame's [linear (classical); angular] Jdot v (6,), world axes."""
-        return kin.spatial_bias_acceleration(self.frame)
+        """The frame's [linear (classical); angular] Jdot v (6,), contact axes."""
+        return to_contact_axes(kin.spatial_bias_acceleration(self.frame), (self.rotation,),
+                               (6,))
+
+
+def to_contact_axes(stacked: np.ndarray, rotations, dims, inverse: bool = False
+                    ) -> np.ndarray:
+    """Rows (or entries) ``stacked`` (sum(dims), ...) of contacts of force dimensions
+    ``dims`` from world axes into each one's contact axes: R^T on each 3-row block (a
+    6-D contact's linear and angular halves alike); ``inverse`` maps contact axes back to
+    world axes (R). A None rotation leaves its block alone; with none at all, ``stacked``
+    itself is returned."""
+    if all(r is None for r in rotations):
+        return stacked
+    out = np.array(stacked, float)
+    start = 0
+    for rotation, d in zip(rotations, dims, strict=True):
+        if rotation is not None:
+            m = rotation if inverse else rotation.T
+            for block in range(start, start + d, 3):
+                out[block:block + 3] = m.dot(stacked[block:block + 3])
+        start += d
+    return out
 
 
 class _Motion:
