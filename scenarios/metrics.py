@@ -33,7 +33,8 @@ All errors are end-effector position errors P_e - r in the world frame:
   foot's tangential force exceeded mu times its normal force by more than 1 %),
   ``max_slip_mm`` (largest cumulative slip of a foot), ``lift_offs`` (feet that lost
   contact), and the trunk's RMS errors against its reference (the start pose plus the
-  scenario's sway), ``trunk_height_rms_mm`` and ``trunk_orientation_rms_deg`` (roll and
+  scenario's sway; on shaped ground the reference the run logged, which follows the
+  ground), ``trunk_height_rms_mm`` and ``trunk_orientation_rms_deg`` (roll and
   pitch, Euclidean), and ``stance_share`` (per foot, the share of the ticks it stood);
 * runs of the whole-body QP on a legged robot add ``max_force_jump_n`` (the largest change,
   from one tick to the next, of a foot's contact force in the QP's solution, Euclidean
@@ -237,11 +238,19 @@ def _contact_metrics(log: RunLog) -> dict:
         tangential = np.linalg.norm(force[:, :, :2], axis=2)
     violated = stance & (tangential > 1.01 * mu * normal + 1e-6)
     trunk, t = log.trunk, log.t
-    sway = log.scenario.get("trunk", {})
-    w = 2.0 * np.pi * sway.get("frequency", 0.0)
-    height_ref = trunk[0, 2] + sway.get("height_amplitude", 0.0) * np.sin(w * t)
-    roll_ref = trunk[0, 3] + np.radians(sway.get("roll_amplitude_deg", 0.0)) * np.sin(w * t)
-    pitch_ref = trunk[0, 4] + np.radians(sway.get("pitch_amplitude_deg", 0.0)) * np.sin(w * t)
+    if "trunk_reference" in log.arrays:  # shaped ground: the reference the run logged
+        ref = np.asarray(log.arrays["trunk_reference"], float)[:len(t)]
+        kept = np.isfinite(ref).all(axis=1)  # (a tick without a plan has none)
+        trunk, ref = trunk[:len(ref)][kept], ref[kept]
+        height_ref, roll_ref, pitch_ref = ref[:, 2], ref[:, 3], ref[:, 4]
+    else:
+        sway = log.scenario.get("trunk", {})
+        w = 2.0 * np.pi * sway.get("frequency", 0.0)
+        height_ref = trunk[0, 2] + sway.get("height_amplitude", 0.0) * np.sin(w * t)
+        roll_ref = trunk[0, 3] + np.radians(sway.get("roll_amplitude_deg", 0.0)) \
+            * np.sin(w * t)
+        pitch_ref = trunk[0, 4] + np.radians(sway.get("pitch_amplitude_deg", 0.0)) \
+            * np.sin(w * t)
     tilt = np.hypot(trunk[:, 3] - roll_ref, trunk[:, 4] - pitch_ref)
     ever = stance.any(axis=0)
     lost = ever & ~stance[-1] if len(t) else np.zeros(stance.shape[1], bool)

@@ -145,7 +145,9 @@ def qp_arrays(qp_info: list[dict]) -> dict[str, np.ndarray]:
     """Per-tick allocator diagnostics as arrays for :meth:`RunLog.save`: ``qp_solve_us``
     (solve time [us], NaN if unknown), ``qp_iterations`` (NaN if unknown), ``qp_fallback``
     (bool: the QP failed and the fallback mapping was used), and for the whole-body QP
-    ``qp_contact_force`` (T, the forces' size) [N, world], its solution's contact forces."""
+    ``qp_contact_force`` (T, the forces' size) [N, world], its solution's contact forces,
+    and on shaped ground ``trunk_reference`` (T, 6) [m, rad], the trunk's reference pose
+    (NaN where a tick has none)."""
     def number(info: dict, key: str, scale: float = 1.0) -> float:
         value = info.get(key)
         return float(value) * scale if isinstance(value, int | float) else np.nan
@@ -158,6 +160,9 @@ def qp_arrays(qp_info: list[dict]) -> dict[str, np.ndarray]:
         size = sizes.pop()
         out["qp_contact_force"] = np.array([i.get("contact_forces", np.full(size, np.nan))
                                             for i in qp_info], float)
+    if any("trunk_reference" in i for i in qp_info):
+        out["trunk_reference"] = np.array([i.get("trunk_reference", np.full(6, np.nan))
+                                           for i in qp_info], float)
     return out
 
 

@@ -45,6 +45,9 @@ class LeggedPlan:
         trunk_pose: the measured world pose of the trunk this tick.
         contact_frames: the ground's contact frame under each foot (nf, 3, 3) (columns
             t1, t2, n, world axes), or None on flat ground (the world's axes).
+        trunk_reference: on shaped ground, the trunk's reference pose this tick
+            [x, y, z (m), roll, pitch, yaw (rad)] (the run logs it for its metrics);
+            None on flat ground.
     """
 
     stance: np.ndarray
@@ -53,6 +56,7 @@ class LeggedPlan:
     force_reference: np.ndarray | None
     trunk_pose: pin.SE3
     contact_frames: np.ndarray | None = None
+    trunk_reference: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -151,15 +155,17 @@ class LeggedController:
                 u = self.trunk_l1.wrench
                 wrench = -np.array([0.0, 0.0, u[0], u[1], u[2], 0.0])
             forces = self.force_planner.forces(kin, t, stance, self.tracker.references, wrench)
-        frames = None
+        frames = reference = None
         if self.ground is not None:
             if self._foot_ids is None:
                 self._foot_ids = tuple(kin.robot.frame_id(f) for f in self.feet)
             feet = kin.points(self._foot_ids)[0]
             frames = self.ground.frame(feet[:, 0], feet[:, 1])
+            rpy, _, position, _ = self.tracker.reference(t)
+            reference = np.concatenate([position, rpy])
         return LeggedPlan(stance=np.asarray(stance, bool), swing_acceleration=swing,
                           trunk_acceleration=trunk, force_reference=forces, trunk_pose=pose,
-                          contact_frames=frames)
+                          contact_frames=frames, trunk_reference=reference)
 
     def observe(self, v: np.ndarray, a: np.ndarray) -> None:
         """Tell the trunk's L1 loop the generalized accelerations ``a`` the whole-body

@@ -406,7 +406,8 @@ class WholeBodyAllocator(QPAllocator):
     def _result(self, kin: TaskKinematics, tau: np.ndarray, result: SolveResult | None,
                 fallback: bool, status: str | None = None) -> AllocationResult:
         """The tick's result, with ``info["contact_forces"]`` (the solution's contact
-        forces, block ``"f"``, in world axes [N]; absent on a fallback) and ``info["mpc_plan"]``
+        forces, block ``"f"``, in world axes [N]; absent on a fallback), on shaped ground
+        ``info["trunk_reference"]`` (:attr:`LeggedPlan.trunk_reference`) and ``info["mpc_plan"]``
         (``"ok"`` or the failure) on the ticks a force MPC plan arrived at."""
         out = super()._result(kin, tau, result, fallback, status)
         if result is not None and not fallback and self._form is not None:
@@ -417,6 +418,8 @@ class WholeBodyAllocator(QPAllocator):
         planner = self.force_planner
         if planner is not None and planner.last_arrival is not None:
             out.info["mpc_plan"] = planner.last_arrival
+        if self.plan is not None and self.plan.trunk_reference is not None:
+            out.info["trunk_reference"] = self.plan.trunk_reference
         return out
 
     def _fallback(self, ctx: TickContext, reason: str,
