@@ -192,3 +192,26 @@ def test_mujoco_box_on_the_same_slope(mu, tmp_path):
     else:  # from the speed it had after the settling 0.1 s
         assert moved == pytest.approx(0.5 * accel * (0.5**2 - 0.1**2), rel=0.02)
         assert np.mean(friction) == pytest.approx(mu * np.mean(normal), rel=0.01)
+
+
+def test_the_viewer_draws_the_ground_it_was_walked_on():
+    """The replay's mesh of a lane's ground: on the function's heights (shifted with the
+    lane), two triangles per grid cell, every index valid; a flat or old log has none."""
+    from types import SimpleNamespace
+
+    from robots.viz.scene import _ground_of, terrain_mesh
+
+    ground = GROUNDS["bumps"]
+    vertices, faces = terrain_mesh(ground, 0.0, 1.0, 0.7, 1.7, 1.2)
+    np.testing.assert_allclose(vertices[:, 2],
+                               ground.height(vertices[:, 0], vertices[:, 1] - 1.2), atol=1e-15)
+    nx, ny = 41, 41  # 2.5 cm over 1 m
+    assert vertices.shape == (nx * ny, 3) and faces.shape == (2 * (nx - 1) * (ny - 1), 3)
+    assert faces.min() == 0 and faces.max() == nx * ny - 1
+    spec = {"kind": "slope", "start": 0.3, "blend": 0.6, "pitch_deg": 15.0, "roll_deg": 0.0,
+            "amplitude": 0.05, "wavelength": 0.8, "edge": 0.05, "count": 4, "seed": 0,
+            "extent": [-1.0, 3.0, -1.0, 1.0], "resolution": 0.02}
+    shaped = _ground_of(SimpleNamespace(scenario={"terrain": spec}))
+    assert shaped.height(2.0, 0.0) == pytest.approx(math.tan(math.radians(15.0)) * 1.4)
+    assert _ground_of(SimpleNamespace(scenario={"terrain": {**spec, "kind": "flat"}})) is None
+    assert _ground_of(SimpleNamespace(scenario={})) is None

@@ -181,6 +181,8 @@ class Scene:
                 ee=np.asarray(arrays["ee"]) if "ee" in arrays else _lift(log.X[:, 0::2], axes),
                 r=_lift(log.r, axes), u=_lift(log.u, axes), push=np.asarray(push),
                 in_contact=contact.reshape(len(log.t), -1)[:, :nc]))
+        self.ground = _ground_of(logs[0])
+        """The shaped ground the runs walked on (None: flat, the plane z = 0)."""
         frames = max(1, int(round(TRACE_CHUNK * self.fps)))
         n = len(self.times)
         self.chunk_bounds = [(b, min(b + frames, n - 1)) for b in range(0, max(n - 1, 1), frames)]
@@ -255,6 +257,15 @@ class Scene:
         if pts is None:
             return
         lo, hi = pts.min(axis=0) - 0.6, pts.max(axis=0) + 0.6
+        if self.ground is not None:  # a mesh of the shaped ground under each lane
+            material = g.MeshLambertMaterial(color=GROUND)
+            for lane in ground:
+                dy = float(lane.offset[1])
+                vertices, faces = terrain_mesh(self.ground, lo[0], hi[0], dy - 0.5 * lane_gap(
+                    self, lane), dy + 0.5 * lane_gap(self, lane), dy)
+                vis[f"{ROOT}/ground/{lane.name}"].set_object(
+                    g.TriangularMeshGeometry(vertices, faces), material)
+            return
         z = float(getattr(ground[0].drawable, "ground_z", 0.0))
         vis[f"{ROOT}/ground"].set_object(g.Box([hi[0] - lo[0], hi[1] - lo[1], 0.01]),
                                          g.MeshLambertMaterial(color=GROUND))
@@ -294,6 +305,8 @@ class Scene:
         floor = min(float(getattr(lane.drawable, "floor_z", 0.0)) for lane in self.lanes)
         vis[ROOT].set_transform(translation(-target))
         vis["/Grid"].set_transform(translation([0.0, 0.0, floor + 0.001 - target[2]]))
+        if self.ground is not None:  # the shaped ground's mesh is the floor: no flat grid
+            vis["/Grid"].set_property("visible", False)
         vis["/Axes"].set_property("visible", False)
         vis["/Background"].set_property("top_color", [1.0, 1.0, 1.0])
         vis["/Background"].set_property("bottom_color", [0.82, 0.84, 0.86])
@@ -369,3 +382,42 @@ def _line(g, points: np.ndarray, color: int):
     if len(pts) == 1:
         pts = np.vstack([pts, pts])
     return g.Line(g.PointsGeometry(pts.T), g.LineBasicMaterial(color=color))
+
+
+TERRAIN_SPACING = 0.025
+"""Grid spacing of the shaped ground's mesh in the viewer [m]."""
+
+
+def _ground_of(log):
+    """The :class:`~robots.terrain.Ground` of a log's ``[terrain]``, None when flat (or
+    a log from before terrain)."""
+    spec = (getattr(log, "scenario", None) or {}).get("terrain")
+    if not isinstance(spec, dict) or spec.get("kind", "flat") == "flat":
+        return None
+    from robots.terrain import TerrainSpec, make_ground
+
+    return make_ground(TerrainSpec(**spec))
+
+
+def lane_gap(scene: Scene, lane: Lane) -> float:
+    """The width [m] of ground drawn under a lane: the lanes' spacing, or 1.2 m alone."""
+    offsets = sorted({float(other.offset[1]) for other in scene.lanes})
+    gaps = [b - a for a, b in zip(offsets, offsets[1:], strict=False) if b > a]
+    return min(gaps) if gaps else 1.2
+
+
+def terrain_mesh(ground, x0: float, x1: float, y0: float, y1: float, dy: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (n, 3), triangles (m, 3)) of ``ground`` over [x0, x1] x [y0, y1] [m], for
+    a lane drawn ``dy`` [m] to the side of where it ran (its ground moves with it)."""
+    xs = np.linspace(x0, x1, max(2, int(np.ceil((x1 - x0) / TERRAIN_SPACING)) + 1))
+    ys = np.linspace(y0, y1, max(2, int(np.ceil((y1 - y0) / TERRAIN_SPACING)) + 1))
+    gx, gy = np.meshgrid(xs, ys)
+    vertices = np.column_stack([gx.ravel(), gy.ravel(),
+                                np.asarray(ground.height(gx, gy - dy)).ravel()])
+    nx = len(xs)
+    i, j = np.meshgrid(np.arange(len(ys) - 1), np.arange(nx - 1), indexing="ij")
+    corner = (i * nx + j).ravel()
+    faces = np.concatenate([np.column_stack([corner, corner + 1, corner + nx + 1]),
+                            np.column_stack([corner, corner + nx + 1, corner + nx])])
+    return vertices, faces
