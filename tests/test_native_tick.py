@@ -42,10 +42,16 @@ pytestmark = pytest.mark.skipif(native.extension() is None and not REQUIRED,
                                 reason=f"no compiled tick: {native.active_path()}")
 
 
-def _twin_solutions(name: str, ticks: int):
+RAMPED = ("gait.duty_factor=0.6", "gait.force_ramp=0.025")
+"""A trot whose feet ramp their forces in and out (per-tick force caps)."""
+SLOPED = ("terrain.start=0.45", "terrain.blend=0.3", "gait.speed=0.4")
+"""b1z1-slope's ground brought within a short run's reach."""
+
+
+def _twin_solutions(name: str, ticks: int, overrides: tuple[str, ...] = ()):
     """(python, compiled) solutions of each replayed tick, each path with its own
     warm-started backend fed the same sequence."""
-    run = replay(load_scenario(name, [f"duration={ticks / 1000 + 0.05}"]))
+    run = replay(load_scenario(name, [f"duration={ticks / 1000 + 0.05}", *overrides]))
     python = compiled = None
     for _, _, _ in run.ticks(0, ticks):
         alloc = run.allocator
@@ -57,13 +63,16 @@ def _twin_solutions(name: str, ticks: int):
                alloc.tick_arrays)
 
 
-@pytest.mark.parametrize(("name", "ticks"), [("b1z1-reach", 150), ("b1z1-walk-carry", 700),
-                                             ("z1-rail-reach", 150)])
-def test_each_tick_equals_the_python_reference(name: str, ticks: int) -> None:
+@pytest.mark.parametrize(("name", "ticks", "overrides"), [
+    ("b1z1-reach", 150, ()), ("b1z1-walk-carry", 700, ()), ("z1-rail-reach", 150, ()),
+    ("b1z1-walk-carry", 700, RAMPED), ("b1z1-slope", 2600, SLOPED)])
+def test_each_tick_equals_the_python_reference(name: str, ticks: int,
+                                               overrides: tuple[str, ...]) -> None:
     """Same path, and x, tau, a_des, the references and the applied force to 1e-9 (scaled
-    by 1 + max |.|); the applied force is the paper mapping's F of x."""
+    by 1 + max |.|); the applied force is the paper mapping's F of x. Also with force
+    caps (a ramped trot) and with contacts in a slope's frames."""
     paths: collections.Counter = collections.Counter()
-    for py, comp, arrays in _twin_solutions(name, ticks):
+    for py, comp, arrays in _twin_solutions(name, ticks, overrides):
         assert comp.path == py.path
         assert comp.result.success == py.result.success and comp.result.status == py.result.status
         for mine, reference in ((comp.result.x, py.result.x), (comp.tau, py.tau),
@@ -81,8 +90,10 @@ def test_each_tick_equals_the_python_reference(name: str, ticks: int) -> None:
         np.testing.assert_allclose(tool.inverse_lambda @ py.applied_force,
                                    arrays.tool_jacobian @ a + tool.drift, atol=1e-9)
         paths[py.path] += 1
-    if name == "b1z1-walk-carry":  # every path was compared
+    if name == "b1z1-walk-carry" and not overrides:  # every path was compared
         assert paths["reference"] and paths["equality"] and paths["qp"], paths
+    if overrides == RAMPED:  # the caps were there and bound
+        assert arrays.force_upper is not None and paths["qp"], paths
 
 
 @pytest.mark.parametrize(("name", "duration"), [("b1z1-reach", 0.5), ("b1z1-walk-carry", 0.7),

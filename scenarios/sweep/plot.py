@@ -271,6 +271,7 @@ AXIS_LABELS: dict[str, tuple[str, str]] = {
     "gait.start_time": ("stepping start", "s"),
     "gait.swing_kp": ("swing-foot stiffness", "1/s^2"),
     "gait.swing_kd": ("swing-foot damping", "1/s"),
+    "gait.force_ramp": ("contact force ramp", "s"),
     "gait.mpc.horizon": ("force MPC horizon (steps)", "-"),
     "gait.mpc.step": ("force MPC step", "s"),
     "gait.mpc.tracking_weight": ("weight of the force plan in the QP", "1/N^2"),

@@ -22,10 +22,12 @@ is used from ``gait.mpc.latency`` ticks later on, as a robot's planner running b
 control loop would deliver it. While the plan for a new stance is on its way, the current
 plan's step made for that stance serves (up to :data:`LOOKAHEAD_STEPS` ahead). The plan's
 forces of the current step are the whole-body QP's force reference ``f_ref``; its force
-task then weighs ``tracking_weight``. A failed solve is logged and counted
-(:attr:`ForcePlanner.failures`) and retried at the next step; meanwhile the last plan
-serves while its stance is the current one, and otherwise the caller's least-norm split
-stands in.
+task then weighs ``tracking_weight``; with force ramps (``gait.force_ramp``) the plan's
+steps are joined linearly, its normal forces capped as the QP's are, and a stance no plan
+foresaw keeps the current step's forces for the feet down in both. A failed solve is
+logged and counted (:attr:`ForcePlanner.failures`) and retried at the next step;
+meanwhile the last plan serves while its stance is the current one, and otherwise the
+caller's least-norm split stands in.
 """
 
 from __future__ import annotations
@@ -76,6 +78,8 @@ class ForcePlanner:
                  pyramid: np.ndarray, stance_bounds: tuple[np.ndarray, np.ndarray],
                  stepper: Stepper, control_period: float) -> None:
         self.settings, self.model, self.feet, self.stepper = settings, model, feet, stepper
+        self.force_ramp = float(stepper.plan.force_ramp)
+        """``gait.force_ramp`` [s]: the plan's normal forces are capped as the QP's are."""
         self.latency_s = settings.latency * float(control_period)
         """L dt [s]: from the state a plan is computed from to its first use."""
         if self.latency_s >= settings.step - 1e-12:
@@ -145,12 +149,23 @@ class ForcePlanner:
             ahead = range(index, min(index + LOOKAHEAD_STEPS + 1, self.settings.horizon))
             index = next((k for k in ahead if self._pending is not None
                           and tuple(plan.stance[k]) == stance), -1)
+            if index < 0 and self.force_ramp > 0.0:  # smooth switches: the plan's current
+                index = min(int((t - self._plan_time) / self.settings.step + 1e-9),  # step
+                            self.settings.horizon - 1)   # for the feet down in both
             if index < 0:
                 return None
         out = np.zeros(3 * self.feet)
         for i, down in enumerate(stance):
             if down and plan.stance[index, i]:
                 out[3 * i:3 * i + 3] = plan.forces[index, i]
+        if self.force_ramp > 0.0 and index + 1 < self.settings.horizon:
+            # with force ramps the plan's steps are joined linearly: a piecewise-constant
+            # reference would make the forces jump at every step's start
+            frac = min(max((t - self._plan_time) / self.settings.step - index, 0.0), 1.0)
+            for i, down in enumerate(stance):
+                if down and plan.stance[index, i]:
+                    after = plan.forces[index + 1, i] if plan.stance[index + 1, i] else 0.0
+                    out[3 * i:3 * i + 3] += frac * (after - plan.forces[index, i])
         return out
 
     def _arrive(self) -> None:
@@ -197,5 +212,9 @@ class ForcePlanner:
         com_path += com - com_path[0]
         ground = self.stepper.ground  # each foot's forces in the ground's axes under it
         frames = None if ground is None else ground.frame(feet[..., 0], feet[..., 1])
+        caps = None
+        if self.force_ramp > 0.0:  # the feet's normal-force caps, as the QP will have them
+            caps = self.stepper.horizon_ramp(t, n, s.step, self.force_ramp) \
+                * (9.81 * float(data.Ig.mass))
         return (x0, reference, feet - com_path[:, None, :], stance, float(data.Ig.mass),
-                data.Ig.inertia.copy(), wrench, float(angles[0, 2]), frames)
+                data.Ig.inertia.copy(), wrench, float(angles[0, 2]), frames, caps)

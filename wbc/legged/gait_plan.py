@@ -21,6 +21,9 @@ from wbc.legged.gait import GAITS, MAX_STEP_LENGTH_M, Gait, check_gait, gait
 from wbc.legged.mpc import MPCSettings
 from wbc.legged.velocity import TrunkPath, VelocityKeyframe, check_keyframes
 
+MAX_FORCE_RAMP_S = 0.2
+"""Longest ``gait.force_ramp`` [s]."""
+
 
 @dataclass(frozen=True)
 class GaitSwitch:
@@ -58,6 +61,11 @@ class GaitPlan:
         swing_kp, swing_kd: swing-foot tracking gains [1/s^2, 1/s].
         mpc: the stance forces' planner (:class:`~wbc.legged.mpc.MPCSettings`; off: the
             least-norm split of the trunk's wrench at each tick).
+        force_ramp: T [s]: a foot's normal force is capped at s m g, s rising from 0 to 1
+            over T after its touchdown and falling to 0 over the last T before its
+            scheduled lift-off (m g: the model's weight), so no contact switch makes its
+            force jump (0: no ramps). A trot needs both pairs down that long, (duty - 0.5)
+            period >= T.
     """
 
     kind: str = "stand"
@@ -71,6 +79,7 @@ class GaitPlan:
     velocity: list[VelocityKeyframe] = field(default_factory=list)
     switch: list[GaitSwitch] = field(default_factory=list)
     mpc: MPCSettings = field(default_factory=MPCSettings)
+    force_ramp: float = 0.0
 
     @property
     def schedule(self) -> Gait:
@@ -79,6 +88,9 @@ class GaitPlan:
 
     def check(self) -> None:
         """Refuse settings the gait layer does not support (ConfigError naming the key)."""
+        if not (math.isfinite(self.force_ramp) and 0.0 <= self.force_ramp <= MAX_FORCE_RAMP_S):
+            raise ConfigError("gait.force_ramp", self.force_ramp,
+                              f"must lie in [0, {MAX_FORCE_RAMP_S:g}] s")
         if self.duty_factor is not None and not 0.0 < self.duty_factor <= 1.0:
             raise ConfigError("gait.duty_factor", self.duty_factor,
                               "must lie in (0, 1] (a stand ignores it)")
@@ -100,6 +112,19 @@ class GaitPlan:
                                       f" m, more than {MAX_STEP_LENGTH_M} m (shorten "
                                       "gait.period)")
         self._check_switches()
+        if self.force_ramp > 0.0:
+            schedules = [("gait", self.kind, self.schedule)] + [
+                (f"gait.switch[{i}]", sw.kind, self.schedule_of(sw))
+                for i, sw in enumerate(self.switch)]
+            for key, kind, schedule in schedules:
+                if kind == "trot":
+                    overlap = (schedule.duty_factor - 0.5) * schedule.period
+                    if overlap < self.force_ramp - 1e-12:
+                        raise ConfigError("gait.force_ramp", self.force_ramp,
+                                          f"is longer than the {overlap:.3g} s both pairs of "
+                                          f"{key}'s trot stand together ((duty - 0.5) x "
+                                          "period): one pair would ramp out before the other "
+                                          "ramped in; raise its duty_factor")
         self.mpc.check()
 
     def schedule_of(self, switch: GaitSwitch) -> Gait:

@@ -246,7 +246,7 @@ class ConvexMPC:
     def plan(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray,
              stance: np.ndarray, mass: float, inertia: np.ndarray,
              wrench: np.ndarray | None = None, heading: float = 0.0,
-             frames: np.ndarray | None = None) -> MPCPlan:
+             frames: np.ndarray | None = None, caps: np.ndarray | None = None) -> MPCPlan:
         """Solve for the forces over the horizon.
 
         Args:
@@ -259,6 +259,8 @@ class ConvexMPC:
                 along its heading (x forward, y to the left), not the world's axes.
             frames: the ground's contact frame under each foot at each step (N, nf, 3, 3),
                 or None (flat ground: world axes).
+            caps: each foot's normal-force cap at each step (N, nf) [N] (force ramps at
+                contact switches; a cap below the lower bound lowers it), or None.
         """
         start = time.perf_counter()
         gamma, free = self.prediction(x0, feet, mass, inertia, wrench)
@@ -278,7 +280,7 @@ class ConvexMPC:
         weighted = self._q[:, None] * active
         hessian = 2.0 * active.T @ weighted
         hessian[np.diag_indices_from(hessian)] += 2.0 * self.settings.force_weight
-        nominal = self._nominal(stance, mass, wrench)
+        nominal = self._nominal(stance, mass, wrench, caps)
         if frames is not None:
             nominal = np.einsum("kiac,kia->kic", frames,
                                 nominal.reshape(-1, self.feet, 3)).reshape(-1)
@@ -290,6 +292,9 @@ class ConvexMPC:
         gradient *= scale
         feet_down = int(down.sum())
         lb, ub = np.tile(self._stance_lb, feet_down), np.tile(self._stance_ub, feet_down)
+        if caps is not None:
+            ub[2::3] = np.minimum(ub[2::3], np.asarray(caps, float).reshape(-1)[down])
+            lb[2::3] = np.minimum(lb[2::3], ub[2::3])
         result = self.solver.solve(self._qp(hessian, gradient, lb, ub, feet_down))
         u = np.zeros(self._n)
         if result.success:  # exactly inside the bounds, as a solver's tolerance may leave
@@ -307,15 +312,23 @@ class ConvexMPC:
                        iterations=result.iterations,
                        solve_time_s=time.perf_counter() - start)
 
-    def _nominal(self, stance: np.ndarray, mass: float,
-                 wrench: np.ndarray | None) -> np.ndarray:
+    def _nominal(self, stance: np.ndarray, mass: float, wrench: np.ndarray | None,
+                 caps: np.ndarray | None = None) -> np.ndarray:
         """The forces the regularization pulls towards (3 nf N,): the body's weight (and
-        the extra wrench's vertical force) shared equally by the stance feet of each step."""
+        the extra wrench's vertical force) shared equally by the stance feet of each step;
+        with force caps, in proportion to them (a foot ramping in or out takes its share
+        of the weight as its cap allows it)."""
         stance = np.asarray(stance, bool)
         lift = mass * -GRAVITY[2] - (0.0 if wrench is None else float(wrench[2]))
         nominal = np.zeros(stance.shape + (3,))
-        counts = np.maximum(stance.sum(axis=1, keepdims=True), 1)
-        nominal[..., 2] = stance * lift / counts
+        if caps is None:
+            counts = np.maximum(stance.sum(axis=1, keepdims=True), 1)
+            nominal[..., 2] = stance * lift / counts
+        else:
+            share = stance * np.asarray(caps, float)
+            total = share.sum(axis=1, keepdims=True)
+            nominal[..., 2] = np.divide(share * lift, total, out=np.zeros_like(share),
+                                        where=total > 0.0)
         return nominal.reshape(-1)
 
     def _qp(self, hessian: np.ndarray, gradient: np.ndarray, lb: np.ndarray,

@@ -48,6 +48,10 @@ class LeggedPlan:
         trunk_reference: on shaped ground, the trunk's reference pose this tick
             [x, y, z (m), roll, pitch, yaw (rad)] (the run logs it for its metrics);
             None on flat ground.
+        force_upper: with force ramps (``gait.force_ramp``), the caps on each foot's
+            force (3 nf,) [N] in its contact axes: the normal entry s m g
+            (:meth:`~wbc.legged.stepping.Stepper.ramp`), the tangential ones unbounded;
+            None without ramps.
     """
 
     stance: np.ndarray
@@ -57,6 +61,7 @@ class LeggedPlan:
     trunk_pose: pin.SE3
     contact_frames: np.ndarray | None = None
     trunk_reference: np.ndarray | None = None
+    force_upper: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,8 @@ class LeggedController:
         self.model, self.feet = model, tuple(feet)
         self.ground = None if ground is None or ground.flat else ground
         self._foot_ids: tuple[int, ...] | None = None  # (on shaped ground, at the first tick)
+        self._weight = 9.81 * float(sum(inertia.mass for inertia in model.inertias))
+        """m g of the controller's model [N]: a ramping foot's cap at s = 1."""
         self.gait = gait if gait is not None and gait.walking else None
         self.sway, self.trunk_kp, self.trunk_kd = sway, trunk_kp, trunk_kd
         self.trunk_loop = trunk_loop if trunk_loop is not None and trunk_loop.adaptive else None
@@ -163,9 +170,13 @@ class LeggedController:
             frames = self.ground.frame(feet[:, 0], feet[:, 1])
             rpy, _, position, _ = self.tracker.reference(t)
             reference = np.concatenate([position, rpy])
+        caps = None
+        if self.stepper is not None and self.gait.force_ramp > 0.0:
+            caps = np.full(3 * len(self.feet), np.inf)
+            caps[2::3] = np.multiply(self.stepper.ramp(t, self.gait.force_ramp), self._weight)
         return LeggedPlan(stance=np.asarray(stance, bool), swing_acceleration=swing,
                           trunk_acceleration=trunk, force_reference=forces, trunk_pose=pose,
-                          contact_frames=frames, trunk_reference=reference)
+                          contact_frames=frames, trunk_reference=reference, force_upper=caps)
 
     def observe(self, v: np.ndarray, a: np.ndarray) -> None:
         """Tell the trunk's L1 loop the generalized accelerations ``a`` the whole-body

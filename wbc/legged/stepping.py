@@ -63,6 +63,7 @@ class Stepper:
         self._swings: dict[int, SwingTrajectory] = {}
         self._lift_off: dict[int, float] = {}
         self._stance = np.ones(len(feet), dtype=bool)
+        self._touchdown = [-math.inf] * len(feet)  # when each foot last landed [s]
         self._early = np.zeros(len(feet), dtype=bool)  # landed before the schedule said so
         self.early_touchdowns = 0
         """Touchdowns that came before the schedule's (the foot stood from then on)."""
@@ -139,6 +140,9 @@ class Stepper:
             if all(stance):  # every foot down: the new gait starts its cycle now
                 self._start(self._switches.pop(0), t)
                 stance = self._scheduled(t, positions)
+        for i, down in enumerate(stance):
+            if down and not previous[i]:
+                self._touchdown[i] = t
         lifting = [i for i, down in enumerate(stance) if previous[i] and not down]
         if lifting:  # lift-off now: plan the swing
             now = self.placed.at(t)
@@ -170,6 +174,62 @@ class Stepper:
             v_ref -= velocities[i]
             targets[i] = a_ref + kp * p_ref + kd * v_ref
         return stance_array, targets
+
+    def ramp(self, t: float, duration: float) -> list[float]:
+        """Each foot's force ramp s in [0, 1] at time t (call after :meth:`update`): 0 in
+        the air; in stance, the time since its touchdown and the time to its scheduled
+        lift-off, each over ``duration`` [s], the smaller, clipped to 1 (a foot that
+        stands on through a gait switch or a stand has no lift-off ahead)."""
+        schedule, duty = self.schedule, self.schedule.duty_factor
+        walking = self.walking and duty < 1.0 and not self._settling
+        cutoff = self._switches[0].time if self._switches else math.inf
+        phases = schedule.phases(max(t - self.origin, 0.0)) if walking else ()
+        out = []
+        for i, down in enumerate(self._stance):
+            if not down:
+                out.append(0.0)
+                continue
+            since = t - self._touchdown[i]
+            if walking:
+                if t < self.origin and phases[i] >= duty:  # swings from the start
+                    lift_off = self.origin
+                else:
+                    lift_off = max(t, self.origin) + ((duty - phases[i]) % 1.0) \
+                        * schedule.period
+                until = lift_off - t if lift_off < cutoff - 1e-12 else math.inf
+            else:
+                until = math.inf
+            out.append(min(1.0, max(0.0, min(since, until) / duration)))
+        return out
+
+    def horizon_ramp(self, t: float, steps: int, dt: float, duration: float
+                     ) -> np.ndarray:
+        """The force ramps (steps, nf) over a force planner's horizon (:meth:`horizon`'s
+        steps): step 0 is :meth:`ramp` now, step k the schedule's at t + k dt (the time
+        since the stance began on the schedule and to its lift-off, over ``duration``;
+        1 for a foot standing since before the gait started, or past a switch)."""
+        out = np.ones((steps, len(self.feet)))
+        out[0] = self.ramp(t, duration)
+        schedule, duty = self.schedule, self.schedule.duty_factor
+        if not (self.walking and duty < 1.0) or self._settling:
+            return out
+        cutoff = self._switches[0].time if self._switches else math.inf
+        period = schedule.period
+        for k in range(1, steps):
+            start = t + k * dt
+            clock = start - self.origin
+            if clock < 0.0:
+                continue
+            for i, phase in enumerate(schedule.phases(clock)):
+                if phase >= duty:
+                    out[k, i] = 0.0  # (swinging: the planner gives it no force)
+                    continue
+                # (a stance that began at or before the gait's start: standing all along)
+                since = phase * period if clock > phase * period + 1e-9 else math.inf
+                lift_off = start + (duty - phase) * period
+                until = lift_off - start if lift_off < cutoff - 1e-12 else math.inf
+                out[k, i] = min(1.0, max(0.0, min(since, until) / duration))
+        return out
 
     def _scheduled(self, t: float, positions: np.ndarray) -> list[bool]:
         """The running gait's stance at time t (early landings included)."""

@@ -279,11 +279,13 @@ class WholeBodyAllocator(QPAllocator):
         self.plan: LeggedPlan | None = plan
         """The legged plan of the latest tick (None without a legged layer)."""
         forces, stacked = None, kin.stacked(self._feet_frames) if self.lean_path else ()
+        caps = None
         if plan is not None:
-            frames = plan.contact_frames
+            frames, caps = plan.contact_frames, plan.force_upper
             for i, (contact, down) in enumerate(zip(self.feet, plan.stance, strict=True)):
                 contact.active = bool(down)
                 contact.rotation = None if frames is None or not down else frames[i]
+                contact.cap = None if caps is None else caps[3 * i:3 * i + 3]
             for swing in self.swing_tasks:
                 swing.target = plan.swing_acceleration.get(swing.contact.index)
             forces = plan.force_reference
@@ -298,7 +300,7 @@ class WholeBodyAllocator(QPAllocator):
         form = self._form
         arrays = self.tick_arrays = TickArrays.of_formulation(
             form, ctx, structure, self.swing_tasks, forces,
-            self._posture_acceleration(kin, plan), *stacked)
+            self._posture_acceleration(kin, plan), *(stacked or (None, None)), caps)
         """The latest tick's arrays (the seam of :mod:`wbc.wholebody.tick`)."""
         if self.lean_path:
             return

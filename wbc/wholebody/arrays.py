@@ -120,6 +120,9 @@ class TickArrays:
         posture_acceleration: a_post, the posture PD with the trunk's rows (nv,).
         force_plan: the planned forces (nf,) [N], or None for the least-norm split.
         joint_lower, joint_upper: acceleration bounds of ``joint_bounds`` (nb,).
+        force_upper: this tick's caps on the stacked forces (nf,) [N, N m] under the stance
+            bounds (a contact ramping in or out: :mod:`wbc.legged.force_ramp`), or None; a
+            cap below a lower bound lowers it.
     """
 
     mass_matrix: np.ndarray
@@ -135,13 +138,15 @@ class TickArrays:
     force_plan: np.ndarray | None
     joint_lower: np.ndarray
     joint_upper: np.ndarray
+    force_upper: np.ndarray | None = None
 
     @classmethod
     def of_formulation(cls, form, ctx, structure: TickStructure, swing_tasks,
                        force_plan: np.ndarray | None,
                        posture_acceleration: np.ndarray,
                        contact_jacobian: np.ndarray | None = None,
-                       contact_bias: np.ndarray | None = None) -> TickArrays:
+                       contact_bias: np.ndarray | None = None,
+                       force_upper: np.ndarray | None = None) -> TickArrays:
         """This tick's arrays from ``qp_wbc``'s formulation ``form`` at ``ctx`` (its
         ``mass_matrix``, ``nonlinear_effects``, ``force`` and kinematics): every contact's
         stance flag, Jacobian and Jdot v (``contact_jacobian`` and ``contact_bias`` when the
@@ -164,6 +169,9 @@ class TickArrays:
         if force_plan is not None and structure.nf != force_plan.shape[0]:
             force_plan = np.concatenate([force_plan,
                                          np.zeros(structure.nf - force_plan.shape[0])])
+        if force_upper is not None and structure.nf != force_upper.shape[0]:
+            force_upper = np.concatenate([force_upper,
+                                          np.full(structure.nf - force_upper.shape[0], np.inf)])
         limits = form.joint_limits
         lower, upper = limits.bounds(ctx) if limits.active else (_EMPTY, _EMPTY)
         if contact_jacobian is None or contact_bias is None:
@@ -175,7 +183,7 @@ class TickArrays:
             ctx.mass_matrix, ctx.nonlinear_effects, ctx.force, task.jacobian,
             task.bias_acceleration, contact_jacobian, contact_bias,
             np.array([c.active for c in contacts], dtype=bool), swing_target,
-            posture_acceleration, force_plan, lower, upper)
+            posture_acceleration, force_plan, lower, upper, force_upper)
 
 
 _EMPTY = np.zeros(0)

@@ -69,6 +69,9 @@ class Contact:
         self.rotation: np.ndarray | None = None
         """The contact frame (3, 3) whose axes the forces are in (columns t1, t2, n, world
         axes): the ground's where the foot stands; None: the world's."""
+        self.cap: np.ndarray | None = None
+        """This tick's caps on the forces (d,) under the stance bounds (a contact ramping
+        in or out; a cap below a lower bound lowers it), or None."""
         mu = self.friction / math.sqrt(2.0)
         self.pyramid = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu],
                                  [0.0, -1.0, -mu]])
@@ -243,8 +246,14 @@ class _NormalBound:
         self._swing = (np.zeros(contact.force_dim), np.zeros(contact.force_dim))
 
     def bounds(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
-        """Stance or swing bounds."""
-        return self._stance if self.contact.active else self._swing
+        """Stance bounds (under the contact's :attr:`Contact.cap`) or swing bounds."""
+        if not self.contact.active:
+            return self._swing
+        cap = self.contact.cap
+        if cap is None:
+            return self._stance
+        upper = np.minimum(self._stance[1], cap)
+        return np.minimum(self._stance[0], upper), upper
 
 
 class _Regularization:

@@ -91,7 +91,7 @@ class CompiledTick:
                     t.mass_matrix, t.nonlinear_effects, t.tool_force, t.tool_jacobian,
                     t.tool_bias, t.contact_jacobian, t.contact_bias, t.stance,
                     t.swing_target, t.posture_acceleration, t.force_plan, t.joint_lower,
-                    t.joint_upper, shortcuts)
+                    t.joint_upper, shortcuts, t.force_upper)
         except RuntimeError as exc:  # a singular system: what numpy raises on the Python path
             raise np.linalg.LinAlgError(str(exc)) from None
         views = self._views.get(m)

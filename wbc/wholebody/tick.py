@@ -164,7 +164,7 @@ def assemble(s: TickStructure, t: TickArrays, tool: ToolMapping, ref: Reference,
     # bounds: the stance pattern's on the forces, the joint limits' on a
     lower, upper = qp.lb, qp.ub
     lower[:nv], upper[:nv] = -np.inf, np.inf
-    lower[nv:], upper[nv:] = p.force_lower, p.force_upper
+    lower[nv:], upper[nv:] = force_bounds(p, t)
     if s.joint_bounds.size:
         lower[s.joint_bounds] = t.joint_lower
         upper[s.joint_bounds] = t.joint_upper
@@ -180,7 +180,16 @@ def reference_objective(s: TickStructure, t: TickArrays, ref: Reference) -> floa
     p = stance_pattern(s, t)
     return reference_optimal_objective(
         ref.rows, ref.rhs, ref.row_weights, ref.a_ref, ref.f_ref, ref.tau_ref, residual,
-        s.effort_limit, (p.force_lower, p.force_upper), p.stance_cone, joint)
+        s.effort_limit, force_bounds(p, t), p.stance_cone, joint)
+
+
+def force_bounds(p: StancePattern, t: TickArrays) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of the stacked forces this tick: the stance pattern's, under the
+    tick's caps ``t.force_upper`` where given (a cap below a lower bound lowers it)."""
+    if t.force_upper is None:
+        return p.force_lower, p.force_upper
+    upper = np.minimum(p.force_upper, t.force_upper)
+    return np.minimum(p.force_lower, upper), upper
 
 
 def solve_tick(t: TickArrays, workspace: TickWorkspace, shortcuts: bool = True) -> TickSolution:

@@ -91,7 +91,7 @@ class PyTick {
   nb::tuple solve(const In2& M, const In1& h, const In1& F, const In2& J, const In1& Jb,
                   const In2& Jc, const In1& Jcb, const Bools& stance, const In2& swing,
                   const In1& a_post, std::optional<In1> force_plan, const In1& joint_lower,
-                  const In1& joint_upper, bool shortcuts) {
+                  const In1& joint_upper, bool shortcuts, std::optional<In1> force_upper) {
     const auto& s = tick_.structure();
     const Eigen::Index nv = s.nv, nf = s.nf(), nc = s.force_dims.size();
     expect(M.shape(0) == size_t(nv) && M.shape(1) == size_t(nv), "mass_matrix");
@@ -104,12 +104,13 @@ class PyTick {
                swing.shape(1) == 3, "stance");
     expect(a_post.shape(0) == size_t(nv), "posture_acceleration");
     expect(!force_plan || force_plan->shape(0) == size_t(nf), "force_plan");
+    expect(!force_upper || force_upper->shape(0) == size_t(nf), "force_upper");
     expect(joint_lower.shape(0) == s.joint_bounds.size() &&
                joint_upper.shape(0) == s.joint_bounds.size(), "joint_lower");
     const l1wbc::Arrays t{view(M), view(h), view(F), view(J), view(Jb), view(Jc), view(Jcb),
                           stance.data(), view(swing), view(a_post),
                           force_plan ? force_plan->data() : nullptr, view(joint_lower),
-                          view(joint_upper)};
+                          view(joint_upper), force_upper ? force_upper->data() : nullptr};
     {
       nb::gil_scoped_release release;
       tick_.solve(t, shortcuts, out_);
@@ -265,7 +266,8 @@ NB_MODULE(_l1wbc_tick, m) {
       .def("solve", &PyTick::solve, "mass_matrix"_a, "nonlinear_effects"_a, "tool_force"_a,
            "tool_jacobian"_a, "tool_bias"_a, "contact_jacobian"_a, "contact_bias"_a,
            "stance"_a, "swing_target"_a, "posture_acceleration"_a, "force_plan"_a.none(),
-           "joint_lower"_a, "joint_upper"_a, "shortcuts"_a)
+           "joint_lower"_a, "joint_upper"_a, "shortcuts"_a,
+           "force_upper"_a.none() = nb::none())
       .def("reset", &PyTick::reset)
       .def_prop_ro("initializations", &PyTick::initializations)
       .def_prop_ro("cold_retries", &PyTick::cold_retries);

@@ -219,7 +219,7 @@ std::optional<double> Tick::reference_objective(const Arrays& t, const Pattern& 
   for (Index i = 0; i < residual.size(); ++i)
     if (out.row_weights[i] == 0.0) worst = std::max(worst, std::abs(residual[i]));
   if (out.f_ref.size()) {
-    worst = std::max(worst, (p.force_lower - out.f_ref).cwiseMax(out.f_ref - p.force_upper)
+    worst = std::max(worst, (force_lower_ - out.f_ref).cwiseMax(out.f_ref - force_upper_)
                                 .maxCoeff());
     if (p.stance_cone.rows())
       worst = std::max(worst, (p.stance_cone * out.f_ref).maxCoeff());
@@ -266,8 +266,8 @@ void Tick::assemble(const Arrays& t, const Pattern& p, const Solution& out) {
   qp_.u.tail(cone_rows_.rows()).setZero();
   qp_.lb.head(nv).setConstant(-kInf);
   qp_.ub.head(nv).setConstant(kInf);
-  qp_.lb.tail(n - nv) = p.force_lower;
-  qp_.ub.tail(n - nv) = p.force_upper;
+  qp_.lb.tail(n - nv) = force_lower_;
+  qp_.ub.tail(n - nv) = force_upper_;
   for (size_t i = 0; i < s_.joint_bounds.size(); ++i) {
     qp_.lb[s_.joint_bounds[i]] = t.joint_lower[i];
     qp_.ub[s_.joint_bounds[i]] = t.joint_upper[i];
@@ -434,6 +434,14 @@ void Tick::proxqp_solve(Solution& out) {
 
 void Tick::solve(const Arrays& t, bool shortcuts, Solution& out) {
   const Pattern& p = pattern(t);
+  // the force bounds: the stance pattern's, under this tick's caps where given (a cap
+  // below a lower bound lowers it: a contact ramping in may carry less than its minimum)
+  force_lower_ = p.force_lower;
+  force_upper_ = p.force_upper;
+  if (t.force_upper) {
+    force_upper_ = force_upper_.cwiseMin(ConstVectorMap(t.force_upper, s_.nf()));
+    force_lower_ = force_lower_.cwiseMin(force_upper_);
+  }
   tool_acceleration(t, out);
   consistent_reference(t, p, out);
   const auto start = std::chrono::steady_clock::now();

@@ -76,6 +76,7 @@ struct Arrays {
   ConstVectorMap posture_acceleration;
   const double* force_plan;        // (nf,) or nullptr
   ConstVectorMap joint_lower, joint_upper;
+  const double* force_upper = nullptr;  // (nf,) this tick's caps on the forces, or nullptr
 };
 
 // The buffers of the caller's DenseQP (wbc.qp.problem.DenseQP), written in place.
@@ -145,6 +146,7 @@ class Tick {
   std::vector<int> force_starts_;
   Vector diagonal_;     // the trunk, posture and force tasks' diagonal (n,)
   Matrix cone_rows_;    // every contact's cone rows on x (rows, n)
+  Vector force_lower_, force_upper_;  // this tick's force bounds: the pattern's, capped
   std::map<std::uint64_t, Pattern> patterns_;
   std::unique_ptr<proxsuite::proxqp::dense::QP<double>> solver_;
 };
