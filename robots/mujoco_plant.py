@@ -43,7 +43,8 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from robots.contact_plant import FOOT_RADIUS, ContactPlantBase, PushForce
+from robots.contact_base import ContactPlantBase, PushForce
+from robots.contact_plant import FOOT_RADIUS
 from robots.plant import PlantState
 from robots.terrain import Ground, frame_of_normal, height_grid
 
