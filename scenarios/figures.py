@@ -276,14 +276,19 @@ def qp_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure | Non
 
 
 def contacts_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure | None:
-    """Normal force per foot [N] with the QP's minimum, and cumulative slip per foot [mm]."""
+    """Normal force per foot [N] with the QP's minimum, and cumulative slip per foot [mm].
+    The normal force is along the ground's normal (``contact_normal_force``; a log from
+    before terrain has the world z part, the same on flat ground)."""
     pairs = logs_with(logs, labels, "contact_force")
     if not pairs:
         return None
     fig, axes = panel_grid(2, len(pairs), 1.0 + 3.8 * len(pairs), 5.2, sharey="row")
     for col, (log, label) in enumerate(pairs):
+        normal = log.arrays.get("contact_normal_force")
+        if normal is None:
+            normal = log.contact_force[:, :, 2]
         for i, foot in enumerate(foot_names(log, log.contact_force.shape[1])):
-            axes[0, col].plot(log.t, log.contact_force[:, i, 2], color=f"C{i}", lw=0.9,
+            axes[0, col].plot(log.t, normal[:len(log.t), i], color=f"C{i}", lw=0.9,
                               label=foot)
             axes[1, col].plot(log.t, 1e3 * log.slip[:, i], color=f"C{i}", lw=0.9, label=foot)
         wbc = (log.scenario.get("controller") or {}).get("wbc") or {}
@@ -293,7 +298,7 @@ def contacts_figure(logs: list[RunLog], labels: list[str], title: str) -> Figure
             line.set_gid("min_normal")
         axes[0, col].set_title(f"normal force per foot: {label}", fontsize=8.5)
         axes[1, col].set_title(f"cumulative slip per foot: {label}", fontsize=8.5)
-    axes[0, 0].set_ylabel("normal force $f_z$ [N]")
+    axes[0, 0].set_ylabel("normal force $f_n$ [N]")
     axes[1, 0].set_ylabel("slip [mm]")
     for ax in axes[:, -1]:
         ax.legend(**LEGEND)
