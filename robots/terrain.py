@@ -173,17 +173,17 @@ class Ground:
             a, b, d = 1.0 + hx * hx, hx * hy, 1.0 + hy * hy
             det = a * d - b * b
             dx, dy = -(d * gx - b * gy) / det, -(a * gy - b * gx) / det
+            if float(np.max(np.abs(dx) + np.abs(dy))) < 1e-13:
+                break  # converged (a step this small only moves rounding)
             for _ in range(8):
                 h_new, hx_new, hy_new = self.height_gradient(x + dx, y + dy)
                 cost_new = (x + dx - c[:, 0]) ** 2 + (y + dy - c[:, 1]) ** 2 \
                     + (h_new - c[:, 2]) ** 2
-                worse = cost_new > cost
+                worse = cost_new > cost * (1.0 + 1e-12) + 1e-30  # (beyond rounding)
                 if not worse.any():
                     break
                 dx, dy = np.where(worse, 0.5 * dx, dx), np.where(worse, 0.5 * dy, dy)
             x, y, h, hx, hy, cost = x + dx, y + dy, h_new, hx_new, hy_new, cost_new
-            if float(np.max(np.abs(dx) + np.abs(dy))) < 1e-13:
-                break
         points = np.stack([x, y, h], axis=-1)
         normals = _normal(hx, hy)
         distance = np.einsum("ij,ij->i", c - points, normals)

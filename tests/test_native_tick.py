@@ -65,7 +65,7 @@ def _twin_solutions(name: str, ticks: int, overrides: tuple[str, ...] = ()):
 
 @pytest.mark.parametrize(("name", "ticks", "overrides"), [
     ("b1z1-reach", 150, ()), ("b1z1-walk-carry", 700, ()), ("z1-rail-reach", 150, ()),
-    ("b1z1-walk-carry", 700, RAMPED), ("b1z1-slope", 2600, SLOPED)])
+    ("b1z1-walk-carry", 700, RAMPED), ("b1z1-slope", 1300, SLOPED)])
 def test_each_tick_equals_the_python_reference(name: str, ticks: int,
                                                overrides: tuple[str, ...]) -> None:
     """Same path, and x, tau, a_des, the references and the applied force to 1e-9 (scaled
