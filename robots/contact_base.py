@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from robots.plant import PlantState
 from robots.robot import frame_index
-from robots.terrain import Ground
+from robots.terrain import Ground, shaped
 
 PushForce = Callable[[float], np.ndarray]
 """World-frame force [N] (3,) on the trunk (root joint origin) at time t [s]."""
@@ -139,7 +139,7 @@ class ContactPlantBase:
         self.push = push
         self.timestep = float(timestep)
         self.foot_radius = float(foot_radius)
-        self.ground = ground
+        self.ground = shaped(ground)
         """The ground's shape (None: the plane z = 0)."""
         v0 = np.zeros(model.nv) if v0 is None else np.asarray(v0, float).copy()
         self.state = PlantState(np.asarray(q0, float).copy(), v0, 0.0)

@@ -163,8 +163,7 @@ class ContactPlant(ContactPlantBase):
                  tolerance: float = 1e-9, baumgarte: float = 0.2,
                  ground: Ground | None = None) -> None:
         super().__init__(model, contact_frames, q0, v0, mu, effort_limit, actuated, push,
-                         timestep, foot_radius, None if ground is None or ground.flat
-                         else ground)
+                         timestep, foot_radius, ground)
         if solver not in ("admm", "pgs"):
             raise ValueError(f"solver must be 'admm' or 'pgs', got {solver!r}")
         self.data = model.createData()

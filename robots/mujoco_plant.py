@@ -46,7 +46,7 @@ import pinocchio as pin
 from robots.contact_base import ContactPlantBase, PushForce
 from robots.contact_plant import FOOT_RADIUS
 from robots.plant import PlantState
-from robots.terrain import Ground, frame_of_normal, height_grid
+from robots.terrain import Ground, frame_of_normal, height_grid, shaped
 
 _MIN_RADIUS = 1e-4
 
@@ -127,7 +127,7 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
                       friction=[mu, 0, 0], group=3, solref=list(solref))
     surface = dict(name="ground", contype=0, conaffinity=1, condim=3, friction=[mu, 0, 0],
                    solref=list(solref))
-    if ground is None or ground.flat:
+    if shaped(ground) is None:
         spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
                                 pos=[0, 0, foot_radius - radius], **surface)
     else:
@@ -178,8 +178,7 @@ class MujocoContactPlant(ContactPlantBase):
                  ground: Ground | None = None,
                  ground_map: tuple[Sequence[float], float] | None = None) -> None:
         super().__init__(model, contact_frames, q0, v0, mu, effort_limit, actuated, push,
-                         timestep, foot_radius, None if ground is None or ground.flat
-                         else ground)
+                         timestep, foot_radius, ground)
         self.mj_model = build_mujoco_model(Path(urdf), self.contact_frames, self.mu,
                                            self.foot_radius, self.timestep,
                                            locked_joints or {}, noslip_iterations,

@@ -190,6 +190,12 @@ class Ground:
         return points, normals, distance
 
 
+def shaped(ground: Ground | None) -> Ground | None:
+    """``ground`` unless it is None or flat: what a user of the ground keeps, so that
+    None means the plane z = 0 and its flat-ground code runs."""
+    return None if ground is None or ground.flat else ground
+
+
 def _normal(hx: np.ndarray, hy: np.ndarray) -> np.ndarray:
     n = np.stack([-hx, -hy, np.ones_like(hx)], axis=-1)
     return n / np.linalg.norm(n, axis=-1, keepdims=True)

@@ -20,7 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
-from robots.terrain import Ground
+from robots.terrain import Ground, shaped
 from wbc.legged.velocity import PlacedPath
 from wbc.task_space import Reference
 
@@ -42,7 +42,7 @@ class PathCommand:
 
     def __init__(self, ramp: _Ramp, path: PlacedPath, ground: Ground | None = None) -> None:
         self.ramp, self.path = ramp, path
-        self.ground = None if ground is None or ground.flat else ground
+        self.ground = shaped(ground)
         self._origin = np.array([path.x0, path.y0, 0.0])
 
     def __call__(self, t: float) -> Reference:

@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from robots.extension import extension
-from robots.terrain import Ground
+from robots.terrain import Ground, shaped
 from wbc.legged.force_plan import ForcePlanner
 from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.stepping import Stepper
@@ -104,7 +104,7 @@ class LeggedController:
                  cone: ForceCone, compiled: bool = True, ground: Ground | None = None
                  ) -> None:
         self.model, self.feet = model, tuple(feet)
-        self.ground = None if ground is None or ground.flat else ground
+        self.ground = shaped(ground)
         self._foot_ids: tuple[int, ...] | None = None  # (on shaped ground, at the first tick)
         self._weight = 9.81 * float(sum(inertia.mass for inertia in model.inertias))
         """m g of the controller's model [N]: a ramping foot's cap at s = 1."""

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from robots.terrain import Ground
+from robots.terrain import Ground, shaped
 from wbc.legged.gait import SwingTrajectory, raibert_touchdown
 from wbc.legged.gait_plan import GaitPlan, GaitSwitch
 from wbc.legged.velocity import PlacedPath
@@ -47,7 +47,7 @@ class Stepper:
     def __init__(self, plan: GaitPlan, feet: tuple[str, ...],
                  ground: Ground | None = None) -> None:
         self.plan, self.feet = plan, feet
-        self.ground = None if ground is None or ground.flat else ground
+        self.ground = shaped(ground)
         """The ground's shape the footholds land on (None: flat, z = 0)."""
         self.schedule = plan.schedule
         """The contact schedule of the gait that runs now."""
@@ -191,16 +191,21 @@ class Stepper:
                 continue
             since = t - self._touchdown[i]
             if walking:
-                if t < self.origin and phases[i] >= duty:  # swings from the start
-                    lift_off = self.origin
-                else:
-                    lift_off = max(t, self.origin) + ((duty - phases[i]) % 1.0) \
-                        * schedule.period
+                lift_off = self._next_lift_off(t, phases[i])
                 until = lift_off - t if lift_off < cutoff - 1e-12 else math.inf
             else:
                 until = math.inf
             out.append(min(1.0, max(0.0, min(since, until) / duration)))
         return out
+
+    def _next_lift_off(self, t: float, phase: float) -> float:
+        """When a foot standing at time t [s] lifts off next [s], ``phase`` its phase in
+        the running gait (its clock held at 0 before the gait starts): a foot whose phase
+        is a swing's before the start lifts off at the start."""
+        duty = self.schedule.duty_factor
+        if t < self.origin and phase >= duty:  # swings from the start
+            return self.origin
+        return max(t, self.origin) + ((duty - phase) % 1.0) * self.schedule.period
 
     def horizon_ramp(self, t: float, steps: int, dt: float, duration: float
                      ) -> np.ndarray:
@@ -306,9 +311,7 @@ class Stepper:
         for i in range(nf):
             phase_now = phases_now[i]
             if current[i]:  # the current stance ends at the next lift-off
-                lift_off = max(t, start) + ((duty - phase_now) % 1.0) * period
-                if clock_now < 0.0 and phase_now >= duty:  # swings from the start
-                    lift_off = start
+                lift_off = self._next_lift_off(t, phase_now)
                 for k in range(steps):
                     if starts[k] < lift_off:
                         stance[k][i] = True  # a foot that landed early stands on

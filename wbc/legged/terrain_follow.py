@@ -46,6 +46,7 @@ class TerrainFollow:
     def __init__(self, ground: Ground, footprint: Footprint,
                  path: Callable[[float], tuple[float, float, float]]) -> None:
         self.ground, self.footprint, self.path = ground, footprint, path
+        self._last: tuple[float, tuple] | None = None  # (t, at(t)): a tick asks twice
 
     def offsets(self, t: float) -> np.ndarray:
         """(dz [m], roll, pitch [rad]) at time t: the plane through the footholds."""
@@ -65,11 +66,15 @@ class TerrainFollow:
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(dz, its rate, its acceleration) [m, m/s, m/s^2] and (roll, pitch), their rates
         and accelerations [rad, rad/s, rad/s^2]: :meth:`TrunkSway.at`'s tuple."""
+        if self._last is not None and self._last[0] == t:
+            return self._last[1]
         h = DIFFERENCE_STEP_S
         before, now, after = self.offsets(t - h), self.offsets(t), self.offsets(t + h)
         rate = (after - before) / (2.0 * h)
         accel = (after - 2.0 * now + before) / (h * h)
-        return (np.array([now[0], rate[0], accel[0]]), now[1:], rate[1:], accel[1:])
+        out = (np.array([now[0], rate[0], accel[0]]), now[1:], rate[1:], accel[1:])
+        self._last = (t, out)
+        return out
 
 
 class SwayOnTerrain:
