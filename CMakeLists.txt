@@ -5,6 +5,7 @@
 #
 # Optional by design: without a C++ compiler (or its headers) the package installs
 # without it and runs the Python path, which says so once (`l1wbc --version`).
+# (l1/native/: the L1 step, Eigen only.)
 # Headers come from the build requirements' wheels: Eigen from cmeel-eigen, ProxSuite's
 # header-only C++ from the proxsuite wheel, Pinocchio's (header-only use: nothing of the pin
 # wheel is linked) and Boost's from libpinocchio and cmeel-boost (all under cmeel's
@@ -47,7 +48,8 @@ endif()
 
 nanobind_add_module(_l1wbc_tick NB_STATIC NOMINSIZE
   wbc/wholebody/native/module.cpp
-  wbc/wholebody/native/tick.cpp)
+  wbc/wholebody/native/tick.cpp
+  l1/native/l1_kernel.cpp)
 target_include_directories(_l1wbc_tick SYSTEM PRIVATE "${EIGEN_INCLUDE}" "${PROXSUITE_INCLUDE}")
 # Eigen's and ProxQP's arithmetic in the order the Python reference is compared against:
 # no -ffast-math, no FMA contraction (bit-for-bit repeatable runs on every machine).

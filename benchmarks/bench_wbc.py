@@ -30,7 +30,14 @@ one process.
 {"walking": {"solve_median", "solve_p99", "wait_median", "wait_p99"}}}`` for the
 ``b1z1-reach`` (standing) and ``b1z1-walk-carry`` (walking) replays, for the first path
 timed (compiled where built), and the same per path under ``"by_path": {"compiled",
-"python"}``.
+"python"}``, with ``"paced"``.
+
+``--pace`` starts each tick at its slot of the control period on the wall clock (1 ms for
+these scenarios), as a robot's fixed-rate loop does; by default the ticks run back to back.
+Back to back, a replay runs 3-5x faster than real time, so the force MPC's worker, whose
+plan is due ``gait.mpc.latency`` ticks after its state (5), has 1-2 ms of wall time instead
+of the 5 ms it has on a robot, and the ticks it is late for wait: the walking p99 then
+measures the replay's speed more than the tick. The tick's own work is the same either way.
 """
 
 from __future__ import annotations
@@ -68,18 +75,28 @@ the tick's state, plus ProxSuite's update + solve of the tick's QP (the ``solve`
 
 
 def tick_phases(scenario: str, ticks: int, offset: int = 1000,
-                path: str = "compiled") -> dict[str, np.ndarray]:
+                path: str = "compiled", pace: bool = False) -> dict[str, np.ndarray]:
     """Per-tick phase times [us] replaying ``ticks`` states of a closed-loop run from
-    tick ``offset`` on, the seam on ``path`` (``compiled`` or ``python``)."""
+    tick ``offset`` on, the seam on ``path`` (``compiled`` or ``python``); ``pace``: each
+    tick starts at its control period's wall-clock slot (:func:`_wait_for`)."""
     WholeBodyAllocator.compiled = path == "compiled"
     try:
-        return _tick_phases(scenario, ticks, offset, path == "compiled")
+        return _tick_phases(scenario, ticks, offset, path == "compiled", pace)
     finally:
         WholeBodyAllocator.compiled = True
 
 
+def _wait_for(slot: float) -> None:
+    """Return at ``slot`` (perf_counter seconds): sleep to within 0.3 ms of it, then spin,
+    as a robot's fixed-rate loop waits for its next period (a late tick starts at once)."""
+    while slot - time.perf_counter() > 3e-4:
+        time.sleep(1e-4)
+    while time.perf_counter() < slot:
+        pass
+
+
 def _tick_phases(scenario: str, ticks: int, offset: int,
-                 compiled: bool) -> dict[str, np.ndarray]:
+                 compiled: bool, pace: bool = False) -> dict[str, np.ndarray]:
     run = replay(load_scenario(scenario, [f"duration={(ticks + offset) / 1000 + 0.01}"]))
     run.robot.compiled_kinematics = compiled  # the python path: Pinocchio's Python calls too
     log, robot, ctrl, alloc, reference = (run.log, run.robot, run.controller, run.allocator,
@@ -90,9 +107,13 @@ def _tick_phases(scenario: str, ticks: int, offset: int,
     waits: list[float] = []
     paths: collections.Counter[str] = collections.Counter()
     model, data = robot.model, robot.model.createData()
+    period = float(log.t[offset + 1] - log.t[offset])
+    origin = time.perf_counter()
     for i in range(ticks):
         k = offset + i
         q, v, t = log.q[k], log.v[k], log.t[k]
+        if pace:
+            _wait_for(origin + i * period)
         start = time.perf_counter()
         kin = robot.kinematics(q, v, t)
         task = kin.task
@@ -136,6 +157,10 @@ def main() -> None:
     parser.add_argument("--path", choices=("both", "compiled", "python"), default="both",
                         help="the seam's implementation(s) to time (default: both)")
     parser.add_argument("--json", metavar="FILE", help="also write the summary as JSON")
+    parser.add_argument("--pace", action="store_true",
+                        help="start each tick at its control period's wall-clock slot, as a "
+                        "robot's fixed-rate loop does (the MPC worker then has its latency's "
+                        "L periods of wall time); default: ticks back to back")
     args = parser.parse_args()
     if args.path != "python" and native.extension() is None:
         print(f"the compiled tick is not available: {native.active_path()}")
@@ -155,14 +180,16 @@ def run(args: argparse.Namespace) -> dict:
     by_path: dict = {path: {"phases": {}, "paths": {}, "floor_us": {}, "mpc_us": {}}
                      for path in paths}
     print(f"python {platform.python_version()}, {platform.machine()}, {args.ticks} ticks, "
-          f"median of {args.repeats} repeats; times per tick [us]; seam: "
+          f"median of {args.repeats} repeats, "
+          f"{'paced at the control period' if args.pace else 'back to back'}; "
+          f"times per tick [us]; seam: "
           f"{native.active_path() if 'compiled' in paths else 'python'}")
     for scenario, offset in (("b1z1-reach", 1000), ("z1-rail-reach", 1000),
                              ("b1z1-walk-carry", 0)):
         runs: dict[str, list] = {path: [] for path in paths}
         for _ in range(args.repeats):  # the paths interleaved
             for path in paths:
-                runs[path].append(tick_phases(scenario, args.ticks, offset, path))
+                runs[path].append(tick_phases(scenario, args.ticks, offset, path, args.pace))
         print(f"\n{scenario}")
         print(f"{'phase':14s}" + "".join(f" {path + ' median':>16s} {'p99':>8s} {'share':>6s}"
                                          for path in paths))
@@ -191,7 +218,7 @@ def run(args: argparse.Namespace) -> dict:
         for key in ("standing", "walking"):
             ratio = by_path["python"][key]["median_us"] / by_path["compiled"][key]["median_us"]
             print(f"{key}: the compiled tick is {ratio:.2f}x faster (median)")
-    return {**by_path[paths[0]], "by_path": by_path}
+    return {**by_path[paths[0]], "by_path": by_path, "paced": bool(args.pace)}
 
 
 def _median(runs: list, name: str) -> float:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from l1.design import L1Design
+from robots.extension import extension
 
 
 @dataclass(slots=True)
@@ -42,7 +43,15 @@ class L1Step:
 
 
 class L1AdaptiveController:
-    """State predictor, piecewise-constant adaptation and filter of one :class:`L1Design`."""
+    """State predictor, piecewise-constant adaptation and filter of one :class:`L1Design`.
+
+    Where the extension is active (:func:`robots.extension.extension`) the step runs
+    compiled (``l1/native/``: the same operations, its state held there; the two agree to
+    rounding, ``tests/test_l1_kernel.py``); :attr:`compiled` False keeps numpy.
+    """
+
+    compiled = True
+    """Step with the extension's ``L1Kernel`` where it is active (False: numpy)."""
 
     def __init__(self, design: L1Design) -> None:
         self.design = design
@@ -54,42 +63,84 @@ class L1AdaptiveController:
         self._omega0 = design.omega0
         self._steps_per_adaptation = design.steps_per_adaptation
         self._n = design.n
-        m = design.m
+        m = self._m = design.m
         # B_d [omega0 u + sigma1; sigma2] = (B_d[:, :m] omega0) u + B_d sigma: folded once
         self._bd_applied = self._bd[:, :m] @ self._omega0
+        module = extension() if self.compiled else None
+        kernel = getattr(module, "L1Kernel", None)
+        f = np.ascontiguousarray
+        self._kernel = None if kernel is None else kernel(
+            f(self._ad, float), f(self._bd, float), f(self._bd_applied, float),
+            f(self._af, float), f(self._bf, float), f(self._cf, float), f(self._df, float),
+            f(self._gamma, float), int(self._steps_per_adaptation))
+        """The compiled step, or None (numpy)."""
         self.reset(np.zeros(design.n))
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        """The predictor's state Xhat (n,) (a copy on the compiled path)."""
+        return self._kernel.x_hat if self._kernel is not None else self._x_hat
+
+    @property
+    def filter_state(self) -> np.ndarray:
+        """The filter's state xf (a copy on the compiled path)."""
+        return self._kernel.filter_state if self._kernel is not None else self._filter_state
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """The current estimates [sigma1; sigma2] (n,)."""
+        return self._kernel.sigma if self._kernel is not None else self._sigma
 
     def reset(self, x0: np.ndarray) -> None:
         """Start from rest: Xhat = X0, sigma = 0, filter state 0."""
-        self.x_hat = np.asarray(x0, float).copy()
-        self.sigma = np.zeros(self.design.n)
+        x0 = np.asarray(x0, float)
+        if self._kernel is not None:
+            self._kernel.reset(np.ascontiguousarray(x0))
+            self._pending_u: np.ndarray | None = None
+            return
+        self._x_hat = x0.copy()
+        self._sigma = np.zeros(self.design.n)
         self._sigma_input = np.zeros(self.design.n)  # B_d sigma, updated with sigma
         self._inputs = np.zeros(self._bf.shape[1])  # [sigma; drive], the filter's input
-        self.filter_state = np.zeros(self._af.shape[0])
+        self._filter_state = np.zeros(self._af.shape[0])
         self._k = 0
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
 
     def compute(self, x: np.ndarray, drive: np.ndarray) -> L1Step:
         """Steps 1-2: adapt (when due) and return the command for measured state ``x``."""
-        error = self.x_hat - x
+        if self._kernel is not None:
+            out = self._kernel.compute(x, drive)
+            m, n = self._m, self._n
+            sigma = out[m:m + n]
+            sigma.setflags(write=False)
+            self._pending_u = u = out[:m]
+            return L1Step(u=u, sigma=sigma, prediction_error=out[m + n:])
+        error = self._x_hat - x
         if self._k % self._steps_per_adaptation == 0:
-            self.sigma = self._gamma.dot(error)
-            self.sigma.setflags(write=False)  # shared with the L1Step, never updated in place
-            self._sigma_input = self._bd.dot(self.sigma)
+            self._sigma = self._gamma.dot(error)
+            self._sigma.setflags(write=False)  # shared with the L1Step, never updated in place
+            self._sigma_input = self._bd.dot(self._sigma)
         inputs = self._inputs
-        inputs[:self._n], inputs[self._n:] = self.sigma, drive
-        u = self._cf.dot(self.filter_state) + self._df.dot(inputs)
+        inputs[:self._n], inputs[self._n:] = self._sigma, drive
+        u = self._cf.dot(self._filter_state) + self._df.dot(inputs)
         self._pending = (u, inputs)
-        return L1Step(u=u, sigma=self.sigma, prediction_error=error)
+        return L1Step(u=u, sigma=self._sigma, prediction_error=error)
 
     def commit(self, u_applied: np.ndarray | None = None) -> None:
         """Step 4: advance predictor and filter with the input actually applied."""
+        if self._kernel is not None:
+            if self._pending_u is None:
+                raise RuntimeError("commit() called before compute()")
+            self._pending_u = None
+            self._kernel.commit(None if u_applied is None
+                                else np.ascontiguousarray(u_applied, dtype=float))
+            return
         if self._pending is None:
             raise RuntimeError("commit() called before compute()")
         u, inputs = self._pending
         applied = u if u_applied is None else np.asarray(u_applied, float)
-        self.filter_state = self._af.dot(self.filter_state) + self._bf.dot(inputs)
-        self.x_hat = (self._ad.dot(self.x_hat) + self._bd_applied.dot(applied)
-                      + self._sigma_input)
+        self._filter_state = self._af.dot(self._filter_state) + self._bf.dot(inputs)
+        self._x_hat = (self._ad.dot(self._x_hat) + self._bd_applied.dot(applied)
+                       + self._sigma_input)
         self._k += 1
         self._pending = None

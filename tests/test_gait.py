@@ -71,6 +71,21 @@ def test_swing_trajectory_ends_at_rest_and_its_derivatives_are_exact(dx, dy, dz,
         np.testing.assert_allclose(a, (vp - vm) / (2 * h), rtol=1e-5, atol=1e-4)
 
 
+@settings(max_examples=30, deadline=None)
+@given(dx=st.floats(-0.3, 0.3), dz=st.floats(-0.05, 0.05), duration=st.floats(0.1, 0.6),
+       height=st.floats(0.02, 0.2), t=st.floats(-0.1, 0.7))
+def test_swing_target_is_the_pd_on_the_profile(dx, dz, duration, height, t) -> None:
+    """The tick's swing acceleration in floats, ``target``, equals a_ref + kp (p_ref - p)
+    + kd (v_ref - v) on :meth:`SwingTrajectory.at`'s arrays (clamped times included)."""
+    start = np.array([0.3, -0.2, 0.01])
+    swing = SwingTrajectory(start, start + [dx, 0.05, dz], duration, height)
+    foot, velocity = np.array([0.31, -0.18, 0.05]), np.array([0.4, -0.1, 0.3])
+    p_ref, v_ref, a_ref = swing.at(t)
+    expected = a_ref + 400.0 * (p_ref - foot) + 40.0 * (v_ref - velocity)
+    got = swing.target(t, foot.tolist(), velocity.tolist(), 400.0, 40.0)
+    np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-10)
+
+
 def test_raibert_lands_under_the_hip_with_its_corrections() -> None:
     """On command, the foot lands under the hip's mid-stance position; a trunk faster than
     commanded steps further ahead by gain x the excess; on a turn, the centripetal step

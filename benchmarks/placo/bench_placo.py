@@ -312,8 +312,19 @@ class Tick:
         return self.solver.solve(True)
 
 
-def run_variant(tick: Tick, r: dict, ticks: int, warmup: int) -> dict[str, np.ndarray]:
-    """One pass over the replay: per-tick times [us] and the solutions' efforts."""
+def _wait_for(slot: float) -> None:
+    """bench_wbc.py's pacing (this venv cannot import it): sleep to within 0.3 ms of
+    ``slot`` (perf_counter seconds), then spin; a late tick starts at once."""
+    while slot - time.perf_counter() > 3e-4:
+        time.sleep(1e-4)
+    while time.perf_counter() < slot:
+        pass
+
+
+def run_variant(tick: Tick, r: dict, ticks: int, warmup: int,
+                period: float | None = None) -> dict[str, np.ndarray]:
+    """One pass over the replay: per-tick times [us] and the solutions' efforts; with a
+    ``period`` [s], each tick starts at its slot of it on the wall clock."""
     for i in range(min(warmup, ticks)):
         tick.set(r, i)
         tick.solve()
@@ -322,7 +333,10 @@ def run_variant(tick: Tick, r: dict, ticks: int, warmup: int) -> dict[str, np.nd
     base = np.empty(ticks)
     failed: list[int] = []
     clock = time.perf_counter
+    origin = clock()
     for i in range(ticks):
+        if period is not None:
+            _wait_for(origin + i * period)
         start = clock()
         tick.set(r, i)
         mid = clock()
@@ -359,6 +373,9 @@ def main() -> None:
     parser.add_argument("--problem", type=Path, default=HERE / "problem.json")
     parser.add_argument("--replay", type=Path, default=HERE / "replay.npz")
     parser.add_argument("--json", metavar="FILE", help="also write the summary as JSON")
+    parser.add_argument("--pace", action="store_true",
+                        help="start each tick at its control period's slot "
+                        "(as bench_wbc.py --pace)")
     args = parser.parse_args()
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         if os.environ.get(var) != "1":
@@ -383,7 +400,9 @@ def main() -> None:
              if name.startswith(key + "/")}
         ticks = min(args.ticks, len(r["q"]))
         tick = Tick(robot, problem, args.qdd_safe)
-        runs = [run_variant(tick, r, ticks, args.warmup) for _ in range(args.repeats)]
+        period = float(problem["control_period"]) if args.pace else None
+        runs = [run_variant(tick, r, ticks, args.warmup, period)
+                for _ in range(args.repeats)]
         median = statistics.median(float(np.median(x["tick"])) for x in runs)
         p99 = statistics.median(float(np.percentile(x["tick"], 99)) for x in runs)
         targets = statistics.median(float(np.median(x["targets"])) for x in runs)

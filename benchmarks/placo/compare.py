@@ -111,11 +111,16 @@ def main() -> None:
     parser.add_argument("--ticks", type=int, default=3000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--json", metavar="FILE", help="also write every run and the ratios")
+    parser.add_argument("--pace", action="store_true",
+                        help="both sides start each tick at its 1 ms slot (bench_wbc.py --pace)")
     args = parser.parse_args()
     common = ["--ticks", str(args.ticks), "--repeats", str(args.repeats)]
-    placo_cmd = [str(args.placo_venv / "bin" / "python"), str(HERE / "bench_placo.py"), *common]
+    pace = ["--pace"] if args.pace else []
+    placo_cmd = [str(args.placo_venv / "bin" / "python"), str(HERE / "bench_placo.py"), *common,
+                 *pace]
     ours_root = args.ours_root.resolve()
-    ours_cmd = [str(args.ours_python), str(ours_root / "benchmarks" / "bench_wbc.py"), *common]
+    ours_cmd = [str(args.ours_python), str(ours_root / "benchmarks" / "bench_wbc.py"), *common,
+                *pace]
     pythonpath = None if ours_root == ROOT else ours_root
     code = code_state(ours_root)
     print(f"ours: {code}", flush=True)

@@ -175,6 +175,8 @@ class SwingTrajectory:
         # the two directions the profile moves along: end - start, and up
         object.__setattr__(self, "_directions", np.array(
             [np.asarray(self.end, float) - start, [0.0, 0.0, self.step_height]]))
+        object.__setattr__(self, "_start_floats", start.tolist())
+        object.__setattr__(self, "_direction_floats", self._directions.tolist())
 
     def at(self, t: float) -> np.ndarray:
         """Position [m], velocity [m/s] and acceleration [m/s^2] at time t since lift-off
@@ -190,4 +192,26 @@ class SwingTrajectory:
              384.0 * s * r * (1.0 - 5.0 * s + 5.0 * s * s) / (d * d)]])
         out = profile.dot(self._directions)
         out[0] += self._start
+        return out
+
+    def target(self, t: float, position: list[float], velocity: list[float], kp: float,
+               kd: float) -> np.ndarray:
+        """The swing foot's desired acceleration (3,) [m/s^2] at time t since lift-off for
+        a foot at ``position`` [m] moving at ``velocity`` [m/s] (three floats each):
+        a_ref + kp (p_ref - p) + kd (v_ref - v), with :meth:`at`'s profile, in Python
+        floats (the tick's hot path: numpy's per-call cost exceeds the arithmetic)."""
+        s = min(max(t / self.duration, 0.0), 1.0)
+        d = self.duration
+        r = 1.0 - s
+        blend, bump = s**3 * (10.0 - 15.0 * s + 6.0 * s * s), 64.0 * s**3 * r**3
+        blend_v, bump_v = 30.0 * s * s * r * r / d, 192.0 * s * s * r * r * (1.0 - 2.0 * s) / d
+        blend_a = 60.0 * s * r * (1.0 - 2.0 * s) / (d * d)
+        bump_a = 384.0 * s * r * (1.0 - 5.0 * s + 5.0 * s * s) / (d * d)
+        start, (travel, up) = self._start_floats, self._direction_floats
+        out = np.empty(3)
+        for j in range(3):
+            p_ref = blend * travel[j] + bump * up[j] + start[j]
+            v_ref = blend_v * travel[j] + bump_v * up[j]
+            a_ref = blend_a * travel[j] + bump_a * up[j]
+            out[j] = a_ref + kp * (p_ref - position[j]) + kd * (v_ref - velocity[j])
         return out

@@ -160,6 +160,9 @@ class Stepper:
         self._stance = stance_array = np.array(stance)
         targets: dict[int, np.ndarray] = {}
         kp, kd = self.plan.swing_kp, self.plan.swing_kd
+        if all(stance):
+            return stance_array, targets
+        position_list, velocity_list = positions.tolist(), velocities.tolist()
         for i, down in enumerate(stance):
             if down:
                 continue
@@ -169,10 +172,8 @@ class Stepper:
                     positions[i].copy(), positions[i].copy(), self.schedule.swing_time,
                     self.plan.step_height)
                 self._lift_off[i] = t
-            p_ref, v_ref, a_ref = swing.at(t - self._lift_off[i])
-            p_ref -= positions[i]
-            v_ref -= velocities[i]
-            targets[i] = a_ref + kp * p_ref + kd * v_ref
+            targets[i] = swing.target(t - self._lift_off[i], position_list[i],
+                                      velocity_list[i], kp, kd)
         return stance_array, targets
 
     def ramp(self, t: float, duration: float) -> list[float]:

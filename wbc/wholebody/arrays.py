@@ -104,7 +104,7 @@ class TickStructure:
         return tuple(np.cumsum((0,) + self.force_dims[:-1]).tolist()) if self.force_dims else ()
 
 
-@dataclass
+@dataclass(slots=True)
 class TickArrays:
     """One tick's inputs, the controller's model at the measured state (world axes).
 
@@ -189,7 +189,7 @@ class TickArrays:
 _EMPTY = np.zeros(0)
 
 
-@dataclass
+@dataclass(slots=True)
 class ToolMapping:
     """The paper's mapping of F to the tool's acceleration at one tick.
 
@@ -207,7 +207,7 @@ class ToolMapping:
         return spd_solve(self.inverse_lambda, tool_jacobian.dot(a) + self.drift)
 
 
-@dataclass
+@dataclass(slots=True)
 class Reference:
     """The consistent reference of one tick.
 
@@ -228,7 +228,7 @@ class Reference:
     dynamics: np.ndarray
 
 
-@dataclass
+@dataclass(slots=True)
 class TickSolution:
     """What :func:`solve_tick` returns.
 

@@ -98,9 +98,14 @@ class CompiledTick:
         if views is None:
             views = self._views[m] = self._layout(t.tool_force.shape[0], m)
         (a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, applied,
-         inverse_lambda, rows, dynamics) = [
-            buffer[part] if shape is None else buffer[part].reshape(shape)
-            for part, shape in views]
+         inverse_lambda, rows, dynamics) = views
+        b = buffer
+        a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, applied = (
+            b[a_des], b[drift], b[a_ref], b[f_ref], b[tau_ref], b[x_ref], b[rhs],
+            b[row_weights], b[x], b[tau], b[applied])
+        inverse_lambda = b[inverse_lambda[0]].reshape(inverse_lambda[1])
+        rows = b[rows[0]].reshape(rows[1])
+        dynamics = b[dynamics[0]].reshape(dynamics[1])
         result = SolveResult(x, success, status, iterations, solve_time, objective)
         tool = ToolMapping(a_des, inverse_lambda, drift)
         if not np.isfinite(applied[0]):  # (not PD, or x not finite): as the Python path does
@@ -109,13 +114,14 @@ class CompiledTick:
                             Reference(a_ref, f_ref, tau_ref, x_ref, rows, rhs, row_weights,
                                       dynamics), assembly_time, applied)
 
-    def _layout(self, k: int, m: int) -> list[tuple[slice, tuple[int, int] | None]]:
+    def _layout(self, k: int, m: int) -> list:
         """Where each array sits in the buffer a tick returns (wbc/wholebody/native/
-        module.cpp): the vectors, then the matrices row by row; m: the projection's rows."""
+        module.cpp): the vectors (a slice each), then the matrices row by row ((slice,
+        shape) each); m: the projection's rows."""
         s = self.structure
         nv, nf, n, na = s.nv, s.nf, s.n, s.na
         sizes = (k, k, nv, nf, na, n, m, m, n, na, k, k * k, m * nv, nv * n)
         shapes = (None,) * 11 + ((k, k), (m, nv), (nv, n))
         ends = np.cumsum(sizes).tolist()
-        return [(slice(end - size, end), shape)
+        return [slice(end - size, end) if shape is None else (slice(end - size, end), shape)
                 for size, end, shape in zip(sizes, ends, shapes, strict=True)]

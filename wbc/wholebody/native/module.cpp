@@ -5,8 +5,10 @@
 // arrays and scalars out (wbc/wholebody/native.py turns it into a TickSolution). The QP
 // buffers are the caller's DenseQP arrays, written in place, so the Python side checks a
 // solution against the QP it solved exactly as on its own path.
+#include <algorithm>
 #include <array>
 #include <memory>
+#include <stdexcept>
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -18,6 +20,7 @@
 #include <proxsuite/config.hpp>
 
 #include "tick.hpp"
+#include "../../../l1/native/l1_kernel.hpp"
 #ifdef L1WBC_WITH_PINOCCHIO
 #include "../../../robots/native/dynamics_pass.hpp"
 #include "../../legged/native/trunk_pd.hpp"
@@ -158,6 +161,62 @@ class PyTick {
   l1wbc::Solution out_;
 };
 
+
+/// l1/controller.py's compiled step (l1/native/l1_kernel.hpp): the state stays here; a
+/// tick's compute() returns one fresh buffer [u (m); sigma (n); error (n)].
+class PyL1Kernel {
+ public:
+  PyL1Kernel(const In2& ad, const In2& bd, const In2& bd_applied, const In2& af,
+             const In2& bf, const In2& cf, const In2& df, const In2& gamma,
+             int steps_per_adaptation)
+      : kernel_(mat(ad), mat(bd), mat(bd_applied), mat(af), mat(bf), mat(cf), mat(df),
+                mat(gamma), steps_per_adaptation) {}
+
+  void reset(const In1& x0) {
+    if (x0.shape(0) != size_t(kernel_.n())) throw nb::value_error("L1Kernel.reset: x0 size");
+    kernel_.reset(x0.data());
+  }
+
+  nb::object compute(const In1& x, const In1& drive) {
+    const size_t n = kernel_.n(), m = kernel_.m();
+    if (x.shape(0) != n || drive.shape(0) + n != size_t(kernel_.inputs()))
+      throw nb::value_error("L1Kernel.compute: x or drive has the wrong size");
+    const size_t total = m + 2 * n;
+    std::unique_ptr<double[]> buffer(new double[total]);
+    kernel_.compute(x.data(), drive.data(), buffer.get());
+    double* data = buffer.release();
+    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
+  }
+
+  void commit(std::optional<In1> applied) {
+    if (applied && applied->shape(0) != size_t(kernel_.m()))
+      throw nb::value_error("L1Kernel.commit: applied has the wrong size");
+    try {
+      kernel_.commit(applied ? applied->data() : nullptr);
+    } catch (const std::logic_error& exc) {
+      throw std::runtime_error(exc.what());
+    }
+  }
+
+  nb::object x_hat() const { return copy(kernel_.x_hat()); }
+  nb::object sigma() const { return copy(kernel_.sigma()); }
+  nb::object filter_state() const { return copy(kernel_.filter_state()); }
+  long steps() const { return kernel_.steps(); }
+
+ private:
+  static nb::object copy(const Eigen::VectorXd& values) {
+    const size_t size = values.size();
+    std::unique_ptr<double[]> buffer(new double[size > 0 ? size : 1]);
+    std::copy(values.data(), values.data() + size, buffer.get());
+    double* data = buffer.release();
+    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {size}, owner));
+  }
+
+  l1wbc::L1Kernel kernel_;
+};
+
 #ifdef L1WBC_WITH_PINOCCHIO
 class PyDynamicsPass {
  public:
@@ -271,6 +330,18 @@ NB_MODULE(_l1wbc_tick, m) {
       .def("reset", &PyTick::reset)
       .def_prop_ro("initializations", &PyTick::initializations)
       .def_prop_ro("cold_retries", &PyTick::cold_retries);
+  nb::class_<PyL1Kernel>(m, "L1Kernel")
+      .def(nb::init<const In2&, const In2&, const In2&, const In2&, const In2&, const In2&,
+                    const In2&, const In2&, int>(),
+           "ad"_a, "bd"_a, "bd_applied"_a, "af"_a, "bf"_a, "cf"_a, "df"_a, "gamma"_a,
+           "steps_per_adaptation"_a)
+      .def("reset", &PyL1Kernel::reset, "x0"_a)
+      .def("compute", &PyL1Kernel::compute, "x"_a, "drive"_a)
+      .def("commit", &PyL1Kernel::commit, "applied"_a.none())
+      .def_prop_ro("x_hat", &PyL1Kernel::x_hat)
+      .def_prop_ro("sigma", &PyL1Kernel::sigma)
+      .def_prop_ro("filter_state", &PyL1Kernel::filter_state)
+      .def_prop_ro("steps", &PyL1Kernel::steps);
 #ifdef L1WBC_WITH_PINOCCHIO
   nb::class_<PyDynamicsPass>(m, "DynamicsPass")
       .def(nb::init<std::vector<int>, std::vector<int>, std::vector<double>, std::vector<double>,
