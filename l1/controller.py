@@ -106,6 +106,28 @@ class L1AdaptiveController:
         self._k = 0
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
 
+    def loop_state(self) -> np.ndarray:
+        """[Xhat; xf]: what the loop carries from one adaptation period into the next
+        (sigma is recomputed at each period's first step from Xhat - X, and B_d sigma with
+        it), read at a period's start."""
+        return np.concatenate([self.x_hat, self.filter_state])
+
+    def set_loop_state(self, state: np.ndarray) -> None:
+        """Start an adaptation period from ``state`` = [Xhat; xf] (:meth:`loop_state`): the
+        next :meth:`compute` adapts."""
+        state = np.asarray(state, float)
+        n, order = self._n, self._af.shape[0]
+        if state.shape != (n + order,):
+            raise ValueError(f"loop state needs {n + order} entries, got {state.shape}")
+        if self._kernel is not None:
+            self._kernel.set_state(np.ascontiguousarray(state[:n]),
+                                   np.ascontiguousarray(state[n:]))
+            self._pending_u = None
+            return
+        self._x_hat, self._filter_state = state[:n].copy(), state[n:].copy()
+        self._k = 0
+        self._pending = None
+
     def compute(self, x: np.ndarray, drive: np.ndarray) -> L1Step:
         """Steps 1-2: adapt (when due) and return the command for measured state ``x``."""
         if self._kernel is not None:

@@ -6,11 +6,12 @@ delay margin are computed for the scenario's TRUE plant (its object mass), linea
 at the initial configuration, in closed loop with the sampled controller exactly as it
 runs (see :mod:`l1.closed_loop`).
 
-The closed-loop checks model the plant under the paper's allocation tau = J^T F on a
-robot whose actuators reach every joint. They are reported as not applicable (never as
-a number that means something else) for robots from URDF: a redundant arm under J^T F
-has an uncontrolled null space, a legged robot's trunk is not actuated, and the
-whole-body QP that runs them instead is not the paper's map.
+On the paper's robot the closed-loop checks are the closed form of :mod:`l1.closed_loop`
+(the plant under tau = J^T F, the L1 law written out). On a fixed-base robot from URDF
+they are the run's own loop (plant, controller and the allocator or whole-body QP that
+runs), linearized numerically about its hold (:mod:`scenarios.sampled_loop`). On a
+floating base they are reported as not applicable (never as a number that means
+something else): the feet's contacts would need the contact-constrained dynamics.
 """
 
 from __future__ import annotations
@@ -25,17 +26,22 @@ from scenarios.config import Scenario
 from scenarios.validation import split_controller_spec
 
 
-def controller_reports(s: Scenario, controllers: list[str] | None = None
-                       ) -> dict[str, DesignReport]:
-    """One :class:`DesignReport` per controller of ``s``."""
+def controller_reports(s: Scenario, controllers: list[str] | None = None,
+                       delay: bool = True) -> dict[str, DesignReport]:
+    """One :class:`DesignReport` per controller of ``s`` (``delay`` False leaves out the
+    numerical delay margin of a URDF robot, the costliest check)."""
     planar = s.robot.kind == "planar_arm"
     plant = linearize(models.plant_robot(s), models.initial_configuration(s)) if planar else None
     k_pd = build.kpd(s, models.task_dim(s))
     design = build.l1_design(s)
-    skipped = {} if planar else {
-        name: ("the closed loop is linearized for tau = J^T F on a fully actuated, "
-               "non-redundant robot; on a URDF robot the whole-body QP runs instead")
-        for name in ("closed_loop_eigenvalues", "delay_margin")}
+    numeric = not planar and not models.controller_robot(s).floating_base
+    skipped = {} if planar or numeric else {
+        name: ("a floating base stands on its feet's contacts, whose constrained dynamics "
+               "this check does not linearize: run it and read the warnings l1wbc run "
+               "prints") for name in ("closed_loop_eigenvalues", "delay_margin")}
+    if numeric and not delay:
+        skipped = {"delay_margin": "computed by l1wbc check (it runs the loop at several "
+                                   "delays)"}
     by_name: dict[str, DesignReport] = {}
     out = {}
     for spec in controllers or s.controllers:
@@ -43,6 +49,10 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None
         if name not in by_name:
             try:
                 by_name[name] = _report(name, s, design, k_pd, plant)
+                if numeric:
+                    found, reasons = sampled_loop_checks(s, spec, delay)
+                    by_name[name].checks.extend(found)
+                    by_name[name].not_applicable.update(reasons)
             except ConfigError:
                 raise
             except (np.linalg.LinAlgError, ArithmeticError, ValueError) as exc:
@@ -53,6 +63,37 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None
             by_name[name].not_applicable.update(skipped)
         out[spec] = by_name[name]
     return out
+
+
+def sampled_loop_checks(s: Scenario, controller: str, delay: bool = True
+                        ) -> tuple[list[CheckResult], dict[str, str]]:
+    """``closed_loop_eigenvalues`` (and with ``delay``, ``delay_margin``) of a fixed-base
+    URDF robot's run loop (:mod:`scenarios.sampled_loop`), and the checks that do not
+    apply, with the reason (an allocator whose ticks need an iterative solve)."""
+    from scenarios import sampled_loop
+
+    loop = sampled_loop.cached_loop(s, controller)
+    if not sampled_loop.differentiable(loop):
+        names = ("closed_loop_eigenvalues", "delay_margin") if delay else \
+            ("closed_loop_eigenvalues",)
+        return [], {name: sampled_loop.ITERATIVE for name in names}
+    found = loop.residual <= sampled_loop.HOLD_FOUND
+    out = [CheckResult("closed_loop_eigenvalues", loop.stable and found, loop.spectral_radius,
+                       sampled_loop.describe(loop))]
+    if delay:
+        dt, top = s.controller.control_period, 20
+        steps = sampled_loop.delay_margin(s, controller, top) if found else -1
+        if steps is None:
+            out.append(CheckResult("delay_margin", True, top * dt,
+                                   f"no instability up to {top * dt * 1e3:g} ms (effort delay)"))
+        elif steps < 0:
+            out.append(CheckResult("delay_margin", False, 0.0,
+                                   "the hold is unstable (or not found) without any delay"))
+        else:
+            out.append(CheckResult("delay_margin", steps >= 1, steps * dt,
+                                   f"stable up to {steps * dt * 1e3:g} ms of effort delay, "
+                                   f"unstable at {(steps + 1) * dt * 1e3:g} ms"))
+    return out, {}
 
 
 def _report(name: str, s: Scenario, design, k_pd, plant) -> DesignReport:

@@ -87,6 +87,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--viz-once", action="store_true",
                      help="with --viz: replay once and exit (default: replay in a loop "
                           "until Ctrl-C, or Enter on a terminal, so a late browser sees it)")
+    run.add_argument("--allow-unstable", action="store_true",
+                     help="run a controller whose closed loop the check finds unstable "
+                          "about its hold (refused by default, fixed-base URDF robots)")
 
     paper = sub.add_parser("paper", help="run the paper's five figure scenarios")
     paper.add_argument("--out", type=Path, default=Path("results/paper"))
@@ -247,6 +250,21 @@ def _list() -> int:
     return 0
 
 
+def _refuse_unstable(scenario, controllers: list[str], key: str) -> None:
+    """Refuse, before anything runs, a controller whose closed loop about the hold the
+    numerical check finds unstable (fixed-base robots from URDF: scenarios.sampled_loop)."""
+    from scenarios import models
+
+    if scenario.robot.kind != "urdf" or models.controller_robot(scenario).floating_base:
+        return
+    from scenarios.sampled_loop import refusal
+
+    for i, spec in enumerate(controllers):
+        why = refusal(scenario, spec)
+        if why:
+            raise ConfigError(f"{key}[{i}]", spec, why)
+
+
 def _run(args: argparse.Namespace) -> int:
     from scenarios import report  # the simulation stack: loaded by the commands that run
 
@@ -256,12 +274,13 @@ def _run(args: argparse.Namespace) -> int:
     if args.viz:
         _check_viewer_address(args.viz_host, args.viz_port)
     controllers = args.controller or scenario.controllers
+    key = "--controller" if args.controller else "controllers"
     for i, spec in enumerate(controllers):
         check_controller_spec(f"--controller[{i}]", spec)
+    if not args.allow_unstable:
+        _refuse_unstable(scenario, controllers, key)
     out = args.out or Path("results") / scenario.name
-    result = report.run_scenario(scenario, controllers, out,
-                                 key="--controller" if args.controller else "controllers",
-                                 progress=True)
+    result = report.run_scenario(scenario, controllers, out, key=key, progress=True)
     print(report.metrics_table({scenario.name: result.metrics}))
     for message in result.messages:
         print(f"l1wbc: {message}", file=sys.stderr)

@@ -92,7 +92,8 @@ def _write_run(s: Scenario, controllers: list[str], out: Path,
     ran = from_dict(Scenario, raw)
     (out / "scenario.json").write_text(json.dumps(raw, indent=2))
     (out / "scenario.toml").write_text(scenario_to_toml(ran, comment=RESOLVED_COMMENT))
-    checks = {name: rep.to_dict() for name, rep in controller_reports(s, controllers).items()}
+    reports = controller_reports(s, controllers, delay=False)
+    checks = {name: rep.to_dict() for name, rep in reports.items()}
     (out / "checks.json").write_text(to_json(checks))
     figure = tracking_figure(list(logs.values()), f"{s.name}: {s.description}",
                              out / f"{s.name}.png")

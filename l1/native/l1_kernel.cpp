@@ -36,6 +36,13 @@ void L1Kernel::reset(const double* x0) {
   pending_ = false;
 }
 
+void L1Kernel::set_state(const double* x_hat, const double* filter_state) {
+  x_hat_ = Eigen::Map<const Eigen::VectorXd>(x_hat, n());
+  filter_ = Eigen::Map<const Eigen::VectorXd>(filter_state, filter_order());
+  k_ = 0;
+  pending_ = false;
+}
+
 void L1Kernel::compute(const double* x, const double* drive, double* out) {
   const int n = this->n(), m = this->m();
   Eigen::Map<Eigen::VectorXd> error(out + m + n, n);

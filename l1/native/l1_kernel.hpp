@@ -30,6 +30,9 @@ class L1Kernel {
 
   /// Xhat = x0, sigma = 0, the filter at rest.
   void reset(const double* x0);
+  /// Xhat and the filter's state set at an adaptation period's start: the next compute()
+  /// adapts (sigma, kept until then, is recomputed from Xhat - x).
+  void set_state(const double* x_hat, const double* filter_state);
   /// Writes u (m), then sigma (n), then the prediction error (n) into out.
   void compute(const double* x, const double* drive, double* out);
   /// Advances the predictor and the filter; applied (m) or nullptr (the computed u).

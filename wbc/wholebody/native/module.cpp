@@ -177,6 +177,13 @@ class PyL1Kernel {
     kernel_.reset(x0.data());
   }
 
+  void set_state(const In1& x_hat, const In1& filter_state) {
+    if (x_hat.shape(0) != size_t(kernel_.n()) ||
+        filter_state.shape(0) != size_t(kernel_.filter_order()))
+      throw nb::value_error("L1Kernel.set_state: x_hat or filter_state has the wrong size");
+    kernel_.set_state(x_hat.data(), filter_state.data());
+  }
+
   nb::object compute(const In1& x, const In1& drive) {
     const size_t n = kernel_.n(), m = kernel_.m();
     if (x.shape(0) != n || drive.shape(0) + n != size_t(kernel_.inputs()))
@@ -336,6 +343,7 @@ NB_MODULE(_l1wbc_tick, m) {
            "ad"_a, "bd"_a, "bd_applied"_a, "af"_a, "bf"_a, "cf"_a, "df"_a, "gamma"_a,
            "steps_per_adaptation"_a)
       .def("reset", &PyL1Kernel::reset, "x0"_a)
+      .def("set_state", &PyL1Kernel::set_state, "x_hat"_a, "filter_state"_a)
       .def("compute", &PyL1Kernel::compute, "x"_a, "drive"_a)
       .def("commit", &PyL1Kernel::commit, "applied"_a.none())
       .def_prop_ro("x_hat", &PyL1Kernel::x_hat)

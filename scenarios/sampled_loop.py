@@ -1,0 +1,319 @@
+"""The run's own sampled closed loop, linearized numerically about its hold.
+
+:mod:`l1.closed_loop` linearizes the paper's loop in closed form: the plant under
+tau = J^T F, the L1 law written out. A robot from URDF runs other code between the task
+force and the efforts (a QP allocator, the whole-body QP with its null-space posture), so
+its loop is linearized here from that code itself: the map
+
+    z_k -> z_{k+N},   z = [dq (nv, tangent at q0), v (nv), the controller's loop state
+                           ([Xhat; xf] for an L1 controller, nothing for the PD),
+                           the efforts queued by an actuator delay (d na)]
+
+over one adaptation period (N = T_s / dt control steps; one step for the PD) is the run's
+plant (:class:`robots.plant.Plant`, its integrator and substeps, no push), controller and
+allocator stepped exactly as ``scenarios.runner`` steps them, with the reference held at
+the start position. Its fixed point z* (the hold: the arm at rest where the controller's
+steady force balances gravity) is found by Newton's method on Phi(z) - z; its Jacobian
+Psi = dPhi/dz at z* by central differences. With no actuator or QP bound active the
+allocator is a linear map of its data (the exact shortcuts: no iterative solver runs), so
+the differences are exact to rounding; the check says so when a solver path ran.
+
+The loop is stable about the hold when the spectral radius of Psi is below 1; its
+least-damped pole is ln(lambda) / (N dt). The delay margin is the largest actuator
+delay (whole control steps) that keeps it below 1.
+
+Fixed-base robots only: on a floating base the feet's contacts would need the
+contact-constrained dynamics (the check says it does not apply).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from l1.controller import L1AdaptiveController
+from robots.plant import Plant, PlantState
+from scenarios import build, models
+from scenarios.config import Scenario
+from scenarios.validation import split_controller_spec
+from wbc.task_space import Reference
+
+NEWTON_ITERATIONS = 8
+NEWTON_TOLERANCE = 1e-10
+"""Fixed-point residual |Phi(z) - z| (inf-norm, the state's units) that ends Newton."""
+DIFFERENCE_STEP = 1e-6
+"""Central-difference step per state entry (rad, rad/s, m, ...)."""
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """The linearized sampled loop of one controller at one actuator delay.
+
+    Attributes:
+        spectral_radius: max |eig Psi| [-]; below 1 the hold is stable.
+        least_damped: the continuous equivalent ln(lambda) / period of the eigenvalue of
+            largest modulus [1/s] (its imaginary part / 2 pi is the oscillation [Hz]).
+        period: N dt [s], the map's period.
+        delay_steps: the actuator delay d [control steps].
+        residual: |Phi(z*) - z*| at the hold found [state units].
+        solver_ticks: ticks on which an iterative QP solve ran. Where the first period's
+            ticks need one, nothing is differenced (the differences would be the
+            solver's tolerance, not the loop: the other fields are NaN).
+        effort_margin: min over joints of (limit - |tau*|) / limit at the hold [-].
+    """
+
+    spectral_radius: float
+    least_damped: complex
+    period: float
+    delay_steps: int
+    residual: float
+    solver_ticks: int
+    effort_margin: float
+
+    @property
+    def stable(self) -> bool:
+        """Whether the hold is stable (spectral radius below 1)."""
+        return self.spectral_radius < 1.0
+
+
+class _Loop:
+    """One adaptation period of the run's loop as a map of a state vector (see the module
+    docstring). Builds its own plant, controller and allocator from the scenario."""
+
+    def __init__(self, s: Scenario, controller_name: str, delay_steps: int = 0) -> None:
+        name, allocator_name = split_controller_spec(controller_name)
+        self.robot = models.controller_robot(s)
+        plant_robot = models.plant_robot(s)
+        self.q0 = models.initial_configuration(s)
+        self.plant = Plant(plant_robot, self.q0, integrator=s.plant.integrator,
+                           substeps=s.plant.substeps, push=None,
+                           effort_limit=plant_robot.effort_limit)
+        self.controller = build.task_controller(name, s)
+        self.allocator = build.allocator(s, allocator_name, controller=name)
+        self.allocator.reset(self.robot)
+        self.l1: L1AdaptiveController | None = getattr(self.controller, "l1", None)
+        self.dt = s.controller.control_period
+        self.steps = self.l1.design.steps_per_adaptation if self.l1 is not None else 1
+        self.delay = int(delay_steps)
+        model = self.robot.model
+        self.nv, self.na = model.nv, self.robot.na
+        kin = self.robot.kinematics(self.q0, np.zeros(self.nv))
+        self.controller.reset(kin.task.state)
+        start = kin.task.position.copy()
+        self.reference = Reference(start, np.zeros_like(start))
+        self.n_loop = 0 if self.l1 is None else self.l1.loop_state().size
+        self.size = 2 * self.nv + self.n_loop + self.delay * self.na
+        self.solver_ticks = 0
+        self.last_tau = np.zeros(self.na)
+
+    def initial(self) -> np.ndarray:
+        """The run's start: at rest at q0, the controller reset there, no effort queued."""
+        z = np.zeros(self.size)
+        if self.l1 is not None:
+            z[2 * self.nv:2 * self.nv + self.n_loop] = self.l1.loop_state()
+        return z
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        """Phi(z): N control steps from state z."""
+        nv, na = self.nv, self.na
+        model = self.robot.model
+        q = pin.integrate(model, self.q0, z[:nv])
+        self.plant.state = PlantState(q, z[nv:2 * nv].copy(), 0.0)
+        if self.l1 is not None:
+            self.l1.set_loop_state(z[2 * nv:2 * nv + self.n_loop])
+        queue = deque(z[2 * nv + self.n_loop:].reshape(self.delay, na)) if self.delay else None
+        for i in range(self.steps):
+            state = self.plant.state
+            kin = self.robot.kinematics(state.q, state.v, i * self.dt)
+            cmd = self.controller.command(kin.task.state, self.reference)
+            result = self.allocator.allocate(cmd.force, kin)
+            self.controller.observe_applied(result.applied_force)
+            if (result.info or {}).get("path") == "qp":
+                self.solver_ticks += 1
+            tau = result.tau
+            if queue is not None:
+                queue.append(tau)
+                tau = queue.popleft()
+            self.last_tau = np.asarray(tau, float)
+            self.plant.step(tau, self.dt)
+        state = self.plant.state
+        out = np.empty(self.size)
+        out[:nv] = pin.difference(model, self.q0, state.q)
+        out[nv:2 * nv] = state.v
+        if self.l1 is not None:
+            out[2 * nv:2 * nv + self.n_loop] = self.l1.loop_state()
+        if queue is not None:
+            out[2 * nv + self.n_loop:] = np.concatenate(list(queue))
+        return out
+
+    def jacobian(self, z: np.ndarray) -> np.ndarray:
+        """dPhi/dz at z by central differences."""
+        out = np.empty((self.size, self.size))
+        for j in range(self.size):
+            step = np.zeros(self.size)
+            step[j] = DIFFERENCE_STEP
+            out[:, j] = (self(z + step) - self(z - step)) / (2.0 * DIFFERENCE_STEP)
+        return out
+
+
+def hold(loop: _Loop) -> tuple[np.ndarray, float, np.ndarray]:
+    """The fixed point z* of ``loop`` near its start, |Phi(z*) - z*|, and the Jacobian
+    the search last used (chord iterations on the start's Jacobian, renewed when they
+    stall)."""
+    z = loop.initial()
+    jac = loop.jacobian(z)
+    f = loop(z) - z
+    residual = float(np.max(np.abs(f)))
+    for _ in range(4 * NEWTON_ITERATIONS):
+        if residual <= NEWTON_TOLERANCE:
+            break
+        step = np.linalg.lstsq(jac - np.eye(loop.size), f, rcond=None)[0]
+        z_new = z - step
+        f_new = loop(z_new) - z_new
+        new = float(np.max(np.abs(f_new)))
+        if not new < 0.5 * residual:  # stalled: a fresh Jacobian where we are
+            jac = loop.jacobian(z)
+            step = np.linalg.lstsq(jac - np.eye(loop.size), f, rcond=None)[0]
+            z_new = z - step
+            f_new = loop(z_new) - z_new
+            new = float(np.max(np.abs(f_new)))
+            if not np.isfinite(new):
+                break
+        z, f, residual = z_new, f_new, new
+    return z, residual, jac
+
+
+def linearize_loop(s: Scenario, controller_name: str, delay_steps: int = 0) -> SampledLoop:
+    """The sampled loop of ``controller_name`` on ``s`` linearized about its hold, with an
+    actuator delay of ``delay_steps`` control steps.
+
+    Raises:
+        ValueError: a floating-base robot (not covered: see the module docstring).
+    """
+    if models.controller_robot(s).floating_base:
+        raise ValueError("the numerical closed-loop check covers fixed-base robots")
+    found = _HOLDS.get(_key(s, controller_name))
+    if found is None:
+        base = _Loop(s, controller_name)
+        base(base.initial())
+        if base.solver_ticks:  # an iterative solver on the path: differences would be noise
+            found = (None, math.nan, None, base.solver_ticks, base.steps * base.dt)
+        else:
+            z, residual, _ = hold(base)
+            base(z)  # (its efforts at the hold)
+            found = (z, residual, base.last_tau.copy(), 0, base.steps * base.dt)
+        _HOLDS[_key(s, controller_name)] = found
+    z0, residual, effort, iterative, period = found
+    if z0 is None:
+        return SampledLoop(math.nan, complex(math.nan, math.nan), period, int(delay_steps),
+                           math.nan, iterative, math.nan)
+    loop = _Loop(s, controller_name, delay_steps)
+    loop(loop.initial())  # (the allocator's first tick sets its posture at q0, as in a run)
+    if delay_steps:  # the same hold, its efforts queued
+        z0 = np.concatenate([z0, np.tile(effort, delay_steps)])
+    loop.solver_ticks = 0
+    psi = loop.jacobian(z0)
+    eig = np.linalg.eigvals(psi)
+    worst = eig[int(np.argmax(np.abs(eig)))]
+    period = loop.steps * loop.dt
+    pole = complex(np.log(complex(worst)) / period) if worst != 0 else complex(-math.inf)
+    limit = np.asarray(loop.robot.effort_limit, float)
+    finite = np.isfinite(limit) & (limit > 0)
+    margin = float(np.min((limit[finite] - np.abs(effort[finite])) / limit[finite])) \
+        if finite.any() else math.inf
+    return SampledLoop(float(np.abs(worst)), pole, period, int(delay_steps), residual,
+                       loop.solver_ticks, margin)
+
+
+def delay_margin(s: Scenario, controller_name: str, max_steps: int = 20) -> int | None:
+    """The largest actuator delay [control steps] up to ``max_steps`` at which the hold
+    is stable (-1: unstable without delay), or None when it is stable up to ``max_steps``
+    (bisection: stability is taken to be lost once, as the delay grows)."""
+    if not cached_loop(s, controller_name, 0).stable:
+        return -1
+    if cached_loop(s, controller_name, max_steps).stable:
+        return None
+    low, high = 0, max_steps  # stable at low, unstable at high
+    while high - low > 1:
+        middle = (low + high) // 2
+        if cached_loop(s, controller_name, middle).stable:
+            low = middle
+        else:
+            high = middle
+    return low
+
+
+_CACHE: dict[tuple[str, str, int], SampledLoop] = {}
+_HOLDS: dict[tuple[str, str], tuple] = {}
+"""Per scenario and controller: (z*, residual, efforts at z*, iterative ticks, period)."""
+
+
+def _key(s: Scenario, controller_name: str) -> tuple[str, str]:
+    return json.dumps(s.to_dict(), sort_keys=True, default=str), controller_name
+
+
+def cached_loop(s: Scenario, controller_name: str, delay_steps: int = 0) -> SampledLoop:
+    """:func:`linearize_loop`, remembered per scenario (its full text), controller and
+    delay within the process: a run's refusal check and its ``checks.json`` share one."""
+    key = (*_key(s, controller_name), int(delay_steps))
+    if key not in _CACHE:
+        _CACHE[key] = linearize_loop(s, controller_name, delay_steps)
+    return _CACHE[key]
+
+
+def differentiable(loop: SampledLoop) -> bool:
+    """Whether ``loop`` was linearized (no iterative solver on its ticks at the start)."""
+    return not math.isnan(loop.spectral_radius)
+
+
+ITERATIVE = ("the allocator's ticks at the hold run an iterative QP solve (no exact "
+             "shortcut applies), so differences of the loop would measure the solver's "
+             "tolerance: run it and read the warnings l1wbc run prints")
+"""Why a loop is not linearized (:func:`differentiable` false)."""
+
+
+def describe(loop: SampledLoop) -> str:
+    """One line on ``loop``: the spectral radius's period and the least-damped pole, or
+    that no hold was found."""
+    if loop.residual > HOLD_FOUND:
+        return (f"no hold found near the start (|Phi(z) - z| = {loop.residual:.3g} after "
+                f"the search; effort margin {100 * loop.effort_margin:.0f} %): the loop does "
+                "not settle at the start reference within the actuators' limits (the radius "
+                "is the last point tried's)")
+    pole = loop.least_damped
+    text = (f"the run's plant, controller and allocator stepped and differentiated about "
+            f"the hold: spectral radius over {loop.period * 1e3:g} ms; least-damped pole "
+            f"{pole.real:.4g}{pole.imag:+.4g}j 1/s ({abs(pole.imag) / (2 * math.pi):.3g} Hz)")
+    if loop.solver_ticks:
+        text += (f"; an iterative QP solve ran on {loop.solver_ticks} differenced ticks "
+                 "(exact only to its tolerance)")
+    return text
+
+
+def refusal(s: Scenario, controller_name: str) -> str:
+    """Why ``controller_name`` must not run on ``s`` ("" when its hold is stable): the
+    reason, with the gains and the expected mass that set the loop."""
+    loop = cached_loop(s, controller_name)
+    if not differentiable(loop) or (loop.stable and loop.residual <= HOLD_FOUND):
+        return ""
+    c = s.controller
+    gains = (f"controller.kpd = {c.kpd if c.kpd is not None else 'the paper default'}, "
+             f"controller.expected_mass = {c.expected_mass:g} kg")
+    if controller_name.split("@")[0] != "pd":
+        gains += f", controller.l1.k = {c.l1.k:g}"
+    what = ("has no hold at the start reference within the actuators' limits"
+            if loop.residual > HOLD_FOUND else
+            f"is unstable about its hold (spectral radius {loop.spectral_radius:.4f} over "
+            f"{loop.period * 1e3:g} ms, a pole at {loop.least_damped.real:+.3g} 1/s, "
+            f"{abs(loop.least_damped.imag) / (2 * math.pi):.3g} Hz)")
+    return (f"its closed loop {what} with {gains}: change them (l1wbc check prints the "
+            "loop), or run it anyway with --allow-unstable")
+
+
+HOLD_FOUND = 1e-8
+"""|Phi(z) - z| below which the hold counts as found [state units]."""

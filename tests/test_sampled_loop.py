@@ -1,0 +1,134 @@
+"""The run's own closed loop linearized numerically about its hold (scenarios.sampled_loop):
+it agrees with the paper robot's closed form, its Jacobian predicts the nonlinear loop,
+and ``l1wbc run`` refuses a fixed-base robot whose loop it finds unstable (the UR5 with
+the URDF scenarios' gains), with ``--allow-unstable`` to run it anyway; ``l1wbc check``
+prints the numbers. Through the installed ``l1wbc`` from another folder where a user
+would type it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenarios import checks
+from scenarios.build import load_scenario
+from scenarios.sampled_loop import _Loop, hold, linearize_loop
+from tests.cli_helpers import installed
+
+ARM = '''name = "arm"
+controllers = ["l1pd"]
+duration = 4.0
+
+[robot]
+kind = "urdf"
+urdf = "{urdf}"
+tool_frame = "{tool}"
+
+[plant]
+object_mass = 2.0
+
+[command]
+delta = [0.05, 0.0, 0.03]
+t_start = 0.5
+t_end = 1.5
+
+[controller]
+expected_mass = 1.0
+
+[controller.l1]
+k = 150.0
+'''
+UR5 = ("ur_description/urdf/ur5_robot.urdf", "wrist_3_link")
+SO100 = ("so_arm_description/urdf/so100.urdf", "jaw")
+
+
+def _arm(folder: Path, robot: tuple[str, str]) -> Path:
+    path = folder / "arm.toml"
+    path.write_text(ARM.format(urdf=robot[0], tool=robot[1]))
+    return path
+
+
+@pytest.mark.parametrize("scenario", ["paper-fig4", "paper-fig5"])
+def test_the_paper_robot_matches_its_closed_form(scenario: str) -> None:
+    """On the paper's robot the numerical loop (its plant's RK4, the L1 controller and
+    ``jt`` stepped) and the closed form (l1.closed_loop: ZOH of the plant linearized at the
+    start) give the same spectral radius and least-damped pole; the closed form linearizes
+    at the start pose, the numerical one at the hold 1-2 mm away, hence 2e-4, not 1e-9."""
+    s = load_scenario(scenario, [])
+    closed = checks.controller_reports(s, ["l1pd"])["l1pd"].get("closed_loop_eigenvalues")
+    numeric = linearize_loop(s, "l1pd")
+    assert numeric.residual < 1e-9 and numeric.solver_ticks == 0
+    assert numeric.spectral_radius == pytest.approx(closed.value, abs=2e-4)
+    pole = numeric.least_damped
+    expected = complex(closed.detail.split("pole ")[1].split(" ")[0])
+    assert abs(pole.real) == pytest.approx(abs(expected.real), rel=1e-2)
+    assert abs(pole.imag) == pytest.approx(abs(expected.imag), rel=1e-2)
+
+
+def test_the_jacobian_predicts_the_nonlinear_loop(tmp_path: Path) -> None:
+    """20 periods of the UR5's real loop from the hold plus a small deviation depart from
+    its 20 periods from the hold by the linearization's Psi^20 times it, to 1e-3 of its
+    size; along the dominant mode it grows (radius 1.04 > 1, as the run's limit cycle
+    shows) by that eigenvalue's modulus each period."""
+    s = load_scenario(str(_arm(tmp_path, UR5)), [])
+    loop = _Loop(s, "l1pd")
+    z, residual, _ = hold(loop)
+    assert residual < 1e-8
+    psi = loop.jacobian(z)
+    eig, vectors = np.linalg.eig(psi)
+    top = int(np.argmax(np.abs(eig)))
+    assert np.abs(eig[top]) > 1.02
+    delta = 1e-5 * np.real(vectors[:, top]) / np.abs(vectors[:, top]).max()
+    nonlinear, held, linear = z + delta, z.copy(), delta.copy()
+    for _ in range(20):  # (against the loop from z* itself: z* holds to 1e-10 a period)
+        nonlinear, held = loop(nonlinear), loop(held)
+        linear = psi @ linear
+    error = np.abs((nonlinear - held) - linear).max()
+    assert error < 1e-3 * np.abs(linear).max()
+    # the nonlinear deviation's part along the dominant mode grew by |lambda|^20 (> 2)
+    coefficients = np.linalg.solve(vectors, nonlinear - held)
+    start = np.linalg.solve(vectors, delta)
+    growth = abs(coefficients[top] / start[top])
+    assert growth == pytest.approx(np.abs(eig[top]) ** 20, rel=1e-3) and growth > 2.0
+
+
+def test_run_refuses_an_unstable_arm_and_runs_it_when_allowed(tmp_path: Path) -> None:
+    """The UR5 with k = 150 and m_hat = 1 kg: refused before the run (exit 2, one line
+    naming the gains and the expected mass, no output folder); with --allow-unstable it
+    runs and ends on its effort limit; the SO-100 with the same gains runs unasked."""
+    path = _arm(tmp_path, UR5)
+    refused = installed("run", str(path), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert refused.returncode == 2
+    line = refused.stderr.strip()
+    assert "\n" not in line and "Traceback" not in line
+    for needle in ("controllers[0] = 'l1pd'", "unstable about its hold", "controller.l1.k = 150",
+                   "controller.expected_mass = 1 kg", "--allow-unstable"):
+        assert needle in line
+    assert not (tmp_path / "out").exists()
+    allowed = installed("run", str(path), "--out", str(tmp_path / "out"), "--allow-unstable",
+                        cwd=tmp_path)
+    assert allowed.returncode == 0, allowed.stderr
+    checked = json.loads((tmp_path / "out" / "checks.json").read_text())["l1pd"]
+    loop = next(c for c in checked["checks"] if c["name"] == "closed_loop_eigenvalues")
+    assert not loop["passed"] and loop["value"] == pytest.approx(1.042, abs=0.01)
+    other = tmp_path / "so100"
+    other.mkdir()
+    ran = installed("run", str(_arm(other, SO100)), "--out", str(other / "out"), cwd=other)
+    assert ran.returncode == 0, ran.stderr
+
+
+def test_check_prints_the_loop_of_a_urdf_arm(tmp_path: Path) -> None:
+    """``l1wbc check`` on a fixed-base URDF robot prints the spectral radius, the pole in
+    Hz and the delay margin as numbers (no n/a): the Panda's l1pd about its hold."""
+    result = installed("check", "panda-reach", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    block = result.stdout.split("[l1pd]")[1]
+    row = next(line for line in block.splitlines() if line.startswith("closed_loop_eigen"))
+    assert row.split()[1] == "pass" and 0.9 < float(row.split()[2]) < 1.0
+    assert "Hz)" in row
+    delay = next(line for line in block.splitlines() if line.startswith("delay_margin"))
+    assert delay.split()[1] == "pass" and "ms of effort delay" in delay
+    assert "n/a" not in block
