@@ -16,6 +16,8 @@ something else): the feet's contacts would need the contact-constrained dynamics
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from l1.checks import CheckResult, DesignReport, design_report
@@ -78,8 +80,8 @@ def sampled_loop_checks(s: Scenario, controller: str, delay: bool = True
             ("closed_loop_eigenvalues",)
         return [], {name: sampled_loop.ITERATIVE for name in names}
     found = loop.residual <= sampled_loop.HOLD_FOUND
-    out = [CheckResult("closed_loop_eigenvalues", loop.stable and found, loop.spectral_radius,
-                       sampled_loop.describe(loop))]
+    out = [CheckResult("closed_loop_eigenvalues", loop.stable and found,
+                       loop.spectral_radius if found else math.nan, sampled_loop.describe(loop))]
     if delay:
         dt, top = s.controller.control_period, 20
         steps = sampled_loop.delay_margin(s, controller, top) if found else -1

@@ -27,7 +27,11 @@ All errors are end-effector position errors P_e - r in the world frame:
   share, over the actuators, of the steady window's ticks on which an actuator's effort
   is within 1 % of its limit; null without a steady window or limits), with a warning
   naming the actuator when it is at least ``SATURATED_SHARE``: the steady error is then
-  what the limit leaves, not what the controller achieves;
+  what the limit leaves, not what the controller achieves; ``steady_oscillation_mm`` (half
+  the 2-98 % swing of the tool error about its steady mean, on its widest axis; null
+  without a steady window or for a periodically driven run), with a warning when it is a
+  limit cycle (:mod:`scenarios.oscillation`); ``status`` then reads ``ok, limit cycle``, or
+  with an actuator on its limit ``ok, on a limit`` (the run's own status stays ``ok``);
 * robots with ground contacts add ``min_normal_force_n`` (smallest normal force of a
   stance foot, over the run), ``friction_violations`` (control ticks on which some stance
   foot's tangential force exceeded mu times its normal force by more than 1 %),
@@ -57,6 +61,7 @@ import collections
 import numpy as np
 
 from scenarios.log import RunLog
+from scenarios.oscillation import periodically_driven, steady_oscillation
 from scenarios.schema import from_dict
 from wbc.legged.gait_plan import GaitPlan
 from wbc.legged.velocity import PlacedPath
@@ -128,6 +133,18 @@ def compute_metrics(log: RunLog) -> dict:
     out["steady_saturation"], saturation_note = _steady_saturation(log, steady, limit)
     if saturation_note:
         warnings.append(saturation_note)
+    cycle = None if not steady.any() or periodically_driven(log.scenario) else \
+        steady_oscillation(t[steady], error[steady])
+    out["steady_oscillation_mm"] = None if cycle is None else 1e3 * cycle.amplitude
+    if cycle is not None and cycle.sustained:
+        warnings.append(
+            f"the tool error oscillates by +-{1e3 * cycle.amplitude:.3g} mm at "
+            f"{cycle.frequency:.3g} Hz along {log.axes[cycle.axis]} through the steady window "
+            "without decaying (a limit cycle): the loop is at or past its stability margin "
+            "(l1wbc check prints it)")
+    if log.status == "ok" and (saturation_note or (cycle is not None and cycle.sustained)):
+        out["status"] = "ok, limit cycle" if cycle is not None and cycle.sustained \
+            else "ok, on a limit"
     if "contact_force" in log.arrays:
         out.update(_contact_metrics(log))
         out.update(_force_jump(log))

@@ -161,31 +161,56 @@ class _Loop:
         return out
 
 
-def hold(loop: _Loop) -> tuple[np.ndarray, float, np.ndarray]:
-    """The fixed point z* of ``loop`` near its start, |Phi(z*) - z*|, and the Jacobian
-    the search last used (chord iterations on the start's Jacobian, renewed when they
-    stall)."""
-    z = loop.initial()
+def _newton(loop: _Loop, z: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """Newton's method on Phi(z) - z from z, halving a step that does not reduce the
+    residual (chord steps on the last Jacobian first: they cost one evaluation)."""
     jac = loop.jacobian(z)
     f = loop(z) - z
     residual = float(np.max(np.abs(f)))
+    fresh = True
     for _ in range(4 * NEWTON_ITERATIONS):
-        if residual <= NEWTON_TOLERANCE:
+        if residual <= NEWTON_TOLERANCE or not np.isfinite(residual):
             break
         step = np.linalg.lstsq(jac - np.eye(loop.size), f, rcond=None)[0]
-        z_new = z - step
-        f_new = loop(z_new) - z_new
-        new = float(np.max(np.abs(f_new)))
-        if not new < 0.5 * residual:  # stalled: a fresh Jacobian where we are
-            jac = loop.jacobian(z)
-            step = np.linalg.lstsq(jac - np.eye(loop.size), f, rcond=None)[0]
+        for _ in range(8):  # backtracking
             z_new = z - step
             f_new = loop(z_new) - z_new
             new = float(np.max(np.abs(f_new)))
-            if not np.isfinite(new):
+            if new < residual:
                 break
+            step = 0.5 * step
+        if not new < residual:
+            if fresh:
+                break  # no descent even on a fresh Jacobian
+            jac, fresh = loop.jacobian(z), True
+            continue
+        fresh = new < 0.5 * residual and fresh  # (slow progress: renew next time)
         z, f, residual = z_new, f_new, new
+        if not fresh:
+            jac, fresh = loop.jacobian(z), True
     return z, residual, jac
+
+
+def hold(loop: _Loop) -> tuple[np.ndarray, float, np.ndarray]:
+    """The fixed point z* of ``loop`` near its start, |Phi(z*) - z*|, and the Jacobian
+    the search last used: Newton from the start, and where that fails, from where
+    :data:`SETTLE_S` of the loop left it (a stable loop settles towards its hold)."""
+    z, residual, jac = _newton(loop, loop.initial())
+    if residual > NEWTON_TOLERANCE:
+        settled = loop.initial()
+        for _ in range(int(round(SETTLE_S / (loop.steps * loop.dt)))):
+            settled = loop(settled)
+            if not np.all(np.isfinite(settled)):
+                break
+        else:
+            z2, residual2, jac2 = _newton(loop, settled)
+            if residual2 < residual:
+                z, residual, jac = z2, residual2, jac2
+    return z, residual, jac
+
+
+SETTLE_S = 3.0
+"""Simulated time the loop runs from its start before a second search for its hold [s]."""
 
 
 def linearize_loop(s: Scenario, controller_name: str, delay_steps: int = 0) -> SampledLoop:
@@ -281,10 +306,9 @@ def describe(loop: SampledLoop) -> str:
     """One line on ``loop``: the spectral radius's period and the least-damped pole, or
     that no hold was found."""
     if loop.residual > HOLD_FOUND:
-        return (f"no hold found near the start (|Phi(z) - z| = {loop.residual:.3g} after "
-                f"the search; effort margin {100 * loop.effort_margin:.0f} %): the loop does "
-                "not settle at the start reference within the actuators' limits (the radius "
-                "is the last point tried's)")
+        return (f"no hold found near the start (the search stopped at |Phi(z) - z| = "
+                f"{loop.residual:.3g}): the loop has no equilibrium at the start reference "
+                "nearby, or only one with an actuator on its limit")
     pole = loop.least_damped
     text = (f"the run's plant, controller and allocator stepped and differentiated about "
             f"the hold: spectral radius over {loop.period * 1e3:g} ms; least-damped pole "
