@@ -21,9 +21,9 @@ compiled code it cannot skip today, not a bound on a compiled tick (docs/perform
 The ticks per solve path are printed under each table. BLAS runs on one thread, as in a run.
 
 ``--path`` times the compiled tick (``_l1wbc_tick``: the Pinocchio pass of the
-controller's model and the seam), the Python reference (Pinocchio's Python calls and the
-numpy seam), or both (the default where the extension is built), repeats interleaved in
-one process.
+controller's model, the L1 steps and the seam), the Python reference (Pinocchio's Python
+calls, the numpy L1 steps and the numpy seam), or both (the default where the extension
+is built), repeats interleaved in one process.
 
 ``--json FILE`` writes ``{"standing": {"median_us", "p99_us"}, "walking": {...},
 "floor_us": {"standing", "walking"}, "phases": {...}, "paths": {...}, "mpc_us":
@@ -53,6 +53,7 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
+from l1.controller import L1AdaptiveController
 from scenarios.build import load_scenario
 from scenarios.replay import replay
 from wbc.wholebody import native
@@ -79,11 +80,11 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000,
     """Per-tick phase times [us] replaying ``ticks`` states of a closed-loop run from
     tick ``offset`` on, the seam on ``path`` (``compiled`` or ``python``); ``pace``: each
     tick starts at its control period's wall-clock slot (:func:`_wait_for`)."""
-    WholeBodyAllocator.compiled = path == "compiled"
+    WholeBodyAllocator.compiled = L1AdaptiveController.compiled = path == "compiled"
     try:
         return _tick_phases(scenario, ticks, offset, path == "compiled", pace)
     finally:
-        WholeBodyAllocator.compiled = True
+        WholeBodyAllocator.compiled = L1AdaptiveController.compiled = True
 
 
 def _wait_for(slot: float) -> None:
