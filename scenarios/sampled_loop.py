@@ -15,8 +15,9 @@ allocator stepped exactly as ``scenarios.runner`` steps them, with the reference
 the start position. Its fixed point z* (the hold: the arm at rest where the controller's
 steady force balances gravity) is found by Newton's method on Phi(z) - z; its Jacobian
 Psi = dPhi/dz at z* by central differences. With no actuator or QP bound active the
-allocator is a linear map of its data (the exact shortcuts: no iterative solver runs), so
-the differences are exact to rounding; the check says so when a solver path ran.
+allocator is a linear map of its data: the exact shortcuts solve it to rounding, and where
+a tick needs ProxSuite's iterative solve it runs to :data:`QP_TOLERANCE` here (another
+backend's tolerance would be what the differences measure: the check is then n/a).
 
 The loop is stable about the hold when the spectral radius of Psi is below 1; its
 least-damped pole is ln(lambda) / (N dt). The delay margin is the largest actuator
@@ -41,6 +42,7 @@ from robots.plant import Plant, PlantState
 from scenarios import build, models
 from scenarios.config import Scenario
 from scenarios.validation import split_controller_spec
+from wbc.qp.solvers import ProxsuiteSolver
 from wbc.task_space import Reference
 
 NEWTON_ITERATIONS = 8
@@ -48,6 +50,10 @@ NEWTON_TOLERANCE = 1e-10
 """Fixed-point residual |Phi(z) - z| (inf-norm, the state's units) that ends Newton."""
 DIFFERENCE_STEP = 1e-6
 """Central-difference step per state entry (rad, rad/s, m, ...)."""
+QP_TOLERANCE = 1e-11
+"""ProxSuite's eps_abs for the allocator's QPs while the loop is differenced (a run's is
+1e-6): where a hold's ticks need the iterative solve, the differences then see the loop,
+not the solver's tolerance."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +102,11 @@ class _Loop:
         self.controller = build.task_controller(name, s)
         self.allocator = build.allocator(s, allocator_name, controller=name)
         self.allocator.reset(self.robot)
+        solver = getattr(self.allocator, "solver", None)
+        self.tightened = isinstance(solver, ProxsuiteSolver)
+        """Whether the allocator's QPs are solved to :data:`QP_TOLERANCE` here."""
+        if self.tightened:  # before its first tick (the compiled tick copies the settings)
+            solver.eps_abs, solver.max_iter = QP_TOLERANCE, max(solver.max_iter, 20000)
         self.l1: L1AdaptiveController | None = getattr(self.controller, "l1", None)
         self.dt = s.controller.control_period
         self.steps = self.l1.design.steps_per_adaptation if self.l1 is not None else 1
@@ -226,7 +237,7 @@ def linearize_loop(s: Scenario, controller_name: str, delay_steps: int = 0) -> S
     if found is None:
         base = _Loop(s, controller_name)
         base(base.initial())
-        if base.solver_ticks:  # an iterative solver on the path: differences would be noise
+        if base.solver_ticks and not base.tightened:  # differences would be its tolerance
             found = (None, math.nan, None, base.solver_ticks, base.steps * base.dt)
         else:
             z, residual, _ = hold(base)
@@ -297,8 +308,9 @@ def differentiable(loop: SampledLoop) -> bool:
 
 
 ITERATIVE = ("the allocator's ticks at the hold run an iterative QP solve (no exact "
-             "shortcut applies), so differences of the loop would measure the solver's "
-             "tolerance: run it and read the warnings l1wbc run prints")
+             "shortcut applies) on a backend other than ProxSuite, so differences of the "
+             "loop would measure its tolerance: run it and read the warnings l1wbc run "
+             "prints")
 """Why a loop is not linearized (:func:`differentiable` false)."""
 
 
@@ -314,8 +326,8 @@ def describe(loop: SampledLoop) -> str:
             f"the hold: spectral radius over {loop.period * 1e3:g} ms; least-damped pole "
             f"{pole.real:.4g}{pole.imag:+.4g}j 1/s ({abs(pole.imag) / (2 * math.pi):.3g} Hz)")
     if loop.solver_ticks:
-        text += (f"; an iterative QP solve ran on {loop.solver_ticks} differenced ticks "
-                 "(exact only to its tolerance)")
+        text += (f"; ProxSuite solved {loop.solver_ticks} of the differenced ticks' QPs, to "
+                 f"{QP_TOLERANCE:g}")
     return text
 
 

@@ -68,6 +68,17 @@ def test_the_paper_robot_matches_its_closed_form(scenario: str) -> None:
     assert abs(pole.imag) == pytest.approx(abs(expected.imag), rel=1e-2)
 
 
+def test_qp_allocators_with_no_bound_active_are_the_same_loop_as_jt() -> None:
+    """On the Panda's hold no limit binds, so ``qp_force`` (its QP solved by ProxSuite to
+    the check's 1e-11) is J^T F plus the same null-space posture as ``jt``: the same
+    loop, radius and pole to 1e-6."""
+    s = load_scenario("panda-reach", [])
+    jt, qp = linearize_loop(s, "l1pd@jt"), linearize_loop(s, "l1pd@qp_force")
+    assert jt.solver_ticks == 0 and qp.solver_ticks > 0
+    assert qp.spectral_radius == pytest.approx(jt.spectral_radius, abs=1e-6)
+    assert abs(qp.least_damped - jt.least_damped) < 1e-4 * abs(jt.least_damped)
+
+
 def test_the_jacobian_predicts_the_nonlinear_loop(tmp_path: Path) -> None:
     """20 periods of the UR5's real loop from the hold plus a small deviation depart from
     its 20 periods from the hold by the linearization's Psi^20 times it, to 1e-3 of its
