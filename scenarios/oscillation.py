@@ -7,10 +7,13 @@ task axis whose error swings most, with the window's mean removed:
 
 * amplitude: half the 2-98 % range at least :data:`AMPLITUDE_M`;
 * no decay: the second half's RMS at least :data:`NO_DECAY` times the first half's;
-* one frequency: the largest peak of the Hann-windowed power spectrum (with its two
-  neighbouring bins) holds at least :data:`CONCENTRATION` of the power.
+* one frequency: the largest peak of the Hann-windowed power spectrum at
+  :data:`MIN_CYCLES` or more cycles per window (with its two neighbouring bins) holds at
+  least :data:`CONCENTRATION` of the power.
 
-Noise spreads its power and a lightly damped transient decays, so neither is reported.
+Noise spreads its power and a lightly damped transient decays, so neither is reported; a
+slow transient still settling (a drift across the window, whose two halves about the mean
+look alike) has its power below :data:`MIN_CYCLES` cycles and is not either.
 Runs driven periodically (a walking gait, a sinusoidal push, a swaying trunk) oscillate by
 design and are not tested.
 """
@@ -27,6 +30,9 @@ NO_DECAY = 0.7
 """Second-half RMS / first-half RMS at or above which an oscillation has not decayed [-]."""
 CONCENTRATION = 0.5
 """Share of the detrended error's power in its one spectral peak [-]."""
+MIN_CYCLES = 3
+"""Fewest cycles in the window for an oscillation to count (1.5 Hz in the 2 s window):
+slower, a limit cycle cannot be told from a transient still settling."""
 
 
 @dataclass(frozen=True)
@@ -79,7 +85,7 @@ def steady_oscillation(t: np.ndarray, error: np.ndarray) -> Oscillation | None:
     power = np.abs(np.fft.rfft(x * np.hanning(len(x)))) ** 2
     power[0] = 0.0
     total = float(power.sum())
-    peak = int(np.argmax(power))
+    peak = MIN_CYCLES + int(np.argmax(power[MIN_CYCLES:]))
     share = float(power[max(peak - 1, 0):peak + 2].sum() / total) if total > 0.0 else 0.0
     dt = float(np.median(np.diff(t)))
     return Oscillation(axis, float(swing[axis]), peak / (len(x) * dt), decay, share)

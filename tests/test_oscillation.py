@@ -32,7 +32,8 @@ def test_a_sustained_sinusoid_is_a_limit_cycle() -> None:
     0.003 * np.exp(-2.0 * T) * np.sin(2 * np.pi * 7.0 * T),      # a damped transient
     np.random.default_rng(3).normal(0.0, 0.002, T.size),         # noise
     0.0002 * np.sin(2 * np.pi * 7.0 * T),                         # too small to matter
-], ids=["decaying", "noise", "small"])
+    0.004 * np.exp(-0.7 * T) * np.cos(0.7 * T),                   # a slow transient settling
+], ids=["decaying", "noise", "small", "slow-transient"])
 def test_transients_noise_and_small_ripples_are_not(signal: np.ndarray) -> None:
     found = steady_oscillation(T, _error(signal))
     assert found is not None and not found.sustained
