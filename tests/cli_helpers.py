@@ -148,3 +148,37 @@ def forge_log(run_dir: Path, folder: Path, scenario: dict | None = None,
     stored.update(arrays or {})
     np.savez(folder / "pd.npz", meta=np.array(json.dumps(record)), **stored)
     return folder
+
+
+UNTUNED_ARM = '''name = "arm"
+controllers = ["l1pd"]
+duration = 4.0
+
+[robot]
+kind = "urdf"
+urdf = "{urdf}"
+tool_frame = "{tool}"
+
+[plant]
+object_mass = 2.0
+
+[command]
+delta = [0.05, 0.0, 0.03]
+t_start = 0.5
+t_end = 1.5
+
+[controller]
+expected_mass = 1.0
+
+[controller.l1]
+k = 150.0
+'''
+"""A fixed-base arm of example-robot-data from its neutral pose with the URDF scenarios'
+gains (K = 150, a 2 kg object expected at 1 kg): docs/robots.md's untuned arms."""
+
+
+def untuned_arm(folder: Path, urdf: str, tool: str) -> Path:
+    """:data:`UNTUNED_ARM` for ``urdf`` and its ``tool`` frame, written as arm.toml."""
+    path = folder / "arm.toml"
+    path.write_text(UNTUNED_ARM.format(urdf=urdf, tool=tool))
+    return path

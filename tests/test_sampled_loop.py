@@ -16,39 +16,14 @@ import pytest
 from scenarios import checks
 from scenarios.build import load_scenario
 from scenarios.sampled_loop import _Loop, hold, linearize_loop
-from tests.cli_helpers import installed
+from tests.cli_helpers import installed, untuned_arm
 
-ARM = '''name = "arm"
-controllers = ["l1pd"]
-duration = 4.0
-
-[robot]
-kind = "urdf"
-urdf = "{urdf}"
-tool_frame = "{tool}"
-
-[plant]
-object_mass = 2.0
-
-[command]
-delta = [0.05, 0.0, 0.03]
-t_start = 0.5
-t_end = 1.5
-
-[controller]
-expected_mass = 1.0
-
-[controller.l1]
-k = 150.0
-'''
 UR5 = ("ur_description/urdf/ur5_robot.urdf", "wrist_3_link")
 SO100 = ("so_arm_description/urdf/so100.urdf", "jaw")
 
 
 def _arm(folder: Path, robot: tuple[str, str]) -> Path:
-    path = folder / "arm.toml"
-    path.write_text(ARM.format(urdf=robot[0], tool=robot[1]))
-    return path
+    return untuned_arm(folder, *robot)
 
 
 @pytest.mark.parametrize("scenario", ["paper-fig4", "paper-fig5"])

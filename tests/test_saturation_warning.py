@@ -13,35 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.cli_helpers import installed
-
-
-def _arm_file(folder: Path, urdf: str, tool: str) -> Path:
-    path = folder / "arm.toml"
-    path.write_text(f'''name = "arm"
-controllers = ["l1pd"]
-duration = 4.0
-
-[robot]
-kind = "urdf"
-urdf = "{urdf}"
-tool_frame = "{tool}"
-
-[plant]
-object_mass = 2.0
-
-[command]
-delta = [0.05, 0.0, 0.03]
-t_start = 0.5
-t_end = 1.5
-
-[controller]
-expected_mass = 1.0
-
-[controller.l1]
-k = 150.0
-''')
-    return path
+from tests.cli_helpers import installed, untuned_arm
 
 
 @pytest.mark.parametrize("urdf, tool, joint", [
@@ -51,7 +23,7 @@ k = 150.0
 def test_an_actuator_on_its_limit_in_the_steady_window_is_reported(
         tmp_path: Path, urdf: str, tool: str, joint: str | None) -> None:
     out = tmp_path / "out"
-    result = installed("run", str(_arm_file(tmp_path, urdf, tool)), "--out", str(out),
+    result = installed("run", str(untuned_arm(tmp_path, urdf, tool)), "--out", str(out),
                        *(["--allow-unstable"] if joint else []), cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())["l1pd"]
