@@ -67,9 +67,10 @@ class SampledLoop:
         period: N dt [s], the map's period.
         delay_steps: the actuator delay d [control steps].
         residual: |Phi(z*) - z*| at the hold found [state units].
-        solver_ticks: ticks on which an iterative QP solve ran. Where the first period's
-            ticks need one, nothing is differenced (the differences would be the
-            solver's tolerance, not the loop: the other fields are NaN).
+        solver_ticks: differenced ticks on which an iterative QP solve ran (ProxSuite's,
+            to :data:`QP_TOLERANCE`). With another backend on the first period's ticks,
+            nothing is differenced (the differences would be its tolerance, not the
+            loop's) and the other fields are NaN.
         effort_margin: min over joints of (limit - |tau*|) / limit at the hold [-].
     """
 
