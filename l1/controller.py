@@ -96,7 +96,6 @@ class L1AdaptiveController:
         x0 = np.asarray(x0, float)
         if self._kernel is not None:
             self._kernel.reset(np.ascontiguousarray(x0))
-            self._pending_u: np.ndarray | None = None
             return
         self._x_hat = x0.copy()
         self._sigma = np.zeros(self.design.n)
@@ -122,7 +121,6 @@ class L1AdaptiveController:
         if self._kernel is not None:
             self._kernel.set_state(np.ascontiguousarray(state[:n]),
                                    np.ascontiguousarray(state[n:]))
-            self._pending_u = None
             return
         self._x_hat, self._filter_state = state[:n].copy(), state[n:].copy()
         self._k = 0
@@ -135,8 +133,7 @@ class L1AdaptiveController:
             m, n = self._m, self._n
             sigma = out[m:m + n]
             sigma.setflags(write=False)
-            self._pending_u = u = out[:m]
-            return L1Step(u=u, sigma=sigma, prediction_error=out[m + n:])
+            return L1Step(u=out[:m], sigma=sigma, prediction_error=out[m + n:])
         error = self._x_hat - x
         if self._k % self._steps_per_adaptation == 0:
             self._sigma = self._gamma.dot(error)
@@ -150,10 +147,7 @@ class L1AdaptiveController:
 
     def commit(self, u_applied: np.ndarray | None = None) -> None:
         """Step 4: advance predictor and filter with the input actually applied."""
-        if self._kernel is not None:
-            if self._pending_u is None:
-                raise RuntimeError("commit() called before compute()")
-            self._pending_u = None
+        if self._kernel is not None:  # (it refuses a commit without a compute, as below)
             self._kernel.commit(None if u_applied is None
                                 else np.ascontiguousarray(u_applied, dtype=float))
             return

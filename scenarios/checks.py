@@ -79,12 +79,12 @@ def sampled_loop_checks(s: Scenario, controller: str, delay: bool = True
         names = ("closed_loop_eigenvalues", "delay_margin") if delay else \
             ("closed_loop_eigenvalues",)
         return [], {name: sampled_loop.ITERATIVE for name in names}
-    found = loop.residual <= sampled_loop.HOLD_FOUND
-    out = [CheckResult("closed_loop_eigenvalues", loop.stable and found,
-                       loop.spectral_radius if found else math.nan, sampled_loop.describe(loop))]
+    out = [CheckResult("closed_loop_eigenvalues", loop.passes,
+                       loop.spectral_radius if loop.hold_found else math.nan,
+                       sampled_loop.describe(loop))]
     if delay:
         dt, top = s.controller.control_period, 20
-        steps = sampled_loop.delay_margin(s, controller, top) if found else -1
+        steps = sampled_loop.delay_margin(s, controller, top) if loop.hold_found else -1
         if steps is None:
             out.append(CheckResult("delay_margin", True, top * dt,
                                    f"no instability up to {top * dt * 1e3:g} ms (effort delay)"))

@@ -136,15 +136,15 @@ def compute_metrics(log: RunLog) -> dict:
     cycle = None if not steady.any() or periodically_driven(log.scenario) else \
         steady_oscillation(t[steady], error[steady])
     out["steady_oscillation_mm"] = None if cycle is None else 1e3 * cycle.amplitude
-    if cycle is not None and cycle.sustained:
+    cycling = cycle is not None and cycle.sustained
+    if cycling:
         warnings.append(
             f"the tool error oscillates by +-{1e3 * cycle.amplitude:.3g} mm at "
             f"{cycle.frequency:.3g} Hz along {log.axes[cycle.axis]} through the steady window "
             "without decaying (a limit cycle): the loop is at or past its stability margin "
             "(l1wbc check prints it)")
-    if log.status == "ok" and (saturation_note or (cycle is not None and cycle.sustained)):
-        out["status"] = "ok, limit cycle" if cycle is not None and cycle.sustained \
-            else "ok, on a limit"
+    if log.status == "ok" and (saturation_note or cycling):
+        out["status"] = "ok, limit cycle" if cycling else "ok, on a limit"
     if "contact_force" in log.arrays:
         out.update(_contact_metrics(log))
         out.update(_force_jump(log))

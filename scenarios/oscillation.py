@@ -24,6 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenarios.schema import from_dict
+from wbc.legged.gait_plan import GaitPlan
+from wbc.legged.trunk import TrunkSway
+
 AMPLITUDE_M = 5e-4
 """Smallest half peak-to-peak of the tool error reported as an oscillation [m]."""
 NO_DECAY = 0.7
@@ -61,13 +65,13 @@ class Oscillation:
 
 
 def periodically_driven(scenario: dict) -> bool:
-    """Whether the scenario (its dict) drives the robot periodically on purpose."""
-    gait = scenario.get("gait", {}) or {}
+    """Whether the scenario (its dict) drives the robot periodically on purpose: a gait
+    that steps (:attr:`GaitPlan.walking`, gait switches included), a sinusoidal push, or
+    a trunk sway that moves (:attr:`TrunkSway.still` false)."""
+    gait = from_dict(GaitPlan, scenario.get("gait", {}) or {}, "gait")
+    sway = from_dict(TrunkSway, scenario.get("trunk", {}) or {}, "trunk")
     push = scenario.get("disturbance", {}) or {}
-    sway = scenario.get("trunk", {}) or {}
-    return (gait.get("kind", "stand") != "stand" or float(push.get("amplitude", 0.0)) != 0.0
-            or any(float(sway.get(k, 0.0)) != 0.0 for k in
-                   ("height_amplitude", "roll_amplitude_deg", "pitch_amplitude_deg")))
+    return gait.walking or float(push.get("amplitude", 0.0)) != 0.0 or not sway.still
 
 
 def steady_oscillation(t: np.ndarray, error: np.ndarray) -> Oscillation | None:

@@ -87,6 +87,16 @@ class SampledLoop:
         """Whether the hold is stable (spectral radius below 1)."""
         return self.spectral_radius < 1.0
 
+    @property
+    def hold_found(self) -> bool:
+        """Whether the search found the hold (|Phi(z) - z| at most :data:`HOLD_FOUND`)."""
+        return self.residual <= HOLD_FOUND
+
+    @property
+    def passes(self) -> bool:
+        """Whether the loop has a hold and is stable about it (a run may go ahead)."""
+        return self.hold_found and self.stable
+
 
 class _Loop:
     """One adaptation period of the run's loop as a map of a state vector (see the module
@@ -173,13 +183,14 @@ class _Loop:
         return out
 
 
-def _newton(loop: _Loop, z: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-    """Newton's method on Phi(z) - z from z, halving a step that does not reduce the
-    residual (chord steps on the last Jacobian first: they cost one evaluation)."""
-    jac = loop.jacobian(z)
+def _newton(loop: _Loop, z: np.ndarray) -> tuple[np.ndarray, float]:
+    """Newton's method on Phi(z) - z from z, and the residual it reached: chord steps on
+    the last Jacobian (one evaluation each), halved until they reduce the residual; the
+    Jacobian renewed where a step made slow progress or none (none on a fresh one ends
+    the search)."""
+    jac, fresh = loop.jacobian(z), True  # fresh: taken at the current z
     f = loop(z) - z
     residual = float(np.max(np.abs(f)))
-    fresh = True
     for _ in range(4 * NEWTON_ITERATIONS):
         if residual <= NEWTON_TOLERANCE or not np.isfinite(residual):
             break
@@ -196,18 +207,19 @@ def _newton(loop: _Loop, z: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
                 break  # no descent even on a fresh Jacobian
             jac, fresh = loop.jacobian(z), True
             continue
-        fresh = new < 0.5 * residual and fresh  # (slow progress: renew next time)
+        slow = not new < 0.5 * residual
         z, f, residual = z_new, f_new, new
-        if not fresh:
+        fresh = False
+        if slow:
             jac, fresh = loop.jacobian(z), True
-    return z, residual, jac
+    return z, residual
 
 
-def hold(loop: _Loop) -> tuple[np.ndarray, float, np.ndarray]:
-    """The fixed point z* of ``loop`` near its start, |Phi(z*) - z*|, and the Jacobian
-    the search last used: Newton from the start, and where that fails, from where
-    :data:`SETTLE_S` of the loop left it (a stable loop settles towards its hold)."""
-    z, residual, jac = _newton(loop, loop.initial())
+def hold(loop: _Loop) -> tuple[np.ndarray, float]:
+    """The fixed point z* of ``loop`` near its start and |Phi(z*) - z*|: Newton from the
+    start, and where that fails, from where :data:`SETTLE_S` of the loop left it (a stable
+    loop settles towards its hold)."""
+    z, residual = _newton(loop, loop.initial())
     if residual > NEWTON_TOLERANCE:
         settled = loop.initial()
         for _ in range(int(round(SETTLE_S / (loop.steps * loop.dt)))):
@@ -215,10 +227,10 @@ def hold(loop: _Loop) -> tuple[np.ndarray, float, np.ndarray]:
             if not np.all(np.isfinite(settled)):
                 break
         else:
-            z2, residual2, jac2 = _newton(loop, settled)
+            z2, residual2 = _newton(loop, settled)
             if residual2 < residual:
-                z, residual, jac = z2, residual2, jac2
-    return z, residual, jac
+                z, residual = z2, residual2
+    return z, residual
 
 
 SETTLE_S = 3.0
@@ -241,7 +253,7 @@ def linearize_loop(s: Scenario, controller_name: str, delay_steps: int = 0) -> S
         if base.solver_ticks and not base.tightened:  # differences would be its tolerance
             found = (None, math.nan, None, base.solver_ticks, base.steps * base.dt)
         else:
-            z, residual, _ = hold(base)
+            z, residual = hold(base)
             base(z)  # (its efforts at the hold)
             found = (z, residual, base.last_tau.copy(), 0, base.steps * base.dt)
         _HOLDS[_key(s, controller_name)] = found
@@ -318,7 +330,7 @@ ITERATIVE = ("the allocator's ticks at the hold run an iterative QP solve (no ex
 def describe(loop: SampledLoop) -> str:
     """One line on ``loop``: the spectral radius's period and the least-damped pole, or
     that no hold was found."""
-    if loop.residual > HOLD_FOUND:
+    if not loop.hold_found:
         return (f"no hold found near the start (the search stopped at |Phi(z) - z| = "
                 f"{loop.residual:.3g}): the loop has no equilibrium at the start reference "
                 "nearby, or only one with an actuator on its limit")
@@ -336,7 +348,7 @@ def refusal(s: Scenario, controller_name: str) -> str:
     """Why ``controller_name`` must not run on ``s`` ("" when its hold is stable): the
     reason, with the gains and the expected mass that set the loop."""
     loop = cached_loop(s, controller_name)
-    if not differentiable(loop) or (loop.stable and loop.residual <= HOLD_FOUND):
+    if not differentiable(loop) or loop.passes:
         return ""
     c = s.controller
     gains = (f"controller.kpd = {c.kpd if c.kpd is not None else 'the paper default'}, "
@@ -344,7 +356,7 @@ def refusal(s: Scenario, controller_name: str) -> str:
     if controller_name.split("@")[0] != "pd":
         gains += f", controller.l1.k = {c.l1.k:g}"
     what = ("has no hold at the start reference within the actuators' limits"
-            if loop.residual > HOLD_FOUND else
+            if not loop.hold_found else
             f"is unstable about its hold (spectral radius {loop.spectral_radius:.4f} over "
             f"{loop.period * 1e3:g} ms, a pole at {loop.least_damped.real:+.3g} 1/s, "
             f"{abs(loop.least_damped.imag) / (2 * math.pi):.3g} Hz)")

@@ -42,8 +42,11 @@ def test_transients_noise_and_small_ripples_are_not(signal: np.ndarray) -> None:
 def test_periodic_drives_are_exempt() -> None:
     assert periodically_driven({"gait": {"kind": "trot"}})
     assert periodically_driven({"disturbance": {"amplitude": 5.0}})
-    assert periodically_driven({"trunk": {"roll_amplitude_deg": 5.0}})
+    assert periodically_driven({"trunk": {"roll_amplitude_deg": 5.0, "frequency": 2.0}})
+    assert periodically_driven({"gait": {"kind": "stand",  # a stand that starts a trot
+                                         "switch": [{"time": 1.0, "kind": "trot"}]}})
     assert not periodically_driven({"gait": {"kind": "stand"}, "disturbance": {"amplitude": 0}})
+    assert not periodically_driven({"trunk": {"roll_amplitude_deg": 5.0}})  # no frequency
 
 
 def test_a_run_in_a_limit_cycle_says_so_in_its_status(tmp_path: Path) -> None:

@@ -61,7 +61,7 @@ def test_the_jacobian_predicts_the_nonlinear_loop(tmp_path: Path) -> None:
     shows) by that eigenvalue's modulus each period."""
     s = load_scenario(str(_arm(tmp_path, UR5)), [])
     loop = _Loop(s, "l1pd")
-    z, residual, _ = hold(loop)
+    z, residual = hold(loop)
     assert residual < 1e-8
     psi = loop.jacobian(z)
     eig, vectors = np.linalg.eig(psi)

@@ -178,19 +178,22 @@ class SwingTrajectory:
         object.__setattr__(self, "_start_floats", start.tolist())
         object.__setattr__(self, "_direction_floats", self._directions.tolist())
 
-    def at(self, t: float) -> np.ndarray:
-        """Position [m], velocity [m/s] and acceleration [m/s^2] at time t since lift-off
-        (clamped to the swing): the rows of a (3, 3) array, so ``p, v, a = swing.at(t)``."""
+    def _profile(self, t: float) -> tuple[float, float, float, float, float, float]:
+        """(blend, bump) and their first and second time derivatives at time t since
+        lift-off (clamped to the swing): p = start + blend (end - start) + bump z_hat h."""
         s = min(max(t / self.duration, 0.0), 1.0)
         d = self.duration
         r = 1.0 - s
+        return (s**3 * (10.0 - 15.0 * s + 6.0 * s * s), 64.0 * s**3 * r**3,
+                30.0 * s * s * r * r / d, 192.0 * s * s * r * r * (1.0 - 2.0 * s) / d,
+                60.0 * s * r * (1.0 - 2.0 * s) / (d * d),
+                384.0 * s * r * (1.0 - 5.0 * s + 5.0 * s * s) / (d * d))
+
+    def at(self, t: float) -> np.ndarray:
+        """Position [m], velocity [m/s] and acceleration [m/s^2] at time t since lift-off
+        (clamped to the swing): the rows of a (3, 3) array, so ``p, v, a = swing.at(t)``."""
         # per row (p, v, a): the minimum-jerk blend's and the bump's derivative
-        profile = np.array([
-            [s**3 * (10.0 - 15.0 * s + 6.0 * s * s), 64.0 * s**3 * r**3],
-            [30.0 * s * s * r * r / d, 192.0 * s * s * r * r * (1.0 - 2.0 * s) / d],
-            [60.0 * s * r * (1.0 - 2.0 * s) / (d * d),
-             384.0 * s * r * (1.0 - 5.0 * s + 5.0 * s * s) / (d * d)]])
-        out = profile.dot(self._directions)
+        out = np.reshape(self._profile(t), (3, 2)).dot(self._directions)
         out[0] += self._start
         return out
 
@@ -200,13 +203,7 @@ class SwingTrajectory:
         a foot at ``position`` [m] moving at ``velocity`` [m/s] (three floats each):
         a_ref + kp (p_ref - p) + kd (v_ref - v), with :meth:`at`'s profile, in Python
         floats (the tick's hot path: numpy's per-call cost exceeds the arithmetic)."""
-        s = min(max(t / self.duration, 0.0), 1.0)
-        d = self.duration
-        r = 1.0 - s
-        blend, bump = s**3 * (10.0 - 15.0 * s + 6.0 * s * s), 64.0 * s**3 * r**3
-        blend_v, bump_v = 30.0 * s * s * r * r / d, 192.0 * s * s * r * r * (1.0 - 2.0 * s) / d
-        blend_a = 60.0 * s * r * (1.0 - 2.0 * s) / (d * d)
-        bump_a = 384.0 * s * r * (1.0 - 5.0 * s + 5.0 * s * s) / (d * d)
+        blend, bump, blend_v, bump_v, blend_a, bump_a = self._profile(t)
         start, (travel, up) = self._start_floats, self._direction_floats
         out = np.empty(3)
         for j in range(3):
