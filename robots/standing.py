@@ -63,6 +63,52 @@ def standing_pose(robot: Robot, q: np.ndarray) -> np.ndarray:
                       "group_state) or robot.start_joints")
 
 
+def stance_at_height(robot: Robot, q: np.ndarray, height: float,
+                     key: str = "robot.stance_height") -> np.ndarray:
+    """``q`` of a standing robot with its trunk at world height ``height`` [m] (its x, y
+    and orientation kept) and every leg's joints set so each foot stays where it is in
+    ``q``; the other joints are kept. Raises ConfigError (``key``) when the legs cannot
+    reach their feet from there within :data:`IK_TOLERANCE` and their joint limits."""
+    model = robot.model
+    legs = [_leg(model, foot) for foot in robot.contact_frame_ids]
+    rows = np.array([model.idx_qs[j] for leg in legs for j in leg], dtype=int)
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    feet = np.concatenate([data.oMf[f].translation for f in robot.contact_frame_ids])
+    moved = np.asarray(q, float).copy()
+    moved[2] = height
+    moved, distance = _solve(robot, moved, feet, rows, np.asarray(model.lowerPositionLimit)[rows],
+                             np.asarray(model.upperPositionLimit)[rows])
+    if distance > IK_TOLERANCE:
+        raise ConfigError(key, height, f"is out of the legs' reach: with the trunk at "
+                          f"{height:g} m a foot stays {1e3 * distance:.1f} mm from where it "
+                          "stands (within the joint limits)")
+    return moved
+
+
+def leg_extension(robot: Robot, q: np.ndarray) -> float:
+    """How straight the straightest leg is at ``q``: its foot's distance from its hip over
+    the leg's length (:func:`_targets`' hip and length) [-], 1 for a straight leg."""
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    out = 0.0
+    for foot in robot.contact_frame_ids:
+        leg = _leg(model, foot)
+        hip = leg[1] if len(leg) >= 3 else leg[0]
+        reach = float(np.linalg.norm(data.oMf[foot].translation - data.oMi[hip].translation))
+        out = max(out, reach / _length(model, foot, leg))
+    return out
+
+
+def _length(model: pin.Model, foot: int, leg: list[int]) -> float:
+    """The length of ``leg`` from its hip (see :func:`_targets`) to ``foot`` [m]: the sum of
+    its links' lengths."""
+    hip = leg[1] if len(leg) >= 3 else leg[0]
+    below = leg[leg.index(hip) + 1:]
+    return (sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in below)
+            + float(np.linalg.norm(model.frames[foot].placement.translation)))
+
+
 KNEE_BEND = 0.6
 """The bend [rad] added to each leg's last joint when the IK from the middle of the joint
 ranges does not converge (tried both ways)."""
@@ -78,10 +124,8 @@ def _targets(robot: Robot, q: np.ndarray, legs: list[list[int]]) -> np.ndarray:
     targets = []
     for foot, leg in zip(robot.contact_frame_ids, legs, strict=True):
         hip = leg[1] if len(leg) >= 3 else leg[0]
-        below = leg[leg.index(hip) + 1:]
-        length = sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in below)
-        length += float(np.linalg.norm(model.frames[foot].placement.translation))
-        targets.append(data.oMi[hip].translation - STANDING_HEIGHT_RATIO * length * down)
+        targets.append(data.oMi[hip].translation
+                       - STANDING_HEIGHT_RATIO * _length(model, foot, leg) * down)
     return np.concatenate(targets)
 
 

@@ -34,7 +34,7 @@ import pinocchio as pin
 from robots.errors import ConfigError, close_matches
 from robots.feet import check_distinct_feet, expand_contact_frames
 from robots.robot import Robot
-from robots.standing import standing_pose
+from robots.standing import stance_at_height, standing_pose
 from robots.start_pose import start_pose
 from robots.urdf_checks import check_file_size, check_urdf
 
@@ -63,6 +63,9 @@ class UrdfRobotSpec:
         start_joints: (joint, position) pairs replacing the keyframe's [rad, m].
         start_trunk: a free flyer's start pose (x, y, z, roll, pitch, yaw) [m, rad], or
             None for the keyframe's (a legged robot is settled onto the ground from it).
+        stance_height: a legged robot's trunk height over the ground [m] once settled,
+            the legs' joints moved by inverse kinematics so each foot stays where it
+            stands; None keeps the settled pose's.
         task_axes: world axes of the task (0 = x, 1 = y, 2 = z).
         rail_mass: mass of the carriage on a ``prismatic_x`` rail [kg].
         rail_effort_limit: |force| limit of the rail actuator [N].
@@ -80,6 +83,7 @@ class UrdfRobotSpec:
     locked_joints: tuple[str, ...] = ()
     start_joints: tuple[tuple[str, float], ...] = ()
     start_trunk: tuple[float, ...] | None = None
+    stance_height: float | None = None
     task_axes: tuple[int, ...] = (0, 1, 2)
     rail_mass: float = 5.0
     rail_effort_limit: float = 200.0
@@ -300,6 +304,12 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
                                   if model.existJointName(n)), spec.root_joint,
                             ROOT_JOINT_NAME)
         q0 = settle(robot, q0, *pose_key(spec))
+    if spec.stance_height is not None:
+        if not robot.floating_base:
+            raise ConfigError("robot.stance_height", spec.stance_height, "is a legged "
+                              "robot's trunk height: it needs robot.root_joint = "
+                              "'free_flyer' and robot.contact_frames")
+        q0 = stance_at_height(robot, q0, spec.stance_height)
     return robot, q0
 
 

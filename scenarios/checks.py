@@ -17,6 +17,7 @@ something else): the feet's contacts would need the contact-constrained dynamics
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -148,7 +149,8 @@ def load_bound_text(s: Scenario) -> str:
     robot = models.controller_robot(s)
     if not robot.floating_base or not robot.contact_frames:
         return ""
-    from wbc.legged.load_bound import load_bound
+    from robots.standing import stance_at_height
+    from wbc.legged.load_bound import load_bound, weakest_leg
 
     q0 = models.initial_configuration(s)
     lines = ["", "[legs: the heaviest load at the start pose, quasi-static, equal shares]"]
@@ -160,4 +162,14 @@ def load_bound_text(s: Scenario) -> str:
                      f"{leg.joint} on its limit {abs(leg.joint_torque):g} N m)")
     lines.append("a gait falls below it (the stance feet also accelerate the trunk): a "
                  "trot has 2 feet down, a crawl 3")
+    height = models.strongest_height(replace(models.robot_spec(s), stance_height=None))
+    try:
+        strong = weakest_leg(robot, stance_at_height(robot, q0, height))
+    except ConfigError:  # the legs of the controllers' model do not reach it
+        return "\n".join(lines)
+    loads = ", ".join(f"{down} feet {down * strong.force / 9.81 - bound.robot_mass:.1f} kg"
+                      for down in range(len(robot.contact_frames), 1, -1))
+    lines.append(f"strongest stance (robot.stance_height = \"strongest\"): trunk at "
+                 f"{height:.3f} m, {strong.foot} at most {strong.force:.0f} N "
+                 f"({strong.joint}): {loads}")
     return "\n".join(lines)

@@ -44,6 +44,9 @@ class RobotConfig:
         start_joints: start positions of joints by name [rad, m], replacing the
             keyframe's.
         start_trunk: a free flyer's start pose [x, y, z, roll, pitch, yaw] [m, rad].
+        stance_height: a legged robot's trunk height over the ground [m] with its feet
+            kept where they stand (the legs by inverse kinematics), or ``"strongest"``:
+            the height where the weakest leg carries most (wbc/legged/load_bound.py).
         task_axes: tracked world axes, e.g. ``["x", "y", "z"]``.
     """
 
@@ -59,6 +62,7 @@ class RobotConfig:
     locked_joints: list[str] | None = None
     start_joints: dict[str, float] | None = None
     start_trunk: list[float] | None = None
+    stance_height: float | str | None = None
     task_axes: list[str] | None = None
 
 

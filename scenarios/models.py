@@ -61,7 +61,23 @@ def robot_spec(s: Scenario) -> UrdfRobotSpec:
         changes["start_joints"] = tuple(r.start_joints.items())
     if r.start_trunk is not None:
         changes["start_trunk"] = tuple(r.start_trunk)
-    return replace(base, **changes)
+    spec = replace(base, **changes)
+    if r.stance_height == "strongest":
+        return replace(spec, stance_height=strongest_height(spec))
+    if r.stance_height is not None:
+        return replace(spec, stance_height=float(r.stance_height))
+    return spec
+
+
+@lru_cache(maxsize=16)
+def strongest_height(spec: UrdfRobotSpec) -> float:
+    """The trunk height [m] of ``robot.stance_height = "strongest"`` for ``spec``
+    (:func:`wbc.legged.load_bound.strongest_stance`), found on the model as the URDF gives
+    it (no object, load or mass error): the plant and the controllers start alike."""
+    from wbc.legged.load_bound import strongest_stance
+
+    robot, q0 = build_urdf_robot(spec, 0.0)
+    return strongest_stance(robot, q0).height
 
 
 @lru_cache(maxsize=16)

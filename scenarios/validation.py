@@ -114,6 +114,8 @@ robots. Every float key has an upper bound here or in its table's own check (a t
 MAX_TOOL_OFFSET_M = 2.0
 MAX_START_TRUNK = 1e4
 """Largest |entry| of ``robot.start_trunk`` [m, rad]."""
+MAX_STANCE_HEIGHT_M = 10.0
+"""Largest ``robot.stance_height`` [m] (the legs' reach refuses far less)."""
 """|robot.tool_offset| entries above this [m] are refused (a tool point, not a boom)."""
 MAX_DELTA_M = 10.0
 """|command.delta| entries above this [m] are refused (no robot here reaches that far)."""
@@ -330,6 +332,12 @@ def _validate_robot_table(r: RobotConfig) -> None:
             if not math.isfinite(x) or abs(x) > MAX_START_TRUNK:
                 raise ScenarioError(f"robot.start_trunk[{i}]", x, "must be finite, with "
                                     f"|entry| <= {MAX_START_TRUNK:g} (m, rad)")
+    if isinstance(r.stance_height, str) and r.stance_height != "strongest":
+        raise ScenarioError("robot.stance_height", r.stance_height,
+                            "must be a height in m or 'strongest'")
+    if isinstance(r.stance_height, float) and not 0.0 < r.stance_height <= MAX_STANCE_HEIGHT_M:
+        raise ScenarioError("robot.stance_height", r.stance_height,
+                            f"must lie in (0, {MAX_STANCE_HEIGHT_M:g}] m")
     for name, x in (r.start_joints or {}).items():
         if not math.isfinite(x):
             raise ScenarioError(f"robot.start_joints.{name}", x, "must be finite")

@@ -74,3 +74,51 @@ def test_l1wbc_check_prints_the_load_bound_of_a_legged_robot(tmp_path: Path) -> 
     assert result.returncode == 0, result.stderr
     assert "2 feet down: 52.4 kg beyond the model's 62.4 kg" in result.stdout
     assert "FL_calf_joint on its limit 140 N m" in result.stdout
+
+
+def test_the_strongest_stance_is_the_best_height_the_legs_reach() -> None:
+    """B1 + Z1: raising the trunk 105 mm over feet that stay put straightens the legs
+    (extension 0.70 -> 0.85 of their length) and lifts the weakest calf's capacity from 563
+    to 757 N, so three feet carry 169 kg instead of 110. No height of an independent scan
+    (each solved from the start pose, 1 cm apart, legs within [0.5, 0.9] of their length)
+    does better beyond the tie tolerance, and the tie is broken toward the start."""
+    from robots.errors import ConfigError
+    from robots.standing import leg_extension, stance_at_height
+    from wbc.legged.load_bound import (
+        MAX_EXTENSION,
+        MIN_EXTENSION,
+        STANCE_TIE,
+        strongest_stance,
+        weakest_leg,
+    )
+
+    s = load_scenario("b1z1-walk-carry")
+    robot, q = models.controller_robot(s), models.initial_configuration(s)
+    best = strongest_stance(robot, q)
+    assert best.height - q[2] == pytest.approx(0.105, abs=1e-12)
+    assert best.extension == pytest.approx(0.847, abs=1e-3)
+    assert best.weakest.force == pytest.approx(757.0, abs=1.0)
+    assert best.weakest.joint.endswith("calf_joint")
+    assert load_bound(robot, best.q, 3).load == pytest.approx(169.2, abs=0.1)
+    assert load_bound(robot, q, 3).load == pytest.approx(109.8, abs=0.1)
+    scanned = []
+    for height in np.arange(q[2] - 0.2, q[2] + 0.3, 0.01):
+        try:
+            moved = stance_at_height(robot, q, float(height))
+        except ConfigError:
+            continue
+        if MIN_EXTENSION <= leg_extension(robot, moved) <= MAX_EXTENSION:
+            scanned.append((float(height), weakest_leg(robot, moved).force))
+    assert len(scanned) > 20
+    top = max(force for _, force in scanned)
+    assert best.weakest.force >= (1.0 - STANCE_TIE) * top
+    better = [h for h, force in scanned if force >= (1.0 - STANCE_TIE) * top]
+    assert min(abs(h - q[2]) for h in better) >= abs(best.height - q[2]) - 0.01
+
+
+def test_l1wbc_check_prints_the_strongest_stance(tmp_path: Path) -> None:
+    result = installed("check", "b1z1-walk-carry", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert ('strongest stance (robot.stance_height = "strongest"): trunk at 0.593 m'
+            in result.stdout)
+    assert "3 feet 169.2 kg" in result.stdout

@@ -18,6 +18,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
+import types
 import typing
 from dataclasses import replace
 from pathlib import Path
@@ -63,6 +64,8 @@ def _type_name(hint: Any) -> str:
         return f"table of {_type_name(typing.get_args(hint)[1])}s"
     if dataclasses.is_dataclass(hint):  # an entry of a list of tables
         return "table"
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):  # float | str
+        return " or ".join(_type_name(a) for a in typing.get_args(hint) if a is not type(None))
     if typing.get_origin(hint) is list:
         (item,) = typing.get_args(hint)
         inner = _type_name(item)

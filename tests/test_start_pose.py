@@ -197,3 +197,38 @@ def test_one_foot_named_twice_is_refused(tmp_path: Path) -> None:
     assert ("robot.contact_frames" in result.stderr and "name one foot twice: "
             "'LF_ADAPTER_TO_FOOT' and 'LF_FOOT' are the same point" in result.stderr)
     assert "Traceback" not in result.stderr
+
+
+def test_a_stance_height_raises_the_trunk_over_feet_that_stay_put() -> None:
+    """``robot.stance_height``: the trunk at the given height, x, y and orientation kept,
+    each foot where it stood (to the IK's 1e-9), the legs within their limits; the plant
+    and the controllers start from the same q."""
+    model, standing = _start("b1z1-reach")
+    s = load_scenario("b1z1-reach", ["robot.stance_height=0.55"])
+    q0 = models.initial_configuration(s)
+    assert q0[2] == 0.55 and np.array_equal(q0[:2], standing[:2])
+    assert np.array_equal(q0[3:7], standing[3:7])
+    data, before = model.createData(), model.createData()
+    pin.framesForwardKinematics(model, data, q0)
+    pin.framesForwardKinematics(model, before, standing)
+    for foot in ("FL_foot", "FR_foot", "RL_foot", "RR_foot"):
+        fid = model.getFrameId(foot)
+        assert np.abs(data.oMf[fid].translation - before.oMf[fid].translation).max() < 1e-8
+    assert (q0[7:] >= model.lowerPositionLimit[7:]).all()
+    assert (q0[7:] <= model.upperPositionLimit[7:]).all()
+    plant = models.plant_robot(s)
+    np.testing.assert_array_equal(models.controller_robot(s).model.nq, plant.model.nq)
+
+
+@pytest.mark.parametrize(("scenario", "override", "needle"), [
+    ("b1z1-reach", "robot.stance_height=0.9", "out of the legs' reach"),
+    ("b1z1-reach", 'robot.stance_height="tall"', "a height in m or 'strongest'"),
+    ("b1z1-reach", "robot.stance_height=0.0", "must lie in (0, 10] m"),
+    ("z1-rail-reach", "robot.stance_height=0.5", "free_flyer"),
+])
+def test_bad_stance_heights_are_refused_by_key(scenario: str, override: str,
+                                               needle: str) -> None:
+    with pytest.raises(ConfigError) as error:
+        _start(scenario, override)
+    assert error.value.key == "robot.stance_height" and needle in str(error.value), \
+        str(error.value)

@@ -96,19 +96,32 @@ def test_l1_on_the_trunk_carries_an_unknown_load_while_walking() -> None:
     assert l1pd.slip[-1].max() < SLIP_LIMIT_M
 
 
-def test_a_crawl_walks_with_the_robots_own_mass_on_the_trunk() -> None:
-    """``b1z1-walk-heavy``'s first 2.5 s (2 s of crawling, 62 kg unknown on the trunk):
-    both stay up and walk their 0.2 m within 5 %; the trunk L1 loop keeps the height at
-    least 3x closer than the trunk PD, under 1 cm, and no foot slips 2 cm."""
-    logs = {c: simulate(load_scenario("b1z1-walk-heavy", ["duration=2.5"]), c)
-            for c in ("pd", "l1pd")}
-    for log in logs.values():
-        assert log.status == "ok", log.message
-        walked = log.trunk[-1, 0] - log.trunk[0, 0]
-        assert walked == pytest.approx(0.1 * 2.0, rel=0.05)
-    assert 3.0 * _height_rms(logs["l1pd"]) < _height_rms(logs["pd"])
-    assert _height_rms(logs["l1pd"]) < 0.01
-    assert logs["l1pd"].slip[-1].max() < SLIP_LIMIT_M
+def test_the_crawl_walks_with_over_90_percent_of_its_legs_bound_at_the_strongest_stance(
+        ) -> None:
+    """``b1z1-walk-heavy`` (5 s of crawling at the strongest stance, duty 0.85): its
+    unknown 155 kg trunk load is at least 90 % of the heaviest load three feet carry there
+    (``load_bound``, of the run's own start); L1 on the trunk walks its 0.5 m within 5 %,
+    the height within 1.5 cm RMS (9.3 mm: the calves work at their limits), no foot
+    slipping 2 cm. In its first 2.5 s the trunk PD falls (it sinks under the load it does
+    not know), and so does the L1 crawl at duty 0.75, whose swings follow each other with
+    no four-foot phase in which to move the weight over the next support triangle."""
+    from scenarios import models
+    from wbc.legged.load_bound import load_bound
+
+    s = load_scenario("b1z1-walk-heavy")
+    robot = models.controller_robot(s)
+    bound = load_bound(robot, models.initial_configuration(s), 3)
+    assert s.plant.trunk_load >= 0.9 * bound.load
+    l1pd = simulate(s, "l1pd")
+    assert l1pd.status == "ok", l1pd.message
+    assert l1pd.trunk[-1, 0] - l1pd.trunk[0, 0] == pytest.approx(0.1 * 5.0, rel=0.05)
+    assert _height_rms(l1pd) < 0.015
+    assert l1pd.slip[-1].max() < SLIP_LIMIT_M
+    pd = simulate(load_scenario("b1z1-walk-heavy", ["duration=2.5"]), "pd")
+    assert pd.status == "fell" and pd.t[-1] < 1.5, pd.message
+    brisk = simulate(load_scenario("b1z1-walk-heavy", ["duration=2.5",
+                                                      "gait.duty_factor=0.75"]), "l1pd")
+    assert brisk.status == "fell", brisk.message
 
 
 def test_without_the_force_mpc_the_pure_trot_falls_under_the_load() -> None:

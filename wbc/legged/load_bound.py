@@ -18,6 +18,11 @@ three in a crawl) then carries at most
 relieve a joint at the price of the other legs' balance) and the dynamics of a gait
 (a trot's stance feet also accelerate the trunk), so a walking robot falls somewhat below
 it. Units: N, N m, kg, m/s^2.
+
+A straighter leg needs less knee torque for the same foot force, so the trunk's height
+sets the capacity: :func:`strongest_stance` scans the heights the legs reach with their
+feet kept where they stand (no leg straighter than :data:`MAX_EXTENSION`) and returns the
+one of the largest weakest-leg capacity (``robot.stance_height = "strongest"``).
 """
 
 from __future__ import annotations
@@ -27,7 +32,22 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from robots.errors import ConfigError
 from robots.robot import Robot
+from robots.standing import leg_extension, stance_at_height
+
+MAX_EXTENSION = 0.9
+"""The straightest leg a chosen stance may have: its foot's distance from its hip over the
+leg's length [-]. The rest leaves a swing room to step ahead (a 0.15 m half step adds 3 %
+at 0.6 m) and keeps the knee away from its straight-leg singularity."""
+MIN_EXTENSION = 0.5
+"""The most crouched leg a chosen stance may have (the same ratio) [-]: lower, the trunk
+and knees near the ground and a swing has no room to lift its foot."""
+STANCE_STEP = 0.005
+"""Spacing of the trunk heights :func:`strongest_stance` tries [m]."""
+STANCE_TIE = 0.005
+"""Heights whose weakest capacity is within this fraction of the best count as the best;
+of those the one nearest the start is chosen (the least change of pose) [-]."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +92,11 @@ def leg_capacity(robot: Robot, q: np.ndarray, foot: str) -> LegCapacity:
     return _capacities(robot, q, (foot,))[0]
 
 
+def weakest_leg(robot: Robot, q: np.ndarray) -> LegCapacity:
+    """The leg of the smallest vertical capacity (:func:`leg_capacity`) at ``q``."""
+    return min(_capacities(robot, q, tuple(robot.contact_frames)), key=lambda leg: leg.force)
+
+
 def _capacities(robot: Robot, q: np.ndarray, feet: tuple[str, ...]) -> list[LegCapacity]:
     """:func:`leg_capacity` of each of ``feet``, from one gravity and Jacobian pass."""
     model = robot.model
@@ -110,7 +135,63 @@ def load_bound(robot: Robot, q: np.ndarray, feet_down: int,
     if not 1 <= feet_down <= len(robot.contact_frames):
         raise ValueError(f"feet_down must lie in [1, {len(robot.contact_frames)}], "
                          f"got {feet_down}")
-    legs = _capacities(robot, q, tuple(robot.contact_frames))
-    weakest = min(legs, key=lambda leg: leg.force)
+    weakest = weakest_leg(robot, q)
     mass = float(pin.computeTotalMass(robot.model))
     return LoadBound(feet_down, feet_down * weakest.force / gravity - mass, mass, weakest)
+
+
+@dataclass(frozen=True)
+class Stance:
+    """A standing configuration and what its legs carry.
+
+    Attributes:
+        height: the trunk's world height [m].
+        q: the configuration (the feet where they stood).
+        weakest: the leg of the smallest vertical capacity there.
+        extension: the straightest leg's extension (:func:`robots.standing.leg_extension`)
+            [-].
+    """
+
+    height: float
+    q: np.ndarray
+    weakest: LegCapacity
+    extension: float
+
+
+def strongest_stance(robot: Robot, q: np.ndarray,
+                     extension: tuple[float, float] = (MIN_EXTENSION, MAX_EXTENSION),
+                     step: float = STANCE_STEP) -> Stance:
+    """The trunk height of the largest weakest-leg capacity (so the largest
+    :func:`load_bound` for any number of stance feet), with each foot kept where it stands
+    in ``q`` and every leg's extension within ``extension`` (the least and the largest):
+    heights every ``step`` [m] up and down from ``q``'s, each leg's joints by inverse
+    kinematics (warm-started from the neighbouring height), until the legs do not reach or
+    leave that range. Heights
+    within :data:`STANCE_TIE` of the best capacity tie; the one nearest ``q``'s is chosen."""
+    lowest, highest = extension
+    start = _stance(robot, q, float(q[2]))
+    if not lowest <= start.extension <= highest:
+        raise ConfigError("robot.stance_height", "strongest", f"starts from a leg "
+                          f"{start.extension:.3f} of its length from its hip, outside "
+                          f"[{lowest}, {highest}]: start from a bent stance")
+    found = [start]
+    for direction in (1.0, -1.0):
+        previous = start
+        while True:
+            height = previous.height + direction * step
+            try:
+                moved = stance_at_height(robot, previous.q, height)
+            except ConfigError:
+                break
+            stance = _stance(robot, moved, height)
+            if not lowest <= stance.extension <= highest or stance.weakest.force <= 0.0:
+                break
+            found.append(stance)
+            previous = stance
+    best = max(stance.weakest.force for stance in found)
+    tied = [stance for stance in found if stance.weakest.force >= (1.0 - STANCE_TIE) * best]
+    return min(tied, key=lambda stance: abs(stance.height - start.height))
+
+
+def _stance(robot: Robot, q: np.ndarray, height: float) -> Stance:
+    return Stance(height, q, weakest_leg(robot, q), leg_extension(robot, q))
