@@ -46,6 +46,13 @@ Solvers: ``ADMMConstraintSolver`` on the ``DelassusOperatorCholeskyExpression`` 
 or ``PGSConstraintSolver`` on a ``DelassusOperatorDense``: in pin 4.1.0 PGS on the
 Cholesky expression reports convergence with wrong impulses (about half the weight and
 penetrating velocities on a standing robot), so the dense matrix is formed for it.
+``"sticking"`` holds every contact instead: sigma = 0, the linear system G lambda = -g
+solved densely. It is the problem's exact solution whenever every contact sticks strictly
+inside its cone (then the complementarity conditions say only sigma = 0), and, unlike an
+iterative conic solve, a smooth function of the state: the plant the closed-loop check
+differences (``scenarios/sampled_loop.py``). A step whose impulses would pull on the
+ground or leave a cone counts in ``cone_exits`` (the sticking model then no longer is the
+contact problem's solution).
 
 Units: SI (m, s, kg, N, N m). Pinocchio's free-flyer convention throughout:
 q = [x, y, z, qx, qy, qz, qw, joints...], v = [linear, angular] of the root joint in
@@ -149,7 +156,8 @@ class ContactPlant(ContactPlantBase):
             sliding under a push: 0.5 ms is within 0.04 / 0.13 mm (trunk position),
             1 ms within 0.08 / 0.3 mm at half the cost.
         foot_radius: contact sphere radius [m] (0: the frame origin is the contact point).
-        solver: ``"admm"`` (default) or ``"pgs"``.
+        solver: ``"admm"`` (default), ``"pgs"``, or ``"sticking"`` (every contact held;
+            see the module docstring).
         tolerance: solver feasibility/complementarity tolerance [m/s, N s].
         baumgarte: fraction of a penetration corrected per step.
         ground: the ground's shape (None, or a flat one: the plane z = 0).
@@ -164,8 +172,8 @@ class ContactPlant(ContactPlantBase):
                  ground: Ground | None = None) -> None:
         super().__init__(model, contact_frames, q0, v0, mu, effort_limit, actuated, push,
                          timestep, foot_radius, ground)
-        if solver not in ("admm", "pgs"):
-            raise ValueError(f"solver must be 'admm' or 'pgs', got {solver!r}")
+        if solver not in ("admm", "pgs", "sticking"):
+            raise ValueError(f"solver must be 'admm', 'pgs' or 'sticking', got {solver!r}")
         self.data = model.createData()
         self.baumgarte = float(baumgarte)
         self._joints = [model.frames[f].parentJoint for f in self.frame_ids]
@@ -186,7 +194,11 @@ class ContactPlant(ContactPlantBase):
                                                          self._cdatas)
         size = 3 * len(self._joints)
         self.solver_name = solver
-        if solver == "admm":
+        self.cone_exits = 0
+        """Steps of the ``"sticking"`` solver whose impulses pull or leave a cone."""
+        if solver == "sticking":
+            self._solver = self._settings = self._result = None
+        elif solver == "admm":
             self._solver = pin.ADMMConstraintSolver(size)
             self._settings = pin.ADMMSolverSettings()
             self._result = pin.ADMMSolverResult()
@@ -195,9 +207,10 @@ class ContactPlant(ContactPlantBase):
             self._settings = pin.PGSSolverSettings()
             self._result = pin.PGSSolverResult()
         s = self._settings
-        s.absolute_feasibility_tol = s.relative_feasibility_tol = tolerance
-        s.absolute_complementarity_tol = s.relative_complementarity_tol = tolerance
-        s.solve_ncp = True
+        if s is not None:
+            s.absolute_feasibility_tol = s.relative_feasibility_tol = tolerance
+            s.absolute_complementarity_tol = s.relative_complementarity_tol = tolerance
+            s.solve_ncp = True
         self._impulse = np.zeros(size)
         self.solver_failures = 0
         self.solver_iterations = 0
@@ -245,17 +258,10 @@ class ContactPlant(ContactPlantBase):
         v_free = v + h * pin.aba(*args)
         g = jac @ v_free
         g[2::3] += np.where(gap > 0.0, gap, self.baumgarte * gap) / h
-        if self.solver_name == "admm":
-            delassus = self._chol.getDelassusOperatorCholeskyExpression()
-        else:  # PGS needs the dense Delassus matrix (it is wrong on the Cholesky expression)
-            delassus = pin.DelassusOperatorDense(
-                self._chol.getDelassusOperatorCholeskyExpression().matrix())
-        self._result.setConstraintImpulseGuess(self._impulse)
-        ok = self._solver.solve(delassus, g, self._cmodels, self._cdatas, self._settings,
-                                self._result)
-        self.solver_failures += not ok
-        self.solver_iterations = self._result.iterations
-        impulse = self._result.retrieveConstraintImpulses()
+        if self.solver_name == "sticking":
+            impulse = self._stick(g)
+        else:
+            impulse = self._solve_ncp(g)
         if not np.all(np.isfinite(impulse)):
             raise FloatingPointError(f"contact solver returned non-finite impulses at t={t}")
         self._impulse = impulse
@@ -269,6 +275,31 @@ class ContactPlant(ContactPlantBase):
             force = np.einsum("nij,nj->ni", frames, force)  # the ground's axes -> world
         self._log.update(force, points, sigma.reshape(-1, 3)[:, :2], h, frames)
         return q_next, v_next
+
+    def _solve_ncp(self, g: np.ndarray) -> np.ndarray:
+        """The contact impulses of the conic problem with free velocity term ``g``."""
+        if self.solver_name == "admm":
+            delassus = self._chol.getDelassusOperatorCholeskyExpression()
+        else:  # PGS needs the dense Delassus matrix (it is wrong on the Cholesky expression)
+            delassus = pin.DelassusOperatorDense(
+                self._chol.getDelassusOperatorCholeskyExpression().matrix())
+        self._result.setConstraintImpulseGuess(self._impulse)
+        ok = self._solver.solve(delassus, g, self._cmodels, self._cdatas, self._settings,
+                                self._result)
+        self.solver_failures += not ok
+        self.solver_iterations = self._result.iterations
+        return self._result.retrieveConstraintImpulses()
+
+    def _stick(self, g: np.ndarray) -> np.ndarray:
+        """The impulses that hold every contact (G lambda = -g), counting a step whose
+        impulses pull on the ground or leave a friction cone in :attr:`cone_exits`."""
+        delassus = self._chol.getDelassusOperatorCholeskyExpression().matrix()
+        impulse = np.linalg.solve(delassus, -g)
+        parts = impulse.reshape(-1, 3)
+        if (parts[:, 2] < 0.0).any() or (np.hypot(parts[:, 0], parts[:, 1])
+                                         > self.mu * parts[:, 2]).any():
+            self.cone_exits += 1
+        return impulse
 
     def _place_on_ground(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each contact on a shaped ground (module docstring, "Terrain"): (contact points

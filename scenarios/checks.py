@@ -9,9 +9,11 @@ runs (see :mod:`l1.closed_loop`).
 On the paper's robot the closed-loop checks are the closed form of :mod:`l1.closed_loop`
 (the plant under tau = J^T F, the L1 law written out). On a fixed-base robot from URDF
 they are the run's own loop (plant, controller and the allocator or whole-body QP that
-runs), linearized numerically about its hold (:mod:`scenarios.sampled_loop`). On a
-floating base they are reported as not applicable (never as a number that means
-something else): the feet's contacts would need the contact-constrained dynamics.
+runs), linearized numerically about its hold (:mod:`scenarios.sampled_loop`); a standing
+legged robot's the same way, on the contact plant with its feet held, restricted to the
+states that keep them where they stand. A walking robot's loop is periodic (a gait
+cycle), not a hold: not applicable, with the reason (never a number that means something
+else).
 """
 
 from __future__ import annotations
@@ -37,12 +39,15 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None,
     plant = linearize(models.plant_robot(s), models.initial_configuration(s)) if planar else None
     k_pd = build.kpd(s, models.task_dim(s))
     design = build.l1_design(s)
-    numeric = not planar and not models.controller_robot(s).floating_base
-    skipped = {} if planar or numeric else {
-        name: ("a floating base stands on its feet's contacts, whose constrained dynamics "
-               "this check does not linearize: run it and read the warnings l1wbc run "
-               "prints") for name in ("closed_loop_eigenvalues", "delay_margin")}
-    if numeric and not delay:
+    floating = not planar and models.controller_robot(s).floating_base
+    numeric = not planar and not (floating and (s.gait.walking or not delay))
+    skipped = {}
+    if floating and s.gait.walking:
+        skipped = {name: WALKING for name in ("closed_loop_eigenvalues", "delay_margin")}
+    elif floating and not delay:
+        skipped = {name: ("computed by l1wbc check (a legged robot's loop takes seconds to "
+                          "linearize)") for name in ("closed_loop_eigenvalues", "delay_margin")}
+    elif numeric and not delay:
         skipped = {"delay_margin": "computed by l1wbc check (it runs the loop at several "
                                    "delays)"}
     by_name: dict[str, DesignReport] = {}
@@ -68,10 +73,15 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None,
     return out
 
 
+WALKING = ("a walking robot's loop is periodic (a gait cycle), not a hold: it has no fixed "
+           "point to linearize about; run it and read the warnings l1wbc run prints")
+"""Why a walking robot has no closed-loop checks."""
+
+
 def sampled_loop_checks(s: Scenario, controller: str, delay: bool = True
                         ) -> tuple[list[CheckResult], dict[str, str]]:
-    """``closed_loop_eigenvalues`` (and with ``delay``, ``delay_margin``) of a fixed-base
-    URDF robot's run loop (:mod:`scenarios.sampled_loop`), and the checks that do not
+    """``closed_loop_eigenvalues`` (and with ``delay``, ``delay_margin``) of a URDF robot's
+    run loop about its hold (:mod:`scenarios.sampled_loop`), and the checks that do not
     apply, with the reason (an allocator whose ticks need an iterative solve)."""
     from scenarios import sampled_loop
 

@@ -59,15 +59,24 @@ SLIP_LIMIT_M = 0.05
 """A foot that has slipped more than this [m] has lost its footing: the run stops."""
 
 
-def make_plant(s: Scenario, robot: Robot, q0: np.ndarray) -> Plant | ContactPlantProtocol:
-    """The scenario's plant: ABA + RK4 without contacts, a contact plant with them."""
+def make_plant(s: Scenario, robot: Robot, q0: np.ndarray,
+               held: bool = False) -> Plant | ContactPlantProtocol:
+    """The scenario's plant: ABA + RK4 without contacts, a contact plant with them.
+    ``held``: the closed-loop check's (``scenarios/sampled_loop.py``): no push, and the
+    contacts held (the Pinocchio plant's ``"sticking"`` solver, whatever
+    ``plant.contact_model`` says)."""
+    push = None if held else build.push(s)
     if not robot.contact_frames:
         return Plant(robot, q0, integrator=s.plant.integrator, substeps=s.plant.substeps,
-                     push=build.push(s), effort_limit=robot.effort_limit)
+                     push=push, effort_limit=robot.effort_limit)
     common = dict(model=robot.model, contact_frames=list(robot.contact_frames), q0=q0,
                   mu=s.plant.friction, effort_limit=robot.effort_limit,
-                  actuated=robot.actuated, push=build.push(s), foot_radius=0.0,
+                  actuated=robot.actuated, push=push, foot_radius=0.0,
                   ground=build.ground(s))
+    if held:
+        from robots.contact_plant import ContactPlant
+
+        return ContactPlant(**common, solver="sticking")
     if s.plant.contact_model == "mujoco":
         from robots.mujoco_plant import MujocoContactPlant
 

@@ -23,37 +23,33 @@ The loop is stable about the hold when the spectral radius of Psi is below 1; it
 least-damped pole is ln(lambda) / (N dt). The delay margin is the largest actuator
 delay (whole control steps) that keeps it below 1.
 
-Fixed-base robots only: on a floating base the feet's contacts would need the
-contact-constrained dynamics (the check says it does not apply).
+A standing legged robot's plant is the contact plant with every foot held (its
+``"sticking"`` solve: the contact problem's exact solution while every foot sticks inside
+its cone, and a smooth map), and Psi is restricted to the states that keep the feet where
+they stand (:meth:`LoopMap.on_contacts`): a foot displaced along the ground would stand
+where it was put, a neutral direction of another hold (8 eigenvalues of exactly 1 on a
+quadruped), not a mode of the loop. The trunk's reference is held at the start pose (no
+sway). A walking robot's loop is periodic, not a hold: not covered.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
-from l1.controller import L1AdaptiveController
-from robots.plant import Plant, PlantState
-from scenarios import build, models
+from scenarios import models
 from scenarios.config import Scenario
-from scenarios.validation import split_controller_spec
-from wbc.qp.solvers import ProxsuiteSolver
-from wbc.task_space import Reference
+from scenarios.loop_map import DIFFERENCE_STEP, QP_TOLERANCE, LoopMap
+
+__all__ = ["DIFFERENCE_STEP", "QP_TOLERANCE", "LoopMap", "SampledLoop", "cached_loop",
+           "delay_margin", "describe", "differentiable", "hold", "linearize_loop", "refusal"]
 
 NEWTON_ITERATIONS = 8
 NEWTON_TOLERANCE = 1e-10
 """Fixed-point residual |Phi(z) - z| (inf-norm, the state's units) that ends Newton."""
-DIFFERENCE_STEP = 1e-6
-"""Central-difference step per state entry (rad, rad/s, m, ...)."""
-QP_TOLERANCE = 1e-11
-"""ProxSuite's eps_abs for the allocator's QPs while the loop is differenced (a run's is
-1e-6): where a hold's ticks need the iterative solve, the differences then see the loop,
-not the solver's tolerance."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +68,9 @@ class SampledLoop:
             nothing is differenced (the differences would be its tolerance, not the
             loop's) and the other fields are NaN.
         effort_margin: min over joints of (limit - |tau*|) / limit at the hold [-].
+        contacts: feet held by the plant (0 on a fixed base); with contacts, Psi is
+            restricted to the states that keep them where they stand
+            (:meth:`LoopMap.on_contacts`).
     """
 
     spectral_radius: float
@@ -81,6 +80,7 @@ class SampledLoop:
     residual: float
     solver_ticks: int
     effort_margin: float
+    contacts: int = 0
 
     @property
     def stable(self) -> bool:
@@ -98,92 +98,7 @@ class SampledLoop:
         return self.hold_found and self.stable
 
 
-class _Loop:
-    """One adaptation period of the run's loop as a map of a state vector (see the module
-    docstring). Builds its own plant, controller and allocator from the scenario."""
-
-    def __init__(self, s: Scenario, controller_name: str, delay_steps: int = 0) -> None:
-        name, allocator_name = split_controller_spec(controller_name)
-        self.robot = models.controller_robot(s)
-        plant_robot = models.plant_robot(s)
-        self.q0 = models.initial_configuration(s)
-        self.plant = Plant(plant_robot, self.q0, integrator=s.plant.integrator,
-                           substeps=s.plant.substeps, push=None,
-                           effort_limit=plant_robot.effort_limit)
-        self.controller = build.task_controller(name, s)
-        self.allocator = build.allocator(s, allocator_name, controller=name)
-        self.allocator.reset(self.robot)
-        solver = getattr(self.allocator, "solver", None)
-        self.tightened = isinstance(solver, ProxsuiteSolver)
-        """Whether the allocator's QPs are solved to :data:`QP_TOLERANCE` here."""
-        if self.tightened:  # before its first tick (the compiled tick copies the settings)
-            solver.eps_abs, solver.max_iter = QP_TOLERANCE, max(solver.max_iter, 20000)
-        self.l1: L1AdaptiveController | None = getattr(self.controller, "l1", None)
-        self.dt = s.controller.control_period
-        self.steps = self.l1.design.steps_per_adaptation if self.l1 is not None else 1
-        self.delay = int(delay_steps)
-        model = self.robot.model
-        self.nv, self.na = model.nv, self.robot.na
-        kin = self.robot.kinematics(self.q0, np.zeros(self.nv))
-        self.controller.reset(kin.task.state)
-        start = kin.task.position.copy()
-        self.reference = Reference(start, np.zeros_like(start))
-        self.n_loop = 0 if self.l1 is None else self.l1.loop_state().size
-        self.size = 2 * self.nv + self.n_loop + self.delay * self.na
-        self.solver_ticks = 0
-        self.last_tau = np.zeros(self.na)
-
-    def initial(self) -> np.ndarray:
-        """The run's start: at rest at q0, the controller reset there, no effort queued."""
-        z = np.zeros(self.size)
-        if self.l1 is not None:
-            z[2 * self.nv:2 * self.nv + self.n_loop] = self.l1.loop_state()
-        return z
-
-    def __call__(self, z: np.ndarray) -> np.ndarray:
-        """Phi(z): N control steps from state z."""
-        nv, na = self.nv, self.na
-        model = self.robot.model
-        q = pin.integrate(model, self.q0, z[:nv])
-        self.plant.state = PlantState(q, z[nv:2 * nv].copy(), 0.0)
-        if self.l1 is not None:
-            self.l1.set_loop_state(z[2 * nv:2 * nv + self.n_loop])
-        queue = deque(z[2 * nv + self.n_loop:].reshape(self.delay, na)) if self.delay else None
-        for i in range(self.steps):
-            state = self.plant.state
-            kin = self.robot.kinematics(state.q, state.v, i * self.dt)
-            cmd = self.controller.command(kin.task.state, self.reference)
-            result = self.allocator.allocate(cmd.force, kin)
-            self.controller.observe_applied(result.applied_force)
-            if (result.info or {}).get("path") == "qp":
-                self.solver_ticks += 1
-            tau = result.tau
-            if queue is not None:
-                queue.append(tau)
-                tau = queue.popleft()
-            self.last_tau = np.asarray(tau, float)
-            self.plant.step(tau, self.dt)
-        state = self.plant.state
-        out = np.empty(self.size)
-        out[:nv] = pin.difference(model, self.q0, state.q)
-        out[nv:2 * nv] = state.v
-        if self.l1 is not None:
-            out[2 * nv:2 * nv + self.n_loop] = self.l1.loop_state()
-        if queue is not None:
-            out[2 * nv + self.n_loop:] = np.concatenate(list(queue))
-        return out
-
-    def jacobian(self, z: np.ndarray) -> np.ndarray:
-        """dPhi/dz at z by central differences."""
-        out = np.empty((self.size, self.size))
-        for j in range(self.size):
-            step = np.zeros(self.size)
-            step[j] = DIFFERENCE_STEP
-            out[:, j] = (self(z + step) - self(z - step)) / (2.0 * DIFFERENCE_STEP)
-        return out
-
-
-def _newton(loop: _Loop, z: np.ndarray) -> tuple[np.ndarray, float]:
+def _newton(loop: LoopMap, z: np.ndarray) -> tuple[np.ndarray, float]:
     """Newton's method on Phi(z) - z from z, and the residual it reached: chord steps on
     the last Jacobian (one evaluation each), halved until they reduce the residual; the
     Jacobian renewed where a step made slow progress or none (none on a fresh one ends
@@ -215,7 +130,7 @@ def _newton(loop: _Loop, z: np.ndarray) -> tuple[np.ndarray, float]:
     return z, residual
 
 
-def hold(loop: _Loop) -> tuple[np.ndarray, float]:
+def hold(loop: LoopMap) -> tuple[np.ndarray, float]:
     """The fixed point z* of ``loop`` near its start and |Phi(z*) - z*|: Newton from the
     start, and where that fails, from where :data:`SETTLE_S` of the loop left it (a stable
     loop settles towards its hold)."""
@@ -244,11 +159,14 @@ def linearize_loop(s: Scenario, controller_name: str, delay_steps: int = 0) -> S
     Raises:
         ValueError: a floating-base robot (not covered: see the module docstring).
     """
-    if models.controller_robot(s).floating_base:
-        raise ValueError("the numerical closed-loop check covers fixed-base robots")
+    if models.controller_robot(s).floating_base and s.gait.walking:
+        raise ValueError("the numerical closed-loop check covers a hold: a walking robot's "
+                         "loop is periodic")
     found = _HOLDS.get(_key(s, controller_name))
     if found is None:
-        base = _Loop(s, controller_name)
+        base = LoopMap(s, controller_name)
+        base(base.initial())
+        base.solver_ticks = 0
         base(base.initial())
         if base.solver_ticks and not base.tightened:  # differences would be its tolerance
             found = (None, math.nan, None, base.solver_ticks, base.steps * base.dt)
@@ -261,12 +179,13 @@ def linearize_loop(s: Scenario, controller_name: str, delay_steps: int = 0) -> S
     if z0 is None:
         return SampledLoop(math.nan, complex(math.nan, math.nan), period, int(delay_steps),
                            math.nan, iterative, math.nan)
-    loop = _Loop(s, controller_name, delay_steps)
-    loop(loop.initial())  # (the allocator's first tick sets its posture at q0, as in a run)
+    loop = LoopMap(s, controller_name, delay_steps)
     if delay_steps:  # the same hold, its efforts queued
         z0 = np.concatenate([z0, np.tile(effort, delay_steps)])
     loop.solver_ticks = 0
     psi = loop.jacobian(z0)
+    if loop.robot.floating_base:
+        psi = loop.on_contacts(z0, psi)
     eig = np.linalg.eigvals(psi)
     worst = eig[int(np.argmax(np.abs(eig)))]
     period = loop.steps * loop.dt
@@ -276,7 +195,7 @@ def linearize_loop(s: Scenario, controller_name: str, delay_steps: int = 0) -> S
     margin = float(np.min((limit[finite] - np.abs(effort[finite])) / limit[finite])) \
         if finite.any() else math.inf
     return SampledLoop(float(np.abs(worst)), pole, period, int(delay_steps), residual,
-                       loop.solver_ticks, margin)
+                       loop.solver_ticks, margin, len(loop.robot.contact_frames))
 
 
 def delay_margin(s: Scenario, controller_name: str, max_steps: int = 20) -> int | None:
@@ -335,8 +254,10 @@ def describe(loop: SampledLoop) -> str:
                 f"{loop.residual:.3g}): the loop has no equilibrium at the start reference "
                 "nearby, or only one with an actuator on its limit")
     pole = loop.least_damped
-    text = (f"the run's plant, controller and allocator stepped and differentiated about "
-            f"the hold: spectral radius over {loop.period * 1e3:g} ms; least-damped pole "
+    held = (f" (its {loop.contacts} feet held; on the states that keep them where they "
+            "stand)" if loop.contacts else "")
+    text = (f"the run's plant{held}, controller and allocator stepped and differentiated "
+            f"about the hold: spectral radius over {loop.period * 1e3:g} ms; least-damped pole "
             f"{pole.real:.4g}{pole.imag:+.4g}j 1/s ({abs(pole.imag) / (2 * math.pi):.3g} Hz)")
     if loop.solver_ticks:
         text += (f"; ProxSuite solved {loop.solver_ticks} of the differenced ticks' QPs, to "

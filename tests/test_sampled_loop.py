@@ -15,7 +15,7 @@ import pytest
 
 from scenarios import checks
 from scenarios.build import load_scenario
-from scenarios.sampled_loop import _Loop, hold, linearize_loop
+from scenarios.sampled_loop import LoopMap, hold, linearize_loop
 from tests.cli_helpers import installed, untuned_arm
 
 UR5 = ("ur_description/urdf/ur5_robot.urdf", "wrist_3_link")
@@ -60,7 +60,7 @@ def test_the_jacobian_predicts_the_nonlinear_loop(tmp_path: Path) -> None:
     size; along the dominant mode it grows (radius 1.04 > 1, as the run's limit cycle
     shows) by that eigenvalue's modulus each period."""
     s = load_scenario(str(_arm(tmp_path, UR5)), [])
-    loop = _Loop(s, "l1pd")
+    loop = LoopMap(s, "l1pd")
     z, residual = hold(loop)
     assert residual < 1e-8
     psi = loop.jacobian(z)
@@ -118,3 +118,81 @@ def test_check_prints_the_loop_of_a_urdf_arm(tmp_path: Path) -> None:
     delay = next(line for line in block.splitlines() if line.startswith("delay_margin"))
     assert delay.split()[1] == "pass" and "ms of effort delay" in delay
     assert "n/a" not in block
+
+
+def test_the_held_contacts_are_the_contact_problems_solution_while_feet_stick() -> None:
+    """The ``sticking`` solve (every foot held: G lambda = -g) gives the ADMM solve's
+    state after 20 ms of the B1 + Z1 standing under its controller, to 1e-7 (ADMM's
+    1e-9 tolerance, integrated), with no impulse outside its cone."""
+    from robots.contact_plant import ContactPlant
+    from scenarios import models
+
+    s = load_scenario("b1z1-reach", [])
+    robot = models.plant_robot(s)
+    loop = LoopMap(s, "pd")
+    states = {}
+    for solver in ("sticking", "admm"):
+        plant = ContactPlant(robot.model, list(robot.contact_frames), loop.q0, mu=0.7,
+                             effort_limit=robot.effort_limit, actuated=robot.actuated,
+                             foot_radius=0.0, solver=solver)
+        loop.plant = plant
+        z = loop.initial()
+        for _ in range(20):
+            z = loop(z)
+        states[solver] = z
+        if solver == "sticking":
+            assert plant.cone_exits == 0
+    assert np.abs(states["sticking"] - states["admm"]).max() < 1e-7
+
+
+def test_a_standing_legged_robots_loop_is_linearized_on_its_contacts() -> None:
+    """B1 + Z1 standing, l1pd: the full Jacobian has 8 eigenvalues of exactly 1 (each
+    foot displaced along the ground stands where it was put); on the states that keep the
+    feet where they stand (12 position and 12 velocity constraints fewer) the radius is
+    0.959 over 10 ms, a 7.5 Hz mode; 20 periods of the real loop on the ADMM contact plant
+    from the hold plus a small deviation in that subspace follow Psi^20 to 1 %."""
+    from robots.contact_plant import ContactPlant
+    from scenarios import models
+
+    s = load_scenario("b1z1-reach", [])
+    loop = LoopMap(s, "l1pd")
+    z, residual = hold(loop)
+    assert residual < 1e-9
+    psi = loop.jacobian(z)
+    assert int(np.sum(np.abs(np.abs(np.linalg.eigvals(psi)) - 1.0) < 1e-6)) == 8
+    reduced = loop.on_contacts(z, psi)
+    assert reduced.shape == (loop.size - 24, loop.size - 24)
+    eig, vectors = np.linalg.eig(reduced)
+    top = int(np.argmax(np.abs(eig)))
+    assert abs(eig[top]) == pytest.approx(0.9588, abs=1e-4)
+    assert abs(np.log(eig[top]).imag) / (2 * np.pi * 0.01) == pytest.approx(7.50, abs=0.02)
+    result = linearize_loop(s, "l1pd")
+    assert result.spectral_radius == pytest.approx(abs(eig[top]), abs=1e-9)
+    assert result.contacts == 4
+    # the real loop: ADMM's contact problem, from the hold and from the hold + delta
+    robot = models.plant_robot(s)
+    loop.plant = ContactPlant(robot.model, list(robot.contact_frames), loop.q0, mu=0.7,
+                              effort_limit=robot.effort_limit, actuated=robot.actuated,
+                              foot_radius=0.0)
+    basis = loop.contact_basis(z)
+    delta = basis.dot(1e-5 * np.real(vectors[:, top]) / np.abs(vectors[:, top]).max())
+    moved, held, linear = z + delta, z.copy(), delta.copy()
+    for _ in range(20):
+        moved, held = loop(moved), loop(held)
+        linear = psi @ linear
+    error = np.abs((moved - held) - linear).max()
+    assert error < 1e-2 * np.abs(linear).max()
+    assert np.abs(linear).max() < 0.6 * np.abs(delta).max()  # 0.9588^20 = 0.43
+
+
+def test_a_walking_robot_has_no_hold_to_linearize(tmp_path: Path) -> None:
+    """``l1wbc check`` on a trotting B1 + Z1 reports the closed-loop checks as n/a, saying
+    why; on the standing one it prints the radius with its feet held."""
+    walking = installed("check", "b1z1-walk", cwd=tmp_path)
+    assert walking.returncode == 0, walking.stderr
+    assert "periodic (a gait cycle), not a hold" in walking.stdout
+    standing = installed("check", "b1z1-reach", cwd=tmp_path)
+    block = standing.stdout.split("[l1pd]")[1]
+    row = next(line for line in block.splitlines() if line.startswith("closed_loop_eigen"))
+    assert row.split()[1] == "pass" and float(row.split()[2]) == pytest.approx(0.9588, abs=1e-4)
+    assert "(its 4 feet held; on the states that keep them" in row and "(7.5 Hz)" in row
