@@ -13,6 +13,7 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 
 from l1.errors import L1DesignError
 from robots.errors import ConfigError
@@ -105,6 +106,8 @@ def check_robot(s: Scenario) -> Robot:
                             f"a {s.gait.kind} steps 4 feet (FL, FR, RL, RR order), not "
                             f"{len(robot.contact_frames)}")
     _check_terrain(s, robot, q0)
+    if robot.floating_base and robot.contact_frames:
+        _check_min_normal_force(s, controller_robot(s))
     check_allocators(s, robot, s.controllers)  # the file's own list (a run's: check_runnable)
     walking = s.gait.walking and robot.floating_base
     if s.command.follow_path and not (walking and robot.task_dim == 3):
@@ -143,6 +146,24 @@ def _check_terrain(s: Scenario, robot: Robot, q0: np.ndarray) -> None:
                             f"{feet[rise.argmax(), 0]:.3f} m) on shaped ground at the start: "
                             "the robot starts on the flat ground z = 0, so begin the terrain "
                             "ahead of its feet")
+
+
+def _check_min_normal_force(s: Scenario, robot: Robot) -> None:
+    """Refuse a least normal force per stance foot that the feet together would exceed the
+    robot's weight with (the controllers' model's): the whole-body QP could then not hold
+    it still on all of them, only push its trunk up (a 2.8 kg Solo 12 at the default 10 N
+    a foot: 40 N against 27 N)."""
+    low = s.controller.wbc.min_normal_force
+    feet = len(robot.contact_frames)
+    weight = float(pin.computeTotalMass(robot.model)) * s.plant.gravity
+    if feet * low >= weight:
+        share = weight / feet
+        raise ScenarioError("controller.wbc.min_normal_force", low,
+                            f"makes the {feet} feet of {robot.name!r} push with at least "
+                            f"{feet * low:.3g} N, more than its {weight:.3g} N weight: the "
+                            "whole-body QP cannot hold it still, only push its trunk up; "
+                            f"give less than a foot's share of the weight, {share:.3g} N "
+                            f"(e.g. {0.25 * share:.2g} N, a quarter of it)")
 
 
 def _check_tool_on_trunk(s: Scenario, robot: Robot) -> None:

@@ -200,14 +200,23 @@ def linearize_loop(s: Scenario, controller_name: str, delay_steps: int = 0) -> S
 
 def delay_margin(s: Scenario, controller_name: str, max_steps: int = 20) -> int | None:
     """The largest actuator delay [control steps] up to ``max_steps`` at which the hold
-    is stable (-1: unstable without delay), or None when it is stable up to ``max_steps``
-    (bisection: stability is taken to be lost once, as the delay grows)."""
+    is stable (-1: unstable without delay), or None when it is stable up to ``max_steps``.
+    Stability is taken to be lost once as the delay grows: delays 1, 2, 4, ... are tried
+    until one is unstable, then bisection between it and the last stable one (the map's
+    state grows with the delay, so the short delays are the cheap ones to try)."""
     if not cached_loop(s, controller_name, 0).stable:
         return -1
-    if cached_loop(s, controller_name, max_steps).stable:
-        return None
-    low, high = 0, max_steps  # stable at low, unstable at high
-    while high - low > 1:
+    low, high, delay = 0, None, 1
+    while delay < max_steps:
+        if not cached_loop(s, controller_name, delay).stable:
+            high = delay
+            break
+        low, delay = delay, 2 * delay
+    if high is None:
+        if cached_loop(s, controller_name, max_steps).stable:
+            return None
+        high = max_steps
+    while high - low > 1:  # stable at low, unstable at high
         middle = (low + high) // 2
         if cached_loop(s, controller_name, middle).stable:
             low = middle

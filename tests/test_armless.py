@@ -150,3 +150,24 @@ def test_a_quadruped_with_a_broken_inertia_is_refused_before_the_run(tmp_path: P
     result = installed("check", str(path), cwd=tmp_path)
     one_error_line(result, "robot.urdf = ")
     assert "depth_camera_front_camera" in result.stderr and "triangle" in result.stderr
+
+
+def test_a_least_foot_force_above_the_weights_share_is_refused(tmp_path: Path) -> None:
+    """Solo 12 (2.8 kg) with a 0.3 kg load it expects: the default 10 N a foot would make
+    its feet push with 40 N against its 27.5 N weight, so the QP pushed its trunk up and the
+    run diverged. Refused before the run, naming the key, the weight and a value that
+    works; with that value L1 + PD holds its trunk 2 cm up at A_m's residual (2 %)."""
+    path = _stand_file(tmp_path, "solo_description/robots/solo12.urdf", "base_link")
+    path.write_text(path.read_text().replace("object_mass = 3.0", "object_mass = 0.3")
+                    .replace("expected_mass = 1.5", "expected_mass = 0.3"))
+    result = installed("check", str(path), cwd=tmp_path)
+    one_error_line(result, "controller.wbc.min_normal_force = 10.0: ")
+    assert "at least 40 N, more than its 27.5 N weight" in result.stderr
+    assert "(e.g. 1.7 N, a quarter of it)" in result.stderr
+    s = load_scenario(str(path), ["controller.wbc.min_normal_force=1.7"])
+    log = simulate(s, "l1pd")
+    assert log.status == "ok", log.message
+    held = log.t >= 1.2
+    error = log.X[held][:, 4] - log.r[held][:, 2]
+    residual = models.l1_design_mass(s) / kpd(s, 3)[2, 4] * log.r[-1, 2]
+    assert -error.mean() == pytest.approx(residual, rel=0.02)
