@@ -40,16 +40,16 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None,
     k_pd = build.kpd(s, models.task_dim(s))
     design = build.l1_design(s)
     floating = not planar and models.controller_robot(s).floating_base
-    numeric = not planar and not (floating and (s.gait.walking or not delay))
     skipped = {}
     if floating and s.gait.walking:
         skipped = {name: WALKING for name in ("closed_loop_eigenvalues", "delay_margin")}
     elif floating and not delay:
         skipped = {name: ("computed by l1wbc check (a legged robot's loop takes seconds to "
                           "linearize)") for name in ("closed_loop_eigenvalues", "delay_margin")}
-    elif numeric and not delay:
+    elif not planar and not delay:
         skipped = {"delay_margin": "computed by l1wbc check (it runs the loop at several "
                                    "delays)"}
+    numeric = not planar and "closed_loop_eigenvalues" not in skipped
     by_name: dict[str, DesignReport] = {}
     out = {}
     for spec in controllers or s.controllers:
@@ -160,7 +160,7 @@ def load_bound_text(s: Scenario) -> str:
     if not robot.floating_base or not robot.contact_frames:
         return ""
     from robots.standing import stance_at_height
-    from wbc.legged.load_bound import load_bound, weakest_leg
+    from wbc.legged.load_bound import load_bound
 
     q0 = models.initial_configuration(s)
     lines = ["", "[legs: the heaviest load at the start pose, quasi-static, equal shares]"]
@@ -174,12 +174,14 @@ def load_bound_text(s: Scenario) -> str:
                  "trot has 2 feet down, a crawl 3")
     height = models.strongest_height(replace(models.robot_spec(s), stance_height=None))
     try:
-        strong = weakest_leg(robot, stance_at_height(robot, q0, height))
+        strong = stance_at_height(robot, q0, height)
     except ConfigError:  # the legs of the controllers' model do not reach it
         return "\n".join(lines)
-    loads = ", ".join(f"{down} feet {down * strong.force / 9.81 - bound.robot_mass:.1f} kg"
-                      for down in range(len(robot.contact_frames), 1, -1))
+    bounds = [load_bound(robot, strong, down)
+              for down in range(len(robot.contact_frames), 1, -1)]
+    leg = bounds[0].limiting
+    loads = ", ".join(f"{b.feet_down} feet {b.load:.1f} kg" for b in bounds)
     lines.append(f"strongest stance (robot.stance_height = \"strongest\"): trunk at "
-                 f"{height:.3f} m, {strong.foot} at most {strong.force:.0f} N "
-                 f"({strong.joint}): {loads}")
+                 f"{height:.3f} m, {leg.foot} at most {leg.force:.0f} N "
+                 f"({leg.joint}): {loads}")
     return "\n".join(lines)

@@ -112,11 +112,11 @@ cannot resolve the task, the QP's weights span more than its solver resolves (a 
 of 1e50 left ProxSuite iterating for minutes), or the value is not physical for these
 robots. Every float key has an upper bound here or in its table's own check (a test)."""
 MAX_TOOL_OFFSET_M = 2.0
+"""|robot.tool_offset| entries above this [m] are refused (a tool point, not a boom)."""
 MAX_START_TRUNK = 1e4
 """Largest |entry| of ``robot.start_trunk`` [m, rad]."""
 MAX_STANCE_HEIGHT_M = 10.0
 """Largest ``robot.stance_height`` [m] (the legs' reach refuses far less)."""
-"""|robot.tool_offset| entries above this [m] are refused (a tool point, not a boom)."""
 MAX_DELTA_M = 10.0
 """|command.delta| entries above this [m] are refused (no robot here reaches that far)."""
 MAX_OMEGA = 1e3

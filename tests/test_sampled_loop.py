@@ -124,17 +124,16 @@ def test_the_held_contacts_are_the_contact_problems_solution_while_feet_stick() 
     """The ``sticking`` solve (every foot held: G lambda = -g) gives the ADMM solve's
     state after 20 ms of the B1 + Z1 standing under its controller, to 1e-7 (ADMM's
     1e-9 tolerance, integrated), with no impulse outside its cone."""
-    from robots.contact_plant import ContactPlant
     from scenarios import models
+    from scenarios.runner import make_plant
 
     s = load_scenario("b1z1-reach", [])
     robot = models.plant_robot(s)
     loop = LoopMap(s, "pd")
     states = {}
-    for solver in ("sticking", "admm"):
-        plant = ContactPlant(robot.model, list(robot.contact_frames), loop.q0, mu=0.7,
-                             effort_limit=robot.effort_limit, actuated=robot.actuated,
-                             foot_radius=0.0, solver=solver)
+    for solver, held in (("sticking", True), ("admm", False)):  # the check's, the run's
+        plant = make_plant(s, robot, loop.q0, held=held)
+        assert plant.solver_name == solver
         loop.plant = plant
         z = loop.initial()
         for _ in range(20):
@@ -151,8 +150,8 @@ def test_a_standing_legged_robots_loop_is_linearized_on_its_contacts() -> None:
     feet where they stand (12 position and 12 velocity constraints fewer) the radius is
     0.959 over 10 ms, a 7.5 Hz mode; 20 periods of the real loop on the ADMM contact plant
     from the hold plus a small deviation in that subspace follow Psi^20 to 1 %."""
-    from robots.contact_plant import ContactPlant
     from scenarios import models
+    from scenarios.runner import make_plant
 
     s = load_scenario("b1z1-reach", [])
     loop = LoopMap(s, "l1pd")
@@ -170,10 +169,7 @@ def test_a_standing_legged_robots_loop_is_linearized_on_its_contacts() -> None:
     assert result.spectral_radius == pytest.approx(abs(eig[top]), abs=1e-9)
     assert result.contacts == 4
     # the real loop: ADMM's contact problem, from the hold and from the hold + delta
-    robot = models.plant_robot(s)
-    loop.plant = ContactPlant(robot.model, list(robot.contact_frames), loop.q0, mu=0.7,
-                              effort_limit=robot.effort_limit, actuated=robot.actuated,
-                              foot_radius=0.0)
+    loop.plant = make_plant(s, models.plant_robot(s), loop.q0)
     basis = loop.contact_basis(z)
     delta = basis.dot(1e-5 * np.real(vectors[:, top]) / np.abs(vectors[:, top]).max())
     moved, held, linear = z + delta, z.copy(), delta.copy()

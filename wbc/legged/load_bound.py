@@ -166,8 +166,8 @@ def strongest_stance(robot: Robot, q: np.ndarray,
     in ``q`` and every leg's extension within ``extension`` (the least and the largest):
     heights every ``step`` [m] up and down from ``q``'s, each leg's joints by inverse
     kinematics (warm-started from the neighbouring height), until the legs do not reach or
-    leave that range. Heights
-    within :data:`STANCE_TIE` of the best capacity tie; the one nearest ``q``'s is chosen."""
+    leave that range. Heights within :data:`STANCE_TIE` of the best capacity tie; the one
+    nearest ``q``'s is chosen."""
     lowest, highest = extension
     start = _stance(robot, q, float(q[2]))
     if not lowest <= start.extension <= highest:
