@@ -87,24 +87,29 @@ def stance_at_height(robot: Robot, q: np.ndarray, height: float,
 
 
 def leg_extension(robot: Robot, q: np.ndarray) -> float:
-    """How straight the straightest leg is at ``q``: its foot's distance from its hip over
-    the leg's length (:func:`_targets`' hip and length) [-], 1 for a straight leg."""
+    """How straight the straightest leg is at ``q``: its foot's distance from its hip
+    (:func:`_hip`) over the leg's length (:func:`_length`) [-], 1 for a straight leg."""
     model, data = robot.model, robot.model.createData()
     pin.framesForwardKinematics(model, data, q)
     out = 0.0
     for foot in robot.contact_frame_ids:
         leg = _leg(model, foot)
-        hip = leg[1] if len(leg) >= 3 else leg[0]
-        reach = float(np.linalg.norm(data.oMf[foot].translation - data.oMi[hip].translation))
+        reach = float(np.linalg.norm(data.oMf[foot].translation
+                                     - data.oMi[_hip(leg)].translation))
         out = max(out, reach / _length(model, foot, leg))
     return out
 
 
+def _hip(leg: list[int]) -> int:
+    """The joint ``leg`` swings from: its second on legs of three or more joints (after
+    the abduction joint), else its first."""
+    return leg[1] if len(leg) >= 3 else leg[0]
+
+
 def _length(model: pin.Model, foot: int, leg: list[int]) -> float:
-    """The length of ``leg`` from its hip (see :func:`_targets`) to ``foot`` [m]: the sum of
-    its links' lengths."""
-    hip = leg[1] if len(leg) >= 3 else leg[0]
-    below = leg[leg.index(hip) + 1:]
+    """The length of ``leg`` from its hip (:func:`_hip`) to ``foot`` [m]: the sum of its
+    links' lengths."""
+    below = leg[leg.index(_hip(leg)) + 1:]
     return (sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in below)
             + float(np.linalg.norm(model.frames[foot].placement.translation)))
 
@@ -115,16 +120,14 @@ ranges does not converge (tried both ways)."""
 
 
 def _targets(robot: Robot, q: np.ndarray, legs: list[list[int]]) -> np.ndarray:
-    """Each foot's target (stacked, world axes): its hip minus its depth along the trunk's
-    z axis; the hip is the leg's second joint (the one the leg swings from, after the
-    abduction joint) on legs of three or more joints, else its first."""
+    """Each foot's target (stacked, world axes): its hip (:func:`_hip`) minus its depth
+    along the trunk's z axis."""
     model, data = robot.model, robot.model.createData()
     pin.forwardKinematics(model, data, q)
     down = data.oMi[1].rotation[:, 2]
     targets = []
     for foot, leg in zip(robot.contact_frame_ids, legs, strict=True):
-        hip = leg[1] if len(leg) >= 3 else leg[0]
-        targets.append(data.oMi[hip].translation
+        targets.append(data.oMi[_hip(leg)].translation
                        - STANDING_HEIGHT_RATIO * _length(model, foot, leg) * down)
     return np.concatenate(targets)
 
