@@ -3,12 +3,15 @@ at s m g, s rising over T after its touchdown and falling over the last T before
 lift-off, in the whole-body QP and in the MPC.
 
 * the stepper's ramp on a duty-0.6 trot, now and over a planner's horizon;
-* a trot whose pairs do not stand together for T is refused, naming the key;
 * the MPC keeps each planned normal force under its cap and shares the weight in
   proportion to the caps;
+* a trot or a crawl whose contact switches do not overlap by T is refused, naming the
+  key; past a gait switch, the first foot to lift ramps out as in a steady gait;
 * a ramped trot with an unknown 30 kg load: the largest one-tick jump of a foot's force
-  drops from over half the weight to under 15 % of it (the compiled and Python ticks
-  agree with caps: tests/test_native_tick.py).
+  drops from over half the weight to under 10 % of it (the compiled and Python ticks
+  agree with caps: tests/test_native_tick.py);
+* ramped, the built-in b1z1-gait-switch keeps every jump under 10 % of the weight
+  (tests/test_gait_switch.py).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from scenarios.build import load_scenario
 from scenarios.metrics import compute_metrics
 from scenarios.runner import simulate
 from tests.test_mpc import FEET, INERTIA, MASS, _Feet, _mpc
-from wbc.legged.gait_plan import GaitPlan
+from wbc.legged.gait_plan import GaitPlan, GaitSwitch
 from wbc.legged.stepping import Stepper
 
 NAMES = ("FL", "FR", "RL", "RR")
@@ -62,13 +65,47 @@ def test_the_stepper_ramps_each_foot_in_and_out():
     assert horizon[1].tolist() == [0.0, 1.0, 1.0, 0.0]  # FL+RR in the air at 0.325 s
 
 
-def test_a_trot_whose_pairs_do_not_overlap_long_enough_is_refused():
+def test_after_a_switch_the_first_foot_to_lift_ramps_out_first():
+    """The trot (FR+RL landed early at 0.21 s) switches to a crawl (duty 0.8, 1 s) at
+    0.3 s, the instant FL+RR would lift off: every foot is down, so the crawl starts then.
+    The overlap its ramps need ((0.8 - 0.75) x 1 s >= T, checked) puts its first lift-off,
+    RL's, 50 ms later, and RL ramps its force out over the T before it, in the stepper and
+    over the planner's horizon: the switch needs no rule of its own."""
+    plan = GaitPlan(kind="trot", period=0.5, duty_factor=0.6, start_time=0.0,
+                    force_ramp=RAMP, switch=[GaitSwitch(time=0.3, kind="crawl", period=1.0,
+                                                        duty_factor=0.8)])
+    kin = _Feet({n: np.array([x, y, 0.0]) for n, (x, y) in
+                 zip(NAMES, [(0.35, 0.2), (0.35, -0.2), (-0.35, 0.2), (-0.35, -0.2)],
+                     strict=True)})
+    stepper = Stepper(plan, NAMES)
+    ramps, stances = {}, {}
+    for k in range(0, 361):
+        t = k / 1000
+        stances[k] = stepper.update(kin, t, np.zeros(2), np.zeros(2))[0].tolist()
+        ramps[k] = stepper.ramp(t, RAMP)
+        if k == 330:
+            horizon = stepper.horizon_ramp(t, 3, 0.005, RAMP)
+    assert stepper.switches_done == [(0.3, 0.3, "crawl")]
+    assert ramps[299] == [1.0, 1.0, 1.0, 1.0]  # (FL+RR: no lift-off past the switch)
+    assert ramps[340] == pytest.approx([1.0, 1.0, 0.4, 1.0])  # 10 ms before RL lifts
+    np.testing.assert_allclose(horizon[:, 2], [0.8, 0.6, 0.4])
+    np.testing.assert_allclose(horizon[:, [0, 1, 3]], 1.0)
+    assert all(stances[k] == [True] * 4 for k in range(300, 350))
+    assert stances[350] == [True, True, False, True] and ramps[350][2] == 0.0
+
+
+def test_a_gait_whose_switches_do_not_overlap_long_enough_is_refused():
     with pytest.raises(ConfigError, match="gait.force_ramp"):
         GaitPlan(kind="trot", duty_factor=0.5, force_ramp=RAMP).check()
     with pytest.raises(ConfigError, match="gait.force_ramp"):
         GaitPlan(kind="trot", duty_factor=0.6, force_ramp=0.5).check()
     GaitPlan(kind="trot", duty_factor=0.6, force_ramp=RAMP).check()
-    GaitPlan(kind="crawl", force_ramp=RAMP).check()
+    with pytest.raises(ConfigError, match="gait.force_ramp = 0.025: .* crawl"):
+        GaitPlan(kind="crawl", force_ramp=RAMP).check()  # (duty 0.75: no overlap)
+    with pytest.raises(ConfigError, match=r"gait.switch\[0\]"):
+        GaitPlan(kind="trot", duty_factor=0.6, force_ramp=RAMP,
+                 switch=[GaitSwitch(time=1.0, kind="crawl", period=1.0)]).check()
+    GaitPlan(kind="crawl", duty_factor=0.8, period=1.0, force_ramp=RAMP).check()
 
 
 def test_the_mpc_keeps_its_normal_forces_under_the_caps():
@@ -99,4 +136,7 @@ def _jump(*overrides: str) -> float:
 
 def test_ramps_take_the_jump_out_of_contact_switches():
     assert _jump() > 0.5
-    assert _jump("gait.duty_factor=0.6", f"gait.force_ramp={RAMP}") < 0.15
+    # measured 8.3 %: the speed command's step at 0.5 s; every contact switch and plan
+    # arrival after it stays under 3.1 %
+    assert _jump("gait.duty_factor=0.6", f"gait.force_ramp={RAMP}") < 0.10
+

@@ -7,8 +7,8 @@
   the one it follows, or while the trunk is commanded to move over a stand;
 * ``b1z1-gait-switch`` on the Pinocchio plant, for pd and l1pd: no fall and no 2 cm slip,
   each gait stands its duty factor of the time, every foot is down together between the
-  gaits, the walk covers the commanded distance within 5 %, and after the final stand no
-  foot lifts again.
+  gaits, the walk covers the commanded distance within 5 %, after the final stand no
+  foot lifts again, and no foot's force jumps by a tenth of the weight in one tick.
 """
 
 from __future__ import annotations
@@ -117,10 +117,15 @@ def test_stand_trot_crawl_trot_stand_on_the_plant(controller: str) -> None:
     t, down = log.t, log.in_contact
     trot = (t >= 1.0) & (t < 3.0)
     crawl = (t >= 3.5) & (t < 5.5)
-    np.testing.assert_allclose(down[trot].mean(axis=0), 0.5, atol=0.06)
-    np.testing.assert_allclose(down[crawl].mean(axis=0), 0.75, atol=0.06)
+    np.testing.assert_allclose(down[trot].mean(axis=0), s.gait.duty_factor, atol=0.06)
+    np.testing.assert_allclose(down[crawl].mean(axis=0), s.gait.switch[0].duty_factor,
+                               atol=0.06)
     for switch in s.gait.switch[:2]:  # every foot down together between the gaits
         window = (t >= switch.time) & (t < switch.time + 0.5)
         assert down[window].all(axis=1).any(), switch
     final = t >= s.gait.switch[-1].time + 0.4  # the last swings have landed
     assert down[final].all()
+    # force ramps (gait.force_ramp): no contact switch, gait switch or MPC plan's arrival
+    # moves a foot's force by a tenth of the weight in one tick (measured 4.7 %; unramped
+    # 65-69 %, tests/test_force_ramps.py)
+    assert s.gait.force_ramp > 0.0 and m["max_force_jump_ratio"] < 0.10

@@ -23,9 +23,10 @@ control loop would deliver it. While the plan for a new stance is on its way, th
 plan's step made for that stance serves (up to :data:`LOOKAHEAD_STEPS` ahead). The plan's
 forces of the current step are the whole-body QP's force reference ``f_ref``; its force
 task then weighs ``tracking_weight``; with force ramps (``gait.force_ramp``) the plan's
-steps are joined linearly, its normal forces capped as the QP's are, and a stance no plan
-foresaw keeps the current step's forces for the feet down in both. A failed solve is
-logged and counted (:attr:`ForcePlanner.failures`) and retried at the next step;
+steps are joined linearly in time and its normal forces capped as the QP's are, a stance
+change between two plans changes no foot's reference but the switching one's, and a plan
+that arrives takes over from the one it replaces linearly over the ramp's duration. A
+failed solve is logged and counted (:attr:`ForcePlanner.failures`) and retried at the next step;
 meanwhile the last plan serves while its stance is the current one, and otherwise the
 caller's least-norm split stands in.
 """
@@ -95,6 +96,8 @@ class ForcePlanner:
         self._plan_stance: tuple[bool, ...] = ()  # the stance feet the plan was made for
         self._pending: tuple[float, tuple[bool, ...]] | None = None  # (time, stance) solving
         self._retry_time = -np.inf  # after a failed solve, the next attempt
+        # with force ramps: (the reference's difference at a plan's arrival [N], when)
+        self._fade: tuple[np.ndarray, float] | None = None
         self.solves = 0
         """MPC solves of the run that have arrived."""
         self.failures = 0
@@ -130,7 +133,12 @@ class ForcePlanner:
         self.last_arrival = None
         stance = tuple(bool(s) for s in stance_now)
         if self._pending is not None and t >= self._pending[0] + self.latency_s - 1e-9:
+            before = (self._plan, self._plan_time)
             self._arrive()
+            if self.force_ramp > 0.0 and before[0] is not None and self._plan is not before[0]:
+                # the reference the replaced plan gave now, faded out over the ramp
+                self._fade = (self._ramped(*before, t, stance)
+                              - self._joined(self._plan, self._plan_time, t, stance), t)
         due = (self._plan is None or stance != self._plan_stance
                or t - self._plan_time >= self.settings.step - 1e-9)
         if due and self._pending is None and t >= self._retry_time - 1e-9:
@@ -143,29 +151,60 @@ class ForcePlanner:
             return None  # no plan, or it has run out
         index = min(int((t - self._plan_time) / self.settings.step + 1e-9),
                     self.settings.horizon - 1)
+        if self.force_ramp > 0.0:
+            return self._ramped(plan, self._plan_time, t, stance)
         if stance != self._plan_stance:
             # the plan for this stance is being solved: meanwhile the current plan's next
             # steps made for this stance serve (its schedule foresaw the switch), if any
             ahead = range(index, min(index + LOOKAHEAD_STEPS + 1, self.settings.horizon))
             index = next((k for k in ahead if self._pending is not None
                           and tuple(plan.stance[k]) == stance), -1)
-            if index < 0 and self.force_ramp > 0.0:  # smooth switches: the plan's current
-                index = min(int((t - self._plan_time) / self.settings.step + 1e-9),  # step
-                            self.settings.horizon - 1)   # for the feet down in both
             if index < 0:
                 return None
         out = np.zeros(3 * self.feet)
         for i, down in enumerate(stance):
             if down and plan.stance[index, i]:
                 out[3 * i:3 * i + 3] = plan.forces[index, i]
-        if self.force_ramp > 0.0 and index + 1 < self.settings.horizon:
-            # with force ramps the plan's steps are joined linearly: a piecewise-constant
-            # reference would make the forces jump at every step's start
-            frac = min(max((t - self._plan_time) / self.settings.step - index, 0.0), 1.0)
-            for i, down in enumerate(stance):
-                if down and plan.stance[index, i]:
-                    after = plan.forces[index + 1, i] if plan.stance[index + 1, i] else 0.0
-                    out[3 * i:3 * i + 3] += frac * (after - plan.forces[index, i])
+        return out
+
+    def _ramped(self, plan: MPCPlan, plan_time: float, t: float,
+                stance: tuple[bool, ...]) -> np.ndarray:
+        """With force ramps, the reference at t from ``plan`` (computed for
+        ``plan_time`` [s]): :meth:`_joined`, plus the difference the plan it replaced left
+        at its arrival, fading linearly to 0 over the ramp's duration (so a plan's arrival
+        makes no foot's reference jump), for the feet down now."""
+        out = self._joined(plan, plan_time, t, stance)
+        if self._fade is not None:
+            offset, since = self._fade
+            left = 1.0 - (t - since) / self.force_ramp
+            if left <= 0.0:
+                self._fade = None
+            else:
+                for i, down in enumerate(stance):
+                    if down:
+                        out[3 * i:3 * i + 3] += left * offset[3 * i:3 * i + 3]
+        return out
+
+    def _joined(self, plan: MPCPlan, plan_time: float, t: float,
+                stance: tuple[bool, ...]) -> np.ndarray:
+        """With force ramps: the forces of ``plan`` (computed for ``plan_time`` [s])
+        joined linearly in time from the step under t to the next (a piecewise-constant
+        reference would make the forces jump at every step's start), each foot's taken as
+        0 on a step the plan has it in the air, for the feet down now (``stance``). A
+        stance change mid-step (the plan sampled the schedule at the steps' starts)
+        changes no foot's reference but the one that switched: a lifted foot's becomes 0,
+        the others carry on."""
+        out = np.zeros(3 * self.feet)
+        progress = (t - plan_time) / self.settings.step
+        index = min(int(progress + 1e-9), self.settings.horizon - 1)
+        frac = min(max(progress - index, 0.0), 1.0)
+        after_index = min(index + 1, self.settings.horizon - 1)
+        for i, down in enumerate(stance):
+            if not down:
+                continue
+            before = plan.forces[index, i] if plan.stance[index, i] else 0.0
+            after = plan.forces[after_index, i] if plan.stance[after_index, i] else 0.0
+            out[3 * i:3 * i + 3] = before + frac * (after - before)
         return out
 
     def _arrive(self) -> None:

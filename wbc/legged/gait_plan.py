@@ -23,6 +23,11 @@ from wbc.legged.velocity import TrunkPath, VelocityKeyframe, check_keyframes
 
 MAX_FORCE_RAMP_S = 0.2
 """Longest ``gait.force_ramp`` [s]."""
+OVERLAP_DUTY = {"trot": 0.5, "crawl": 0.75}
+"""Duty factor at which a gait's contact switches coincide: with force ramps of T, a gait
+needs (duty - this) x period >= T, so that a landing foot ramps in while the foot that
+lifts next ramps out (measured: a ramped crawl at duty 0.75 drifts 28 mm off its path,
+at 0.8 no more than unramped)."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +70,7 @@ class GaitPlan:
             over T after its touchdown and falling to 0 over the last T before its
             scheduled lift-off (m g: the model's weight), so no contact switch makes its
             force jump (0: no ramps). A trot needs both pairs down that long, (duty - 0.5)
+            period >= T, a crawl a landing foot and the next to lift, (duty - 0.75)
             period >= T.
     """
 
@@ -117,14 +123,18 @@ class GaitPlan:
                 (f"gait.switch[{i}]", sw.kind, self.schedule_of(sw))
                 for i, sw in enumerate(self.switch)]
             for key, kind, schedule in schedules:
-                if kind == "trot":
-                    overlap = (schedule.duty_factor - 0.5) * schedule.period
-                    if overlap < self.force_ramp - 1e-12:
-                        raise ConfigError("gait.force_ramp", self.force_ramp,
-                                          f"is longer than the {overlap:.3g} s both pairs of "
-                                          f"{key}'s trot stand together ((duty - 0.5) x "
-                                          "period): one pair would ramp out before the other "
-                                          "ramped in; raise its duty_factor")
+                if kind not in OVERLAP_DUTY:
+                    continue
+                overlap = (schedule.duty_factor - OVERLAP_DUTY[kind]) * schedule.period
+                if overlap < self.force_ramp - 1e-12:
+                    what = ("both pairs of its trot stand together" if kind == "trot" else
+                            "a landing foot and the next to lift stand together in its "
+                            "crawl")
+                    raise ConfigError("gait.force_ramp", self.force_ramp,
+                                      f"is longer than the {overlap:.3g} s {what} ({key}: "
+                                      f"(duty - {OVERLAP_DUTY[kind]}) x period): one would "
+                                      "ramp out before the other ramped in, leaving the "
+                                      "trunk on too few feet; raise its duty_factor")
         self.mpc.check()
 
     def schedule_of(self, switch: GaitSwitch) -> Gait:
