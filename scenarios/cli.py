@@ -343,14 +343,14 @@ def _live(viz, logs, args: argparse.Namespace, out: Path) -> None:
         how = "once" if args.viz_once else (
             "in a loop until you press Enter or Ctrl-C" if sys.stdin.isatty()
             else "in a loop until you press Ctrl-C (or send SIGINT)")
-        print(f"meshcat viewer: {server.web_url} (log: {server.log_path}); replaying {how}",
-              flush=True)
         stop = threading.Event()
-        _stoppable_by_sigint()
-        if sys.stdin.isatty() and not args.viz_once:
-            threading.Thread(target=lambda: (sys.stdin.readline(), stop.set()),
-                             daemon=True).start()
-        try:
+        _stoppable_by_sigint()  # before the address is printed: a script that reads it and
+        try:                    # sends SIGINT at once must stop the viewer
+            print(f"meshcat viewer: {server.web_url} (log: {server.log_path}); replaying "
+                  f"{how}", flush=True)
+            if sys.stdin.isatty() and not args.viz_once:
+                threading.Thread(target=lambda: (sys.stdin.readline(), stop.set()),
+                                 daemon=True).start()
             while True:
                 viz.replay(logs, server, realtime=args.realtime, stop=stop)
                 if args.viz_once or stop.wait(LOOP_PAUSE_S):

@@ -110,9 +110,10 @@ def _wait(predicate, timeout: float) -> None:
 
 @pytest.mark.skipif(browser.missing() is not None, reason=str(browser.missing()))
 def test_live_replay_moves_the_robot(meshcat_server):
-    # the ramp is over 1-3 s; 5 s after it keep the replay running while a loaded machine
-    # takes the screenshots (at 4 s it had once ended before the mid-run check)
-    logs = demo_logs(duration=8.0)
+    # the ramp is over 1-3 s; a long run keeps the replay going while a loaded machine (the
+    # suite runs on two workers beside a browser) takes the screenshots; stopped after them
+    logs = demo_logs(duration=30.0)
+    stop = threading.Event()
     with browser.page(meshcat_server.web_url) as tab:
         tab.wait_for_function("typeof viewer !== 'undefined' && viewer.connection"
                               " && viewer.connection.readyState === 1", timeout=15000)
@@ -120,18 +121,20 @@ def test_live_replay_moves_the_robot(meshcat_server):
 
         def run() -> None:
             try:
-                replay(logs, viewer=meshcat_server, realtime=True)
+                replay(logs, viewer=meshcat_server, realtime=True, stop=stop)
             except BaseException as err:  # reported below
                 errors.append(err)
 
         thread = threading.Thread(target=run, daemon=True)
         thread.start()
-        _wait(lambda: (_base_x(tab) or 0.0) > 0.02, timeout=15)  # the ramp has begun
+        _wait(lambda: (_base_x(tab) or 0.0) > 0.02, timeout=30)  # the ramp has begun
         first_x, first = _base_x(tab), tab.screenshot()
-        _wait(lambda: _base_x(tab) - first_x > 0.06, timeout=10)
+        _wait(lambda: _base_x(tab) - first_x > 0.06, timeout=30)
         second_x, second = _base_x(tab), tab.screenshot()
         assert thread.is_alive(), "the replay should still be running mid-run"
+        stop.set()
         thread.join(timeout=20)
+        assert not thread.is_alive(), "the replay should end when stopped"
         assert not errors, errors
     assert second_x > first_x
     a, b = browser.color_mask(first, "C0"), browser.color_mask(second, "C0")
