@@ -32,9 +32,12 @@ from scenarios.validation import split_controller_spec
 
 
 def controller_reports(s: Scenario, controllers: list[str] | None = None,
-                       delay: bool = True) -> dict[str, DesignReport]:
+                       delay: bool = True, legged_loop: bool = False
+                       ) -> dict[str, DesignReport]:
     """One :class:`DesignReport` per controller of ``s`` (``delay`` False leaves out the
-    numerical delay margin of a URDF robot, the costliest check)."""
+    numerical delay margin of a URDF robot, the costliest check, and a standing legged
+    robot's loop unless ``legged_loop``: seconds per controller, which ``l1wbc run``
+    spends on its refusal check anyway and a batch of built-in runs does not)."""
     planar = s.robot.kind == "planar_arm"
     plant = linearize(models.plant_robot(s), models.initial_configuration(s)) if planar else None
     k_pd = build.kpd(s, models.task_dim(s))
@@ -43,7 +46,7 @@ def controller_reports(s: Scenario, controllers: list[str] | None = None,
     skipped = {}
     if floating and s.gait.walking:
         skipped = {name: WALKING for name in ("closed_loop_eigenvalues", "delay_margin")}
-    elif floating and not delay:
+    elif floating and not delay and not legged_loop:
         skipped = {name: ("computed by l1wbc check (a legged robot's loop takes seconds to "
                           "linearize)") for name in ("closed_loop_eigenvalues", "delay_margin")}
     elif not planar and not delay:

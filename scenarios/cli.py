@@ -89,7 +89,8 @@ def _parser() -> argparse.ArgumentParser:
                           "until Ctrl-C, or Enter on a terminal, so a late browser sees it)")
     run.add_argument("--allow-unstable", action="store_true",
                      help="run a controller whose closed loop the check finds unstable "
-                          "about its hold (refused by default, fixed-base URDF robots)")
+                          "about its hold (refused by default: URDF robots, standing legged "
+                          "ones included)")
 
     paper = sub.add_parser("paper", help="run the paper's five figure scenarios")
     paper.add_argument("--out", type=Path, default=Path("results/paper"))
@@ -252,15 +253,24 @@ def _list() -> int:
 
 def _refuse_unstable(scenario, controllers: list[str], key: str) -> None:
     """Refuse, before anything runs, a controller whose closed loop about the hold the
-    numerical check finds unstable (fixed-base robots from URDF: scenarios.sampled_loop)."""
-    from scenarios import models
-
-    if scenario.robot.kind != "urdf" or models.controller_robot(scenario).floating_base:
+    numerical check finds unstable (robots from URDF, fixed-base or standing legged:
+    scenarios.sampled_loop; a walking robot has no hold)."""
+    if scenario.robot.kind != "urdf" or scenario.gait.walking:
         return
+    import numpy as np
+
+    from scenarios import build
     from scenarios.sampled_loop import refusal
 
+    build.check_runnable(scenario, controllers, key=key)  # what cannot run at all, first
     for i, spec in enumerate(controllers):
-        why = refusal(scenario, spec)
+        try:
+            why = refusal(scenario, spec)
+        except (np.linalg.LinAlgError, ArithmeticError, ValueError) as exc:
+            print(f"l1wbc: warning: {key}[{i}] = {spec!r}: the closed-loop check failed "
+                  f"numerically ({type(exc).__name__}: {exc}); running without it",
+                  file=sys.stderr)
+            continue
         if why:
             raise ConfigError(f"{key}[{i}]", spec, why)
 
@@ -280,7 +290,8 @@ def _run(args: argparse.Namespace) -> int:
     if not args.allow_unstable:
         _refuse_unstable(scenario, controllers, key)
     out = args.out or Path("results") / scenario.name
-    result = report.run_scenario(scenario, controllers, out, key=key, progress=True)
+    result = report.run_scenario(scenario, controllers, out, key=key, progress=True,
+                                 legged_loop=True)
     print(report.metrics_table({scenario.name: result.metrics}))
     for message in result.messages:
         print(f"l1wbc: {message}", file=sys.stderr)

@@ -43,7 +43,8 @@ class ScenarioResult:
 
 
 def run_scenario(s: Scenario, controllers: list[str], out: Path, key: str = "controllers",
-                 publish: bool = True, progress: bool = False) -> ScenarioResult:
+                 publish: bool = True, progress: bool = False, legged_loop: bool = False
+                 ) -> ScenarioResult:
     """Simulate every controller, then write npz files, metrics.json and the figure.
 
     With ``publish`` (the default) everything appears in ``out`` at once
@@ -51,13 +52,14 @@ def run_scenario(s: Scenario, controllers: list[str], out: Path, key: str = "con
     ``out``, which must then be inside a folder being published (``l1wbc paper``).
     ``key`` names where ``controllers`` came from in error messages. ``progress`` draws a
     bar per controller on a terminal's stderr (simulated time, its rate and the time
-    left), from :data:`PROGRESS_DELAY_S` into a run.
+    left), from :data:`PROGRESS_DELAY_S` into a run. ``legged_loop``: ``checks.json``
+    carries a standing legged robot's closed-loop check (else "computed by l1wbc check").
     """
     build.check_runnable(s, controllers, key=key)  # bad input fails before any run
     if not publish:
-        return _write_run(s, controllers, Path(out), progress)
+        return _write_run(s, controllers, Path(out), progress, legged_loop)
     with OutputFolder(out, {"scenario": s.name, "controllers": list(controllers)}) as folder:
-        result = _write_run(s, controllers, folder, progress)
+        result = _write_run(s, controllers, folder, progress, legged_loop)
     final = Path(out)
     return replace(result, figure=final / result.figure.name)
 
@@ -71,7 +73,7 @@ PROGRESS_DELAY_S = 2.0
 
 
 def _write_run(s: Scenario, controllers: list[str], out: Path,
-               progress: bool = False) -> ScenarioResult:
+               progress: bool = False, legged_loop: bool = False) -> ScenarioResult:
     out.mkdir(parents=True, exist_ok=True)
     logs, metrics, messages, warnings = {}, {}, [], []
     for name in controllers:
@@ -92,7 +94,7 @@ def _write_run(s: Scenario, controllers: list[str], out: Path,
     ran = from_dict(Scenario, raw)
     (out / "scenario.json").write_text(json.dumps(raw, indent=2))
     (out / "scenario.toml").write_text(scenario_to_toml(ran, comment=RESOLVED_COMMENT))
-    reports = controller_reports(s, controllers, delay=False)
+    reports = controller_reports(s, controllers, delay=False, legged_loop=legged_loop)
     checks = {name: rep.to_dict() for name, rep in reports.items()}
     (out / "checks.json").write_text(to_json(checks))
     figure = tracking_figure(list(logs.values()), f"{s.name}: {s.description}",

@@ -1,7 +1,8 @@
 """The run's own closed loop linearized numerically about its hold (scenarios.sampled_loop):
 it agrees with the paper robot's closed form, its Jacobian predicts the nonlinear loop,
 and ``l1wbc run`` refuses a fixed-base robot whose loop it finds unstable (the UR5 with
-the URDF scenarios' gains), with ``--allow-unstable`` to run it anyway; ``l1wbc check``
+the URDF scenarios' gains) or a standing quadruped's (the B1 + Z1 with a tool gain far
+too high), with ``--allow-unstable`` to run it anyway; ``l1wbc check``
 prints the numbers. Through the installed ``l1wbc`` from another folder where a user
 would type it."""
 
@@ -104,6 +105,33 @@ def test_run_refuses_an_unstable_arm_and_runs_it_when_allowed(tmp_path: Path) ->
     other.mkdir()
     ran = installed("run", str(_arm(other, SO100)), "--out", str(other / "out"), cwd=other)
     assert ran.returncode == 0, ran.stderr
+
+
+def test_run_refuses_an_unstable_standing_quadruped_and_runs_it_when_allowed(
+        tmp_path: Path) -> None:
+    """The standing B1 + Z1 with the tool's L1 gain at 3000 (the scenario's is 150): its
+    loop on the contact plant with the feet held has spectral radius 1.91 over 10 ms, so
+    the run is refused before it starts (exit 2, naming the gain); allowed, it runs and
+    its checks.json carries both loops (pd's, stable, 0.9923 over 1 ms)."""
+    run = ["run", "b1z1-reach", "--controller", "pd", "--controller", "l1pd", "--set",
+           "controller.l1.k=3000", "--set", "duration=0.3", "--set", "command.t_start=0.1",
+           "--set", "command.t_end=0.3", "--out", str(tmp_path / "out")]
+    refused = installed(*run, cwd=tmp_path)
+    assert refused.returncode == 2
+    line = refused.stderr.strip()
+    assert "\n" not in line and "Traceback" not in line
+    for needle in ("--controller[1] = 'l1pd'", "unstable about its hold",
+                   "controller.l1.k = 3000", "spectral radius 1.9"):
+        assert needle in line
+    assert not (tmp_path / "out").exists()
+    allowed = installed(*run, "--allow-unstable", cwd=tmp_path)
+    assert allowed.returncode in (0, 1), allowed.stderr
+    checked = json.loads((tmp_path / "out" / "checks.json").read_text())
+    loops = {name: next(c for c in report["checks"] if c["name"] == "closed_loop_eigenvalues")
+             for name, report in checked.items()}
+    assert loops["pd"]["passed"] and loops["pd"]["value"] == pytest.approx(0.9923, abs=1e-4)
+    assert not loops["l1pd"]["passed"]
+    assert loops["l1pd"]["value"] == pytest.approx(1.9085, abs=1e-3)
 
 
 def test_check_prints_the_loop_of_a_urdf_arm(tmp_path: Path) -> None:
