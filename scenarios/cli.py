@@ -39,10 +39,10 @@ ROBOT_SCENARIOS = ("z1-rail-reach", "z1-rail-mass", "z1-rail-push", "panda-reach
                    "anymal-kinova-reach", "b1z1-reach", "b1z1-mass", "b1z1-sway", "b1z1-push",
                    "b1z1-walk-world", "b1z1-walk", "b1z1-walk-carry", "b1z1-walk-heavy",
                    "b1z1-walk-fast", "b1z1-turn", "b1z1-walk-push", "b1z1-gait-switch",
-                   "b1z1-slope", "b1z1-rough", "go2-stand-load", "go2-trot")
+                   "b1z1-slope", "b1z1-rough", "b1z1-steps", "go2-stand-load", "go2-trot")
 CROSSCHECK_SCENARIOS = ("b1z1-reach", "b1z1-mass", "b1z1-walk", "b1z1-walk-carry",
                         "b1z1-walk-heavy", "b1z1-walk-fast", "b1z1-turn", "b1z1-walk-push",
-                        "b1z1-gait-switch", "b1z1-slope", "b1z1-rough")
+                        "b1z1-gait-switch", "b1z1-slope", "b1z1-rough", "b1z1-steps")
 """Rerun on the other contact plant (MuJoCo) by ``l1wbc robots``."""
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VIEWER, EXIT_INTERNAL = 0, 1, 2, 3, 4
 """Exit codes: ok; a run diverged, fell or raised in a plug-in (results written); bad

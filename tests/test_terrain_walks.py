@@ -1,6 +1,7 @@
 """Walking on shaped ground, B1 + Z1 on the Pinocchio plant, shortened ``b1z1-slope``
-(20 deg) and ``b1z1-rough`` (+-5 cm bumps) with their unknown 20 kg trunk load, the
-shaped ground brought closer (from x = 0.45 m) so that a 3.5 s run reaches it.
+(20 deg), ``b1z1-rough`` (+-5 cm bumps) and ``b1z1-steps`` (two 5 cm steps) with their
+unknown 20 kg trunk load, the shaped ground brought closer (from x = 0.45 m) so that a
+3.5 s run reaches it.
 
 For pd and l1pd alike: no fall, no 2 cm slip, the commanded distance within 5 %, the
 heading held, the trunk's tilt on its ground-following reference within 1 deg rms, and
@@ -30,7 +31,7 @@ def _run(name: str, controller: str) -> tuple[dict, float]:
     return compute_metrics(log), float(log.trunk[-1, 2] - log.trunk[0, 2])
 
 
-@pytest.mark.parametrize("name", ["b1z1-slope", "b1z1-rough"])
+@pytest.mark.parametrize("name", ["b1z1-slope", "b1z1-rough", "b1z1-steps"])
 @pytest.mark.parametrize("controller", ["pd", "l1pd"])
 def test_walks_onto_shaped_ground_without_a_fall_or_a_slip(name: str, controller: str):
     m, rise = _run(name, controller)
@@ -41,9 +42,11 @@ def test_walks_onto_shaped_ground_without_a_fall_or_a_slip(name: str, controller
     assert m["trunk_orientation_rms_deg"] < 1.0
     if name == "b1z1-slope":  # the trunk climbs with the ground (0.17 m by x = 1.2)
         assert rise > 0.1
+    if name == "b1z1-steps":  # every foot up the first 5 cm step, the front ones up both
+        assert rise > 0.05  # (measured 62 mm pd, 74 mm l1pd: the trunk PD sags 13 mm)
 
 
-@pytest.mark.parametrize("name", ["b1z1-slope", "b1z1-rough"])
+@pytest.mark.parametrize("name", ["b1z1-slope", "b1z1-rough", "b1z1-steps"])
 def test_trunk_l1_holds_the_height_on_shaped_ground(name: str):
     pd, _ = _run(name, "pd")
     l1, _ = _run(name, "l1pd")
