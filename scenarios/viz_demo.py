@@ -29,8 +29,9 @@ def command(t: float, start: np.ndarray, delta=(0.20, 0.05), t0: float = 1.0,
 
 def demo_log(controller: str = "pd", object_mass: float = 10.0, duration: float = 10.0,
              dt: float = 1e-3, push_amplitude: float = 0.0, push_frequency: float = 1.0,
-             name: str = "viz-demo") -> RunLog:
-    """Simulate ``controller`` (``"pd"`` or ``"pd_gcomp"``) and return its RunLog."""
+             name: str = "viz-demo", ramp: tuple[float, float] = (1.0, 3.0)) -> RunLog:
+    """Simulate ``controller`` (``"pd"`` or ``"pd_gcomp"``) and return its RunLog; the
+    command ramps over ``ramp`` = (start, end) [s]."""
     if controller not in ("pd", "pd_gcomp"):
         raise ValueError(f"demo controllers are 'pd' and 'pd_gcomp', got {controller!r}")
     params = PlanarArmParams(object_mass=object_mass)
@@ -50,7 +51,7 @@ def demo_log(controller: str = "pd", object_mass: float = 10.0, duration: float 
         t = k * dt
         q, v = plant.state.q, plant.state.v
         kin = ctrl_robot.kinematics(q, v)
-        r, rdot = command(t, start)
+        r, rdot = command(t, start, t0=ramp[0], t1=ramp[1])
         u = KP * (r - kin.task.position) + KD * (rdot - kin.task.velocity)
         tau = kin.task.jacobian.T @ u
         if controller == "pd_gcomp":

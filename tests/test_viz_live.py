@@ -110,9 +110,10 @@ def _wait(predicate, timeout: float) -> None:
 
 @pytest.mark.skipif(browser.missing() is not None, reason=str(browser.missing()))
 def test_live_replay_moves_the_robot(meshcat_server):
-    # the ramp is over 1-3 s; a long run keeps the replay going while a loaded machine (the
-    # suite runs on two workers beside a browser) takes the screenshots; stopped after them
-    logs = demo_logs(duration=30.0)
+    # a slow ramp (the base moves 0.2 m over 12 s) and a long run: a browser on a loaded
+    # machine (the suite runs on two workers beside it) that draws seconds late still sees
+    # the robot move by 6 cm between two looks; the replay is stopped after them
+    logs = demo_logs(duration=16.0, ramp=(1.0, 13.0))
     stop = threading.Event()
     with browser.page(meshcat_server.web_url) as tab:
         tab.wait_for_function("typeof viewer !== 'undefined' && viewer.connection"
