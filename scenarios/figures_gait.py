@@ -2,8 +2,10 @@
 
 ``gait``, rows, one column per controller: the stance timeline of every foot (a bar where
 the foot touches the ground, as the contact plant reports it); the trunk height error
-against its start height [mm]; the trunk roll and pitch errors against the start pose
-[deg]. Drawn only for runs of a walking gait (``gait.kind`` other than ``"stand"``).
+[mm] and the trunk roll and pitch errors [deg], against the start pose on flat ground and
+against the ground-following reference the run logged on shaped ground
+(``trunk_reference``, what the metrics measure). Drawn only for runs of a walking gait
+(``gait.kind`` other than ``"stand"``).
 
 ``path``, for walking runs whose trunk path moves (``gait.speed`` or ``gait.velocity``):
 the trunk's track seen from above against its commanded path, with the shove
@@ -50,13 +52,19 @@ def gait_figure(logs: list[RunLog], labels: list[str], title: str):
         axes[0, col].set_yticks(range(len(feet)), feet, fontsize=7)
         axes[0, col].set_title(f"stance (foot on the ground): {label}", fontsize=8.5)
         trunk = log.trunk
-        axes[1, col].plot(log.t, 1e3 * (trunk[:, 2] - trunk[0, 2]), color="C0", lw=0.9,
+        if "trunk_reference" in log.arrays:  # shaped ground: its ground-following reference
+            reference = np.asarray(log.arrays["trunk_reference"], float)[:len(log.t)]
+            against = "reference"
+        else:
+            reference = np.broadcast_to(trunk[0], trunk.shape)
+            against = "start"
+        axes[1, col].plot(log.t, 1e3 * (trunk[:, 2] - reference[:, 2]), color="C0", lw=0.9,
                           label="height")
-        axes[1, col].set_title(f"trunk height - start height: {label}", fontsize=8.5)
+        axes[1, col].set_title(f"trunk height - {against} height: {label}", fontsize=8.5)
         for j, (name, color) in enumerate((("roll", "C1"), ("pitch", "C2"))):
-            axes[2, col].plot(log.t, np.degrees(trunk[:, 3 + j] - trunk[0, 3 + j]),
+            axes[2, col].plot(log.t, np.degrees(trunk[:, 3 + j] - reference[:, 3 + j]),
                               color=color, lw=0.9, label=name)
-        axes[2, col].set_title(f"trunk roll / pitch - start: {label}", fontsize=8.5)
+        axes[2, col].set_title(f"trunk roll / pitch - {against}: {label}", fontsize=8.5)
     axes[1, 0].set_ylabel("height error [mm]")
     axes[2, 0].set_ylabel("angle error [deg]")
     for ax in axes[1:, -1]:

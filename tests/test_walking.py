@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 
 from scenarios.build import load_scenario
+from scenarios.log import RunLog
 from scenarios.runner import simulate
 
 SLIP_LIMIT_M = 0.02
@@ -169,6 +170,17 @@ def test_a_walking_run_gets_a_gait_figure_and_a_standing_one_does_not() -> None:
 
     assert stances == [len(runs(walking.in_contact[:, i])) for i in range(4)]
     assert min(stances) >= 2  # every foot has landed again at least once
+    height = figures["gait"].axes[1].lines[0]  # (one column: stance, height, angles)
+    np.testing.assert_allclose(height.get_ydata(),
+                               1e3 * (walking.trunk[:, 2] - walking.trunk[0, 2]))
+    # on shaped ground the errors are against the reference the run logged, as measured
+    shifted = walking.trunk.copy()
+    shifted[:, 2] -= 0.01  # a reference 10 mm below the trunk
+    shaped = RunLog(walking.controller, walking.scenario,
+                    {**walking.arrays, "trunk_reference": shifted}, meta=walking.meta)
+    panel = build_figures([shaped], "walk")["gait"].axes[1]
+    np.testing.assert_allclose(panel.lines[0].get_ydata(), 10.0)
+    assert panel.get_title().startswith("trunk height - reference height")
     standing = simulate(load_scenario("b1z1-reach", ["duration=0.3"]), "pd")
     assert "gait" not in build_figures([standing], "stand")
 
