@@ -33,9 +33,11 @@ NAMES = ("FL", "FR", "RL", "RR")
 RAMP = 0.025
 
 
-def _stepper() -> tuple[Stepper, _Feet]:
+def _stepper(switch: tuple[GaitSwitch, ...] = ()) -> tuple[Stepper, _Feet]:
+    """A ramped duty-0.6 trot from t = 0 (then ``switch``) on four feet that never leave
+    the ground."""
     plan = GaitPlan(kind="trot", period=0.5, duty_factor=0.6, start_time=0.0,
-                    force_ramp=RAMP)
+                    force_ramp=RAMP, switch=list(switch))
     kin = _Feet({n: np.array([x, y, 0.0]) for n, (x, y) in
                  zip(NAMES, [(0.35, 0.2), (0.35, -0.2), (-0.35, 0.2), (-0.35, -0.2)],
                      strict=True)})
@@ -71,13 +73,8 @@ def test_after_a_switch_the_first_foot_to_lift_ramps_out_first():
     The overlap its ramps need ((0.8 - 0.75) x 1 s >= T, checked) puts its first lift-off,
     RL's, 50 ms later, and RL ramps its force out over the T before it, in the stepper and
     over the planner's horizon: the switch needs no rule of its own."""
-    plan = GaitPlan(kind="trot", period=0.5, duty_factor=0.6, start_time=0.0,
-                    force_ramp=RAMP, switch=[GaitSwitch(time=0.3, kind="crawl", period=1.0,
-                                                        duty_factor=0.8)])
-    kin = _Feet({n: np.array([x, y, 0.0]) for n, (x, y) in
-                 zip(NAMES, [(0.35, 0.2), (0.35, -0.2), (-0.35, 0.2), (-0.35, -0.2)],
-                     strict=True)})
-    stepper = Stepper(plan, NAMES)
+    stepper, kin = _stepper((GaitSwitch(time=0.3, kind="crawl", period=1.0,
+                                        duty_factor=0.8),))
     ramps, stances = {}, {}
     for k in range(0, 361):
         t = k / 1000
@@ -139,4 +136,3 @@ def test_ramps_take_the_jump_out_of_contact_switches():
     # measured 8.3 %: the speed command's step at 0.5 s; every contact switch and plan
     # arrival after it stays under 3.1 %
     assert _jump("gait.duty_factor=0.6", f"gait.force_ramp={RAMP}") < 0.10
-

@@ -149,10 +149,10 @@ class ForcePlanner:
         plan = self._plan
         if plan is None or t - self._plan_time >= self.settings.horizon * self.settings.step:
             return None  # no plan, or it has run out
-        index = min(int((t - self._plan_time) / self.settings.step + 1e-9),
-                    self.settings.horizon - 1)
         if self.force_ramp > 0.0:
             return self._ramped(plan, self._plan_time, t, stance)
+        index = min(int((t - self._plan_time) / self.settings.step + 1e-9),
+                    self.settings.horizon - 1)
         if stance != self._plan_stance:
             # the plan for this stance is being solved: meanwhile the current plan's next
             # steps made for this stance serve (its schedule foresaw the switch), if any

@@ -17,17 +17,12 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 from robots.errors import ConfigError
-from wbc.legged.gait import GAITS, MAX_STEP_LENGTH_M, Gait, check_gait, gait
+from wbc.legged.gait import GAITS, MAX_STEP_LENGTH_M, MIN_DUTY, Gait, check_gait, gait
 from wbc.legged.mpc import MPCSettings
 from wbc.legged.velocity import TrunkPath, VelocityKeyframe, check_keyframes
 
 MAX_FORCE_RAMP_S = 0.2
 """Longest ``gait.force_ramp`` [s]."""
-OVERLAP_DUTY = {"trot": 0.5, "crawl": 0.75}
-"""Duty factor at which a gait's contact switches coincide: with force ramps of T, a gait
-needs (duty - this) x period >= T, so that a landing foot ramps in while the foot that
-lifts next ramps out (measured: a ramped crawl at duty 0.75 drifts 28 mm off its path,
-at 0.8 no more than unramped)."""
 
 
 @dataclass(frozen=True)
@@ -123,16 +118,20 @@ class GaitPlan:
                 (f"gait.switch[{i}]", sw.kind, self.schedule_of(sw))
                 for i, sw in enumerate(self.switch)]
             for key, kind, schedule in schedules:
-                if kind not in OVERLAP_DUTY:
+                if kind == "stand":
                     continue
-                overlap = (schedule.duty_factor - OVERLAP_DUTY[kind]) * schedule.period
+                # at its least duty a gait's contact switches coincide; ramps of T need a
+                # landing foot to ramp in while the next to lift ramps out, (duty - least)
+                # x period >= T (measured: a ramped crawl at duty 0.75 drifts 28 mm off
+                # its path, at 0.8 no more than unramped)
+                overlap = (schedule.duty_factor - MIN_DUTY[kind]) * schedule.period
                 if overlap < self.force_ramp - 1e-12:
                     what = ("both pairs of its trot stand together" if kind == "trot" else
                             "a landing foot and the next to lift stand together in its "
                             "crawl")
                     raise ConfigError("gait.force_ramp", self.force_ramp,
                                       f"is longer than the {overlap:.3g} s {what} ({key}: "
-                                      f"(duty - {OVERLAP_DUTY[kind]}) x period): one would "
+                                      f"(duty - {MIN_DUTY[kind]}) x period): one would "
                                       "ramp out before the other ramped in, leaving the "
                                       "trunk on too few feet; raise its duty_factor")
         self.mpc.check()
