@@ -7,10 +7,13 @@ Runs ``paper-fig4`` (10,000 control ticks at 1 kHz, RK4 plant at 2 kHz) through
 Pinocchio calls with preallocated buffers and nothing else; it reproduces simulate's
 trajectory, which is checked first). All variants run interleaved in one process, repeat
 after repeat, so that a slow phase of the machine hits all of them; the table gives the
-median wall time and two ratios:
+median wall time and two ratios, each the median over the repeats of the ratio within one
+repeat:
 
 * ``/ floor``: our run over the floor loop of the same controller (1.0 = no overhead);
-* ``/ l1pd``: an allocator's run over the same controller with jt (the cost of the QP).
+* ``/ l1pd``: an allocator's run over the same controller with jt (the cost of the QP);
+  ``qp_force`` runs compiled where the extension is built, and again on its Python
+  reference path.
 
 A last column gives the median control step (kinematics + controller + allocation,
 the plant excluded) along the run [us].
@@ -38,13 +41,28 @@ from scenarios import (
 from scenarios.build import load_scenario  # noqa: E402
 from scenarios.runner import simulate  # noqa: E402
 from scenarios.validation import split_controller_spec  # noqa: E402
+from wbc.qp.fixed_base import QPForceAllocator  # noqa: E402
 
-RUNS = ("pd", "l1pd", "l1pd@qp_force", "l1pd@qp_dynamics")
+PYTHON_QP_FORCE = "l1pd@qp_force, Python path"
 
 
-def control_step_us(s, spec: str, log, ticks: int = 3000) -> float:
+def run_spec(s, label: str):
+    """``simulate`` of the run ``label`` (PYTHON_QP_FORCE: compiled qp_force off)."""
+    QPForceAllocator.compiled = label != PYTHON_QP_FORCE
+    try:
+        return simulate(s, label.split(",")[0])
+    finally:
+        QPForceAllocator.compiled = True
+
+
+RUNS = ("pd", "l1pd", "l1pd@qp_force", PYTHON_QP_FORCE, "l1pd@qp_dynamics")
+"""The runs timed; PYTHON_QP_FORCE is ``l1pd@qp_force`` on its Python reference path."""
+
+
+def control_step_us(s, label: str, log, ticks: int = 3000) -> float:
     """Median time of kinematics + controller + allocation along ``log`` [us]."""
-    name, allocator_name = split_controller_spec(spec)
+    name, allocator_name = split_controller_spec(label.split(",")[0])
+    QPForceAllocator.compiled = label != PYTHON_QP_FORCE
     robot = models.controller_robot(s)
     ctrl = build.task_controller(name, s)
     alloc = build.allocator(s, allocator_name)
@@ -60,7 +78,14 @@ def control_step_us(s, spec: str, log, ticks: int = 3000) -> float:
         result = alloc.allocate(cmd.force, kin)
         ctrl.observe_applied(result.applied_force)
         times[i] = time.perf_counter() - start
+    QPForceAllocator.compiled = True
     return float(np.median(times) * 1e6)
+
+
+def paired_ratio(runs: list[float], baselines: list[float]) -> float:
+    """The median over the repeats of each run's wall time over its baseline's in the same
+    repeat: a slow minute of the machine hits both sides of a ratio."""
+    return statistics.median(a / b for a, b in zip(runs, baselines, strict=True))
 
 
 def main() -> None:
@@ -78,7 +103,7 @@ def main() -> None:
                 floor_run(s, spec)
                 walls.setdefault(f"floor {spec}", []).append(time.perf_counter() - start)
             start = time.perf_counter()
-            simulate(s, spec)
+            run_spec(s, spec)
             walls.setdefault(spec, []).append(time.perf_counter() - start)
     median = {k: statistics.median(v) for k, v in walls.items()}
     print(f"paper-fig4, 10 s; python {platform.python_version()}, {platform.machine()}; "
@@ -87,10 +112,11 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for spec in ("floor pd", "floor l1pd", *RUNS):
         floor = median.get(f"floor {spec}")
-        vs_floor = f"{median[spec] / floor:.2f}" if floor else ""
-        vs_l1pd = f"{median[spec] / median['l1pd']:.2f}" if "@" in spec else ""
+        vs_floor = (f"{paired_ratio(walls[spec], walls[f'floor {spec}']):.2f}" if floor
+                    else "")
+        vs_l1pd = f"{paired_ratio(walls[spec], walls['l1pd']):.2f}" if "@" in spec else ""
         step = "" if spec.startswith("floor") else \
-            f"{control_step_us(s, spec, simulate(s, spec)):.1f}"
+            f"{control_step_us(s, spec, run_spec(s, spec)):.1f}"
         print(f"| {spec} | {median[spec]:.3f} | {vs_floor} | {vs_l1pd} | {step} |")
 
 

@@ -10,6 +10,11 @@ Two limit settings: none, and 85 % of the peak |J^T F| per joint (binds on the r
 Columns: median / p99 wall time of ``allocate`` [us] (QP assembly + solve + checks, the
 kinematics excluded), median / p99 of the backend call alone (``solve_time_s``) [us],
 median iterations (-1: not reported), share of saturated ticks, fallbacks.
+
+The backends are compared on the Python allocator with every tick sent to the backend
+(``shortcuts`` and ``compiled`` off). The last rows time ``qp_force`` as a run uses it:
+the exact shortcut first (ProxSuite only where a limit binds), compiled where the
+extension is built.
 """
 
 from __future__ import annotations
@@ -51,9 +56,15 @@ def record(ticks: int, dt: float = 1e-3) -> list[tuple[np.ndarray, np.ndarray, n
     return out
 
 
-def bench(name: str, solver: str, limit: np.ndarray | None, ticks, repeats: int) -> dict:
+def bench(name: str, solver: str, limit: np.ndarray | None, ticks, repeats: int,
+          as_run: bool = False) -> dict:
+    """Time ``name`` with ``solver`` over ``ticks``; ``as_run``: with its default shortcut
+    and compiled path, else every tick through the Python allocator and the backend."""
     robot = planar_arm()
     allocator = make_qp_allocator(name, effort_limit=limit, solver=solver)
+    if not as_run:
+        allocator.shortcuts = False
+        allocator.compiled = False
     wall, backend, iters = [], [], []
     saturated = fallbacks = 0
     for _ in range(repeats):
@@ -69,6 +80,9 @@ def bench(name: str, solver: str, limit: np.ndarray | None, ticks, repeats: int)
             saturated += result.saturated
             fallbacks += result.info["fallback"]
     wall_us, backend_us = np.array(wall) * 1e6, np.array(backend) * 1e6
+    if as_run:
+        native = getattr(allocator, "native", None)
+        solver = f"{solver}, shortcut{', compiled' if native is not None else ''}"
     return {"allocator": name, "solver": solver, "limits": "none" if limit is None else "85%",
             "med": np.median(wall_us), "p99": np.percentile(wall_us, 99),
             "solve_med": np.median(backend_us), "solve_p99": np.percentile(backend_us, 99),
@@ -92,13 +106,14 @@ def main() -> None:
     print(header)
     print("|" + "---|" * 10)
     solvers = [s for s in SOLVERS if s in available_solvers()]
-    for name in ("qp_force", "qp_dynamics"):
-        for lim in (None, limit):
-            for solver in solvers:
-                r = bench(name, solver, lim, ticks, args.repeats)
-                print(f"| {r['allocator']} | {r['solver']} | {r['limits']} | {r['med']:.1f} "
-                      f"| {r['p99']:.1f} | {r['solve_med']:.1f} | {r['solve_p99']:.1f} "
-                      f"| {r['iters']:.0f} | {r['sat']:.1%} | {r['fallbacks']} |", flush=True)
+    runs = [(name, lim, solver, False) for name in ("qp_force", "qp_dynamics")
+            for lim in (None, limit) for solver in solvers]
+    runs += [("qp_force", lim, "proxsuite", True) for lim in (None, limit)]
+    for name, lim, solver, as_run in runs:
+        r = bench(name, solver, lim, ticks, args.repeats, as_run)
+        print(f"| {r['allocator']} | {r['solver']} | {r['limits']} | {r['med']:.1f} "
+              f"| {r['p99']:.1f} | {r['solve_med']:.1f} | {r['solve_p99']:.1f} "
+              f"| {r['iters']:.0f} | {r['sat']:.1%} | {r['fallbacks']} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -63,7 +63,9 @@ def test_persistent_warm_start_matches_cold_solves(name) -> None:
         # eps_abs = 1e-6: warm starts may stop a few 1e-6 off an active bound
         np.testing.assert_allclose(a.tau, b.tau, atol=5e-5)
         saturated += a.saturated
-    assert warm.solver.initializations == 1  # one init, then update + warm start
+    # one init, then update + warm start (in the compiled tick where qp_force runs one)
+    native = getattr(warm, "native", None)
+    assert (native or warm.solver).initializations == 1
     assert 50 < saturated < 350
 
 

@@ -93,8 +93,12 @@ def test_qp_fallbacks_are_reported_as_a_warning_of_the_run(monkeypatch, caplog) 
     from scenarios.build import load_scenario
     from scenarios.metrics import compute_metrics
     from scenarios.runner import simulate
+    from wbc.qp.fixed_base import QPForceAllocator
     from wbc.qp.solvers import ProxsuiteSolver, SolveResult
 
+    # every tick through the Python backend (no limit binds: the shortcut would answer)
+    monkeypatch.setattr(QPForceAllocator, "shortcuts", False)
+    monkeypatch.setattr(QPForceAllocator, "compiled", False)
     real = ProxsuiteSolver.solve
     calls = {"n": 0}
 

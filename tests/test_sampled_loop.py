@@ -45,12 +45,12 @@ def test_the_paper_robot_matches_its_closed_form(scenario: str) -> None:
 
 
 def test_qp_allocators_with_no_bound_active_are_the_same_loop_as_jt() -> None:
-    """On the Panda's hold no limit binds, so ``qp_force`` (its QP solved by ProxSuite to
-    the check's 1e-11) is J^T F plus the same null-space posture as ``jt``: the same
-    loop, radius and pole to 1e-6."""
+    """On the Panda's hold no limit binds, so ``qp_force`` (its optimum proved by the exact
+    shortcut on every differenced tick, no iterative solve) is J^T F plus the same
+    null-space posture as ``jt``: the same loop, radius and pole to 1e-6."""
     s = load_scenario("panda-reach", [])
     jt, qp = linearize_loop(s, "l1pd@jt"), linearize_loop(s, "l1pd@qp_force")
-    assert jt.solver_ticks == 0 and qp.solver_ticks > 0
+    assert jt.solver_ticks == 0 and qp.solver_ticks == 0
     assert qp.spectral_radius == pytest.approx(jt.spectral_radius, abs=1e-6)
     assert abs(qp.least_damped - jt.least_damped) < 1e-4 * abs(jt.least_damped)
 

@@ -4,6 +4,11 @@ the equations of motion). Both return the paper's command when no limit binds, a
 redundant arm both add the efforts of a posture held in the task's null space
 (:class:`~wbc.null_space.NullSpacePosture`), which change no task acceleration; the
 force they report to the L1 layer is then the dynamically consistent one.
+
+``qp_force`` takes the exact shortcut first (the unconstrained optimum, one symmetric
+solve, is the optimum whenever it lies inside the effort box: every tick on which no limit
+binds) and runs compiled where the extension is active
+(:class:`~wbc.qp.realized_force.CompiledRealizedForce`: the same numbers in one call).
 """
 
 from __future__ import annotations
@@ -12,14 +17,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from robots.kinematics import TaskKinematics
+from robots.extension import extension
+from robots.kinematics import Kinematics, TaskKinematics
 from robots.robot import Robot
+from wbc.allocation import AllocationResult
 from wbc.null_space import NullSpacePosture, PostureGains
 from wbc.qp.allocators import QPAllocator
 from wbc.qp.formulation import QPFormulation
 from wbc.qp.problem import TickContext, VariableLayout
-from wbc.qp.realized_force import RealizedForceQP
-from wbc.qp.solvers import DEFAULT_SOLVER, SolveResult
+from wbc.qp.realized_force import CompiledRealizedForce, RealizedForceQP
+from wbc.qp.shortcuts import PATHS
+from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
 from wbc.qp.terms import (
     BlockTargetTask,
     DynamicsEquality,
@@ -74,6 +82,13 @@ class QPForceAllocator(_NullSpacePostureAllocator):
     """
 
     name = "qp_force"
+    shortcuts = True
+    """With no limit binding, the unconstrained optimum (one symmetric solve) is the QP's
+    optimum and ProxSuite is not called (``info["path"]`` ``"equality"``; set False to
+    solve every tick with the backend)."""
+    compiled = True
+    """Run each tick compiled where the extension is active and the backend is ProxSuite
+    (False: the Python reference, :meth:`QPAllocator.allocate`)."""
 
     def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
                  solver: str = DEFAULT_SOLVER, selection: np.ndarray | None = None,
@@ -83,6 +98,46 @@ class QPForceAllocator(_NullSpacePostureAllocator):
         self.regularization = float(regularization)
         self.force_weight = force_weight
         self.posture = NullSpacePosture(posture)
+        self.native: CompiledRealizedForce | None = None
+        """The compiled tick of this run, or None: the Python reference runs (:attr:`compiled`
+        is off, the extension is absent or ``L1WBC_TICK=python``, the backend is not
+        ProxSuite, or a subclass may have changed the problem)."""
+
+    def reset(self, robot: Robot) -> None:
+        """As :meth:`QPAllocator.reset`, then the compiled tick where it can run."""
+        super().reset(robot)
+        usable = (self.compiled and type(self) is QPForceAllocator
+                  and isinstance(self.solver, ProxsuiteSolver) and extension() is not None)
+        self.native = CompiledRealizedForce(
+            self.selection, self._full_actuation, self.limit, self._saturation_level,
+            self.regularization, self.force_weight, robot.task_dim, self.feasibility_tol,
+            self.solver) if usable else None
+
+    def allocate(self, force: np.ndarray, kin: Kinematics) -> AllocationResult:
+        """The compiled tick when it is active for this backend, else the Python one (the
+        reference: :meth:`QPAllocator.allocate`); both give the same efforts."""
+        compiled = self.native
+        if compiled is None or compiled.solver is not self.solver:
+            return super().allocate(force, kin)
+        ctx = self._ctx
+        ctx.kin, ctx.force = kin, np.asarray(force, float)
+        null = p_map = None
+        if self.posture.active:
+            p_map = self.posture.force_map(kin)
+            null = self.posture.torque(kin)
+        (x, tau, applied, success, status, iterations, prepare_s, build_s, solve_s,
+         objective, path, saturated) = compiled.solve(
+            kin.task.jacobian, ctx.force, kin.q, kin.v, null, p_map, self.shortcuts)
+        self._path = PATHS[path]
+        result = SolveResult(x, success, status, iterations, solve_s, objective)
+        self.last_solution = result if iterations >= 0 else None
+        if not success:
+            self._phase = (prepare_s, build_s)
+            return self._fallback(ctx, status, self.last_solution)
+        info = {"status": status, "iterations": iterations, "solve_time_s": solve_s,
+                "objective": objective, "fallback": False, "solver": self.solver.name,
+                "prepare_time_s": prepare_s, "build_time_s": build_s, "path": self._path}
+        return AllocationResult(tau=tau, applied_force=applied, saturated=saturated, info=info)
 
     def formulation(self, robot: Robot) -> RealizedForceQP:
         """The realized-force task, the regularization to S J^T F and the effort box,

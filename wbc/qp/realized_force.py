@@ -16,6 +16,12 @@ It is the same problem as stacking :class:`~wbc.qp.terms.RealizedForceTask`,
 :class:`~wbc.qp.formulation.QPFormulation` (a test checks H, g and the constant against that
 stack), written out because it runs every control tick: the generic stacking costs about
 twenty small numpy calls more per tick than these formulas.
+
+:class:`CompiledRealizedForce` is its compiled twin (``_l1wbc_tick.RealizedForce``, sources
+in ``wbc/qp/native/``): the allocator's whole tick in one call, from J and F to the
+clipped efforts and the force they realize, through the same checks, the same formulas,
+the same exact shortcut and ProxQP with the Python backend's settings and warm start
+(tested equal to the Python tick, ``tests/test_native_qp_force.py``).
 """
 
 from __future__ import annotations
@@ -25,7 +31,9 @@ from typing import Any
 
 import numpy as np
 
+from robots.extension import extension
 from wbc.qp.problem import DenseQP, TickContext, VariableLayout
+from wbc.qp.solvers import INFEASIBILITY_TOLERANCE, ProxsuiteSolver
 
 
 class RealizedForceQP:
@@ -82,3 +90,56 @@ class RealizedForceQP:
         qp.constant = float(0.5 * b_vec.dot(self._weight2[:, 0] * b_vec)
                             + r * tau_jt.dot(tau_jt))
         return qp
+
+
+class CompiledRealizedForce:
+    """``qp_force``'s tick compiled (see the module docstring), for one run.
+
+    Args:
+        selection: S (na, nv). full_actuation: S = I.
+        limit: |tau| limits (na,) [N or N m], inf where unlimited.
+        saturation_level: |tau| at or above which an effort counts as saturated (na,).
+        regularization, force_weight, task_dim: as :class:`RealizedForceQP`.
+        feasibility_tol: largest accepted bound violation of a ProxQP solution.
+        solver: the allocator's ProxSuite backend: its settings are used, and each of its
+            resets (a new run, a rejected solution) resets the compiled warm start too.
+    """
+
+    def __init__(self, selection: np.ndarray, full_actuation: bool, limit: np.ndarray,
+                 saturation_level: np.ndarray, regularization: float,
+                 force_weight: float | np.ndarray, task_dim: int, feasibility_tol: float,
+                 solver: ProxsuiteSolver) -> None:
+        module = extension()
+        if module is None:
+            raise RuntimeError("the compiled qp_force needs the extension _l1wbc_tick")
+        f = np.ascontiguousarray
+        weight = np.broadcast_to(np.asarray(force_weight, float), (task_dim,))
+        self.solver = solver
+        self._generation = solver.generation
+        self._force = module.RealizedForce(
+            f(selection, dtype=float), full_actuation, f(limit, dtype=float),
+            f(saturation_level, dtype=float), float(regularization), f(weight),
+            float(feasibility_tol), solver.eps_abs, solver.eps_rel, solver.max_iter,
+            solver.check_duality_gap, solver.warm_start, solver.initial_guess == "equality",
+            INFEASIBILITY_TOLERANCE)
+        na = selection.shape[0]
+        self._slices = (slice(0, na), slice(na, 2 * na), slice(2 * na, 2 * na + task_dim))
+
+    @property
+    def initializations(self) -> int:
+        """How many times the compiled ProxQP was (re)built."""
+        return self._force.initializations
+
+    def solve(self, jacobian: np.ndarray, force: np.ndarray, q: np.ndarray, v: np.ndarray,
+              tau_null: np.ndarray | None, force_map: np.ndarray | None,
+              shortcuts: bool) -> tuple:
+        """One tick: (x, tau, applied, success, status, iterations, prepare_time_s,
+        build_time_s, solve_time_s, objective, path index, saturated); on failure
+        (success False) ``status`` is the reason and tau, applied are NaN."""
+        if self.solver.generation != self._generation:
+            self._force.reset()
+            self._generation = self.solver.generation
+        buffer, *rest = self._force.solve(jacobian, force, q, v, tau_null, force_map,
+                                          shortcuts)
+        x, tau, applied = self._slices
+        return (buffer[x], buffer[tau], buffer[applied], *rest)

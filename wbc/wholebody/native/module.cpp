@@ -7,6 +7,7 @@
 // solution against the QP it solved exactly as on its own path.
 #include <algorithm>
 #include <array>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 
@@ -20,6 +21,7 @@
 #include <proxsuite/config.hpp>
 
 #include "tick.hpp"
+#include "../../qp/native/realized_force.hpp"
 #include "../../../l1/native/l1_kernel.hpp"
 #ifdef L1WBC_WITH_PINOCCHIO
 #include "../../../robots/native/dynamics_pass.hpp"
@@ -41,6 +43,7 @@ using l1wbc::VectorMap;
 
 using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using In2Strided = nb::ndarray<const double, nb::ndim<2>, nb::device::cpu>;
 using Out1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Out2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using Ints = nb::ndarray<const long, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
@@ -161,6 +164,66 @@ class PyTick {
   l1wbc::Solution out_;
 };
 
+
+/// wbc.qp.fixed_base.QPForceAllocator's tick compiled (wbc/qp/native/realized_force.hpp):
+/// one call from J and F to one fresh buffer [x (na); tau (na); applied (k)] and scalars.
+class PyRealizedForce {
+ public:
+  PyRealizedForce(const In2& selection, bool full_actuation, const In1& limit,
+                  const In1& saturation_level, double regularization, const In1& weight,
+                  double feasibility_tol, double eps_abs, double eps_rel, int max_iter,
+                  bool check_duality_gap, bool warm_start, bool equality_initial_guess,
+                  double eps_infeasible)
+      : force_(l1wbc::ForceStructure{mat(selection), full_actuation, vec(limit),
+                                     vec(saturation_level), regularization, vec(weight),
+                                     feasibility_tol},
+               l1wbc::SolverSettings{eps_abs, eps_rel, max_iter, check_duality_gap,
+                                     warm_start, equality_initial_guess, eps_infeasible}),
+        na_(selection.shape(0)), nv_(selection.shape(1)), k_(weight.shape(0)) {}
+
+  // J may be strided (the kinematics' task Jacobian is a view): copied here, which costs
+  // less than nanobind's conversion to a contiguous numpy array.
+  nb::tuple solve(const In2Strided& J, const In1& F, const In1& q, const In1& v,
+                  std::optional<In1> tau_null, std::optional<In2> force_map, bool shortcuts) {
+    if (J.shape(0) != k_ || J.shape(1) != nv_ || F.shape(0) != k_)
+      throw nb::value_error("RealizedForce.solve: J must be (k, nv) and F (k,)");
+    jacobian_.resize(k_, nv_);
+    for (size_t r = 0; r < k_; ++r)
+      for (size_t c = 0; c < nv_; ++c) jacobian_(r, c) = J(r, c);
+    if (tau_null && tau_null->shape(0) != na_)
+      throw nb::value_error("RealizedForce.solve: tau_null must have na entries");
+    if (force_map && (force_map->shape(0) != k_ || force_map->shape(1) != nv_))
+      throw nb::value_error("RealizedForce.solve: force_map must be (k, nv)");
+    auto& o = out_;
+    const ConstRowMap jacobian(jacobian_.data(), k_, nv_);
+    force_.solve(jacobian, view(F), view(q), view(v), tau_null ? tau_null->data() : nullptr,
+                 force_map ? force_map->data() : nullptr, shortcuts, o);
+    const size_t total = 2 * na_ + k_;
+    auto* data = new double[total];
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    std::fill(data, data + total, nan);
+    if (size_t(o.x.size()) == na_) l1wbc::VectorMap(data, na_) = o.x;
+    if (o.success) {
+      l1wbc::VectorMap(data + na_, na_) = o.tau;
+      l1wbc::VectorMap(data + 2 * na_, k_) = o.applied;
+    }
+    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    nb::object buffer = nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
+    return nb::make_tuple(buffer, o.success, o.status, o.iterations, o.prepare_time_s,
+                          o.build_time_s, o.solve_time_s, o.objective,
+                          static_cast<int>(o.path), o.saturated);
+  }
+
+  void reset() { force_.reset(); }
+  int initializations() const { return force_.initializations; }
+  int cold_retries() const { return force_.cold_retries; }
+
+ private:
+  l1wbc::RealizedForce force_;
+  l1wbc::ForceSolution out_;
+  RowMatrix jacobian_;
+  size_t na_, nv_, k_;
+};
 
 /// l1/controller.py's compiled step (l1/native/l1_kernel.hpp): the state stays here; a
 /// tick's compute() returns one fresh buffer [u (m); sigma (n); error (n)].
@@ -337,6 +400,18 @@ NB_MODULE(_l1wbc_tick, m) {
       .def("reset", &PyTick::reset)
       .def_prop_ro("initializations", &PyTick::initializations)
       .def_prop_ro("cold_retries", &PyTick::cold_retries);
+  nb::class_<PyRealizedForce>(m, "RealizedForce")
+      .def(nb::init<const In2&, bool, const In1&, const In1&, double, const In1&, double, double,
+                    double, int, bool, bool, bool, double>(),
+           "selection"_a, "full_actuation"_a, "limit"_a, "saturation_level"_a,
+           "regularization"_a, "weight"_a, "feasibility_tol"_a, "eps_abs"_a, "eps_rel"_a,
+           "max_iter"_a, "check_duality_gap"_a, "warm_start"_a, "equality_initial_guess"_a,
+           "eps_infeasible"_a)
+      .def("solve", &PyRealizedForce::solve, "jacobian"_a, "force"_a, "q"_a, "v"_a,
+           "tau_null"_a.none(), "force_map"_a.none(), "shortcuts"_a)
+      .def("reset", &PyRealizedForce::reset)
+      .def_prop_ro("initializations", &PyRealizedForce::initializations)
+      .def_prop_ro("cold_retries", &PyRealizedForce::cold_retries);
   nb::class_<PyL1Kernel>(m, "L1Kernel")
       .def(nb::init<const In2&, const In2&, const In2&, const In2&, const In2&, const In2&,
                     const In2&, const In2&, int>(),

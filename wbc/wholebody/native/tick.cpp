@@ -11,14 +11,9 @@
 namespace l1wbc {
 namespace {
 
-constexpr double kExactTol = 1e-9;       // wbc.qp.shortcuts.EXACT_TOL
 constexpr double kStationaryTol = 1e-9;  // wbc.qp.shortcuts.STATIONARY_TOL
 constexpr double kNormalEquationsRcond = 1e-6;  // robots.linalg.NORMAL_EQUATIONS_RCOND
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-double seconds_since(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 // x with a x = b for a symmetric a: Cholesky, else LU (robots.linalg.spd_solve).
 template <typename Rhs>
@@ -47,20 +42,6 @@ Vector least_squares(const Matrix& a, const Vector& b) {
 }
 
 double max_abs(const Vector& v) { return v.size() ? v.cwiseAbs().maxCoeff() : 0.0; }
-
-const char* status_name(proxsuite::proxqp::QPSolverOutput status) {
-  using proxsuite::proxqp::QPSolverOutput;
-  switch (status) {
-    case QPSolverOutput::PROXQP_SOLVED: return "PROXQP_SOLVED";
-    case QPSolverOutput::PROXQP_MAX_ITER_REACHED: return "PROXQP_MAX_ITER_REACHED";
-    case QPSolverOutput::PROXQP_PRIMAL_INFEASIBLE: return "PROXQP_PRIMAL_INFEASIBLE";
-    case QPSolverOutput::PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE:
-      return "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE";
-    case QPSolverOutput::PROXQP_DUAL_INFEASIBLE: return "PROXQP_DUAL_INFEASIBLE";
-    case QPSolverOutput::PROXQP_NOT_RUN: return "PROXQP_NOT_RUN";
-  }
-  return "PROXQP_UNKNOWN";
-}
 
 }  // namespace
 
@@ -370,23 +351,7 @@ bool Tick::proxqp_attempt(Solution& out) {
   try {
     if (!solver_) {
       solver_ = std::make_unique<QP<double>>(n, n_eq, n_in, true);
-      auto& st = solver_->settings;
-      st.eps_abs = settings_.eps_abs;
-      st.eps_rel = settings_.eps_rel;
-      st.max_iter = settings_.max_iter;
-      st.eps_primal_inf = settings_.eps_infeasible;
-      st.eps_dual_inf = settings_.eps_infeasible;
-      st.check_duality_gap = settings_.check_duality_gap;
-      if (settings_.check_duality_gap) {
-        st.eps_duality_gap_abs = settings_.eps_abs;
-        st.eps_duality_gap_rel = 0.0;
-      }
-      using proxsuite::proxqp::InitialGuessStatus;
-      st.initial_guess = !settings_.warm_start ? InitialGuessStatus::NO_INITIAL_GUESS
-                         : settings_.equality_initial_guess
-                             ? InitialGuessStatus::EQUALITY_CONSTRAINED_INITIAL_GUESS
-                             : InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
-      st.verbose = false;
+      configure(*solver_, settings_);
       ++initializations;
       solver_->init(H, g, opt_mat(A), opt_vec(b, n_eq > 0), opt_mat(C), opt_vec(l, n_in > 0),
                     opt_vec(u, n_in > 0), lb, ub);

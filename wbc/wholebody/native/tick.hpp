@@ -16,18 +16,9 @@
 #include <string>
 #include <vector>
 
-#include <proxsuite/proxqp/dense/dense.hpp>
+#include "../../qp/native/proxqp.hpp"
 
 namespace l1wbc {
-
-using Vector = Eigen::VectorXd;
-using Matrix = Eigen::MatrixXd;  // column-major, owned by this library
-using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using RowMap = Eigen::Map<RowMatrix>;
-using ConstRowMap = Eigen::Map<const RowMatrix>;
-using VectorMap = Eigen::Map<Vector>;
-using ConstVectorMap = Eigen::Map<const Vector>;
-using Index = Eigen::Index;
 
 // What stays fixed over a run (the fields of wbc.wholebody.arrays.TickStructure).
 struct Structure {
@@ -51,15 +42,6 @@ struct Structure {
   int n() const { return nv + nf(); }
   int n_eq() const { return nv - na + nf(); }
   int n_in() const;
-};
-
-// ProxQP's settings (those of wbc.qp.solvers.ProxsuiteSolver).
-struct SolverSettings {
-  double eps_abs = 1e-6, eps_rel = 0.0;
-  int max_iter = 1000;
-  bool check_duality_gap = true, warm_start = true;
-  bool equality_initial_guess = false;  // else the previous result
-  double eps_infeasible = 1e-9;  // ProxQP's eps_primal_inf and eps_dual_inf
 };
 
 // One tick's inputs (wbc.wholebody.arrays.TickArrays), as views of the caller's arrays.
@@ -93,8 +75,6 @@ struct Pattern {
   bool all_stance = true;
   Vector carried;                   // 1 stance entry, 0 swing entry (nf,)
 };
-
-enum class Path { reference = 0, equality = 1, qp = 2 };
 
 // Everything a tick returns to Python (the fields of tick.TickSolution).
 struct Solution {
