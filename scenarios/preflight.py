@@ -107,6 +107,7 @@ def check_robot(s: Scenario) -> Robot:
                             f"{len(robot.contact_frames)}")
     _check_terrain(s, robot, q0)
     if robot.floating_base and robot.contact_frames:
+        _check_support(robot, q0)
         _check_min_normal_force(s, controller_robot(s))
     check_allocators(s, robot, s.controllers)  # the file's own list (a run's: check_runnable)
     walking = s.gait.walking and robot.floating_base
@@ -146,6 +147,48 @@ def _check_terrain(s: Scenario, robot: Robot, q0: np.ndarray) -> None:
                             f"{feet[rise.argmax(), 0]:.3f} m) on shaped ground at the start: "
                             "the robot starts on the flat ground z = 0, so begin the terrain "
                             "ahead of its feet")
+
+
+LINE_WIDTH = 0.005
+"""Feet whose ground positions spread less than this across their best-fit line [m] stand
+on a line (the RMS distance from it)."""
+
+
+def _check_support(robot: Robot, q0: np.ndarray) -> None:
+    """A floating base stands on point feet only over the polygon they span: at least 3
+    feet not on one line, with the centre of mass above the polygon (at the settled start
+    pose, the plant's model: object and load included). Two soles of a humanoid as point
+    contacts are a line: it tips about it (a 6-D sole contact is not modelled)."""
+    key, frames = "robot.contact_frames", list(robot.contact_frames)
+    kin = robot.kinematics(q0, np.zeros(robot.model.nv))
+    feet = np.array([kin.position(f)[:2] for f in frames])
+    spread = np.linalg.svd(feet - feet.mean(axis=0), compute_uv=False)
+    width = float(spread[1]) / math.sqrt(len(feet)) if len(feet) >= 3 else 0.0
+    if width < LINE_WIDTH:
+        noun = "foot" if len(feet) == 1 else "feet"
+        what = (f"are {len(feet)} point {noun}, which span no polygon" if len(feet) < 3 else
+                f"stand on a line at the start ({1e3 * width:.1f} mm across it)")
+        raise ScenarioError(key, frames, f"{robot.name!r} would tip over: its contacts "
+                            f"{what}; standing on point contacts needs at least 3 feet "
+                            "around the centre of mass, not on one line (the contact plants "
+                            "model no flat sole)")
+    com = pin.centerOfMass(robot.model, robot.model.createData(), q0)[:2]
+    margin = support_margin(feet, com)
+    if margin <= 0.0:
+        raise ScenarioError(key, frames, f"the centre of mass of {robot.name!r} at (x, y) = "
+                            f"({com[0]:.3f}, {com[1]:.3f}) m lies {-1e3 * margin:.1f} mm "
+                            "outside the polygon its feet span at the start (or on its edge): "
+                            "it would tip over; give feet around it")
+
+
+def support_margin(feet: np.ndarray, point: np.ndarray) -> float:
+    """The distance [m] from ``point`` (2,) to the nearest edge of the convex polygon the
+    ground positions ``feet`` (n, 2) span (n >= 3, not on one line): positive inside,
+    negative outside (then the distance to the farthest edge line it is beyond)."""
+    from scipy.spatial import ConvexHull
+
+    equations = ConvexHull(feet).equations  # unit outward normals n and offsets c: n.p + c
+    return -float(np.max(equations[:, :2].dot(point) + equations[:, 2]))
 
 
 def _check_min_normal_force(s: Scenario, robot: Robot) -> None:

@@ -13,6 +13,7 @@ import pytest
 
 from scenarios import models
 from scenarios.build import allocator, kpd, load_scenario
+from scenarios.preflight import support_margin
 from scenarios.runner import simulate
 from tests.cli_helpers import installed, one_error_line
 
@@ -171,3 +172,61 @@ def test_a_least_foot_force_above_the_weights_share_is_refused(tmp_path: Path) -
     error = log.X[held][:, 4] - log.r[held][:, 2]
     residual = models.l1_design_mass(s) / kpd(s, 3)[2, 4] * log.r[-1, 2]
     assert -error.mean() == pytest.approx(residual, rel=0.02)
+
+
+TALOS = '''name = "talos-reach"
+controllers = ["l1pd"]
+duration = 2.0
+
+[robot]
+kind = "urdf"
+urdf = "talos_data/robots/talos_reduced.urdf"
+srdf = "talos_data/srdf/talos.srdf"
+keyframe = "half_sitting"
+root_joint = "free_flyer"
+tool_frame = "arm_right_7_link"
+contact_frames = ["left_sole_link", "right_sole_link"]
+
+[command]
+delta = [0.05, 0.0, 0.05]
+t_start = 0.5
+t_end = 1.5
+
+[controller]
+expected_mass = 1.0
+allocator = "qp_wbc"
+'''
+
+
+def test_a_humanoid_on_two_soles_is_refused_at_once(tmp_path: Path) -> None:
+    """Talos on its two soles as point contacts stands on a line and would tip about it:
+    refused before anything runs (it took a 3.7 min closed-loop check to refuse it as
+    "no hold ... change the gains"), one line naming the key and why."""
+    path = tmp_path / "talos.toml"
+    path.write_text(TALOS)
+    result = installed("run", str(path), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    one_error_line(result, "robot.contact_frames = ['left_sole_link', 'right_sole_link']: ")
+    assert "are 2 point feet, which span no polygon" in result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_two_feet_of_a_quadruped_are_refused(tmp_path: Path) -> None:
+    """A Go2 given only its front feet: no polygon to stand over, refused by ``check``."""
+    path = _stand_file(tmp_path, "go2_description/urdf/go2.urdf", "base")
+    path.write_text(path.read_text().replace('contact_frames = ["auto"]',
+                                             'contact_frames = ["FL_foot", "FR_foot"]'))
+    result = installed("check", str(path), cwd=tmp_path)
+    one_error_line(result, "robot.contact_frames = ['FL_foot', 'FR_foot']: ")
+    assert "would tip over" in result.stderr
+
+
+def test_the_support_margin_is_the_distance_to_the_nearest_edge() -> None:
+    """A 0.4 x 0.2 m rectangle of feet: 0.1 m inside at its centre, 0.05 m at 0.05 m from
+    a long edge, -0.03 m 0.03 m beyond a short one; a triangle's inscribed centre is its
+    inradius inside."""
+    feet = np.array([[0.2, 0.1], [-0.2, 0.1], [-0.2, -0.1], [0.2, -0.1]])
+    assert support_margin(feet, np.zeros(2)) == pytest.approx(0.1)
+    assert support_margin(feet, np.array([0.0, 0.05])) == pytest.approx(0.05)
+    assert support_margin(feet, np.array([0.23, 0.0])) == pytest.approx(-0.03)
+    triangle = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 4.0]])  # sides 3, 4, 5: inradius 1
+    assert support_margin(triangle, np.array([1.0, 1.0])) == pytest.approx(1.0)

@@ -5,12 +5,15 @@ arrays disagree (issue 20, "Internal errors where a clear message belongs")."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
+from robots.contact_plant import ContactPlant
+from scenarios import models
+from scenarios.build import load_scenario
 from tests.cli_helpers import (
     FAST,
     forge_log,
@@ -25,16 +28,19 @@ DIGITS = "1" * 5000
 DEEP_KEY = ".".join(["a"] * 5000)
 
 
-def test_a_contact_frame_whose_name_two_frames_share_runs_on_the_link(
-        tmp_path: Path) -> None:
+def test_a_contact_frame_whose_name_two_frames_share_resolves_to_the_link() -> None:
     """``gripperStator`` names a link and the fixed joint that carries it: the contact
-    plant resolves it to the link, as the controllers do (it had raised ValueError)."""
-    result = installed("run", "b1z1-reach", *FAST, "--set",
-                       'robot.contact_frames=["gripperStator"]', "--out", "res", cwd=tmp_path)
-    assert result.returncode in (0, 1), result.stderr
-    assert "Traceback" not in result.stderr and "internal error" not in result.stderr
-    metrics = json.loads((tmp_path / "res" / "metrics.json").read_text())
-    assert metrics["pd"]["status"] in ("ok", "fell")  # standing on the gripper: a result
+    plant resolves it to the link, as the controllers do (it had raised ValueError), and
+    steps. (A run standing on the gripper alone is now refused before it starts, as it
+    would tip over: ``tests/test_armless.py``.)"""
+    s = load_scenario("b1z1-reach")
+    robot = models.plant_robot(s)
+    plant = ContactPlant(robot.model, ["gripperStator"], models.initial_configuration(s))
+    frame = robot.model.frames[plant.frame_ids[0]]
+    assert frame.name == "gripperStator" and frame.type == pin.FrameType.BODY
+    assert plant.frame_ids[0] == robot.frame_id("gripperStator")
+    state = plant.step(np.zeros(robot.na), 1e-3)
+    assert np.isfinite(state.q).all() and np.isfinite(state.v).all()
 
 
 @pytest.mark.parametrize(("override", "needle"), [

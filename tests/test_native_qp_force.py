@@ -11,6 +11,7 @@ not built these tests skip, except under ``L1WBC_REQUIRE_COMPILED=1`` (CI), whic
 from __future__ import annotations
 
 import collections
+import logging
 import os
 
 import numpy as np
@@ -138,3 +139,30 @@ def test_failures_fall_back_as_the_python_path_does(caplog) -> None:
     assert a.info["status"] == b.info["status"] == "PROXQP_MAX_ITER_REACHED"
     np.testing.assert_array_equal(a.tau, b.tau)
     assert compiled.native is not None  # (the compiled tick ran with the new backend)
+
+
+def test_a_subclass_runs_the_python_path_and_says_so(caplog) -> None:
+    """A user's subclass may change the problem: it runs the Python tick, logged once."""
+    class Weighted(QPForceAllocator):
+        pass
+
+    robot = models.controller_robot(load_scenario("paper-fig4"))
+    alloc = Weighted()
+    with caplog.at_level(logging.INFO, logger="wbc.qp.fixed_base"):
+        alloc.reset(robot)
+    assert alloc.native is None
+    assert "Weighted is a subclass of qp_force: its ticks run the Python path" in caplog.text
+
+
+def test_a_nan_state_on_a_redundant_arm_falls_back(tmp_path) -> None:
+    """The Panda's posture terms need M and J at the state: a NaN state takes the Python
+    tick's safe command (not an exception out of ``allocate``)."""
+    path = tmp_path / "panda-reach.toml"
+    path.write_text(PANDA)
+    robot = models.controller_robot(load_scenario(str(path)))
+    alloc = QPForceAllocator()
+    alloc.reset(robot)
+    assert alloc.native is not None and alloc.posture.active
+    kin = robot.kinematics(np.full(robot.model.nq, np.nan), np.zeros(robot.model.nv))
+    result = alloc.allocate(np.array([1.0, 2.0, 3.0]), kin)
+    assert result.info["fallback"] and result.info["status"] == "non-finite input"

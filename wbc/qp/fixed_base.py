@@ -13,6 +13,7 @@ binds) and runs compiled where the extension is active
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 
 import numpy as np
@@ -36,6 +37,7 @@ from wbc.qp.terms import (
     JointLimitAccelerationBound,
 )
 
+logger = logging.getLogger(__name__)
 
 class _NullSpacePostureAllocator(QPAllocator):
     """A QP allocator that holds a redundant arm's null space (see the module docstring)."""
@@ -108,6 +110,9 @@ class QPForceAllocator(_NullSpacePostureAllocator):
         super().reset(robot)
         usable = (self.compiled and type(self) is QPForceAllocator
                   and isinstance(self.solver, ProxsuiteSolver) and extension() is not None)
+        if self.compiled and type(self) is not QPForceAllocator and extension() is not None:
+            logger.info("%s is a subclass of qp_force: its ticks run the Python path",
+                        type(self).__name__)
         self.native = CompiledRealizedForce(
             self.selection, self._full_actuation, self.limit, self._saturation_level,
             self.regularization, self.force_weight, robot.task_dim, self.feasibility_tol,
@@ -122,9 +127,12 @@ class QPForceAllocator(_NullSpacePostureAllocator):
         ctx = self._ctx
         ctx.kin, ctx.force = kin, np.asarray(force, float)
         null = p_map = None
-        if self.posture.active:
-            p_map = self.posture.force_map(kin)
-            null = self.posture.torque(kin)
+        if self.posture.active:  # (non-finite inputs raise here: the Python tick says why)
+            try:
+                p_map = self.posture.force_map(kin)
+                null = self.posture.torque(kin)
+            except (np.linalg.LinAlgError, ValueError):
+                return super().allocate(force, kin)
         (x, tau, applied, success, status, iterations, prepare_s, build_s, solve_s,
          objective, path, saturated) = compiled.solve(
             kin.task.jacobian, ctx.force, kin.q, kin.v, null, p_map, self.shortcuts)

@@ -119,7 +119,13 @@ def make_solver(name: str, **proxsuite_settings: Any) -> QPSolver:
 
     ``proxsuite_settings`` are :class:`ProxsuiteSolver`'s keyword arguments (tolerances,
     iteration cap, initial guess), used when ``name`` is ``"proxsuite"``; a qpsolvers
-    backend keeps its defaults."""
+    backend keeps its defaults. The default backend is built without importing qpsolvers
+    (0.4 s of a run's start-up), which only an unknown or a qpsolvers name needs."""
+    if name == DEFAULT_SOLVER:
+        try:
+            return ProxsuiteSolver(**proxsuite_settings)
+        except ImportError:  # pragma: no cover - depends on installation
+            pass  # not installed: the list below says what is
     available = available_solvers()
     if not isinstance(name, str) or name not in available:
         hint = close_matches(name, available) if isinstance(name, str) else ""
