@@ -13,6 +13,8 @@ import pytest
 
 from scenarios import models
 from scenarios.build import load_scenario
+from scenarios.metrics import compute_metrics
+from scenarios.runner import simulate
 from tests.cli_helpers import installed
 from wbc.legged.load_bound import leg_capacity, load_bound
 
@@ -122,3 +124,20 @@ def test_l1wbc_check_prints_the_strongest_stance(tmp_path: Path) -> None:
     assert ('strongest stance (robot.stance_height = "strongest"): trunk at 0.593 m'
             in result.stdout)
     assert "3 feet 169.2 kg" in result.stdout
+
+
+STRONGEST_TROT = ('robot.stance_height="strongest"', "plant.trunk_load=60")
+"""b1z1-walk-carry at the strongest stance with an unknown 60 kg load (65 % of the trot's
+two-foot bound there, 92 kg; at the keyframe's stance the L1 trot fell at 50 kg)."""
+
+
+def test_the_strongest_stance_trot_carries_60_kg_where_the_trunk_pd_falls() -> None:
+    """The numbers locomotion.md gives: the L1 trot walks its whole 1.8 m with the trunk
+    within 1.3 mm RMS of its height (no slip over 1 mm); the trunk PD falls, near 2.7 s."""
+    l1 = simulate(load_scenario("b1z1-walk-carry", list(STRONGEST_TROT)), "l1pd")
+    m = compute_metrics(l1)
+    assert l1.status == "ok", l1.message
+    assert m["distance_ratio"] == pytest.approx(1.0, abs=0.01)
+    assert m["trunk_height_rms_mm"] < 2.0 and m["max_slip_mm"] < 1.0, m
+    pd = simulate(load_scenario("b1z1-walk-carry", ["duration=3.5", *STRONGEST_TROT]), "pd")
+    assert pd.status == "fell" and 2.0 < pd.t[-1] < 3.5, (pd.status, pd.t[-1])
