@@ -105,7 +105,8 @@ class _ContactLog:
         contact = local[:, 2] > CONTACT_FORCE_THRESHOLD
         self.lift_off_count += self.in_contact & ~contact
         self.established |= contact
-        self.slip += np.where(contact, h * np.linalg.norm(v_tangent, axis=1), 0.0)
+        speed = np.sqrt(np.add.reduce(v_tangent * v_tangent, axis=1))  # numpy's norm's sum
+        self.slip += np.where(contact, h * speed, 0.0)
         self.in_contact = contact
         self.normal = np.maximum(local[:, 2], 0.0)
         self.tangential = np.array(local[:, :2], float)

@@ -61,6 +61,7 @@ its LOCAL frame, then joint rates.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -240,13 +241,14 @@ class ContactPlant(ContactPlantBase):
         pin.crba(model, data, q, pin.Convention.WORLD)  # M(q) and data.oMi
         if self.ground is None:
             points = np.empty((len(self._joints), 3))
+            placements, radius = data.oMi, self.foot_radius
             for i, (j, off, pcm) in enumerate(zip(self._joints, self._offsets, self._points,
                                                   strict=True)):
-                oMj = data.oMi[j]
-                rot, pos = oMj.rotation, oMj.translation
-                local = off - self.foot_radius * rot[2]  # rot^T (-r e_z) = -r (row 2 of rot)
+                oMj = placements[j]
+                rot = oMj.rotation
+                local = off - radius * rot[2]  # rot^T (-r e_z) = -r (row 2 of rot)
                 pcm.joint2_placement.translation = local
-                points[i] = pos + rot @ local
+                points[i] = oMj.translation + rot @ local
             gap, frames = points[:, 2], None
         else:
             points, gap, frames = self._place_on_ground(data)
@@ -262,7 +264,7 @@ class ContactPlant(ContactPlantBase):
             impulse = self._stick(g)
         else:
             impulse = self._solve_ncp(g)
-        if not np.all(np.isfinite(impulse)):
+        if not math.isfinite(np.add.reduce(impulse)):  # (NaN and inf propagate into it)
             raise FloatingPointError(f"contact solver returned non-finite impulses at t={t}")
         self._impulse = impulse
         tau_c = self._tau + jac.T @ (impulse / h)
