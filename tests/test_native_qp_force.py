@@ -23,6 +23,7 @@ from scenarios.build import load_scenario
 from scenarios.runner import simulate
 from tests.test_null_space import SCENARIO as PANDA
 from wbc.qp.fixed_base import QPForceAllocator
+from wbc.qp.realized_force import CompiledRealizedForce
 from wbc.qp.solvers import ProxsuiteSolver
 
 REQUIRED = os.environ.get("L1WBC_REQUIRE_COMPILED") == "1"
@@ -52,11 +53,28 @@ def _replay(robot, compiled, python, states, forces):
         b = python.allocate(force, robot.kinematics(q, v))
         assert a.info["path"] == b.info["path"] and a.saturated == b.saturated
         assert a.info["fallback"] == b.info["fallback"] is False
+        assert (a.info["status"], a.info["iterations"]) == (b.info["status"],
+                                                             b.info["iterations"])
+        assert a.info["objective"] == pytest.approx(b.info["objective"], rel=1e-9,
+                                                    abs=1e-9)
         worst_tau = max(worst_tau, float(np.max(np.abs(a.tau - b.tau))))
         worst_applied = max(worst_applied, float(np.max(np.abs(a.applied_force
                                                                - b.applied_force))))
         paths[a.info["path"]] += 1
     return worst_tau, worst_applied, paths
+
+
+def _count_compiled_calls(monkeypatch) -> dict[str, int]:
+    """Count the compiled tick's calls (so a whole-run comparison is not two Python runs)."""
+    calls = {"n": 0}
+    solve = CompiledRealizedForce.solve
+
+    def counted(self, *args):
+        calls["n"] += 1
+        return solve(self, *args)
+
+    monkeypatch.setattr(CompiledRealizedForce, "solve", counted)
+    return calls
 
 
 def test_each_tick_equals_the_python_tick_and_is_the_papers_jt() -> None:
@@ -97,7 +115,9 @@ def test_a_redundant_arm_run_equals_the_python_run(monkeypatch, tmp_path) -> Non
     path = tmp_path / "panda-reach.toml"
     path.write_text(PANDA)
     s = load_scenario(str(path), ["duration=1.5"])
+    calls = _count_compiled_calls(monkeypatch)
     compiled = simulate(s, "l1pd@qp_force")
+    assert calls["n"] == 1500
     monkeypatch.setattr(QPForceAllocator, "compiled", False)
     python = simulate(s, "l1pd@qp_force")
     assert compiled.status == python.status == "ok"
@@ -110,7 +130,9 @@ def test_a_compiled_run_equals_a_python_run(monkeypatch, scenario: str) -> None:
     the compiled tick taken on one and not on the other."""
     assert extension() is not None, active_path()  # (not two Python runs)
     s = load_scenario(scenario, ["duration=2.0"])
+    calls = _count_compiled_calls(monkeypatch)
     compiled = simulate(s, "l1pd@qp_force")
+    assert calls["n"] == 2000  # every tick of the first run went through the compiled call
     monkeypatch.setattr(QPForceAllocator, "compiled", False)
     python = simulate(s, "l1pd@qp_force")
     assert compiled.status == python.status == "ok"
@@ -118,7 +140,7 @@ def test_a_compiled_run_equals_a_python_run(monkeypatch, scenario: str) -> None:
     np.testing.assert_allclose(compiled.X, python.X, rtol=0, atol=1e-9)
 
 
-def test_failures_fall_back_as_the_python_path_does(caplog) -> None:
+def test_failures_fall_back_as_the_python_path_does() -> None:
     """A non-finite command and a backend that stops early (max_iter = 1 with a limit
     binding) give the Python path's safe command, status and count."""
     s, robot, compiled, python = _twins(np.array([30.0, 32.0]))
@@ -127,6 +149,7 @@ def test_failures_fall_back_as_the_python_path_does(caplog) -> None:
     for alloc in (compiled, python):
         result = alloc.allocate(np.array([np.nan, 1.0]), robot.kinematics(*kin_args))
         assert result.info["fallback"] and result.info["status"] == "non-finite input"
+        assert result.info["path"] == "none" and alloc.last_solution is None
         assert np.isfinite(result.tau).all() and alloc.failures == 1
     strict = [ProxsuiteSolver(max_iter=1), ProxsuiteSolver(max_iter=1)]
     outcomes = []

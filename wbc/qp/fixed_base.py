@@ -14,6 +14,7 @@ binds) and runs compiled where the extension is active
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -127,16 +128,22 @@ class QPForceAllocator(_NullSpacePostureAllocator):
         ctx = self._ctx
         ctx.kin, ctx.force = kin, np.asarray(force, float)
         null = p_map = None
-        if self.posture.active:  # (non-finite inputs raise here: the Python tick says why)
+        if self.posture.active:  # its terms need a finite state (the posture keeps q_0)
+            q, v, f = kin.q, kin.v, ctx.force
+            if not math.isfinite(f.dot(f) + q.dot(q) + v.dot(v)
+                                 + np.add.reduce(kin.task.jacobian, axis=None)):
+                return super().allocate(force, kin)  # the Python tick's safe command
             try:
                 p_map = self.posture.force_map(kin)
                 null = self.posture.torque(kin)
-            except (np.linalg.LinAlgError, ValueError):
+            except Exception:  # (as the Python tick treats a term that raises)
                 return super().allocate(force, kin)
+            if not self._full_actuation:
+                null = self.selection.dot(null)
         (x, tau, applied, success, status, iterations, prepare_s, build_s, solve_s,
          objective, path, saturated) = compiled.solve(
             kin.task.jacobian, ctx.force, kin.q, kin.v, null, p_map, self.shortcuts)
-        self._path = PATHS[path]
+        self._path = PATHS[path] if path < len(PATHS) else "none"
         result = SolveResult(x, success, status, iterations, solve_s, objective)
         self.last_solution = result if iterations >= 0 else None
         if not success:

@@ -134,8 +134,11 @@ class CompiledRealizedForce:
               tau_null: np.ndarray | None, force_map: np.ndarray | None,
               shortcuts: bool) -> tuple:
         """One tick: (x, tau, applied, success, status, iterations, prepare_time_s,
-        build_time_s, solve_time_s, objective, path index, saturated); on failure
-        (success False) ``status`` is the reason and tau, applied are NaN."""
+        build_time_s, solve_time_s, objective, path index, saturated); the path index is
+        one of :data:`~wbc.qp.shortcuts.PATHS`, or 3 for a tick that failed before any
+        path was tried (the Python tick's ``"none"``). On failure (success False)
+        ``status`` is the reason, tau and applied are NaN, and x is NaN unless ProxQP
+        returned one (iterations >= 0)."""
         if self.solver.generation != self._generation:
             self._force.reset()
             self._generation = self.solver.generation

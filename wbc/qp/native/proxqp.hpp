@@ -32,8 +32,8 @@ struct SolverSettings {
   double eps_infeasible = 1e-9;  // ProxQP's eps_primal_inf and eps_dual_inf
 };
 
-// The path a tick took (wbc.qp.shortcuts.PATHS).
-enum class Path { reference = 0, equality = 1, qp = 2 };
+// The path a tick took (wbc.qp.shortcuts.PATHS; none: it failed before any was tried).
+enum class Path { reference = 0, equality = 1, qp = 2, none = 3 };
 
 inline double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

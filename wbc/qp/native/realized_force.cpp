@@ -46,8 +46,9 @@ void RealizedForce::solve(const ConstRowMap& J, const ConstVectorMap& F, const C
   const Index na = s_.selection.rows(), nv = s_.selection.cols(), k = J.rows();
   out.iterations = -1;
   out.solve_time_s = out.prepare_time_s = out.build_time_s = 0.0;
-  out.path = Path::qp;
+  out.path = Path::none;  // until a path is tried (the Python tick's "none")
   out.saturated = false;
+  out.x.setConstant(na, kNaN);  // (no stale solution on a tick that fails first)
   // QPAllocator.allocate: one number, as NaN and inf propagate into it
   if (!std::isfinite(F.dot(F) + q.dot(q) + v.dot(v) + J.sum()))
     return fail(out, "non-finite input");
@@ -91,7 +92,8 @@ void RealizedForce::solve(const ConstRowMap& J, const ConstVectorMap& F, const C
   bool solved = false;
   if (shortcuts) {
     h_ldlt_.compute(H_);
-    if (h_ldlt_.info() == Eigen::Success) {
+    // dsysv reports an exact zero pivot as singular (the Python shortcut then declines)
+    if (h_ldlt_.info() == Eigen::Success && (h_ldlt_.vectorD().array() != 0.0).all()) {
       out.x = -g_;
       h_ldlt_.solveInPlace(out.x);
       if (std::isfinite(out.x.sum()) && box_violation(out.x, lb_, ub_) <= kExactTol) {
@@ -106,6 +108,7 @@ void RealizedForce::solve(const ConstRowMap& J, const ConstVectorMap& F, const C
     }
   }
   if (!solved) {
+    out.path = Path::qp;
     // ProxsuiteSolver.solve: a failed warm start is retried once cold
     const bool warm = settings_.warm_start && solver_ != nullptr;
     if (!proxqp_attempt(out) && warm) {
