@@ -57,13 +57,15 @@ target_include_directories(_l1wbc_tick SYSTEM PRIVATE "${EIGEN_INCLUDE}" "${PROX
 target_compile_options(_l1wbc_tick PRIVATE -ffp-contract=off)
 target_compile_definitions(_l1wbc_tick PRIVATE EIGEN_MPL2_ONLY)
 if(PINOCCHIO_INCLUDE AND BOOST_INCLUDE)
-  # One translation unit holds all of Pinocchio (its templates are instantiated there
-  # only); Boost.MPL's limits as Pinocchio's own CMake config sets them.
+  # Two translation units hold Pinocchio's algorithms (the controller's pass and the
+  # contact plant's step); Boost.MPL's limits as Pinocchio's own CMake config sets them.
   # (the trunk PD, wbc/legged/native/, uses only Pinocchio's spatial algebra)
   target_sources(_l1wbc_tick PRIVATE robots/native/dynamics_pass.cpp
+                 robots/native/contact_step.cpp robots/native/contact_step_module.cpp
                  wbc/legged/native/trunk_pd.cpp)
   target_include_directories(_l1wbc_tick SYSTEM PRIVATE "${PINOCCHIO_INCLUDE}" "${BOOST_INCLUDE}")
-  set_source_files_properties(robots/native/dynamics_pass.cpp wbc/legged/native/trunk_pd.cpp
+  set_source_files_properties(robots/native/dynamics_pass.cpp robots/native/contact_step.cpp
+    wbc/legged/native/trunk_pd.cpp
     PROPERTIES COMPILE_DEFINITIONS
     "BOOST_MPL_LIMIT_LIST_SIZE=30;BOOST_MPL_LIMIT_VECTOR_SIZE=30;BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS;BOOST_FUSION_INVOKE_MAX_ARITY=12")
   target_compile_definitions(_l1wbc_tick PRIVATE L1WBC_WITH_PINOCCHIO)

@@ -66,6 +66,36 @@ def _placement(se3: pin.SE3) -> list[float]:
     return [*se3.rotation.reshape(-1).tolist(), *se3.translation.tolist()]
 
 
+def model_arrays(model: pin.Model) -> dict[str, list]:
+    """``model``'s numbers as the extension rebuilds it from (``robots/native/
+    dynamics_pass.hpp``'s ``ModelSpec``): per joint after the universe its kind (an index
+    into :data:`JOINT_KINDS`), parent, placement (12: rotation row-major, translation),
+    axis (3) and link inertia (10: mass [kg], lever (3) [m], I's upper triangle [kg m^2]);
+    the armature (nv) and gravity (3) [m/s^2].
+
+    Raises:
+        ValueError: a joint the extension cannot rebuild (:func:`unsupported_joints`).
+    """
+    bad = unsupported_joints(model)
+    if bad:
+        raise ValueError(f"the compiled pass cannot rebuild the joints {', '.join(bad)}")
+    kinds, parents, placements, axes, inertias = [], [], [], [], []
+    for i in range(1, model.njoints):
+        joint = model.joints[i]
+        name = joint.shortname()
+        kinds.append(JOINT_KINDS.index(name))
+        parents.append(int(model.parents[i]))
+        placements += _placement(model.jointPlacements[i])
+        axes += (joint.extract().axis.tolist() if name in _AXIS else [0.0, 0.0, 0.0])
+        body = model.inertias[i]
+        inertia = body.inertia
+        inertias += [body.mass, *body.lever.tolist(), inertia[0, 0], inertia[0, 1],
+                     inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2]]
+    return {"kinds": kinds, "parents": parents, "placements": placements, "axes": axes,
+            "inertias": inertias, "armature": model.armature.tolist(),
+            "gravity": model.gravity.linear.tolist()}
+
+
 class CompiledPass:
     """The compiled pass of one model and a fixed list of frames (see the module docstring).
 
@@ -81,30 +111,17 @@ class CompiledPass:
     def __init__(self, model: pin.Model, frames: Sequence[int]) -> None:
         if not has_dynamics_pass():
             raise RuntimeError("the compiled Pinocchio pass is not built")
-        bad = unsupported_joints(model)
-        if bad:
-            raise ValueError(f"the compiled pass cannot rebuild the joints {', '.join(bad)}")
-        kinds, parents, placements, axes, inertias = [], [], [], [], []
-        for i in range(1, model.njoints):
-            joint = model.joints[i]
-            name = joint.shortname()
-            kinds.append(JOINT_KINDS.index(name))
-            parents.append(int(model.parents[i]))
-            placements += _placement(model.jointPlacements[i])
-            axes += (joint.extract().axis.tolist() if name in _AXIS else [0.0, 0.0, 0.0])
-            body = model.inertias[i]
-            inertia = body.inertia
-            inertias += [body.mass, *body.lever.tolist(), inertia[0, 0], inertia[0, 1],
-                         inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2]]
         self.frames = tuple(int(f) for f in frames)
         frame_joints, frame_placements = [], []
         for f in self.frames:
             frame_joints.append(int(model.frames[f].parentJoint))
             frame_placements += _placement(model.frames[f].placement)
         self.nv = model.nv
+        arrays = model_arrays(model)
         self._pass = extension().DynamicsPass(
-            kinds, parents, placements, axes, inertias, model.armature.tolist(),
-            model.gravity.linear.tolist(), frame_joints, frame_placements, model.nq, model.nv)
+            arrays["kinds"], arrays["parents"], arrays["placements"], arrays["axes"],
+            arrays["inertias"], arrays["armature"], arrays["gravity"], frame_joints,
+            frame_placements, model.nq, model.nv)
         self.index = {f: i for i, f in enumerate(self.frames)}
         """Each frame's position in :attr:`frames` (its rows in a :class:`FramePass`)."""
         nv, k = model.nv, 3 * len(self.frames)

@@ -54,6 +54,14 @@ differences (``scenarios/sampled_loop.py``). A step whose impulses would pull on
 ground or leave a cone counts in ``cone_exits`` (the sticking model then no longer is the
 contact problem's solution).
 
+Compiled step. Where the extension carries it (:mod:`robots.compiled_contact`) and the
+run allows it (the ADMM solver, joints the extension rebuilds), each internal step is one
+compiled call (two on a shaped ground, around the ground's query in Python) running the
+same Pinocchio algorithms in the same order; :attr:`ContactPlant.step_path` names the
+path. The Python path below is the reference: the two agree to rounding (1e-10 step by
+step, 1e-8 over walking runs, tested), and ``compiled_step=False`` or
+``L1WBC_TICK=python`` keeps it.
+
 Units: SI (m, s, kg, N, N m). Pinocchio's free-flyer convention throughout:
 q = [x, y, z, qx, qy, qz, qw, joints...], v = [linear, angular] of the root joint in
 its LOCAL frame, then joint rates.
@@ -69,6 +77,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from robots import compiled_contact
 from robots.contact_base import (
     CONTACT_FORCE_THRESHOLD,
     ContactPlantBase,
@@ -162,6 +171,8 @@ class ContactPlant(ContactPlantBase):
         tolerance: solver feasibility/complementarity tolerance [m/s, N s].
         baumgarte: fraction of a penetration corrected per step.
         ground: the ground's shape (None, or a flat one: the plane z = 0).
+        compiled_step: run the internal steps compiled where the run allows it (module
+            docstring, "Compiled step"); False keeps the Python path.
     """
 
     def __init__(self, model: pin.Model, contact_frames: Sequence[str], q0: np.ndarray,
@@ -170,7 +181,7 @@ class ContactPlant(ContactPlantBase):
                  push: PushForce | None = None, timestep: float = 5e-4,
                  foot_radius: float = FOOT_RADIUS, solver: str = "admm",
                  tolerance: float = 1e-9, baumgarte: float = 0.2,
-                 ground: Ground | None = None) -> None:
+                 ground: Ground | None = None, compiled_step: bool = True) -> None:
         super().__init__(model, contact_frames, q0, v0, mu, effort_limit, actuated, push,
                          timestep, foot_radius, ground)
         if solver not in ("admm", "pgs", "sticking"):
@@ -219,14 +230,22 @@ class ContactPlant(ContactPlantBase):
         for _ in range(model.njoints):
             self._fext.append(pin.Force.Zero())
         self._tau = np.zeros(model.nv)
+        self._compiled = None
+        if compiled_step and solver == "admm" and compiled_contact.usable(model):
+            self._compiled = compiled_contact.CompiledContactStep(
+                model, self._joints, self._offsets, self.mu, self.foot_radius,
+                self.timestep, self.baumgarte, tolerance)
+        self.step_path = "python" if self._compiled is None else "compiled"
+        """Which path runs the internal steps: ``"compiled"`` or ``"python"``."""
 
     def step(self, tau: np.ndarray, dt: float) -> PlantState:
         """Advance by dt [s] with actuated efforts tau (na,) [N m], clipped to the limits."""
         n = self._substeps(dt)
         self._tau[self.actuated] = self._clip(tau)
         q, v, t = self.state.q, self.state.v, self.state.t
+        substep = self._substep if self._compiled is None else self._compiled_substep
         for _ in range(n):
-            q, v = self._substep(q, v, t)
+            q, v = substep(q, v, t)
             t += self.timestep
         self.state = PlantState(q, v, t)
         return self.state
@@ -277,6 +296,30 @@ class ContactPlant(ContactPlantBase):
             force = np.einsum("nij,nj->ni", frames, force)  # the ground's axes -> world
         self._log.update(force, points, sigma.reshape(-1, 3)[:, :2], h, frames)
         return q_next, v_next
+
+    def _compiled_substep(self, q: np.ndarray, v: np.ndarray,
+                          t: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_substep` compiled (the ADMM solver): one call on flat ground, two
+        around the ground's query on a shaped one."""
+        h = self.timestep
+        push = None if self.push is None else np.asarray(self.push(t), float)
+        frames = None
+        if self.ground is None:
+            result = self._compiled.substep(q, v, self._tau, push, self._impulse)
+        else:
+            result, frames = self._compiled.substep_on_ground(q, v, self._tau, push,
+                                                              self._impulse, self.ground)
+        self.solver_failures += not result.converged
+        self.solver_iterations = result.iterations
+        impulse = result.impulse
+        if not math.isfinite(np.add.reduce(impulse)):  # (NaN and inf propagate into it)
+            raise FloatingPointError(f"contact solver returned non-finite impulses at t={t}")
+        self._impulse = impulse
+        force = impulse.reshape(-1, 3) / h
+        if frames is not None:
+            force = np.einsum("nij,nj->ni", frames, force)  # the ground's axes -> world
+        self._log.update(force, result.points, result.tangent, h, frames)
+        return result.q, result.v
 
     def _solve_ncp(self, g: np.ndarray) -> np.ndarray:
         """The contact impulses of the conic problem with free velocity term ``g``."""

@@ -1,5 +1,6 @@
-// See dynamics_pass.hpp. The only translation unit that includes Pinocchio.
+// See dynamics_pass.hpp (and model_builder.hpp, whose functions live here).
 #include "dynamics_pass.hpp"
+#include "model_builder.hpp"
 
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/algorithm/crba.hpp>
@@ -14,13 +15,6 @@
 namespace l1wbc {
 
 namespace {
-
-pinocchio::SE3 placement(const std::vector<double>& values, size_t i) {
-  const double* p = values.data() + 12 * i;
-  Eigen::Matrix3d rotation;
-  rotation << p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8];
-  return pinocchio::SE3(rotation, Eigen::Vector3d(p[9], p[10], p[11]));
-}
 
 pinocchio::JointModel joint(JointKind kind, const Eigen::Vector3d& axis) {
   using namespace pinocchio;
@@ -46,6 +40,38 @@ pinocchio::JointModel joint(JointKind kind, const Eigen::Vector3d& axis) {
 
 }  // namespace
 
+pinocchio::SE3 placement_at(const std::vector<double>& values, size_t i) {
+  const double* p = values.data() + 12 * i;
+  Eigen::Matrix3d rotation;
+  rotation << p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8];
+  return pinocchio::SE3(rotation, Eigen::Vector3d(p[9], p[10], p[11]));
+}
+
+pinocchio::Model build_model(const ModelSpec& s) {
+  pinocchio::Model model;
+  const size_t joints = s.kinds.size();
+  if (s.parents.size() != joints || s.placements.size() != 12 * joints ||
+      s.axes.size() != 3 * joints || s.inertias.size() != 10 * joints)
+    throw std::invalid_argument("the model's joint arrays disagree in length");
+  for (size_t i = 0; i < joints; ++i) {
+    const Eigen::Vector3d axis(s.axes[3 * i], s.axes[3 * i + 1], s.axes[3 * i + 2]);
+    const auto id = model.addJoint(pinocchio::JointIndex(s.parents[i]),
+                                   joint(JointKind(s.kinds[i]), axis), placement_at(s.placements, i),
+                                   "joint" + std::to_string(i + 1));
+    const double* m = s.inertias.data() + 10 * i;
+    Eigen::Matrix3d inertia;
+    inertia << m[4], m[5], m[6], m[5], m[7], m[8], m[6], m[8], m[9];
+    model.inertias[id] = pinocchio::Inertia(m[0], Eigen::Vector3d(m[1], m[2], m[3]),
+                                            pinocchio::Symmetric3(inertia));
+  }
+  if (model.nq != s.nq || model.nv != s.nv || int(s.armature.size()) != model.nv)
+    throw std::invalid_argument("the rebuilt model's nq/nv differ from the Python model's");
+  model.armature = Eigen::Map<const Eigen::VectorXd>(s.armature.data(), model.nv);
+  model.gravity.linear(s.gravity);
+  model.gravity.angular().setZero();
+  return model;
+}
+
 struct DynamicsPass::Impl {
   pinocchio::Model model;
   pinocchio::Data kinematics, dynamics;
@@ -54,28 +80,7 @@ struct DynamicsPass::Impl {
   Eigen::VectorXd zero;
   pinocchio::Data::Matrix6x jacobian;
 
-  explicit Impl(const ModelSpec& s) {
-    const size_t joints = s.kinds.size();
-    if (s.parents.size() != joints || s.placements.size() != 12 * joints ||
-        s.axes.size() != 3 * joints || s.inertias.size() != 10 * joints)
-      throw std::invalid_argument("DynamicsPass: the joint arrays disagree in length");
-    for (size_t i = 0; i < joints; ++i) {
-      const Eigen::Vector3d axis(s.axes[3 * i], s.axes[3 * i + 1], s.axes[3 * i + 2]);
-      const auto id = model.addJoint(pinocchio::JointIndex(s.parents[i]),
-                                     joint(JointKind(s.kinds[i]), axis), placement(s.placements, i),
-                                     "joint" + std::to_string(i + 1));
-      const double* m = s.inertias.data() + 10 * i;
-      Eigen::Matrix3d inertia;
-      inertia << m[4], m[5], m[6], m[5], m[7], m[8], m[6], m[8], m[9];
-      model.inertias[id] = pinocchio::Inertia(m[0], Eigen::Vector3d(m[1], m[2], m[3]),
-                                              pinocchio::Symmetric3(inertia));
-    }
-    if (model.nq != s.nq || model.nv != s.nv || int(s.armature.size()) != model.nv)
-      throw std::invalid_argument("DynamicsPass: the rebuilt model's nq/nv differ from the "
-                                  "Python model's");
-    model.armature = Eigen::Map<const Eigen::VectorXd>(s.armature.data(), model.nv);
-    model.gravity.linear(s.gravity);
-    model.gravity.angular().setZero();
+  explicit Impl(const ModelSpec& s) : model(build_model(s)) {
     const size_t frames = s.frame_joints.size();
     if (s.frame_placements.size() != 12 * frames)
       throw std::invalid_argument("DynamicsPass: the frame arrays disagree in length");
@@ -83,7 +88,7 @@ struct DynamicsPass::Impl {
       if (s.frame_joints[f] < 0 || s.frame_joints[f] >= model.njoints)
         throw std::invalid_argument("DynamicsPass: a frame's joint is out of range");
       frame_joints.push_back(pinocchio::JointIndex(s.frame_joints[f]));
-      frame_placements.push_back(placement(s.frame_placements, f));
+      frame_placements.push_back(placement_at(s.frame_placements, f));
     }
     kinematics = pinocchio::Data(model);
     dynamics = pinocchio::Data(model);

@@ -24,6 +24,7 @@
 #include "../../qp/native/realized_force.hpp"
 #include "../../../l1/native/l1_kernel.hpp"
 #ifdef L1WBC_WITH_PINOCCHIO
+#include "../../../robots/native/contact_step_module.hpp"
 #include "../../../robots/native/dynamics_pass.hpp"
 #include "../../legged/native/trunk_pd.hpp"
 #endif
@@ -296,15 +297,11 @@ class PyDynamicsPass {
                  std::vector<int> frame_joints, std::vector<double> frame_placements, int nq,
                  int nv)
       : pass_([&] {
-          if (gravity.size() != 3) throw nb::value_error("gravity: 3 values");
-          l1wbc::ModelSpec s;
-          s.kinds = std::move(kinds); s.parents = std::move(parents);
-          s.placements = std::move(placements); s.axes = std::move(axes);
-          s.inertias = std::move(inertias); s.armature = std::move(armature);
-          s.gravity = Eigen::Vector3d(gravity[0], gravity[1], gravity[2]);
+          l1wbc::ModelSpec s = l1wbc::model_spec(
+              std::move(kinds), std::move(parents), std::move(placements), std::move(axes),
+              std::move(inertias), std::move(armature), gravity, nq, nv);
           s.frame_joints = std::move(frame_joints);
           s.frame_placements = std::move(frame_placements);
-          s.nq = nq; s.nv = nv;
           return s;
         }()) {}
 
@@ -441,5 +438,6 @@ NB_MODULE(_l1wbc_tick, m) {
         "start_translation"_a, "start_rotation"_a, "kp"_a, "kd"_a, "loop"_a.none());
   m.def("trunk_state", &trunk_state, "q"_a, "v"_a);
   m.def("trunk_acceleration", &trunk_acceleration, "q"_a, "v"_a, "a"_a);
+  l1wbc::bind_contact_step(m);
 #endif
 }
