@@ -38,8 +38,11 @@ def available() -> bool:
 
 
 def usable(model: pin.Model) -> bool:
-    """Whether the compiled step can run ``model`` (it is built and rebuilds every joint)."""
-    return available() and not unsupported_joints(model)
+    """Whether the compiled step can run ``model``: it is built, the root joint is a free
+    flyer (as the plant's push assumes), and it rebuilds every joint."""
+    return (available() and model.njoints > 1
+            and model.joints[1].shortname() == "JointModelFreeFlyer"
+            and not unsupported_joints(model))
 
 
 @dataclass(slots=True)

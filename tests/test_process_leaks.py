@@ -23,10 +23,13 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 GONE_WITHIN_S = 5.0
-SWEEP = ('name = "leak"\nbase = "paper-fig4"\ncontrollers = ["pd"]\n[set]\nduration = 6.0\n'
-         '[[axis]]\nkey = "plant.object_mass"\nstart = 2.5\nstop = 20.0\nnum = 24\n')
-"""24 runs of about 3 s on 2 workers (over 30 s of work): still running when it is killed, and
-when a second sweep tries the lock, even on a busy machine."""
+SWEEP = ('name = "leak"\nbase = "paper-fig4"\ncontrollers = ["pd@qp_force"]\n[set]\n'
+         'duration = 10.0\n[[axis]]\nkey = "plant.object_mass"\nstart = 2.5\nstop = 20.0\n'
+         'num = 64\n')
+"""64 runs on 2 workers, one row at a time (a QP allocator is never batched): about 30 s of
+work on a fast, idle machine, so the sweep is still running when it is killed and when a
+second sweep tries the lock. (With ``pd`` alone the rows run batched: 24 of them took
+2.7 s, and the second sweep found the folder free.)"""
 
 
 def _l1wbc(*args: str, **kwargs) -> subprocess.Popen:

@@ -10,6 +10,7 @@
 #include <pinocchio/algorithm/constraint-cholesky.hpp>
 #include <pinocchio/algorithm/solvers/admm-solver.hpp>
 
+#include <algorithm>
 #include <memory>
 #include <stdexcept>
 
@@ -34,6 +35,7 @@ struct ContactStep::Impl {
   PINOCCHIO_ALIGNED_STD_VECTOR(pin::Force) fext;
   Eigen::MatrixXd jacobian;
   Eigen::VectorXd gap, g, v_free, tau_c, sigma, impulse;
+  Eigen::VectorXd centres_q;  // the configuration centres() last ran CRBA at
   double h, radius, baumgarte;
 
   Impl(const ModelSpec& s, const ContactSpec& c)
@@ -44,6 +46,8 @@ struct ContactStep::Impl {
     if (c.offsets.size() != 3 * n)
       throw std::invalid_argument("ContactStep: offsets need 3 numbers per contact");
     if (!(h > 0.0)) throw std::invalid_argument("ContactStep: timestep must be > 0");
+    if (s.kinds.empty() || s.kinds[0] != int(JointKind::FreeFlyer) || s.parents[0] != 0)
+      throw std::invalid_argument("ContactStep: the model's root joint must be a free flyer");
     for (size_t i = 0; i < n; ++i) {
       if (c.joints[i] <= 0 || c.joints[i] >= model.njoints)
         throw std::invalid_argument("ContactStep: a contact's joint is out of range");
@@ -108,6 +112,7 @@ void ContactStep::centres(const double* q_data, double* centres_data) {
   Impl& p = *impl_;
   const Eigen::Map<const Eigen::VectorXd> q(q_data, nq_);
   pin::crba(p.model, p.data, q, pin::Convention::WORLD);  // M(q) and data.oMi
+  p.centres_q = q;
   for (int i = 0; i < contacts_; ++i) {
     const pin::SE3& oMj = p.data.oMi[p.joints[size_t(i)]];
     Eigen::Map<Eigen::Vector3d>(centres_data + 3 * i) =
@@ -124,6 +129,11 @@ SubstepReport ContactStep::substep_on_ground(const double* q_data, const double*
                                              double* points_data, double* tangent_data) {
   Impl& p = *impl_;
   using RowMatrix3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+  // data.oMi and M are centres()'s: the same configuration, bit for bit, or nothing
+  if (p.centres_q.size() != nq_ ||
+      !std::equal(q_data, q_data + nq_, p.centres_q.data()))
+    throw std::invalid_argument("ContactStep.substep_on_ground: q is not the configuration "
+                                "of the last centres() call");
   for (int i = 0; i < contacts_; ++i) {
     const pin::SE3& oMj = p.data.oMi[p.joints[size_t(i)]];  // from centres(q)
     const Eigen::Matrix3d frame = Eigen::Map<const RowMatrix3>(frames_data + 9 * i);

@@ -59,8 +59,8 @@ class PyContactStep {
     const size_t n = size_t(step_.contacts());
     std::unique_ptr<double[]> buffer(new double[3 * n]);
     step_.centres(q.data(), buffer.get());
-    double* data = buffer.release();
-    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    nb::capsule owner(buffer.get(), [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    double* data = buffer.release();  // the capsule owns it now
     return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<2>>(data, {n, 3}, owner));
   }
 
@@ -109,8 +109,8 @@ class PyContactStep {
     std::copy(impulse.data(), impulse.data() + 3 * n, out + nq + nv);
     // the GIL stays held: the step writes its own pinocchio::Data (a few tens of us)
     const l1wbc::SubstepReport report = body(out, nq, nv, n);
-    double* data = buffer.release();
-    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    double* data = buffer.release();  // the capsule owns it now
     nb::object array =
         nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
     return {array, report.converged, report.iterations};

@@ -3,8 +3,9 @@
 //
 // The model is rebuilt joint by joint from the Python model's own numbers (robots/
 // compiled_pass.py): joint kinds, parents, placements, axes, link inertias, armature and
-// gravity. Pinocchio is used header-only here (this translation unit is the only one that
-// includes it), so the extension does not link the pin wheel's libraries.
+// gravity. Pinocchio is used header-only (here and in contact_step.cpp, the only translation
+// units that include its algorithms), so the extension does not link the pin wheel's
+// libraries.
 #pragma once
 
 #include <Eigen/Core>
