@@ -18,8 +18,10 @@ from scenarios.runner import PROGRESS_EVERY_S, simulate
 from tests.cli_helpers import EXE, installed
 
 RUN = ["run", "b1z1-reach", "--controller", "l1pd", "--set", "duration=2.4"]
-LONG_RUN = [*RUN[:-1], "duration=8"]
-"""Long enough in wall-clock time (over PROGRESS_DELAY_S) on a fast machine for the bar."""
+LONG_RUN = [*RUN[:-1], "duration=20"]
+"""Long enough in wall-clock time (well over PROGRESS_DELAY_S) on a fast machine for the bar:
+with the compiled contact plant an 8 s run simulated in about 2.5 s and the bar, due 2 s
+in, did not show."""
 
 
 def _in_a_terminal(args: list[str], cwd: Path, timeout: float = 240) -> tuple[int, str]:
@@ -58,7 +60,7 @@ def test_a_run_reports_its_simulated_time_to_a_callback() -> None:
 def test_the_installed_run_draws_a_bar_on_a_terminal_only(tmp_path: Path) -> None:
     code, text = _in_a_terminal([*LONG_RUN, "--out", "shown"], tmp_path)
     assert code == 0, text
-    assert "b1z1-reach l1pd:" in text and "s simulated" in text and "/8.00 s" in text
+    assert "b1z1-reach l1pd:" in text and "s simulated" in text and "/20.00 s" in text
     piped = installed(*RUN, "--out", "piped", cwd=tmp_path)
     assert piped.returncode == 0, piped.stderr
     assert "s simulated" not in piped.stderr + piped.stdout  # a log file gets no bar
