@@ -2,7 +2,8 @@
 
 One module, built at install by scikit-build-core (``CMakeLists.txt``) where a C++
 compiler is present, holds the package's compiled code: the whole-body tick's seam
-(:mod:`wbc.wholebody.native`) and the Pinocchio pass (:mod:`robots.compiled_pass`). It is
+(:mod:`wbc.wholebody.native`), the Pinocchio pass (:mod:`robots.compiled_pass`) and the
+contact plant's step (:mod:`robots.compiled_contact`). It is
 active when it was built, its ProxSuite headers are the installed ProxSuite's version (the
 seam then runs the same solver code as the Python backend), and ``L1WBC_TICK`` is not
 ``python``. :func:`active_path` names the path and, for the Python one, why; ``l1wbc
@@ -57,6 +58,7 @@ def active_path() -> str:
     module, why = _load()
     if module is None:
         return f"python ({why})"
-    dynamics = "Pinocchio pass" if hasattr(module, "DynamicsPass") else "no Pinocchio pass"
+    dynamics = ("Pinocchio pass and contact step" if hasattr(module, "DynamicsPass")
+                else "no Pinocchio pass")
     return (f"compiled (_l1wbc_tick: ProxSuite {module.PROXSUITE_VERSION}, "
             f"Eigen {module.EIGEN_VERSION}, {dynamics})")
