@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <chrono>
 
 #include <proxsuite/proxqp/dense/dense.hpp>
@@ -58,6 +59,20 @@ inline void configure(proxsuite::proxqp::dense::QP<double>& qp, const SolverSett
                          ? InitialGuessStatus::EQUALITY_CONSTRAINED_INITIAL_GUESS
                          : InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
   st.verbose = false;
+}
+
+// wbc.qp.solvers.ProxsuiteSolver.solve's rule: a failed warm-started attempt is retried
+// once cold (a failed attempt resets the solver), the two attempts' iterations summed.
+// `attempt()` solves once, writes `iterations` and returns whether it succeeded. Returns
+// whether it retried.
+template <typename Attempt>
+bool retry_cold_once(Attempt attempt, bool warm, int& cold_retries, int& iterations) {
+  if (attempt() || !warm) return false;
+  ++cold_retries;
+  const int first = iterations;
+  attempt();
+  iterations += std::max(first, 0);
+  return true;
 }
 
 // The name proxsuite's Python binding gives a status (QPSolverOutput.name).

@@ -109,14 +109,8 @@ void RealizedForce::solve(const ConstRowMap& J, const ConstVectorMap& F, const C
   }
   if (!solved) {
     out.path = Path::qp;
-    // ProxsuiteSolver.solve: a failed warm start is retried once cold
     const bool warm = settings_.warm_start && solver_ != nullptr;
-    if (!proxqp_attempt(out) && warm) {
-      ++cold_retries;
-      const int first = out.iterations;
-      proxqp_attempt(out);
-      out.iterations += std::max(first, 0);
-    }
+    retry_cold_once([&] { return proxqp_attempt(out); }, warm, cold_retries, out.iterations);
     out.solve_time_s = seconds_since(solve_start);
     if (!out.success) return;  // the status is the reason
     const double violation = box_violation(out.x, lb_, ub_);

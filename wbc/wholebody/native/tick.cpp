@@ -388,13 +388,9 @@ bool Tick::proxqp_attempt(Solution& out) {
 void Tick::proxqp_solve(Solution& out) {
   const auto start = std::chrono::steady_clock::now();
   const bool warm = settings_.warm_start && solver_ != nullptr;
-  if (!proxqp_attempt(out) && warm) {
-    ++cold_retries;
-    const int first = out.iterations;
-    proxqp_attempt(out);
-    out.iterations += std::max(first, 0);
-    out.solve_time_s = seconds_since(start);
-  }
+  if (retry_cold_once([&] { return proxqp_attempt(out); }, warm, cold_retries,
+                      out.iterations))
+    out.solve_time_s = seconds_since(start);  // both attempts (one sets its own)
 }
 
 void Tick::solve(const Arrays& t, bool shortcuts, Solution& out) {
