@@ -283,25 +283,19 @@ class ContactPlant(ContactPlantBase):
             impulse = self._stick(g)
         else:
             impulse = self._solve_ncp(g)
-        if not math.isfinite(np.add.reduce(impulse)):  # (NaN and inf propagate into it)
-            raise FloatingPointError(f"contact solver returned non-finite impulses at t={t}")
-        self._impulse = impulse
+        self._accept(impulse, t)
         tau_c = self._tau + jac.T @ (impulse / h)
         args = (model, data, q, v, tau_c) + ((fext,) if fext is not None else ())
         v_next = v + h * pin.aba(*args)
         q_next = pin.integrate(model, q, h * v_next)
         sigma = jac @ v_next
-        force = impulse.reshape(-1, 3) / h
-        if frames is not None:
-            force = np.einsum("nij,nj->ni", frames, force)  # the ground's axes -> world
-        self._log.update(force, points, sigma.reshape(-1, 3)[:, :2], h, frames)
+        self._record(impulse, points, sigma.reshape(-1, 3)[:, :2], frames)
         return q_next, v_next
 
     def _compiled_substep(self, q: np.ndarray, v: np.ndarray,
                           t: float) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_substep` compiled (the ADMM solver): one call on flat ground, two
         around the ground's query on a shaped one."""
-        h = self.timestep
         push = None if self.push is None else np.asarray(self.push(t), float)
         frames = None
         if self.ground is None:
@@ -311,15 +305,26 @@ class ContactPlant(ContactPlantBase):
                                                               self._impulse, self.ground)
         self.solver_failures += not result.converged
         self.solver_iterations = result.iterations
-        impulse = result.impulse
+        self._accept(result.impulse, t)
+        self._record(result.impulse, result.points, result.tangent, frames)
+        return result.q, result.v
+
+    def _accept(self, impulse: np.ndarray, t: float) -> None:
+        """Keep a step's impulses (3 n,) [N s] as the next warm start, or stop the run
+        at time t [s] if they are not finite."""
         if not math.isfinite(np.add.reduce(impulse)):  # (NaN and inf propagate into it)
             raise FloatingPointError(f"contact solver returned non-finite impulses at t={t}")
         self._impulse = impulse
-        force = impulse.reshape(-1, 3) / h
+
+    def _record(self, impulse: np.ndarray, points: np.ndarray, tangent: np.ndarray,
+                frames: np.ndarray | None) -> None:
+        """Log a step: its impulses (3 n,) [N s] in the contact frames' axes (``frames``
+        (n, 3, 3); None: the world's), the contact points (n, 3) [m] and their tangential
+        velocities (n, 2) [m/s]."""
+        force = impulse.reshape(-1, 3) / self.timestep
         if frames is not None:
             force = np.einsum("nij,nj->ni", frames, force)  # the ground's axes -> world
-        self._log.update(force, result.points, result.tangent, h, frames)
-        return result.q, result.v
+        self._log.update(force, points, tangent, self.timestep, frames)
 
     def _solve_ncp(self, g: np.ndarray) -> np.ndarray:
         """The contact impulses of the conic problem with free velocity term ``g``."""
