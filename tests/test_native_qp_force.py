@@ -77,14 +77,21 @@ def _count_compiled_calls(monkeypatch) -> dict[str, int]:
     return calls
 
 
+def _paper_states(limit, seed: int):
+    """The twin allocators (``limit``: their effort limits, None: the paper's), and the
+    states of every fifth tick of a 1.5 s paper-fig4 run with random task forces [N]."""
+    _, robot, compiled, python = _twins(limit)
+    log = simulate(load_scenario("paper-fig4", ["duration=1.5"]), "l1pd")
+    states = list(zip(log.q[::5], log.v[::5], strict=True))
+    rng = np.random.default_rng(seed)
+    forces = [rng.normal(0.0, 40.0, 2) for _ in states]
+    return robot, compiled, python, states, forces
+
+
 def test_each_tick_equals_the_python_tick_and_is_the_papers_jt() -> None:
     """No limit (the paper's robot): every tick's optimum is J^T F, proved by the shortcut
     on both paths, without ProxSuite."""
-    s, robot, compiled, python = _twins()
-    log = simulate(load_scenario("paper-fig4", ["duration=1.5"]), "l1pd")
-    states = list(zip(log.q[::5], log.v[::5], strict=True))
-    rng = np.random.default_rng(3)
-    forces = [rng.normal(0.0, 40.0, 2) for _ in states]
+    robot, compiled, python, states, forces = _paper_states(None, seed=3)
     worst_tau, worst_applied, paths = _replay(robot, compiled, python, states, forces)
     assert worst_tau <= 1e-9 and worst_applied <= 1e-9, (worst_tau, worst_applied)
     assert paths == {"equality": len(states)}
@@ -98,11 +105,7 @@ def test_each_tick_equals_the_python_tick_and_is_the_papers_jt() -> None:
 def test_ticks_with_binding_limits_equal_the_python_ticks() -> None:
     """Limits that bind on part of the ticks: ProxSuite on those (same settings and warm
     start on both paths), the shortcut on the others, the same efforts to 1e-9."""
-    s, robot, compiled, python = _twins(np.array([30.0, 32.0]))
-    log = simulate(load_scenario("paper-fig4", ["duration=1.5"]), "l1pd")
-    states = list(zip(log.q[::5], log.v[::5], strict=True))
-    rng = np.random.default_rng(4)
-    forces = [rng.normal(0.0, 40.0, 2) for _ in states]
+    robot, compiled, python, states, forces = _paper_states(np.array([30.0, 32.0]), seed=4)
     worst_tau, worst_applied, paths = _replay(robot, compiled, python, states, forces)
     assert worst_tau <= 1e-9 and worst_applied <= 1e-9, (worst_tau, worst_applied)
     assert paths["qp"] > 50 and paths["equality"] > 50, paths
