@@ -1,5 +1,5 @@
 """Walking on shaped ground, B1 + Z1 on the Pinocchio plant, shortened ``b1z1-slope``
-(20 deg), ``b1z1-rough`` (+-5 cm bumps) and ``b1z1-steps`` (two 5 cm steps) with their
+(20 deg), ``b1z1-rough`` (+-5 cm bumps) and ``b1z1-steps`` (5 cm steps) with their
 unknown 20 kg trunk load, the shaped ground brought closer (from x = 0.45 m) so that a
 3.5 s run reaches it.
 

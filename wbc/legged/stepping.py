@@ -6,7 +6,8 @@
 
 * which feet are in stance;
 * for each swing foot, a desired acceleration [m/s^2, world] that tracks a
-  :class:`~wbc.legged.gait.SwingTrajectory` planned at lift-off to a Raibert touchdown point,
+  :class:`~wbc.legged.gait.SwingTrajectory` planned at lift-off to a Raibert touchdown point
+  (on shaped ground moved off its uneven spots, :mod:`wbc.legged.footholds`),
   ``a = a_traj + kp (p_traj - p) + kd (v_traj - v)``;
 * the trunk's reference path: the commanded twist (``speed`` along the trunk's heading
   from ``start_time`` on, or the keyframes of ``velocity``) integrated from the trunk's
@@ -24,6 +25,7 @@ import math
 import numpy as np
 
 from robots.terrain import Ground, shaped
+from wbc.legged.footholds import safe_foothold
 from wbc.legged.gait import SwingTrajectory, raibert_touchdown
 from wbc.legged.gait_plan import GaitPlan, GaitSwitch
 from wbc.legged.velocity import PlacedPath
@@ -67,6 +69,9 @@ class Stepper:
         self._early = np.zeros(len(feet), dtype=bool)  # landed before the schedule said so
         self.early_touchdowns = 0
         """Touchdowns that came before the schedule's (the foot stood from then on)."""
+        self.moved_footholds = 0
+        """Touchdown points moved off an uneven spot of the ground
+        (:func:`~wbc.legged.footholds.safe_foothold`)."""
         self.placed: PlacedPath | None = None
         """The command's path placed where the trunk starts (:meth:`place`)."""
         self._height = 0.0  # the trunk's start height above the feet [m]
@@ -152,6 +157,12 @@ class Stepper:
         for i in lifting:
             landing = raibert_touchdown(self._hip(i, middle), trunk_velocity_xy, command,
                                         height=self._height, yaw_rate=yaw_rate)
+            if self.ground is not None:  # off the ground's edges, along the foot's travel
+                x, y = float(landing[0]), float(landing[1])
+                landing = safe_foothold(self.ground, x, y, x - positions[i, 0],
+                                        y - positions[i, 1])
+                if landing != (x, y):
+                    self.moved_footholds += 1
             end = np.array([landing[0], landing[1],
                             self._ground_at(i, landing[0], landing[1])])
             self._swings[i] = SwingTrajectory(positions[i].copy(), end,
