@@ -8,8 +8,9 @@ and solves the problems in order (its warm start is the previous plan of that pl
 
 * :class:`InlineSolver` solves at ``submit``, in the calling thread;
 * :class:`WorkerSolver` sends the problem to a worker process and ``collect`` blocks until
-  its plan is back. The tick then carries only the pickling (about 30 us); the solve runs
-  on another core while the tick goes on.
+  its plan is back. The tick then carries only the problem's and the plan's trip through
+  the pipe, each one flat message (:mod:`wbc.legged.plan_wire`); the solve runs on
+  another core while the tick goes on.
 
 One worker process serves every planner of the interpreter (a planner has a key in it);
 it is started at the first :class:`WorkerSolver` (:func:`main`, in a new interpreter
@@ -34,6 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from wbc.legged import plan_wire
 from wbc.legged.mpc import ConvexMPC, MPCPlan, MPCSettings
 
 PlanArguments = tuple[Any, ...]
@@ -138,9 +140,9 @@ class _Worker:
         self._keys = itertools.count()
         self._arrived: dict[tuple[int, int], MPCPlan | str] = {}
 
-    def _send(self, message: tuple) -> None:
+    def _send(self, message: bytes) -> None:
         try:
-            self._requests.send(message)
+            self._requests.send_bytes(message)
         except OSError as exc:
             raise WorkerError(f"the MPC worker process (pid {self.process.pid}) has ended "
                               f"({exc}); its plans are lost") from None
@@ -148,18 +150,19 @@ class _Worker:
     def open(self, arguments: tuple) -> int:
         with self._lock:
             key = next(self._keys)
-            self._send(("open", key, arguments))
+            self._send(plan_wire.pack_control(("open", key, arguments)))
             return key
 
     def submit(self, key: int, sequence: int, arguments: PlanArguments) -> None:
         with self._lock:
-            self._send(("plan", key, sequence, arguments))
+            self._send(plan_wire.pack_problem(key, sequence, arguments))
 
     def collect(self, key: int, sequence: int) -> MPCPlan:
         with self._lock:
             while (key, sequence) not in self._arrived:
                 try:
-                    got_key, got_sequence, plan = self._replies.recv()
+                    got_key, got_sequence, plan = plan_wire.unpack_plan(
+                        self._replies.recv_bytes())
                 except (EOFError, OSError):
                     raise WorkerError(f"the MPC worker process (pid {self.process.pid}) "
                                       f"has ended (exit code {self.process.poll()}); its "
@@ -174,7 +177,7 @@ class _Worker:
         with self._lock:
             if self.process.poll() is None:
                 try:
-                    self._requests.send(("close", key))
+                    self._requests.send_bytes(plan_wire.pack_control(("close", key)))
                 except OSError:
                     pass
             for pending in [k for k in self._arrived if k[0] == key]:
@@ -211,23 +214,25 @@ def serve(requests: Connection, replies: Connection) -> None:
     planners: dict[int, ConvexMPC] = {}
     while True:
         try:
-            message = requests.recv()
+            message = requests.recv_bytes()
         except (EOFError, OSError):
             return
-        if message[0] == "open":
-            planners[message[1]] = ConvexMPC(*message[2])
-        elif message[0] == "close":
-            planners.pop(message[1], None)
-        else:
-            _, key, sequence, arguments = message
-            try:
-                reply: MPCPlan | str = planners[key].plan(*arguments)
-            except Exception as exc:  # sent back: the tick that collects it raises
-                reply = f"{type(exc).__name__}: {exc}"
-            try:
-                replies.send((key, sequence, reply))
-            except OSError:
-                return
+        if plan_wire.kind(message) == plan_wire.CONTROL:
+            control = plan_wire.unpack_control(message)
+            if control[0] == "open":
+                planners[control[1]] = ConvexMPC(*control[2])
+            else:
+                planners.pop(control[1], None)
+            continue
+        key, sequence, arguments = plan_wire.unpack_problem(message)
+        try:
+            reply: MPCPlan | str = planners[key].plan(*arguments)
+        except Exception as exc:  # sent back: the tick that collects it raises
+            reply = f"{type(exc).__name__}: {exc}"
+        try:
+            replies.send_bytes(plan_wire.pack_plan(key, sequence, reply))
+        except OSError:
+            return
 
 
 def main() -> None:
