@@ -59,11 +59,15 @@ from scenarios.replay import replay
 from wbc.wholebody import native
 from wbc.wholebody.allocator import WholeBodyAllocator
 
-PHASES = ("kinematics", "controller", "prepare", "seam", "solve", "rest", "tick")
+PHASES = ("kinematics", "controller", "prepare", "seam", "solve", "rest", "tick",
+          "after tick", "cycle")
 """``prepare``: M, h, the legged plan and the tick's arrays; ``seam``: a_des, the
 references, the reference check and the QP's assembly (the seam's call but its solve);
 ``solve``: the KKT solve or ProxSuite; ``rest``: the checks, efforts, applied force and the
-trunk loop's feedback."""
+trunk loop's feedback; ``tick``: all of those, state in to efforts out. ``after tick``:
+the allocator's ``after_tick()``, once the efforts are out (walking: the force MPC's
+problem built and sent on the ticks one fell due); ``cycle``: tick + after tick, what a
+control period must hold."""
 MPC = "MPC solve"
 """Plans of the stance forces (walking with ``[gait.mpc]``): the convex MPC's assembly +
 solve, in the worker process since ``gait.mpc.latency`` (with latency 0, part of
@@ -124,6 +128,9 @@ def _tick_phases(scenario: str, ticks: int, offset: int,
         result = alloc.allocate(cmd.force, kin)
         ctrl.observe_applied(result.applied_force)
         end = time.perf_counter()
+        alloc.after_tick()
+        out["after tick"][i] = time.perf_counter() - end
+        out["cycle"][i] = time.perf_counter() - start
         info = result.info
         paths[info.get("path", "qp")] += 1
         out["kinematics"][i] = after_kin - start
@@ -231,7 +238,9 @@ def _p99(runs: list, name: str) -> float:
 
 
 def _summarize(summary: dict, key: str, runs: list) -> None:
-    summary[key] = {"median_us": _median(runs, "tick"), "p99_us": _p99(runs, "tick")}
+    summary[key] = {"median_us": _median(runs, "tick"), "p99_us": _p99(runs, "tick"),
+                    "cycle_median_us": _median(runs, "cycle"),
+                    "cycle_p99_us": _p99(runs, "cycle")}
     summary["floor_us"][key] = _median(runs, FLOOR)
     summary["phases"][key] = {name: _median(runs, name) for name in PHASES}
     summary["paths"][key] = runs[0]["paths"]

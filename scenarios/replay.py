@@ -50,6 +50,9 @@ class Replay:
             command = self.controller.command(kin.task.state, self.reference(log.t[k]))
             result = self.allocator.allocate(command.force, kin)
             self.controller.observe_applied(result.applied_force)
+            after_tick = getattr(self.allocator, "after_tick", None)
+            if after_tick is not None:
+                after_tick()
             yield k, kin, result
 
 

@@ -120,6 +120,7 @@ def _simulate(s: Scenario, controller_name: str, progress: Progress | None = Non
     allocator = build.allocator(s, allocator_name, controller=name)
     alloc_label = allocator_name or s.controller.allocator
     plugin = ":" in alloc_label  # user code: its results are checked, its errors reported
+    after_tick = getattr(allocator, "after_tick", None)  # (optional: see wbc.allocation)
     failure: BaseException | None = None  # raised before the first tick, reported at t = 0
     stage = "allocator.reset"
     try:
@@ -190,6 +191,9 @@ def _simulate(s: Scenario, controller_name: str, progress: Progress | None = Non
                 _check_result(result, na, k)
             stage = "controller.observe_applied"
             controller.observe_applied(result.applied_force)
+            if after_tick is not None:  # the efforts are out
+                stage = "allocator.after_tick"
+                after_tick()
             info = result.info
         except (Exception, SystemExit) as exc:  # noqa: BLE001 - a plug-in may not end l1wbc
             status, done = "error", i + 1  # row i: the state measured, no effort applied

@@ -32,7 +32,10 @@ def _planner(*overrides: str):
     alloc.reset(robot)
     kin = robot.kinematics(models.initial_configuration(s), np.zeros(robot.model.nv), 0.0)
     alloc.allocate(np.zeros(3), kin)  # the first tick sets the trunk reference up
-    return alloc.force_planner, alloc.legged.tracker.references, kin
+    alloc.after_tick()  # (its problem sent, as the runner does once the efforts are out)
+    planner = alloc.force_planner
+    planner.defer_submission = False  # driven directly below: each problem sent at once
+    return planner, alloc.legged.tracker.references, kin
 
 
 @pytest.mark.parametrize("worker", ["true", "false"])
@@ -158,7 +161,8 @@ def test_while_a_stance_change_is_planned_the_current_plans_step_for_it_serves()
     planner._plan_time, planner._plan_stance = 0.0, (True,) * 4
     lifted = np.array([True, False, False, True])
     planner._pending = (0.010, tuple(lifted))  # the plan for the new stance is on its way
-    planner.solver.submit(planner._problem(kin, 0.010, reference, None))
+    planner.solver.submit(planner._problem(kin.q, kin.v, planner.stepper.feet_now(kin), 0.010,
+                                           reference, None))
     got = planner.forces(kin, 0.011, lifted, reference).reshape(4, 3)
     np.testing.assert_array_equal(got[[0, 3]], forces[1, [0, 3]])  # step 1, 2 ticks early
     np.testing.assert_array_equal(got[[1, 2]], 0.0)

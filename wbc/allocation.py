@@ -50,7 +50,10 @@ class Allocator(Protocol):
     :class:`~robots.kinematics.Kinematics` of the controller's own model at the measured
     (q, v) (``kin.q``, ``kin.v``, ``kin.task``, frame lookups, M and h on demand).
     Implementations may keep state (warm starts, solver objects) between calls;
-    ``reset`` is called once before a run.
+    ``reset`` is called once before a run. An allocator may also define ``after_tick()``:
+    the runner calls it once the tick's efforts are out (work the next ticks need and this
+    tick's efforts do not, off the path from state to efforts; ``qp_wbc`` sends its force
+    MPC's problem there).
     """
 
     def reset(self, robot: Robot) -> None:

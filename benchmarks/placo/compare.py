@@ -169,6 +169,12 @@ def main() -> None:
         print(f"{key}: our tick / PlaCo tick = {summary[key]['median_us']:.2f}x median "
               f"(rounds {min(spread):.2f}-{max(spread):.2f}), "
               f"{summary[key]['p99_us']:.2f}x p99")
+    for key in KEYS:  # ours' whole control period: the tick and its after_tick()
+        cycles = [r["ours"][key].get("cycle_p99_us") for r in rounds]
+        if all(c is not None for c in cycles):
+            medians = [r["ours"][key]["cycle_median_us"] for r in rounds]
+            print(f"{key}: our cycle (tick + after_tick) {min(medians):.1f}-{max(medians):.1f}"
+                  f" us median, p99 {min(cycles):.1f}-{max(cycles):.1f} us")
     if args.json:
         Path(args.json).write_text(json.dumps({"ours_code": code, "rounds": rounds,
                                                "ratio": summary}, indent=2) + "\n")

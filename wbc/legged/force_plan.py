@@ -17,16 +17,19 @@ and at once when the set of stance feet changes, on the controller's model:
   constant wrench.
 
 The problem is built from the state of the tick it is due at and solved off the tick
-(:mod:`wbc.legged.mpc_worker`: a worker process, or inline with the same plans); the plan
+(:mod:`wbc.legged.mpc_worker`: a worker process, or inline with the same plans). With a
+latency and :attr:`ForcePlanner.defer_submission` (the legged layer's), it is built and sent
+after that tick's efforts are out (:meth:`ForcePlanner.submit_deferred`, from the state
+captured at the tick: the same numbers, off the tick's path from state to efforts); the plan
 is used from ``gait.mpc.latency`` ticks later on, as a robot's planner running beside its
 control loop would deliver it. While the plan for a new stance is on its way, the current
 plan's step made for that stance serves (up to :data:`LOOKAHEAD_STEPS` ahead). The plan's
-forces of the current step are the whole-body QP's force reference ``f_ref``; its force
-task then weighs ``tracking_weight``; with force ramps (``gait.force_ramp``) the plan's
-steps are joined linearly in time and its normal forces capped as the QP's are, a stance
-change between two plans changes no foot's reference but the switching one's, and a plan
-that arrives takes over from the one it replaces linearly over the ramp's duration. A
-failed solve is logged and counted (:attr:`ForcePlanner.failures`) and retried at the next step;
+forces of the current step are the whole-body QP's force reference ``f_ref``; its force task
+then weighs ``tracking_weight``; with force ramps (``gait.force_ramp``) the plan's steps are
+joined linearly in time and its normal forces capped as the QP's are, a stance change
+between two plans changes no foot's reference but the switching one's, and a plan that
+arrives takes over from the one it replaces linearly over the ramp's duration. A failed
+solve is logged and counted (:attr:`ForcePlanner.failures`) and retried at the next step;
 meanwhile the last plan serves while its stance is the current one, and otherwise the
 caller's least-norm split stands in.
 """
@@ -98,6 +101,11 @@ class ForcePlanner:
         self._retry_time = -np.inf  # after a failed solve, the next attempt
         # with force ramps: (the reference's difference at a plan's arrival [N], when)
         self._fade: tuple[np.ndarray, float] | None = None
+        self._deferred: tuple | None = None  # the due problem's state, until it is sent
+        self.defer_submission = False
+        """Send a due problem at :meth:`submit_deferred` instead of at once, from the
+        state captured at its tick; the caller then calls it before the stepper's next
+        update (:class:`~wbc.legged.plan.LeggedController` does)."""
         self.solves = 0
         """MPC solves of the run that have arrived."""
         self.failures = 0
@@ -142,8 +150,11 @@ class ForcePlanner:
         due = (self._plan is None or stance != self._plan_stance
                or t - self._plan_time >= self.settings.step - 1e-9)
         if due and self._pending is None and t >= self._retry_time - 1e-9:
-            self.solver.submit(self._problem(kin, t, trunk_reference, wrench))
+            self._deferred = (kin.q.copy(), kin.v.copy(), self.stepper.feet_now(kin), t,
+                              trunk_reference, None if wrench is None else wrench.copy())
             self._pending = (t, stance)
+            if not self.defer_submission or self.latency_s == 0.0:
+                self.submit_deferred()
             if self.latency_s == 0.0:
                 self._arrive()
         plan = self._plan
@@ -166,6 +177,15 @@ class ForcePlanner:
             if down and plan.stance[index, i]:
                 out[3 * i:3 * i + 3] = plan.forces[index, i]
         return out
+
+    def submit_deferred(self) -> None:
+        """Build and send the problem that fell due at the latest tick, from the state
+        captured then (no-op when none is waiting). Call it once that tick's efforts are
+        out, and before the stepper's next update (:meth:`LeggedController.plan
+        <wbc.legged.plan.LeggedController.plan>` sends a problem still waiting first)."""
+        if self._deferred is not None:
+            state, self._deferred = self._deferred, None
+            self.solver.submit(self._problem(*state))
 
     def _ramped(self, plan: MPCPlan, plan_time: float, t: float,
                 stance: tuple[bool, ...]) -> np.ndarray:
@@ -228,11 +248,12 @@ class ForcePlanner:
                        "(%s); next attempt at %.3f s%s", computed_at, plan.status,
                        self._retry_time, LATER_FAILURES)
 
-    def _problem(self, kin: Kinematics, t: float, trunk_reference: TrunkReference,
-                 wrench: np.ndarray | None) -> PlanArguments:
-        """The MPC problem at this tick's state (:meth:`ConvexMPC.plan`'s arguments)."""
+    def _problem(self, q: np.ndarray, v: np.ndarray, feet_now: list[list[float]], t: float,
+                 trunk_reference: TrunkReference, wrench: np.ndarray | None
+                 ) -> PlanArguments:
+        """The MPC problem at the state (q, v, the feet's positions) of the tick at t
+        (:meth:`ConvexMPC.plan`'s arguments), the stepper still at that tick."""
         model, data, s = self.model, self._data, self.settings
-        q, v = kin.q, kin.v
         pin.ccrba(model, data, q, v)  # data.Ig: centroidal inertia (world axes), mass
         pin.centerOfMass(model, data, q, v)
         com, com_velocity = data.com[0].copy(), data.vcom[0].copy()
@@ -245,7 +266,7 @@ class ForcePlanner:
         # the measured yaw on the reference's branch (a path may turn past +-pi)
         x0[2] += 2.0 * np.pi * np.round((angles[0, 2] - x0[2]) / (2.0 * np.pi))
         reference = np.hstack([angles[1:], positions[1:] + offset, rates[1:], velocities[1:]])
-        stance, feet = self.stepper.horizon(kin, t, n, s.step)
+        stance, feet = self.stepper.horizon(None, t, n, s.step, feet_now)
         # feet relative to the CoM as it will be when each step starts, from where it is now
         com_path = positions[:-1] + offset
         com_path += com - com_path[0]

@@ -120,6 +120,8 @@ class LeggedController:
                                            (cone.lower, cone.upper), self.stepper,
                                            self.control_period)
                               if planned and self.stepper is not None else None)
+        if self.force_planner is not None:  # sent by after_tick, or first thing next tick
+            self.force_planner.defer_submission = True
         self.tracker: TrunkTracker | None = None
         """The trunk reference and its PD of the current run (built at its first tick)."""
         self.trunk_l1: TrunkL1 | None = None
@@ -135,6 +137,8 @@ class LeggedController:
         """This tick's plan from the controller model's kinematics ``kin`` (at the measured
         q, v, t) and its mass matrix (the trunk loop's inertias, on the first tick)."""
         q, v, t = kin.q, kin.v, kin.t
+        if self.force_planner is not None:  # a problem the latest tick left unsent
+            self.force_planner.submit_deferred()
         pose = trunk_pose(q)
         self._q = q
         if self.tracker is None:  # the run's first tick: the start pose is the reference
@@ -177,6 +181,13 @@ class LeggedController:
         return LeggedPlan(stance=np.asarray(stance, bool), swing_acceleration=swing,
                           trunk_acceleration=trunk, force_reference=forces, trunk_pose=pose,
                           contact_frames=frames, trunk_reference=reference, force_upper=caps)
+
+    def after_tick(self) -> None:
+        """Work the next ticks need and this one's efforts do not, once they are out: the
+        force MPC's problem, if one fell due (:meth:`ForcePlanner.submit_deferred
+        <wbc.legged.force_plan.ForcePlanner.submit_deferred>`)."""
+        if self.force_planner is not None:
+            self.force_planner.submit_deferred()
 
     def observe(self, v: np.ndarray, a: np.ndarray) -> None:
         """Tell the trunk's L1 loop the generalized accelerations ``a`` the whole-body

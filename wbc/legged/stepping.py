@@ -284,7 +284,14 @@ class Stepper:
                 self.early_touchdowns += 1
         return [down or bool(early[i]) for i, down in enumerate(stance)]
 
-    def horizon(self, kin, t: float, steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def feet_now(self, kin) -> list[list[float]]:
+        """The feet's positions (nf lists of 3) [m, world] at ``kin``: what :meth:`horizon`
+        starts from."""
+        return kin.points(self._frames)[0].tolist() if self._offsets is not None else \
+            [list(kin.position(f)) for f in self.feet]
+
+    def horizon(self, kin, t: float, steps: int, dt: float, now: list[list[float]] | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
         """(stance (steps, nf) bool, foot positions (steps, nf, 3) [m, world]) over
         ``steps`` steps of ``dt`` [s] from t, for a force planner: the first step is the
         current stance (early landings included), step k the schedule's at t + k dt.
@@ -294,11 +301,11 @@ class Stepper:
         horizon lands where Raibert's heuristic would put it for a trunk on its reference
         (under its nominal position at mid-stance). Positions during a swing are the
         current ones (the planner gives swing feet no force). Call after :meth:`update`
-        at the same tick."""
+        at the same tick (``now``: :meth:`feet_now` of that tick, else read from ``kin``)."""
         schedule, nf = self.schedule, len(self.feet)
         start, period, duty = self.origin, schedule.period, schedule.duty_factor
-        now = kin.points(self._frames)[0].tolist() if self._offsets is not None else \
-            [list(kin.position(f)) for f in self.feet]
+        if now is None:
+            now = self.feet_now(kin)
         # in Python floats, step by step and foot by foot: steps x 4 feet cost less than
         # numpy's per-call overhead (the same operations, so the same numbers)
         clock_now = t - start

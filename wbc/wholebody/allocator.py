@@ -168,6 +168,14 @@ class WholeBodyAllocator(QPAllocator):
         """The current run's contacts (the robot's feet first, in its order)."""
         return self._form.contacts if self._form is not None else ()
 
+    def after_tick(self) -> None:
+        """Once the tick's efforts are out: the legged layer's work for the next ticks (the
+        force MPC's problem, when one fell due: :meth:`LeggedController.after_tick
+        <wbc.legged.plan.LeggedController.after_tick>`). Optional: the next tick does it
+        first otherwise, with the same numbers."""
+        if self.legged is not None:
+            self.legged.after_tick()
+
     @property
     def stepper(self):
         """The gait's stepper of the current run, or None (standing)."""
