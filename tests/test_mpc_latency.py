@@ -169,3 +169,31 @@ def test_while_a_stance_change_is_planned_the_current_plans_step_for_it_serves()
     assert planner.solves == 0  # it is still on its way
     early = np.array([True, False, True, True])  # a stance the plan did not foresee
     assert planner.forces(kin, 0.012, early, reference) is None
+
+
+def test_a_worker_that_ended_fails_the_next_tick_not_the_after_tick() -> None:
+    """A problem the solver refuses once the efforts are out stays waiting: the next
+    tick's allocate reports it and falls back, as a failure inside the tick did before."""
+    from scenarios import build, models
+    from scenarios.build import load_scenario
+    from wbc.legged.mpc_worker import WorkerError
+
+    s = load_scenario("b1z1-walk", ["gait.mpc.worker=false"])
+    robot = models.controller_robot(s)
+    alloc = build.allocator(s, controller="l1pd")
+    alloc.reset(robot)
+    kin = robot.kinematics(models.initial_configuration(s), np.zeros(robot.model.nv), 0.0)
+    assert not alloc.allocate(np.zeros(3), kin).info["fallback"]  # a problem fell due
+
+    class Ended:
+        def submit(self, arguments):
+            raise WorkerError("the MPC worker process (pid 0) has ended")
+
+        def close(self):
+            pass
+
+    alloc.force_planner.solver = Ended()
+    alloc.after_tick()  # no exception here
+    kin = robot.kinematics(models.initial_configuration(s), np.zeros(robot.model.nv), DT)
+    result = alloc.allocate(np.zeros(3), kin)
+    assert result.info["fallback"] and "WorkerError" in result.info["status"]

@@ -182,10 +182,13 @@ class ForcePlanner:
         """Build and send the problem that fell due at the latest tick, from the state
         captured then (no-op when none is waiting). Call it once that tick's efforts are
         out, and before the stepper's next update (:meth:`LeggedController.plan
-        <wbc.legged.plan.LeggedController.plan>` sends a problem still waiting first)."""
+        <wbc.legged.plan.LeggedController.plan>` sends a problem still waiting first). A
+        problem the solver refuses (its worker has ended:
+        :class:`~wbc.legged.mpc_worker.WorkerError`) stays waiting, so the next call
+        raises again."""
         if self._deferred is not None:
-            state, self._deferred = self._deferred, None
-            self.solver.submit(self._problem(*state))
+            self.solver.submit(self._problem(*self._deferred))
+            self._deferred = None
 
     def _ramped(self, plan: MPCPlan, plan_time: float, t: float,
                 stance: tuple[bool, ...]) -> np.ndarray:

@@ -172,9 +172,14 @@ class WholeBodyAllocator(QPAllocator):
         """Once the tick's efforts are out: the legged layer's work for the next ticks (the
         force MPC's problem, when one fell due: :meth:`LeggedController.after_tick
         <wbc.legged.plan.LeggedController.after_tick>`). Optional: the next tick does it
-        first otherwise, with the same numbers."""
+        first otherwise, with the same numbers. A failure here (the MPC's worker has
+        ended) is left to that next tick, whose ``allocate`` reports it and falls back, as
+        any failure inside a tick."""
         if self.legged is not None:
-            self.legged.after_tick()
+            try:
+                self.legged.after_tick()
+            except Exception:  # noqa: BLE001 - raised again, and reported, by the next tick
+                pass
 
     @property
     def stepper(self):
