@@ -128,7 +128,9 @@ def _tick_phases(scenario: str, ticks: int, offset: int,
         result = alloc.allocate(cmd.force, kin)
         ctrl.observe_applied(result.applied_force)
         end = time.perf_counter()
-        alloc.after_tick()
+        after_tick = getattr(alloc, "after_tick", None)
+        if after_tick is not None:
+            after_tick()
         out["after tick"][i] = time.perf_counter() - end
         out["cycle"][i] = time.perf_counter() - start
         info = result.info

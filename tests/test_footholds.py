@@ -55,9 +55,33 @@ def test_a_touchdown_on_a_riser_moves_to_the_nearest_even_point(x, travel):
             assert unevenness(STEPS, *p) > FLATNESS_M
 
 
-def test_even_touchdowns_and_standing_feet_stay():
+def test_even_touchdowns_stay_and_a_tie_goes_forward():
     assert safe_foothold(STEPS, 0.5, 0.1, 1.0, 0.0) == (0.5, 0.1)
-    assert safe_foothold(STEPS, 0.8, 0.1, 0.0, 0.0) == (0.8, 0.1)  # no travel, no search
+    assert safe_foothold(STEPS, 1.1, 0.1, 0.0, 0.0) == (1.1, 0.1)
+    # the riser's middle: 0.72 and 0.88 are the nearest even points, 8 cm either way
+    assert unevenness(STEPS, 0.72, 0.0) <= FLATNESS_M >= unevenness(STEPS, 0.88, 0.0)
+    assert safe_foothold(STEPS, 0.80, 0.0, 1.0, 0.0) == pytest.approx((0.88, 0.0))
+    assert safe_foothold(STEPS, 0.80, 0.0, -1.0, 0.0) == pytest.approx((0.72, 0.0))
+
+
+@pytest.mark.parametrize("travel", [(0.0, 1.0), (0.0, 0.0), (0.0, 1e-12)])
+def test_a_touchdown_on_a_riser_with_no_travel_across_it_moves_down_its_slope_line(travel):
+    """A foot stepping along a riser (sideways, turning, in place) leaves its edge across it."""
+    nx, ny = safe_foothold(STEPS, 0.81, 0.1, *travel)
+    assert unevenness(STEPS, nx, ny) <= FLATNESS_M and ny == pytest.approx(0.1)
+    assert nx == pytest.approx(0.88)  # up the slope first (the gradient's direction)
+
+
+def test_with_no_even_candidate_the_nearest_least_uneven_one_is_taken():
+    dense = Steps(start=0.6, rise=0.05, run=0.08, edge=0.05, count=10)  # no tread is even
+    x = np.arange(0.7, 1.2, 0.005)
+    assert unevenness(dense, x, 0 * x).min() > FLATNESS_M
+    nx, ny = safe_foothold(dense, 0.93, 0.0, 1.0, 0.0)
+    shifts = sorted((k * SEARCH_STEP_M for k in range(-10, 11) if k), key=lambda d: (abs(d), -d))
+    values = [float(unevenness(dense, 0.93 + d, 0.0)) for d in shifts]
+    nearest = next(d for d, v in zip(shifts, values, strict=True) if v <= min(values) + 1e-4)
+    assert (nx, ny) == pytest.approx((0.93 + nearest, 0.0))
+    assert unevenness(dense, nx, ny) < unevenness(dense, 0.93, 0.0)
 
 
 @pytest.mark.parametrize("name, overrides", [

@@ -197,3 +197,64 @@ def test_a_worker_that_ended_fails_the_next_tick_not_the_after_tick() -> None:
     kin = robot.kinematics(models.initial_configuration(s), np.zeros(robot.model.nv), DT)
     result = alloc.allocate(np.zeros(3), kin)
     assert result.info["fallback"] and "WorkerError" in result.info["status"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a worker process")
+def test_a_killed_worker_says_so_at_every_submit() -> None:
+    """Not "submit() while a plan is outstanding" at the second try: a refused problem
+    leaves nothing outstanding."""
+    import signal
+
+    from wbc.legged.mpc import MPCSettings
+    from wbc.legged.mpc_worker import WorkerError, _worker
+
+    solver = WorkerSolver(MPCSettings(enabled=True), 4, np.zeros((4, 3)),
+                          (np.zeros(3), np.ones(3)))
+    process = _worker().process
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait(timeout=10)
+    for _ in range(2):
+        with pytest.raises(WorkerError, match="has ended"):
+            solver.submit(_problem_arguments())
+
+
+def _problem_arguments() -> tuple:
+    n, nf = 10, 4
+    return (np.zeros(12), np.zeros((n, 12)), np.zeros((n, nf, 3)), np.ones((n, nf), bool),
+            30.0, np.eye(3), None, 0.0, None, None)
+
+
+def _sent_problems(how: str) -> list[tuple]:
+    """The problems a 0.14 s b1z1-walk replay sends, ``how``: after_tick() once the
+    efforts are out, the next tick's plan() first, or at once inside the tick."""
+    from scenarios.build import load_scenario
+    from scenarios.replay import replay
+
+    run = replay(load_scenario("b1z1-walk", ["duration=0.14", "gait.mpc.worker=false",
+                                              "gait.mpc.latency=5"]))
+    planner = run.allocator.force_planner
+    planner.defer_submission = how != "at once"
+    sent: list[tuple] = []
+    submit = planner.solver.submit
+    planner.solver.submit = lambda args: (sent.append(args), submit(args))[1]
+    for k in range(len(run.log.t)):
+        kin = run.robot.kinematics(run.log.q[k], run.log.v[k], run.log.t[k])
+        command = run.controller.command(kin.task.state, run.reference(run.log.t[k]))
+        result = run.allocator.allocate(command.force, kin)
+        run.controller.observe_applied(result.applied_force)
+        if how == "after_tick":
+            run.allocator.after_tick()
+    return sent
+
+
+def test_a_problem_is_the_same_however_it_is_sent() -> None:
+    """The deferred problem is built from the state of the tick it fell due at: bit for
+    bit the problem built inside that tick."""
+    at_once = _sent_problems("at once")
+    assert len(at_once) >= 5
+    for how in ("after_tick", "next tick"):
+        sent = _sent_problems(how)
+        assert len(sent) == len(at_once)
+        for a, b in zip(sent, at_once, strict=True):
+            for x, y in zip(a, b, strict=True):
+                assert (x is None and y is None) or np.array_equal(x, y)

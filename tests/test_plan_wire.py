@@ -1,6 +1,6 @@
 """The force MPC's pipe format (wbc.legged.plan_wire): problems and plans cross bit for
-bit, with and without their optional parts, and the worker's plans are those solved
-inline."""
+bit, with and without their optional parts; malformed ones are refused. (That the worker's
+plans are those solved inline: tests/test_mpc_latency.py.)"""
 
 from __future__ import annotations
 
@@ -61,6 +61,13 @@ def test_a_plan_crosses_bit_for_bit(success, status):
     for name in ("forces", "stance", "states"):
         a, b = getattr(sent, name), getattr(got, name)
         assert b.dtype == a.dtype and np.array_equal(a, b)
+
+
+def test_a_misshapen_problem_is_refused_before_it_is_sent():
+    args = list(_problem(np.random.default_rng(1), 10, 4, False, False, False))
+    args[1] = np.zeros((11, 12))  # the reference one step too long
+    with pytest.raises(ValueError, match="reference has shape"):
+        plan_wire.pack_problem(0, 0, tuple(args))
 
 
 def test_a_worker_error_crosses_as_its_text():

@@ -4,8 +4,11 @@ Raibert's touchdown point (:func:`~wbc.legged.gait.raibert_touchdown`) knows not
 ground's shape: on steps it can put a foot on a riser's rounded edge, where the contact
 normal tilts by up to 56 deg and the foot slides off or stalls the walk (the B1 + Z1 fell
 at the third of three 5 cm steps that way). :func:`safe_foothold` moves such a touchdown
-point along the foot's travel to the nearest point where the ground under the foot is
-locally planar, the check a blind-foothold controller with a height map makes.
+point along the foot's travel (or, for a foot travelling along a riser, across it) to the
+nearest point where the ground under the foot is locally planar, the check a
+blind-foothold controller with a height map makes. (Local planarity is a curvature test
+too: ground curved with a radius under about 0.36 m within the footprint counts as
+uneven.)
 
 **Unevenness** of the ground at (x, y): the largest gap between the ground and its tangent
 plane at (x, y) over a footprint of radius :data:`FOOTPRINT_RADIUS_M` (16 samples on two
@@ -58,18 +61,33 @@ def unevenness(ground: Ground, x: np.ndarray | float, y: np.ndarray | float) -> 
 
 def safe_foothold(ground: Ground, x: float, y: float, travel_x: float, travel_y: float
                   ) -> tuple[float, float]:
-    """The touchdown point (x, y) [m] moved along the foot's horizontal travel direction
-    (``travel_x``, ``travel_y``, any length) to the nearest candidate, every
+    """The touchdown point (x, y) [m], itself when its :func:`unevenness` is at most
+    :data:`FLATNESS_M`; else moved to the nearest candidate that is, every
     :data:`SEARCH_STEP_M` up to :data:`SEARCH_M` either way (forward first at equal
-    distance), whose :func:`unevenness` is at most :data:`FLATNESS_M`; (x, y) itself when
-    it is even, when the travel is zero, or when no candidate is."""
+    distance) along the foot's horizontal travel (``travel_x``, ``travel_y``, any length),
+    then, where none is, along the ground's slope at (x, y) (across a riser that the travel
+    runs along); where no candidate is even, the least uneven of them all (the nearest
+    within 0.1 mm of it). Only planarity is checked: a steep but planar spot (a long ramp's
+    middle) is even."""
+    if float(unevenness(ground, x, y)) <= FLATNESS_M:
+        return x, y
+    directions = []
     norm = math.hypot(travel_x, travel_y)
-    if norm < 1e-9:
-        return x, y
-    ux, uy = travel_x / norm, travel_y / norm
-    xs, ys = x + _SHIFTS * ux, y + _SHIFTS * uy
-    even = unevenness(ground, xs, ys) <= FLATNESS_M
-    if even[0] or not even.any():
-        return x, y
-    k = int(np.argmax(even))
-    return float(xs[k]), float(ys[k])
+    if norm > 1e-9:
+        directions.append((travel_x / norm, travel_y / norm))
+    _, hx, hy = ground.height_gradient(np.asarray(x, float), np.asarray(y, float))
+    slope = math.hypot(float(hx), float(hy))
+    if slope > 1e-9:
+        directions.append((float(hx) / slope, float(hy) / slope))
+    best, best_value = (x, y), float(unevenness(ground, x, y))
+    for ux, uy in directions:
+        xs, ys = x + _SHIFTS[1:] * ux, y + _SHIFTS[1:] * uy
+        values = unevenness(ground, xs, ys)
+        even = values <= FLATNESS_M
+        if even.any():
+            k = int(np.argmax(even))
+            return float(xs[k]), float(ys[k])
+        k = int(np.argmax(values <= values.min() + 1e-4))  # the nearest within 0.1 mm of it
+        if values[k] < best_value:
+            best, best_value = (float(xs[k]), float(ys[k])), float(values[k])
+    return best

@@ -47,7 +47,7 @@ import pinocchio as pin
 from robots.errors import ConfigError
 from wbc.failures import LATER_FAILURES, failure_level
 from wbc.legged.mpc import MPCPlan, MPCSettings
-from wbc.legged.mpc_worker import PlanArguments, PlanSolver, make_plan_solver
+from wbc.legged.mpc_worker import PlanArguments, PlanSolver, WorkerError, make_plan_solver
 from wbc.legged.stepping import Stepper
 
 if TYPE_CHECKING:
@@ -139,6 +139,8 @@ class ForcePlanner:
         later (``gait.mpc.latency``) on, indexed from the time it was computed for."""
         self.last_solve_time_s = self.last_wait_time_s = 0.0
         self.last_arrival = None
+        if self._deferred is not None:  # (a caller that did not send it: now, or refused)
+            self.submit_deferred()
         stance = tuple(bool(s) for s in stance_now)
         if self._pending is not None and t >= self._pending[0] + self.latency_s - 1e-9:
             before = (self._plan, self._plan_time)
@@ -151,11 +153,12 @@ class ForcePlanner:
                or t - self._plan_time >= self.settings.step - 1e-9)
         if due and self._pending is None and t >= self._retry_time - 1e-9:
             self._deferred = (kin.q.copy(), kin.v.copy(), self.stepper.feet_now(kin), t,
-                              trunk_reference, None if wrench is None else wrench.copy())
+                              trunk_reference, None if wrench is None else wrench.copy(),
+                              self.stepper.updates)
             self._pending = (t, stance)
             if not self.defer_submission or self.latency_s == 0.0:
                 self.submit_deferred()
-            if self.latency_s == 0.0:
+            if self.latency_s == 0.0 and self._pending is not None:
                 self._arrive()
         plan = self._plan
         if plan is None or t - self._plan_time >= self.settings.horizon * self.settings.step:
@@ -186,9 +189,26 @@ class ForcePlanner:
         problem the solver refuses (its worker has ended:
         :class:`~wbc.legged.mpc_worker.WorkerError`) stays waiting, so the next call
         raises again."""
-        if self._deferred is not None:
-            self.solver.submit(self._problem(*self._deferred))
-            self._deferred = None
+        if self._deferred is None:
+            return
+        *state, updates = self._deferred
+        if updates != self.stepper.updates:
+            raise RuntimeError("ForcePlanner.submit_deferred: the stepper has moved on since "
+                               f"the tick at t = {state[3]:.3f} s the problem fell due at")
+        try:
+            self.solver.submit(self._problem(*state))
+        except WorkerError:
+            raise  # (kept waiting: the worker has ended, and every later call says so)
+        except Exception as exc:  # noqa: BLE001 - as a failed solve: logged, retried later
+            assert self._pending is not None
+            computed_at, self._pending, self._deferred = self._pending[0], None, None
+            self.failures += 1
+            self._retry_time = computed_at + self.settings.step
+            logger.log(failure_level(self.failures), "qp_wbc force MPC problem at t = %.3f s "
+                       "failed (%s: %s); next attempt at %.3f s%s", computed_at,
+                       type(exc).__name__, exc, self._retry_time, LATER_FAILURES)
+            return
+        self._deferred = None
 
     def _ramped(self, plan: MPCPlan, plan_time: float, t: float,
                 stance: tuple[bool, ...]) -> np.ndarray:
@@ -233,11 +253,10 @@ class ForcePlanner:
     def _arrive(self) -> None:
         """Collect the outstanding plan; a successful one replaces the plan in use."""
         assert self._pending is not None
-        computed_at, stance = self._pending
+        (computed_at, stance), self._pending = self._pending, None
         start = time.perf_counter()
-        plan = self.solver.collect()
+        plan = self.solver.collect()  # (a WorkerError here: the next due tick raises too)
         self.last_wait_time_s = time.perf_counter() - start
-        self._pending = None
         self.solves += 1
         self.last_solve_time_s = plan.solve_time_s
         self.last_arrival = "ok" if plan.success else plan.status

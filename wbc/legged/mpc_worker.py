@@ -8,9 +8,8 @@ and solves the problems in order (its warm start is the previous plan of that pl
 
 * :class:`InlineSolver` solves at ``submit``, in the calling thread;
 * :class:`WorkerSolver` sends the problem to a worker process and ``collect`` blocks until
-  its plan is back. The tick then carries only the problem's and the plan's trip through
-  the pipe, each one flat message (:mod:`wbc.legged.plan_wire`); the solve runs on
-  another core while the tick goes on.
+  its plan is back. Problem and plan cross the pipe as one flat message each
+  (:mod:`wbc.legged.plan_wire`); the solve runs on another core while the ticks go on.
 
 One worker process serves every planner of the interpreter (a planner has a key in it);
 it is started at the first :class:`WorkerSolver` (:func:`main`, in a new interpreter
@@ -94,8 +93,9 @@ class WorkerSolver:
     def submit(self, arguments: PlanArguments) -> None:
         if self._outstanding is not None:
             raise RuntimeError("submit() while a plan is outstanding")
-        self._outstanding = next(self._sequence)
-        self._worker.submit(self._key, self._outstanding, arguments)
+        sequence = next(self._sequence)
+        self._worker.submit(self._key, sequence, arguments)  # (raises if the worker ended)
+        self._outstanding = sequence
 
     def collect(self) -> MPCPlan:
         if self._outstanding is None:
@@ -224,8 +224,9 @@ def serve(requests: Connection, replies: Connection) -> None:
             else:
                 planners.pop(control[1], None)
             continue
-        key, sequence, arguments = plan_wire.unpack_problem(message)
+        key, sequence = plan_wire.address(message)
         try:
+            _, _, arguments = plan_wire.unpack_problem(message)
             reply: MPCPlan | str = planners[key].plan(*arguments)
         except Exception as exc:  # sent back: the tick that collects it raises
             reply = f"{type(exc).__name__}: {exc}"

@@ -33,6 +33,12 @@ def kind(message: bytes) -> int:
     return int(np.frombuffer(message, np.int64, 1)[0])
 
 
+def address(message: bytes) -> tuple[int, int]:
+    """(key, sequence) of a problem or plan message."""
+    _, key, sequence = np.frombuffer(message, np.int64, 3).tolist()
+    return key, sequence
+
+
 def pack_control(message: tuple) -> bytes:
     """``("open", key, arguments)`` or ``("close", key)`` as one message."""
     return np.array([CONTROL] + [0] * (_HEADER - 1), dtype=np.int64).tobytes() \
@@ -50,6 +56,14 @@ def pack_problem(key: int, sequence: int, arguments: tuple) -> bytes:
     None)`` as one message."""
     x0, reference, feet, stance, mass, inertia, wrench, heading, frames, caps = arguments
     n, nf = np.shape(stance)
+    shapes = {"x0": (x0, (_STATE,)), "reference": (reference, (n, _STATE)),
+              "feet": (feet, (n, nf, 3)), "inertia": (inertia, (3, 3)),
+              "wrench": (wrench, (6,)), "frames": (frames, (n, nf, 3, 3)),
+              "caps": (caps, (n, nf))}
+    for name, (value, shape) in shapes.items():
+        if value is not None and np.shape(value) != shape:
+            raise ValueError(f"MPC problem: {name} has shape {np.shape(value)}, {shape} "
+                             f"expected for stance {(n, nf)}")
     flags = (wrench is not None) | (frames is not None) << 1 | (caps is not None) << 2
     parts = [np.ravel(x0), np.ravel(reference), np.ravel(feet), np.ravel(stance),
              np.array([mass, heading]), np.ravel(inertia)]
@@ -108,6 +122,9 @@ def unpack_plan(message: bytes) -> tuple[int, int, MPCPlan | str]:
     if kind == ERROR:
         return key, sequence, bytes(message[8 * _HEADER:]).decode()
     size = 1 + n * nf * 3 + n * nf + n * _STATE
+    if kind != PLAN or len(message) != 8 * (_HEADER + size) + length:
+        raise ValueError(f"MPC plan message of kind {kind} and {len(message)} bytes, "
+                         f"{8 * (_HEADER + size) + length} expected")
     words = np.frombuffer(message, float, size, offset=8 * _HEADER)
     forces = words[1:1 + n * nf * 3].reshape(n, nf, 3).copy()
     stance = words[1 + n * nf * 3:1 + n * nf * 4].reshape(n, nf) != 0.0

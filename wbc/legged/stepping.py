@@ -69,6 +69,9 @@ class Stepper:
         self._early = np.zeros(len(feet), dtype=bool)  # landed before the schedule said so
         self.early_touchdowns = 0
         """Touchdowns that came before the schedule's (the foot stood from then on)."""
+        self.updates = 0
+        """Calls of :meth:`update` so far (a problem built from a tick's state checks that
+        the stepper is still at that tick)."""
         self.moved_footholds = 0
         """Touchdown points moved off an uneven spot of the ground
         (:func:`~wbc.legged.footholds.safe_foothold`)."""
@@ -121,6 +124,7 @@ class Stepper:
         trunk's REFERENCE (its start plus the commanded drift), so that a trunk pushed off
         its reference is brought back over the footprint rather than followed by it; the
         measured velocity enters through Raibert's correction."""
+        self.updates += 1
         if self._offsets is None:  # the standing footprint, relative to the trunk
             self._frames = tuple(kin.robot.frame_id(f) for f in self.feet)
             positions = kin.points(self._frames)[0]

@@ -68,6 +68,7 @@ from robots.terrain import Ground
 from wbc.allocation import AllocationResult
 from wbc.failures import LATER_FAILURES, failure_level
 from wbc.legged.gait_plan import GaitPlan
+from wbc.legged.mpc_worker import WorkerError
 from wbc.legged.plan import ForceCone, LeggedController, LeggedPlan
 from wbc.legged.trunk import TrunkSway
 from wbc.legged.trunk_loop import TrunkL1, TrunkLoopGains
@@ -172,14 +173,15 @@ class WholeBodyAllocator(QPAllocator):
         """Once the tick's efforts are out: the legged layer's work for the next ticks (the
         force MPC's problem, when one fell due: :meth:`LeggedController.after_tick
         <wbc.legged.plan.LeggedController.after_tick>`). Optional: the next tick does it
-        first otherwise, with the same numbers. A failure here (the MPC's worker has
-        ended) is left to that next tick, whose ``allocate`` reports it and falls back, as
-        any failure inside a tick."""
+        first otherwise, with the same numbers. The MPC's worker having ended is left to
+        that next tick, whose ``allocate`` reports it and falls back, as any failure inside
+        a tick; a problem that fails otherwise counts as a failed solve
+        (:meth:`~wbc.legged.force_plan.ForcePlanner.submit_deferred`)."""
         if self.legged is not None:
             try:
                 self.legged.after_tick()
-            except Exception:  # noqa: BLE001 - raised again, and reported, by the next tick
-                pass
+            except WorkerError:
+                pass  # (raised again, and reported, by the next tick's allocate)
 
     @property
     def stepper(self):
