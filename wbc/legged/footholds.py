@@ -69,8 +69,9 @@ def safe_foothold(ground: Ground, x: float, y: float, travel_x: float, travel_y:
     runs along); where no candidate is even, the least uneven of them all (the nearest
     within 0.1 mm of it). Only planarity is checked: a steep but planar spot (a long ramp's
     middle) is even."""
-    if float(unevenness(ground, x, y)) <= FLATNESS_M:
-        return x, y
+    best, best_value = (x, y), float(unevenness(ground, x, y))
+    if best_value <= FLATNESS_M:
+        return best
     directions = []
     norm = math.hypot(travel_x, travel_y)
     if norm > 1e-9:
@@ -79,7 +80,6 @@ def safe_foothold(ground: Ground, x: float, y: float, travel_x: float, travel_y:
     slope = math.hypot(float(hx), float(hy))
     if slope > 1e-9:
         directions.append((float(hx) / slope, float(hy) / slope))
-    best, best_value = (x, y), float(unevenness(ground, x, y))
     for ux, uy in directions:
         xs, ys = x + _SHIFTS[1:] * ux, y + _SHIFTS[1:] * uy
         values = unevenness(ground, xs, ys)

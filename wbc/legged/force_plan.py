@@ -202,13 +202,18 @@ class ForcePlanner:
         except Exception as exc:  # noqa: BLE001 - as a failed solve: logged, retried later
             assert self._pending is not None
             computed_at, self._pending, self._deferred = self._pending[0], None, None
-            self.failures += 1
-            self._retry_time = computed_at + self.settings.step
-            logger.log(failure_level(self.failures), "qp_wbc force MPC problem at t = %.3f s "
-                       "failed (%s: %s); next attempt at %.3f s%s", computed_at,
-                       type(exc).__name__, exc, self._retry_time, LATER_FAILURES)
+            self._failed(computed_at, f"its problem: {type(exc).__name__}: {exc}")
             return
         self._deferred = None
+
+    def _failed(self, computed_at: float, reason: str) -> None:
+        """Count and log the failed plan of the tick at ``computed_at`` [s]; the next
+        attempt comes a step later."""
+        self.failures += 1
+        self._retry_time = computed_at + self.settings.step
+        logger.log(failure_level(self.failures), "qp_wbc force MPC failed at t = %.3f s "
+                   "(%s); next attempt at %.3f s%s", computed_at, reason, self._retry_time,
+                   LATER_FAILURES)
 
     def _ramped(self, plan: MPCPlan, plan_time: float, t: float,
                 stance: tuple[bool, ...]) -> np.ndarray:
@@ -264,11 +269,7 @@ class ForcePlanner:
             self._plan, self._plan_time, self._plan_stance = plan, computed_at, stance
             self._retry_time = -np.inf
         else:
-            self.failures += 1
-            self._retry_time = computed_at + self.settings.step
-            logger.log(failure_level(self.failures), "qp_wbc force MPC failed at t = %.3f s "
-                       "(%s); next attempt at %.3f s%s", computed_at, plan.status,
-                       self._retry_time, LATER_FAILURES)
+            self._failed(computed_at, plan.status)
 
     def _problem(self, q: np.ndarray, v: np.ndarray, feet_now: list[list[float]], t: float,
                  trunk_reference: TrunkReference, wrench: np.ndarray | None

@@ -34,7 +34,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from wbc.legged import plan_wire
+import wbc.legged.plan_wire as plan_wire
 from wbc.legged.mpc import ConvexMPC, MPCPlan, MPCSettings
 
 PlanArguments = tuple[Any, ...]

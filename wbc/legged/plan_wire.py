@@ -28,6 +28,12 @@ _HEADER = 8
 _STATE = 12
 
 
+def _header(message_kind: int, key: int = 0, sequence: int = 0, *fields: int) -> bytes:
+    """The ``int64[8]`` header, the fields after (kind, key, sequence) padded with 0."""
+    values = [message_kind, key, sequence, *fields]
+    return np.array(values + [0] * (_HEADER - len(values)), dtype=np.int64).tobytes()
+
+
 def kind(message: bytes) -> int:
     """The kind of a message."""
     return int(np.frombuffer(message, np.int64, 1)[0])
@@ -41,8 +47,7 @@ def address(message: bytes) -> tuple[int, int]:
 
 def pack_control(message: tuple) -> bytes:
     """``("open", key, arguments)`` or ``("close", key)`` as one message."""
-    return np.array([CONTROL] + [0] * (_HEADER - 1), dtype=np.int64).tobytes() \
-        + pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+    return _header(CONTROL) + pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def unpack_control(message: bytes) -> tuple:
@@ -68,8 +73,8 @@ def pack_problem(key: int, sequence: int, arguments: tuple) -> bytes:
     parts = [np.ravel(x0), np.ravel(reference), np.ravel(feet), np.ravel(stance),
              np.array([mass, heading]), np.ravel(inertia)]
     parts += [np.ravel(a) for a in (wrench, frames, caps) if a is not None]
-    header = np.array([PROBLEM, key, sequence, n, nf, flags, 0, 0], dtype=np.int64)
-    return header.tobytes() + np.concatenate(parts).astype(float, copy=False).tobytes()
+    return _header(PROBLEM, key, sequence, n, nf, flags) \
+        + np.concatenate(parts).astype(float, copy=False).tobytes()
 
 
 def unpack_problem(message: bytes) -> tuple[int, int, tuple]:
@@ -103,27 +108,26 @@ def unpack_problem(message: bytes) -> tuple[int, int, tuple]:
 def pack_plan(key: int, sequence: int, plan: MPCPlan | str) -> bytes:
     """A plan, or a worker's error text, as one message."""
     if isinstance(plan, str):
-        header = np.array([ERROR, key, sequence, 0, 0, 0, 0, 0], dtype=np.int64)
-        return header.tobytes() + plan.encode()
+        return _header(ERROR, key, sequence) + plan.encode()
     n, nf = plan.stance.shape
     status = plan.status.encode()
-    header = np.array([PLAN, key, sequence, n, nf, int(plan.success), plan.iterations,
-                       len(status)], dtype=np.int64)
+    header = _header(PLAN, key, sequence, n, nf, int(plan.success), plan.iterations,
+                     len(status))
     words = np.concatenate([[plan.solve_time_s], np.ravel(plan.forces),
                             np.ravel(plan.stance), np.ravel(plan.states)])
-    return header.tobytes() + words.astype(float, copy=False).tobytes() + status
+    return header + words.astype(float, copy=False).tobytes() + status
 
 
 def unpack_plan(message: bytes) -> tuple[int, int, MPCPlan | str]:
     """(key, sequence, the plan or the worker's error text) of a :func:`pack_plan`
     message."""
-    kind, key, sequence, n, nf, success, iterations, length = np.frombuffer(
+    message_kind, key, sequence, n, nf, success, iterations, length = np.frombuffer(
         message, np.int64, _HEADER).tolist()
-    if kind == ERROR:
+    if message_kind == ERROR:
         return key, sequence, bytes(message[8 * _HEADER:]).decode()
     size = 1 + n * nf * 3 + n * nf + n * _STATE
-    if kind != PLAN or len(message) != 8 * (_HEADER + size) + length:
-        raise ValueError(f"MPC plan message of kind {kind} and {len(message)} bytes, "
+    if message_kind != PLAN or len(message) != 8 * (_HEADER + size) + length:
+        raise ValueError(f"MPC plan message of kind {message_kind} and {len(message)} bytes, "
                          f"{8 * (_HEADER + size) + length} expected")
     words = np.frombuffer(message, float, size, offset=8 * _HEADER)
     forces = words[1:1 + n * nf * 3].reshape(n, nf, 3).copy()
