@@ -151,6 +151,12 @@ def load_b1z1(keyframe: str = "standing_with_arm_up",
                        foot_radius)
 
 
+HOLD_RCOND = 1e-9
+"""Singular values of the Delassus matrix G below this fraction of its largest count as
+zero in a held step of contacts that share a body (G's rank-deficient directions: a
+rigid sole's internal forces; Pinocchio regularizes them to about 1e-12)."""
+
+
 class ContactPlant(ContactPlantBase):
     """Pinocchio 4.1 frictional contact plant (ADMM by default, or PGS).
 
@@ -189,6 +195,10 @@ class ContactPlant(ContactPlantBase):
         self.data = model.createData()
         self.baumgarte = float(baumgarte)
         self._joints = [model.frames[f].parentJoint for f in self.frame_ids]
+        self._redundant = len(set(self._joints)) < len(self._joints)
+        """Whether two contact points share a body (a sole's corners): their rows of the
+        constraint Jacobian are dependent (a rigid body has 6 degrees of freedom, four
+        corners 12 rows), so G is singular and the held impulses are not unique."""
         self._offsets = [model.frames[f].placement.translation.copy() for f in self.frame_ids]
         self._cmodels = pin.StdVec_ConstraintModel()
         for j in self._joints:
@@ -342,9 +352,14 @@ class ContactPlant(ContactPlantBase):
 
     def _stick(self, g: np.ndarray) -> np.ndarray:
         """The impulses that hold every contact (G lambda = -g), counting a step whose
-        impulses pull on the ground or leave a friction cone in :attr:`cone_exits`."""
+        impulses pull on the ground or leave a friction cone in :attr:`cone_exits`. Where
+        points share a body (a sole's corners), G is singular and the impulses are the
+        least-norm least-squares ones (the motion they give is unique)."""
         delassus = self._chol.getDelassusOperatorCholeskyExpression().matrix()
-        impulse = np.linalg.solve(delassus, -g)
+        if self._redundant:
+            impulse = np.linalg.lstsq(delassus, -g, rcond=HOLD_RCOND)[0]
+        else:
+            impulse = np.linalg.solve(delassus, -g)
         parts = impulse.reshape(-1, 3)
         if (parts[:, 2] < 0.0).any() or (np.hypot(parts[:, 0], parts[:, 1])
                                          > self.mu * parts[:, 2]).any():

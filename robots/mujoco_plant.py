@@ -46,6 +46,7 @@ import pinocchio as pin
 from robots.contact_base import ContactPlantBase, PushForce
 from robots.contact_plant import FOOT_RADIUS
 from robots.plant import PlantState
+from robots.soles import offset_in_parent
 from robots.terrain import Ground, frame_of_normal, height_grid, shaped
 
 _MIN_RADIUS = 1e-4
@@ -76,6 +77,7 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
                        point_masses: Mapping[str, tuple[Sequence[float], float]] | None = None,
                        ground: Ground | None = None,
                        ground_map: tuple[Sequence[float], float] | None = None,
+                       contact_points: Mapping[str, tuple[str, Sequence[float]]] | None = None,
                        ) -> mujoco.MjModel:
     """Compile the URDF into a MuJoCo model standing on a plane (see module docstring),
     or on ``ground`` sampled over ``ground_map`` = (extent [x_min, x_max, y_min, y_max]
@@ -87,6 +89,10 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
 
     ``solref`` = (time constant [s], damping ratio) of the foot-ground contacts; 5 ms
     (MuJoCo's default is 20 ms) keeps the load-bearing sinkage near 0.3 mm.
+
+    ``contact_points`` names, per contact frame that is no link of the URDF (a sole's
+    corner, :mod:`robots.soles`), the link it is fixed to and its position in that link's
+    frame [m]: a massless body welded there carries its sphere.
     """
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / urdf.name
@@ -118,6 +124,11 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
     feet = set(contact_frames)
     for geom in spec.geoms:
         geom.contype = geom.conaffinity = 0
+    for name, (link, position) in (contact_points or {}).items():
+        parent = spec.body(link)
+        if parent is None:
+            raise ValueError(f"contact point {name!r}: {link!r} is not a link of {urdf}")
+        parent.add_body(name=name, pos=[float(x) for x in position])
     for name in feet:
         body = spec.body(name)
         if body is None:
@@ -183,7 +194,9 @@ class MujocoContactPlant(ContactPlantBase):
                                            self.foot_radius, self.timestep,
                                            locked_joints or {}, noslip_iterations,
                                            point_masses=point_masses, ground=self.ground,
-                                           ground_map=ground_map)
+                                           ground_map=ground_map,
+                                           contact_points=_contact_points(model,
+                                                                          self.contact_frames))
         self.mj_data = mujoco.MjData(self.mj_model)
         mj = self.mj_model
         if mj.nv != model.nv:
@@ -290,3 +303,10 @@ class MujocoContactPlant(ContactPlantBase):
             v = self._jacp @ d.qvel
             v_t[i] = v[:2] if frames is None else frames[i].T[:2] @ v
         self._log.update(force, points, v_t, self.timestep, frames)
+
+
+def _contact_points(model: pin.Model, frames: Sequence[str]) -> dict[str, tuple[str, np.ndarray]]:
+    """The contact frames that are operational frames (sole corners), each with the link it
+    hangs from and its position there (:func:`robots.soles.offset_in_parent`)."""
+    return {f: offset_in_parent(model, f) for f in frames
+            if model.frames[model.getFrameId(f)].type == pin.FrameType.OP_FRAME}

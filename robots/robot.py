@@ -41,6 +41,8 @@ class Robot:
         task_axes: world axes tracked (0 = x, 1 = y, 2 = z).
         base_joint: name of the joint that external pushes act on.
         contact_frames: frames in contact with the ground (point contacts).
+        sole_frames: the centres of flat soles, each standing on four consecutive
+            ``contact_frames`` (its corners, :mod:`robots.soles`), or () for point feet.
         name: a label for messages and logs.
         effort_limit_override: |effort| limits per actuated joint [N or N m] replacing
             the model's ``effortLimit`` (None keeps the model's).
@@ -55,6 +57,7 @@ class Robot:
     effort_limit_override: np.ndarray | None = None
     data: pin.Data = field(init=False, repr=False)
     ee_frame_id: int = field(init=False)
+    sole_frames: tuple[str, ...] = field(default=(), kw_only=True)
     compiled_kinematics: bool = field(default=True, kw_only=True)
     """Run each :class:`Kinematics` pass through the compiled pass where it can
     (:meth:`compiled_pass`); False keeps Pinocchio's Python calls (the same numbers)."""

@@ -19,6 +19,7 @@ dynamic then comes from the Pinocchio model built here:
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import re
 import sys
@@ -34,6 +35,7 @@ import pinocchio as pin
 from robots.errors import ConfigError, close_matches
 from robots.feet import check_distinct_feet, expand_contact_frames
 from robots.robot import Robot
+from robots.soles import add_sole_corners
 from robots.standing import stance_at_height, standing_pose
 from robots.start_pose import start_pose
 from robots.urdf_checks import check_file_size, check_urdf
@@ -67,6 +69,8 @@ class UrdfRobotSpec:
             the legs' joints moved by inverse kinematics so each foot stays where it
             stands; None keeps the settled pose's.
         task_axes: world axes of the task (0 = x, 1 = y, 2 = z).
+        sole: (length, width) [m] of a flat sole centred on each contact frame, which
+            then stands on its four corners (:mod:`robots.soles`), or None: point feet.
         rail_mass: mass of the carriage on a ``prismatic_x`` rail [kg].
         rail_effort_limit: |force| limit of the rail actuator [N].
         rail_travel: the rail's position limit +-travel [m].
@@ -85,6 +89,7 @@ class UrdfRobotSpec:
     start_trunk: tuple[float, ...] | None = None
     stance_height: float | None = None
     task_axes: tuple[int, ...] = (0, 1, 2)
+    sole: tuple[float, float] | None = None
     rail_mass: float = 5.0
     rail_effort_limit: float = 200.0
     rail_travel: float = 1.0
@@ -279,9 +284,14 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
         model.appendBodyToJoint(1, pin.Inertia(trunk_load, np.zeros(3), _LOAD_INERTIA * trunk_load),
                                 pin.SE3.Identity())
     feet = expand_contact_frames(model, tuple(spec.contact_frames), q0)
+    soles = feet if spec.sole is not None else ()
+    if soles:
+        feet = add_sole_corners(model, soles, spec.sole)
     robot = Robot(model=model, ee_frame=TOOL_FRAME, task_axes=tuple(spec.task_axes),
-                  base_joint=model.names[1], contact_frames=feet,
+                  base_joint=model.names[1], contact_frames=feet, sole_frames=soles,
                   name=spec.name, effort_limit_override=effort_limit)
+    # the legs' inverse kinematics places a sole's centre, not its four corners
+    legs = dataclasses.replace(robot, contact_frames=soles, sole_frames=()) if soles else robot
     for i, fid in enumerate(robot.contact_frame_ids):
         if model.frames[fid].parentJoint == 0:
             raise ConfigError(f"robot.contact_frames[{i}]", feet[i],
@@ -299,7 +309,7 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
                           "nothing holds the trunk up and the robot falls")
     if robot.floating_base:
         if spec.keyframe is None:  # no pose given: the legs by IK, the given joints kept
-            q0 = start_pose(model, standing_pose(robot, q0), None,
+            q0 = start_pose(model, standing_pose(legs, q0), None,
                             tuple((n, v) for n, v in spec.start_joints
                                   if model.existJointName(n)), spec.root_joint,
                             ROOT_JOINT_NAME)
@@ -309,7 +319,7 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
             raise ConfigError("robot.stance_height", spec.stance_height, "is a legged "
                               "robot's trunk height: it needs robot.root_joint = "
                               "'free_flyer' and robot.contact_frames")
-        q0 = stance_at_height(robot, q0, spec.stance_height)
+        q0 = stance_at_height(legs, q0, spec.stance_height)
     return robot, q0
 
 

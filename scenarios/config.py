@@ -48,6 +48,8 @@ class RobotConfig:
             kept where they stand (the legs by inverse kinematics), or ``"strongest"``:
             the height where the weakest leg carries most (wbc/legged/load_bound.py).
         task_axes: tracked world axes, e.g. ``["x", "y", "z"]``.
+        sole: [length, width] [m] of a flat sole centred on each contact frame (a biped's
+            feet), which then stands on its four corners (robots/soles.py).
     """
 
     kind: str = "planar_arm"
@@ -64,6 +66,7 @@ class RobotConfig:
     start_trunk: list[float] | None = None
     stance_height: float | str | None = None
     task_axes: list[str] | None = None
+    sole: list[float] | None = None
 
 
 @dataclass(frozen=True)

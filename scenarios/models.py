@@ -52,7 +52,7 @@ def robot_spec(s: Scenario) -> UrdfRobotSpec:
     for key in ("urdf", "srdf", "keyframe", "root_joint", "tool_frame"):
         if getattr(r, key) is not None:
             changes[key] = getattr(r, key)
-    for key in ("tool_offset", "contact_frames", "locked_joints"):
+    for key in ("tool_offset", "contact_frames", "locked_joints", "sole"):
         if getattr(r, key) is not None:
             changes[key] = tuple(getattr(r, key))
     if r.task_axes is not None:
@@ -90,9 +90,7 @@ def _urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float, grav
 
 def _fresh(robot: Robot) -> Robot:
     """A copy of a cached robot with its own pin.Data (runs never share buffers)."""
-    return Robot(model=robot.model, ee_frame=robot.ee_frame, task_axes=robot.task_axes,
-                 base_joint=robot.base_joint, contact_frames=robot.contact_frames,
-                 name=robot.name, effort_limit_override=robot.effort_limit_override)
+    return replace(robot)  # (every init field kept; a new pin.Data)
 
 
 def limit_tuple(s: Scenario) -> tuple[float, ...] | None:
@@ -144,9 +142,7 @@ def l1_design_mass(s: Scenario) -> float:
 
 def replace_limits(robot: Robot, limit: list[float]) -> Robot:
     """``robot`` with actuator limits ``limit`` (one per actuated joint) [N, N m]."""
-    return Robot(model=robot.model, ee_frame=robot.ee_frame, task_axes=robot.task_axes,
-                 base_joint=robot.base_joint, contact_frames=robot.contact_frames,
-                 name=robot.name, effort_limit_override=np.asarray(limit, float))
+    return replace(robot, effort_limit_override=np.asarray(limit, float))
 
 
 def initial_configuration(s: Scenario) -> np.ndarray:

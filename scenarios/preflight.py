@@ -101,6 +101,10 @@ def check_robot(s: Scenario) -> Robot:
     if s.gait.walking and not robot.contact_frames:
         raise ScenarioError("gait.kind", s.gait.kind, f"needs a legged robot: {robot.name!r} "
                             "has no contact frames")
+    if s.gait.walking and s.robot.sole is not None:
+        raise ScenarioError("gait.kind", s.gait.kind, "steps point feet: a robot on flat "
+                            "soles (robot.sole) stands (gait.kind = 'stand'); the gaits do "
+                            "not step soles")
     if s.gait.walking and len(robot.contact_frames) != 4:
         raise ScenarioError("robot.contact_frames", list(robot.contact_frames),
                             f"a {s.gait.kind} steps 4 feet (FL, FR, RL, RR order), not "
@@ -158,7 +162,7 @@ def _check_support(robot: Robot, q0: np.ndarray) -> None:
     """A floating base stands on point feet only over the polygon they span: at least 3
     feet not on one line, with the centre of mass above the polygon (at the settled start
     pose, the plant's model: object and load included). Two soles of a humanoid as point
-    contacts are a line: it tips about it (a 6-D sole contact is not modelled)."""
+    contacts are a line: it tips about it (``robot.sole`` stands them on their corners)."""
     key, frames = "robot.contact_frames", list(robot.contact_frames)
     kin = robot.kinematics(q0, np.zeros(robot.model.nv))
     feet = np.array([kin.position(f)[:2] for f in frames])
@@ -170,8 +174,8 @@ def _check_support(robot: Robot, q0: np.ndarray) -> None:
                 f"stand on a line at the start ({1e3 * width:.1f} mm across it)")
         raise ScenarioError(key, frames, f"{robot.name!r} would tip over: its contacts "
                             f"{what}; standing on point contacts needs at least 3 feet "
-                            "around the centre of mass, not on one line (the contact plants "
-                            "model no flat sole)")
+                            "around the centre of mass, not on one line; flat feet stand on "
+                            "their soles' corners with robot.sole = [length, width] (m)")
     com = pin.centerOfMass(robot.model, robot.model.createData(), q0)[:2]
     margin = support_margin(feet, com)
     if margin <= 0.0:
@@ -197,7 +201,7 @@ def _check_min_normal_force(s: Scenario, robot: Robot) -> None:
     it still on all of them, only push its trunk up (a 2.8 kg Solo 12 at the default 10 N
     a foot: 40 N against 27 N)."""
     low = s.controller.wbc.min_normal_force
-    feet = len(robot.contact_frames)
+    feet = len(robot.sole_frames) or len(robot.contact_frames)  # (a sole's is the sole's)
     weight = float(pin.computeTotalMass(robot.model)) * s.plant.gravity
     if feet * low >= weight:
         share = weight / feet

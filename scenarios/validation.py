@@ -117,6 +117,8 @@ MAX_START_TRUNK = 1e4
 """Largest |entry| of ``robot.start_trunk`` [m, rad]."""
 MAX_STANCE_HEIGHT_M = 10.0
 """Largest ``robot.stance_height`` [m] (the legs' reach refuses far less)."""
+MAX_SOLE_M = 1.0
+"""Largest ``robot.sole`` length or width [m] (a foot, not a platform)."""
 MAX_DELTA_M = 10.0
 """|command.delta| entries above this [m] are refused (no robot here reaches that far)."""
 MAX_OMEGA = 1e3
@@ -338,6 +340,17 @@ def _validate_robot_table(r: RobotConfig) -> None:
     if isinstance(r.stance_height, float) and not 0.0 < r.stance_height <= MAX_STANCE_HEIGHT_M:
         raise ScenarioError("robot.stance_height", r.stance_height,
                             f"must lie in (0, {MAX_STANCE_HEIGHT_M:g}] m")
+    if r.sole is not None:
+        if len(r.sole) != 2:
+            raise ScenarioError("robot.sole", r.sole, "must be [length, width] in m (along "
+                                "the contact frame's x and y axes)")
+        for i, x in enumerate(r.sole):
+            if not 0.0 < x <= MAX_SOLE_M:
+                raise ScenarioError(f"robot.sole[{i}]", x,
+                                    f"must lie in (0, {MAX_SOLE_M:g}] m")
+        if not r.contact_frames and r.preset is None:
+            raise ScenarioError("robot.sole", r.sole, "is the size of the soles centred on "
+                                "robot.contact_frames: give those frames")
     for name, x in (r.start_joints or {}).items():
         if not math.isfinite(x):
             raise ScenarioError(f"robot.start_joints.{name}", x, "must be finite")

@@ -21,6 +21,7 @@ SHAPED = {  # a valid value of each optional list key, for the scenarios where i
     "controller.trunk.a_m_block": [[0.0, 1.0], [-1.0, -1.4]],
     "robot.tool_offset": [0.1, 0.0, 0.0],
     "robot.start_trunk": [0.0, 0.0, 0.5, 0.0, 0.0, 0.0],
+    "robot.sole": [0.2, 0.1],
 }
 
 

@@ -146,7 +146,7 @@ def test_a_user_task_runs_the_python_path(caplog) -> None:
     assert not alloc.compiled_path and alloc.tick_solver.compiled is None
     said = [r.getMessage() for r in caplog.records if "Python path" in r.getMessage()]
     assert said == ["qp_wbc: your task 'level' run on the Python path (the compiled tick "
-                    "carries the built-in tasks and contacts only)"]
+                    "carries the built-in tasks and point feet only)"]
 
 
 def test_version_names_the_path(tmp_path) -> None:

@@ -221,7 +221,7 @@ class WholeBodyAllocator(QPAllocator):
         self.legged = None
         if robot.floating_base and self.feet:
             first = self.feet[0]
-            lower, upper = first.stance_bounds
+            lower, upper = (bound[:3] for bound in first.stance_bounds)  # one foot's
             self.legged = LeggedController(
                 robot.model, tuple(robot.contact_frames), self.gait, self.trunk, g.trunk_kp,
                 g.trunk_kd, self.trunk_loop, self.control_period,
@@ -238,6 +238,10 @@ class WholeBodyAllocator(QPAllocator):
         self.tick_solver.forget()
         self.last_tick = None
         self._feet_frames = tuple(robot.contact_frame_ids)
+        ends = np.cumsum([c.feet for c in self.feet]).tolist()
+        self._foot_spans = [(c, stop - c.feet, stop) for c, stop in zip(self.feet, ends,
+                                                                        strict=True)]
+        """Each built-in contact with the robot's feet it stands on (first, stop)."""
         self.plan = None
         self._form = form
         self._index_contacts()
@@ -297,10 +301,12 @@ class WholeBodyAllocator(QPAllocator):
         caps = None
         if plan is not None:
             frames, caps = plan.contact_frames, plan.force_upper
-            for i, (contact, down) in enumerate(zip(self.feet, plan.stance, strict=True)):
-                contact.active = bool(down)
-                contact.rotation = None if frames is None or not down else frames[i]
-                contact.cap = None if caps is None else caps[3 * i:3 * i + 3]
+            stance = plan.stance
+            for contact, foot, stop in self._foot_spans:  # (a sole stands on 4 feet)
+                down = bool(stance[foot]) if stop == foot + 1 else all(stance[foot:stop])
+                contact.active = down
+                contact.rotation = None if frames is None or not down else frames[foot]
+                contact.cap = None if caps is None else caps[3 * foot:3 * stop]
             for swing in self.swing_tasks:
                 swing.target = plan.swing_acceleration.get(swing.contact.index)
             forces = plan.force_reference
@@ -385,8 +391,8 @@ class WholeBodyAllocator(QPAllocator):
             self._form, self.solver, self.limit, self._projection_inverse_weight,
             self.swing_tasks[0].name if self.swing_tasks else None,
             self.compiled and self.lean,
-            [f"task {n!r}" for n in self._user_tasks]
-            + [f"contact {n!r}" for n in self._user_contacts])
+            [f"your task {n!r}" for n in self._user_tasks]
+            + [f"your contact {n!r}" for n in self._user_contacts])
 
     def _posture_acceleration(self, kin, plan: LeggedPlan | None) -> np.ndarray:
         """PD accelerations towards the start posture (nv,), with the legged plan's trunk

@@ -24,7 +24,9 @@ class TickStructure:
         nv: size of v. na: actuated joints (the last ``na`` entries of v).
         manipulator: the entries of v of the joints that carry the tool (a slice where
             they are consecutive, else an index array).
-        force_dims: each contact's force entries (3 a point, 6 a surface), in order.
+        force_dims: each contact's force entries (3 a point, 6 a surface, 12 a sole's
+            corners), in order.
+        motion_dims: each contact's motion rows (its force entries, but 6 for a sole).
         cones: each contact's ``cone @ f <= 0`` rows (rows, d) [-].
         stance_lower, stance_upper: each force entry's bounds in stance (nf,) [N, N m].
         force_weight: each force entry's regularization weight (nf,) [1/N^2].
@@ -43,6 +45,7 @@ class TickStructure:
     na: int
     manipulator: slice | np.ndarray
     force_dims: tuple[int, ...]
+    motion_dims: tuple[int, ...]
     cones: tuple[np.ndarray, ...]
     stance_lower: np.ndarray
     stance_upper: np.ndarray
@@ -75,6 +78,7 @@ class TickStructure:
             manipulator=(robot.manipulator_rows if isinstance(robot.manipulator_rows, slice)
                          else np.asarray(robot.manipulator_rows, dtype=int)),
             force_dims=tuple(c.force_dim for c in contacts),
+            motion_dims=tuple(c.motion_dim for c in contacts),
             cones=tuple(c.cone for c in contacts),
             stance_lower=_stack([c.stance_bounds[0] for c in contacts]),
             stance_upper=_stack([c.stance_bounds[1] for c in contacts]),
@@ -103,6 +107,23 @@ class TickStructure:
         """Each contact's first entry in the stacked forces."""
         return tuple(np.cumsum((0,) + self.force_dims[:-1]).tolist()) if self.force_dims else ()
 
+    @property
+    def rigid_motion(self) -> bool:
+        """Whether some contact's motion rows are not its force rows (a sole): the tick
+        then reads :attr:`TickArrays.motion_jacobian`."""
+        return self.motion_dims != self.force_dims
+
+    @property
+    def nm(self) -> int:
+        """Stacked motion rows of all contacts."""
+        return sum(self.motion_dims)
+
+    @property
+    def motion_starts(self) -> tuple[int, ...]:
+        """Each contact's first row in the stacked motion rows."""
+        return (tuple(np.cumsum((0,) + self.motion_dims[:-1]).tolist()) if self.motion_dims
+                else ())
+
 
 @dataclass(slots=True)
 class TickArrays:
@@ -113,7 +134,8 @@ class TickArrays:
         tool_force: the L1-augmented command F (k,) [N].
         tool_jacobian: J (k, nv) and tool_bias: Jdot v (k,) [m/s^2] of the task point.
         contact_jacobian: every contact's J_c stacked (nf, nv); contact_bias: their
-            Jdot_c v (nf,) (a point contact's 3 linear rows; a surface's 6 spatial rows).
+            Jdot_c v (nf,) (a point contact's 3 linear rows; a surface's 6 spatial rows;
+            a sole's corners' 12 linear rows).
         stance: each contact's stance flag (nc,) bool.
         swing_target: each contact's swing acceleration (nc, 3) [m/s^2], NaN where it has
             none (in stance, or no target).
@@ -123,6 +145,9 @@ class TickArrays:
         force_upper: this tick's caps on the stacked forces (nf,) [N, N m] under the stance
             bounds (a contact ramping in or out: :mod:`wbc.legged.force_ramp`), or None; a
             cap below a lower bound lowers it.
+        motion_jacobian, motion_bias: every contact's motion rows J_m (nm, nv) and
+            Jdot_m v (nm,) where they differ from its force rows (a sole's 6 rigid-body
+            rows, :class:`~wbc.wholebody.contacts.SoleContact`); None: J_c and Jdot_c v.
     """
 
     mass_matrix: np.ndarray
@@ -139,6 +164,15 @@ class TickArrays:
     joint_lower: np.ndarray
     joint_upper: np.ndarray
     force_upper: np.ndarray | None = None
+    motion_jacobian: np.ndarray | None = None
+    motion_bias: np.ndarray | None = None
+
+    @property
+    def motion_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(J_m, Jdot_m v): the rows a stance contact holds still."""
+        if self.motion_jacobian is None or self.motion_bias is None:
+            return self.contact_jacobian, self.contact_bias
+        return self.motion_jacobian, self.motion_bias
 
     @classmethod
     def of_formulation(cls, form, ctx, structure: TickStructure, swing_tasks,
@@ -179,11 +213,16 @@ class TickArrays:
                                 else np.zeros((0, structure.nv)))
             contact_bias = np.concatenate([c.bias(kin) for c in contacts]) if contacts \
                 else _EMPTY
+        motion_jacobian = motion_bias = None
+        if structure.rigid_motion:
+            motion_jacobian = np.vstack([c.motion_jacobian(kin) for c in contacts])
+            motion_bias = np.concatenate([c.motion_bias(kin) for c in contacts])
         return cls(
             ctx.mass_matrix, ctx.nonlinear_effects, ctx.force, task.jacobian,
             task.bias_acceleration, contact_jacobian, contact_bias,
             np.array([c.active for c in contacts], dtype=bool), swing_target,
-            posture_acceleration, force_plan, lower, upper, force_upper)
+            posture_acceleration, force_plan, lower, upper, force_upper, motion_jacobian,
+            motion_bias)
 
 
 _EMPTY = np.zeros(0)

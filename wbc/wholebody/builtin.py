@@ -1,6 +1,7 @@
-"""``qp_wbc``'s own terms: the feet as point contacts, and the tool, trunk, posture, effort
-and swing-foot tasks, added to a :class:`~wbc.wholebody.formulation.WholeBodyFormulation`
-by name; and the metric of its consistent reference's projection."""
+"""``qp_wbc``'s own terms: the feet as point contacts (or flat soles), and the tool, trunk,
+posture, effort and swing-foot tasks, added to a
+:class:`~wbc.wholebody.formulation.WholeBodyFormulation` by name; and the metric of its
+consistent reference's projection."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robots.robot import Robot
-from wbc.wholebody.contacts import PointContact
+from wbc.wholebody.contacts import Contact, PointContact, SoleContact
 from wbc.wholebody.formulation import WholeBodyFormulation
 from wbc.wholebody.terms import (
     AccelerationTargetTask,
@@ -29,13 +30,14 @@ class BuiltinTerms:
     """The built-in terms of one run's formulation (each also there by its name).
 
     Attributes:
-        feet: a :class:`PointContact` per contact frame of the robot, in its order.
+        feet: a :class:`PointContact` per contact frame of the robot, in its order, or
+            a :class:`SoleContact` per sole (on four of them) of a robot with soles.
         tool: ``tool``; trunk: ``trunk`` (floating base only, else None); posture:
             ``posture``; effort: ``effort``; swing: one ``swing[foot]`` per foot when the
             robot walks (else empty).
     """
 
-    feet: list[PointContact]
+    feet: list[Contact]
     tool: ToolAccelerationTask
     trunk: AccelerationTargetTask | None
     posture: AccelerationTargetTask
@@ -49,9 +51,13 @@ def add_builtin_terms(form: WholeBodyFormulation, robot: Robot, gains: WholeBody
     ``trunk``, ``posture``, ``effort``, the swing feet); ``force_weight``: the feet's force
     regularization [1/N^2]; ``walking``: add the swing-foot tasks."""
     g = gains
-    feet = [form.add_contact(frame, PointContact(frame, g.friction, g.min_normal_force,
-                                                 g.max_normal_force, force_weight))
-            for frame in robot.contact_frames]
+    cone = dict(friction=g.friction, min_normal_force=g.min_normal_force,
+                max_normal_force=g.max_normal_force, force_weight=force_weight)
+    corners = robot.contact_frames
+    feet: list[Contact] = (
+        [form.add_contact(sole, SoleContact(sole, corners[4 * i:4 * i + 4], **cone))
+         for i, sole in enumerate(robot.sole_frames)] if robot.sole_frames else
+        [form.add_contact(frame, PointContact(frame, **cone)) for frame in corners])
     tool = form.add_task("tool", ToolAccelerationTask(robot.task_dim), g.tool_weight)
     trunk = (form.add_task("trunk", AccelerationTargetTask(np.arange(6)),
                            trunk_weight(robot, g.trunk_weight))

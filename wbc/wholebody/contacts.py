@@ -1,12 +1,15 @@
 """Contacts of the whole-body QP (TSID-style): each one owns its forces and constraints.
 
-A contact declares its force dimension d (a point foot 3, a flat foot 6) and how its
-forces enter the dynamics: generalized forces ``J_c^T f`` with ``J_c = jacobian(kin)``
-(d, nv). Bound to a :class:`~wbc.qp.problem.VariableLayout` at offset ``start`` of the
-force block ``"f"`` (world axes [N, N m]), it brings four terms of fixed dimensions:
+A contact declares its force dimension d (a point foot 3, a flat foot's wrench 6, a
+sole's four corner forces 12) and how its forces enter the dynamics: generalized forces
+``J_c^T f`` with ``J_c = jacobian(kin)`` (d, nv). Bound to a
+:class:`~wbc.qp.problem.VariableLayout` at offset ``start`` of the force block ``"f"``
+(world axes [N, N m]), it brings four terms of fixed dimensions:
 
-* :attr:`Contact.motion` (:class:`~wbc.qp.problem.Equality`, d rows): the contact does
-  not accelerate, ``J_c a + Jdot_c v = 0``;
+* :attr:`Contact.motion` (:class:`~wbc.qp.problem.Equality`, m rows, m = d but for a
+  sole, whose four corners move as one rigid body: m = 6): the contact does not
+  accelerate, ``J_m a + Jdot_m v = 0`` (``motion_jacobian``, ``motion_bias``; J_c itself
+  for a point or a surface);
 * :attr:`Contact.friction_cone` (:class:`~wbc.qp.problem.Inequality`): ``cone @ f <= 0``,
   the linearized friction cone (and, for a flat foot, the centre of pressure in its sole);
 * :attr:`Contact.normal` (:class:`~wbc.qp.problem.Bound`, d entries): the stance bounds
@@ -53,6 +56,8 @@ class Contact:
     """
 
     force_dim: int = 0
+    feet: int = 1
+    """How many of the robot's contact frames (its point feet) the contact stands on."""
 
     def __init__(self, frame: str, friction: float = 0.6, min_normal_force: float = 10.0,
                  max_normal_force: float = 1500.0, force_weight: float = 1e-5) -> None:
@@ -97,6 +102,20 @@ class Contact:
     def bias(self, kin) -> np.ndarray:
         """Jdot_c v (d,), world axes: the contact's acceleration at a = 0."""
         raise NotImplementedError
+
+    @property
+    def motion_dim(self) -> int:
+        """Rows m of the motion constraint: d, but for a contact whose force entries are
+        not independent motions (a sole's corners)."""
+        return self.force_dim
+
+    def motion_jacobian(self, kin) -> np.ndarray:
+        """J_m (m, nv): the rows whose acceleration a stance contact holds at zero."""
+        return self.jacobian(kin)
+
+    def motion_bias(self, kin) -> np.ndarray:
+        """Jdot_m v (m,): those rows' acceleration at a = 0."""
+        return self.bias(kin)
 
     def bind(self, layout: VariableLayout, start: int, index: int = 0) -> None:
         """Attach to the layout: this contact's forces are entries start..start + d - 1 of
@@ -177,6 +196,74 @@ class SurfaceContact(Contact):
                                (6,))
 
 
+class SoleContact(Contact):
+    """A flat rectangular sole standing on its four corners (TSID's ``Contact6d``): four
+    corner forces (12 entries, world axes [N], the corners in ``corners``' order), each in
+    its friction pyramid with ``f_min / 4 <= f_z <= f_max / 4`` (the bounds are the sole's,
+    a quarter on each corner), and one rigid-body motion
+    constraint, the sole frame's spatial acceleration ``[a; alpha] = 0`` (6 rows). The four
+    corners' 12 linear rows would say the same six times over (a rigid body has 6 degrees
+    of freedom), which leaves the equality-constrained KKT matrix singular.
+
+    The corner forces carry exactly the wrenches of a rigid sole whose centre of pressure
+    stays inside it, so the plants, which see the corners as four point feet
+    (:mod:`robots.soles`), and the QP agree on what the sole can push.
+
+    Args:
+        frame: the sole's centre frame (its z axis the sole's normal).
+        corners: the four corner frames (:func:`robots.soles.corner_names`).
+        friction, force_weight: per corner, as :class:`Contact`'s.
+        min_normal_force, max_normal_force: the sole's [N], a quarter on each corner.
+    """
+
+    force_dim = 12
+    feet = 4
+
+    def __init__(self, frame: str, corners: tuple[str, ...], **kwargs: float) -> None:
+        if len(corners) != 4:
+            raise ValueError(f"a sole stands on 4 corners, got {len(corners)}: {corners}")
+        self.corners = tuple(corners)
+        super().__init__(frame, **kwargs)
+
+    @property
+    def cone(self) -> np.ndarray:
+        """Each corner's friction pyramid (16, 12)."""
+        rows = np.zeros((16, 12))
+        for k in range(4):
+            rows[4 * k:4 * k + 4, 3 * k:3 * k + 3] = self.pyramid
+        return rows
+
+    @property
+    def stance_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each corner's normal force within [f_min / 4, f_max / 4], its friction free (12,)."""
+        lower, upper = np.full(12, -np.inf), np.full(12, np.inf)
+        lower[2::3], upper[2::3] = 0.25 * self.min_normal_force, 0.25 * self.max_normal_force
+        return lower, upper
+
+    def jacobian(self, kin) -> np.ndarray:
+        """The corners' linear Jacobians stacked (12, nv), contact axes."""
+        jac = np.vstack([kin.jacobian(c) for c in self.corners])
+        return to_contact_axes(jac, (self.rotation,), (12,))
+
+    def bias(self, kin) -> np.ndarray:
+        """The corners' Jdot v stacked (12,) [m/s^2], contact axes."""
+        bias = np.concatenate([kin.bias_acceleration(c) for c in self.corners])
+        return to_contact_axes(bias, (self.rotation,), (12,))
+
+    @property
+    def motion_dim(self) -> int:
+        """6: the sole moves as one rigid body."""
+        return 6
+
+    def motion_jacobian(self, kin) -> np.ndarray:
+        """The sole frame's [linear; angular] Jacobian (6, nv), world axes."""
+        return kin.spatial_jacobian(self.frame)
+
+    def motion_bias(self, kin) -> np.ndarray:
+        """The sole frame's [linear (classical); angular] Jdot v (6,), world axes."""
+        return kin.spatial_bias_acceleration(self.frame)
+
+
 def to_contact_axes(stacked: np.ndarray, rotations, dims, inverse: bool = False
                     ) -> np.ndarray:
     """Rows (or entries) ``stacked`` (sum(dims), ...) of contacts of force dimensions
@@ -198,10 +285,10 @@ def to_contact_axes(stacked: np.ndarray, rotations, dims, inverse: bool = False
 
 
 class _Motion:
-    """J_c a = -Jdot_c v on the acceleration block (d rows), world axes."""
+    """J_m a = -Jdot_m v on the acceleration block (m rows)."""
 
     def __init__(self, contact: Contact, layout: VariableLayout) -> None:
-        self.contact, self.dim = contact, contact.force_dim
+        self.contact, self.dim = contact, contact.motion_dim
         self.name = f"contact_motion[{contact.name}]"
         self._acc = layout.slice("a")
         self._a = np.zeros((self.dim, layout.size))
@@ -210,8 +297,8 @@ class _Motion:
     def equality(self, ctx: TickContext) -> tuple[np.ndarray, np.ndarray]:
         """Stance: the contact's acceleration vanishes; swing: 0 = 0."""
         if self.contact.active:
-            self._a[:, self._acc] = self.contact.jacobian(ctx.kin)
-            np.negative(self.contact.bias(ctx.kin), out=self._b)
+            self._a[:, self._acc] = self.contact.motion_jacobian(ctx.kin)
+            np.negative(self.contact.motion_bias(ctx.kin), out=self._b)
         else:
             self._a.fill(0.0)
             self._b.fill(0.0)

@@ -59,7 +59,7 @@ class TickWorkspace:
 
     def __post_init__(self) -> None:
         s = self.structure
-        n_eq = (s.nv - s.na) + s.nf
+        n_eq = (s.nv - s.na) + s.nm
         n_in = s.na + sum(c.shape[0] for c in s.cones)
         self.qp = DenseQP.zeros(s.n, n_eq, n_in)
 
@@ -80,8 +80,9 @@ def tool_acceleration(s: TickStructure, t: TickArrays) -> ToolMapping:
 def consistent_reference(s: TickStructure, t: TickArrays, a_des: np.ndarray) -> Reference:
     """Step 2: a_ref, f_ref, tau_ref (see the module docstring)."""
     p = stance_pattern(s, t)
-    jc, bias = t.contact_jacobian, t.contact_bias
-    a_mat = np.vstack((jc[p.rows], t.tool_jacobian))
+    jc = t.contact_jacobian
+    jm, bias = t.motion_rows
+    a_mat = np.vstack((jm[p.rows], t.tool_jacobian))
     b_vec = np.concatenate((-bias[p.stance_rows],
                             t.swing_target[p.swing_contacts].ravel() - bias[p.swing_rows],
                             a_des - t.tool_bias))
@@ -152,8 +153,9 @@ def assemble(s: TickStructure, t: TickArrays, tool: ToolMapping, ref: Reference,
     qp.b[:first] = -t.nonlinear_effects[:first]
     qp.A[first:] = 0.0
     qp.b[first:] = 0.0
-    qp.A[first + p.stance_rows, :nv] = t.contact_jacobian[p.stance_rows]
-    qp.b[first + p.stance_rows] = -t.contact_bias[p.stance_rows]
+    jm, bias = t.motion_rows
+    qp.A[first + p.stance_rows, :nv] = jm[p.stance_rows]
+    qp.b[first + p.stance_rows] = -bias[p.stance_rows]
     # inequalities: the efforts, then each contact's (constant) cone
     qp.C[:s.na] = effort
     np.subtract(-s.effort_limit, e, out=qp.l[:s.na])
@@ -243,7 +245,8 @@ class StancePattern:
 
     Attributes:
         stance: each contact's stance flag. stance_rows: the stance contacts' rows of the
-            stacked J_c. swing_rows: the first 3 rows of each swing contact with a target;
+            stacked motion rows J_m (J_c but for a sole). swing_rows: the first 3 rows of
+            each swing contact with a target;
             swing_contacts: those contacts. rows: stance_rows then swing_rows.
         row_weights: the projection rows' weights in the QP (stance 0, swing, tool).
         force_lower, force_upper: the force bounds (nf,) (swing: 0).
@@ -281,16 +284,17 @@ def _make_pattern(s: TickStructure, stance: np.ndarray,
     stance_rows, swing_rows, swing_contacts = [], [], []
     lower, upper = np.zeros(s.nf), np.zeros(s.nf)
     cones = [np.zeros((0, s.nf))]
-    for i, (start, d) in enumerate(zip(s.force_starts, s.force_dims, strict=True)):
+    for i, (start, d, row, m) in enumerate(zip(s.force_starts, s.force_dims,
+                                               s.motion_starts, s.motion_dims, strict=True)):
         if stance[i]:
-            stance_rows.extend(range(start, start + d))
+            stance_rows.extend(range(row, row + m))
             lower[start:start + d] = s.stance_lower[start:start + d]
             upper[start:start + d] = s.stance_upper[start:start + d]
             cone = np.zeros((s.cones[i].shape[0], s.nf))
             cone[:, start:start + d] = s.cones[i]
             cones.append(cone)
         elif swinging is not None and swinging[i]:
-            swing_rows.extend(range(start, start + 3))
+            swing_rows.extend(range(row, row + 3))
             swing_contacts.append(i)
     weights = np.concatenate([np.zeros(len(stance_rows))]
                              + [s.swing_weight] * len(swing_contacts) + [s.tool_weight])
