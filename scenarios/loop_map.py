@@ -39,6 +39,11 @@ QP_TOLERANCE = 1e-11
 """ProxSuite's eps_abs for the allocator's QPs while the loop is differenced (a run's is
 1e-6): where a hold's ticks need the iterative solve, the differences then see the loop,
 not the solver's tolerance."""
+QP_MAX_ITER = 1000
+"""ProxSuite's outer iterations for those solves. A solve to QP_TOLERANCE takes tens; an
+infeasible QP (a trial point of the hold's search far from it) is not detected at the
+backend's 1e-9 infeasibility tolerance and runs to the cap, with up to ~250 inner
+iterations per outer one: 20000 made one such solve on Talos take minutes."""
 
 
 def _trunk_loop(allocator: object) -> L1AdaptiveController | None:
@@ -105,7 +110,7 @@ class LoopMap:
         self.tightened = isinstance(solver, ProxsuiteSolver)
         """Whether the allocator's QPs are solved to :data:`QP_TOLERANCE` here."""
         if self.tightened:  # before its first tick (the compiled tick copies the settings)
-            solver.eps_abs, solver.max_iter = QP_TOLERANCE, max(solver.max_iter, 20000)
+            solver.eps_abs, solver.max_iter = QP_TOLERANCE, QP_MAX_ITER
         self.dt = s.controller.control_period
         self.delay = int(delay_steps)
         model = self.robot.model
