@@ -52,8 +52,9 @@ from robots.terrain import Ground, frame_of_normal, height_grid, shaped
 _MIN_RADIUS = 1e-4
 
 
-def _edited_urdf(urdf: Path) -> str:
-    """URDF text MuJoCo can compile: compiler element, PD base inertia, no meshes."""
+def _edited_urdf(urdf: Path, root_link: str = "base") -> str:
+    """URDF text MuJoCo can compile: compiler element, PD base inertia (of ``root_link``),
+    no meshes."""
     text = urdf.read_text()
     meshdir = urdf.parent.parent / "meshes"
     compiler = (f'<mujoco><compiler meshdir="{meshdir}" strippath="true" '
@@ -63,7 +64,8 @@ def _edited_urdf(urdf: Path) -> str:
     def zero_off_diagonal(mt: re.Match[str]) -> str:
         return re.sub(r'(i(?:xy|xz|yz))="[^"]*"', r'\1="0"', mt.group(0))
 
-    text = re.sub(r'<link name="base">.*?</link>', zero_off_diagonal, text, count=1,
+    text = re.sub(rf'<link name="{re.escape(root_link)}">.*?</link>', zero_off_diagonal, text,
+                  count=1,
                   flags=re.S)
     return re.sub(r"<collision>(?:(?!</collision>).)*<mesh[^>]*/>(?:(?!</collision>).)*"
                   r"</collision>", "", text, flags=re.S)
@@ -78,7 +80,7 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
                        ground: Ground | None = None,
                        ground_map: tuple[Sequence[float], float] | None = None,
                        contact_points: Mapping[str, tuple[str, Sequence[float]]] | None = None,
-                       ) -> mujoco.MjModel:
+                       root_link: str = "base") -> mujoco.MjModel:
     """Compile the URDF into a MuJoCo model standing on a plane (see module docstring),
     or on ``ground`` sampled over ``ground_map`` = (extent [x_min, x_max, y_min, y_max]
     [m], grid spacing [m]) when ``ground`` is given and not flat.
@@ -92,15 +94,16 @@ def build_mujoco_model(urdf: Path, contact_frames: Sequence[str], mu: float,
 
     ``contact_points`` names, per contact frame that is no link of the URDF (a sole's
     corner, :mod:`robots.soles`), the link it is fixed to and its position in that link's
-    frame [m]: a massless body welded there carries its sphere.
+    frame [m]: a massless body welded there carries its sphere. ``root_link``: the URDF's
+    root link, which gets the free joint.
     """
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / urdf.name
-        path.write_text(_edited_urdf(Path(urdf)))
+        path.write_text(_edited_urdf(Path(urdf), root_link))
         spec = mujoco.MjSpec.from_file(str(path))
-    root = spec.body("base")
+    root = spec.body(root_link)
     if root is None:
-        raise ValueError(f"{urdf} has no link named 'base'")
+        raise ValueError(f"{urdf} has no link named {root_link!r}")
     root.add_freejoint()
     for name, angle in locked_joints.items():
         joint = spec.joint(name)
@@ -196,7 +199,8 @@ class MujocoContactPlant(ContactPlantBase):
                                            point_masses=point_masses, ground=self.ground,
                                            ground_map=ground_map,
                                            contact_points=_contact_points(model,
-                                                                          self.contact_frames))
+                                                                          self.contact_frames),
+                                           root_link=root_link(model))
         self.mj_data = mujoco.MjData(self.mj_model)
         mj = self.mj_model
         if mj.nv != model.nv:
@@ -211,7 +215,7 @@ class MujocoContactPlant(ContactPlantBase):
             mj_v.append(mj.jnt_dofadr[jnt.id])
         self._pin_q, self._pin_v = np.array(pin_q, int), np.array(pin_v, int)
         self._mj_q, self._mj_v = np.array(mj_q, int), np.array(mj_v, int)
-        self._root = mj.body("base").id
+        self._root = mj.body(root_link(model)).id
         self._feet = [mj.body(f).id for f in self.contact_frames]
         self._foot_geoms = {mj.geom(f"{f}_contact").id: i
                             for i, f in enumerate(self.contact_frames)}
@@ -310,3 +314,10 @@ def _contact_points(model: pin.Model, frames: Sequence[str]) -> dict[str, tuple[
     hangs from and its position there (:func:`robots.soles.offset_in_parent`)."""
     return {f: offset_in_parent(model, f) for f in frames
             if model.frames[model.getFrameId(f)].type == pin.FrameType.OP_FRAME}
+
+
+def root_link(model: pin.Model) -> str:
+    """The link the free flyer carries (the URDF's root link): the first body frame on
+    joint 1."""
+    return next(f.name for f in model.frames
+                if f.type == pin.FrameType.BODY and f.parentJoint == 1)

@@ -127,11 +127,14 @@ def test_the_held_plant_lands_every_corner_and_holds_it(tmp_path: Path) -> None:
     assert np.isfinite(plant.contact_report().force).all()
 
 
-def test_talos_stands_on_its_soles_with_the_quadrupeds_laws(tmp_path: Path, caplog) -> None:
-    """PD's steady sag is the plant's weight over k_p (94 kg on k_p = 200 m_hat), L1 + PD's
-    A_m's residual (m_hat / k_p) p_z, as on the quadrupeds, both to 2 %; every corner
-    carries its share, nothing slips; the soles run the Python path and it is said."""
-    s = load_scenario(str(_talos(tmp_path)))
+@pytest.mark.parametrize("plant", ["pinocchio", "mujoco"])
+def test_talos_stands_on_its_soles_with_the_quadrupeds_laws(tmp_path: Path, caplog,
+                                                            plant: str) -> None:
+    """On both contact plants: PD's steady sag is the plant's weight over k_p (94 kg on
+    k_p = 200 m_hat), L1 + PD's A_m's residual (m_hat / k_p) p_z, as on the quadrupeds,
+    both to 2 %; every corner carries its share, nothing slips; the soles run the Python
+    path and it is said."""
+    s = load_scenario(str(_talos(tmp_path)), [f"plant.contact_model={plant}"])
     weight = pin.computeTotalMass(models.plant_robot(s).model) * s.plant.gravity
     kp = kpd(s, 3)[2, 4]
     held_z = models.initial_configuration(s)[2] + s.command.delta[2]
