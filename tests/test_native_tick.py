@@ -63,9 +63,14 @@ def _twin_solutions(name: str, ticks: int, overrides: tuple[str, ...] = ()):
                alloc.tick_arrays)
 
 
+TALOS = str(Path(__file__).parent / "data" / "talos-stand.toml")
+"""Talos on its soles (``robot.sole``): each sole's 6 motion rows apart from its 12
+corner forces."""
+
+
 @pytest.mark.parametrize(("name", "ticks", "overrides"), [
     ("b1z1-reach", 150, ()), ("b1z1-walk-carry", 700, ()), ("z1-rail-reach", 150, ()),
-    ("b1z1-walk-carry", 700, RAMPED), ("b1z1-slope", 1300, SLOPED)])
+    ("b1z1-walk-carry", 700, RAMPED), ("b1z1-slope", 1300, SLOPED), (TALOS, 300, ())])
 def test_each_tick_equals_the_python_reference(name: str, ticks: int,
                                                overrides: tuple[str, ...]) -> None:
     """Same path, and x, tau, a_des, the references and the applied force to 1e-9 (scaled
@@ -96,19 +101,24 @@ def test_each_tick_equals_the_python_reference(name: str, ticks: int,
         assert arrays.force_upper is not None and paths["qp"], paths
 
 
-@pytest.mark.parametrize(("name", "duration"), [("b1z1-reach", 0.5), ("b1z1-walk-carry", 0.7),
-                                                ("z1-rail-reach", 0.3)])
-def test_a_compiled_run_equals_a_python_run(monkeypatch, name: str, duration: float) -> None:
+@pytest.mark.parametrize(("name", "duration", "atol"), [
+    ("b1z1-reach", 0.5, 1e-9), ("b1z1-walk-carry", 0.7, 1e-9), ("z1-rail-reach", 0.3, 1e-9),
+    (TALOS, 0.4, 1e-6)])
+def test_a_compiled_run_equals_a_python_run(monkeypatch, name: str, duration: float,
+                                            atol: float) -> None:
     """Whole closed-loop runs: the same efforts tick by tick (1e-9 N m), the compiled path
-    taken on every tick of one and on none of the other."""
+    taken on every tick of one and on none of the other. Talos' first 10 ticks are
+    ProxSuite solves (11-42 iterations, to the run's 1e-6) on which the wheel's build and
+    the header-only C++ differ by 1e-8 N m, and the loop carries that on (each tick given
+    the same arrays agrees to 1e-9: the test above): 1e-6 N m there."""
     assert native.extension() is not None, native.active_path()  # (not two Python runs)
     s = load_scenario(name, [f"duration={duration}"])
     compiled = simulate(s, "l1pd")
     monkeypatch.setattr(WholeBodyAllocator, "compiled", False)
     python = simulate(s, "l1pd")
     assert compiled.status == python.status == "ok"
-    np.testing.assert_allclose(compiled.tau, python.tau, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(compiled.X, python.X, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.tau, python.tau, rtol=0, atol=atol)
+    np.testing.assert_allclose(compiled.X, python.X, rtol=0, atol=atol)
 
 
 def test_a_backend_reset_resets_the_compiled_warm_start() -> None:
@@ -146,7 +156,7 @@ def test_a_user_task_runs_the_python_path(caplog) -> None:
     assert not alloc.compiled_path and alloc.tick_solver.compiled is None
     said = [r.getMessage() for r in caplog.records if "Python path" in r.getMessage()]
     assert said == ["qp_wbc: your task 'level' run on the Python path (the compiled tick "
-                    "carries the built-in tasks and point feet only)"]
+                    "carries the built-in tasks and contacts only)"]
 
 
 def test_version_names_the_path(tmp_path) -> None:

@@ -19,33 +19,12 @@ from scenarios.build import allocator, kpd, load_scenario
 from scenarios.runner import make_plant, simulate
 from tests.cli_helpers import installed, one_error_line
 
-TALOS = '''name = "talos-stand"
-controllers = ["pd", "l1pd"]
-duration = 1.5
-
-[robot]
-kind = "urdf"
-urdf = "talos_data/robots/talos_reduced.urdf"
-srdf = "talos_data/srdf/talos.srdf"
-keyframe = "half_sitting"
-root_joint = "free_flyer"
-tool_frame = "base_link"
-contact_frames = ["left_sole_link", "right_sole_link"]
-sole = [0.2, 0.1]
-locked_joints = ["gripper_left_joint", "gripper_right_joint"]
-
-[plant]
-object_mass = 3.0
-
-[command]
-delta = [0.0, 0.0, 0.02]
-t_start = 0.2
-t_end = 0.6
-
-[controller]
-expected_mass = 1.5
-allocator = "qp_wbc"
-'''
+TALOS_FILE = Path(__file__).parent / "data" / "talos-stand.toml"
+"""Talos on 0.2 x 0.1 m soles, its tool on its trunk, a 3 kg load expected at 1.5 kg, the
+trunk raised 2 cm (the quadrupeds' untuned file, with soles and the grippers locked:
+half_sitting puts them on their limit, and the joint-limit bound then sends every tick to
+the QP)."""
+TALOS = TALOS_FILE.read_text()
 
 
 def _talos(folder: Path, text: str = TALOS) -> Path:
@@ -132,8 +111,8 @@ def test_talos_stands_on_its_soles_with_the_quadrupeds_laws(tmp_path: Path, capl
                                                             plant: str) -> None:
     """On both contact plants: PD's steady sag is the plant's weight over k_p (94 kg on
     k_p = 200 m_hat), L1 + PD's A_m's residual (m_hat / k_p) p_z, as on the quadrupeds,
-    both to 2 %; every corner carries its share, nothing slips; the soles run the Python
-    path and it is said."""
+    both to 2 %; every corner carries its share, nothing slips; no tick leaves the
+    compiled path."""
     s = load_scenario(str(_talos(tmp_path)), [f"plant.contact_model={plant}"])
     weight = pin.computeTotalMass(models.plant_robot(s).model) * s.plant.gravity
     kp = kpd(s, 3)[2, 4]
@@ -150,8 +129,7 @@ def test_talos_stands_on_its_soles_with_the_quadrupeds_laws(tmp_path: Path, capl
             normal = log.contact_normal_force[held]
             assert (normal > 0.5 * weight / 8 / 2).all()  # every corner loaded
             assert log.slip.max() < 1e-4
-    assert any("soles (robot.sole) run on the Python path" in r.getMessage()
-               for r in caplog.records)
+    assert not [r for r in caplog.records if "Python path" in r.getMessage()]
 
 
 @pytest.mark.parametrize("change, key, says", [

@@ -52,13 +52,13 @@ class CompiledTick:
             raise RuntimeError(f"the compiled tick is not available: {active_path()}")
         s = self.structure = structure
         self.solver = solver
-        n_eq = (s.nv - s.na) + s.nf
+        n_eq = (s.nv - s.na) + s.nm
         n_in = s.na + sum(c.shape[0] for c in s.cones)
         qp = self.qp = DenseQP.zeros(s.n, n_eq, n_in)
         manipulator = np.arange(s.nv)[s.manipulator]
         f = np.ascontiguousarray
         self._tick = module.Tick(
-            s.nv, s.na, manipulator.astype(np.int64), list(s.force_dims),
+            s.nv, s.na, manipulator.astype(np.int64), list(s.force_dims), list(s.motion_dims),
             [f(c, dtype=float) for c in s.cones], f(s.stance_lower), f(s.stance_upper),
             f(s.force_weight), f(s.tool_weight), f(s.trunk_weight), f(s.posture_weight),
             f(s.effort_weight), f(s.swing_weight), f(s.projection_inverse_weight),
@@ -91,7 +91,7 @@ class CompiledTick:
                     t.mass_matrix, t.nonlinear_effects, t.tool_force, t.tool_jacobian,
                     t.tool_bias, t.contact_jacobian, t.contact_bias, t.stance,
                     t.swing_target, t.posture_acceleration, t.force_plan, t.joint_lower,
-                    t.joint_upper, shortcuts, t.force_upper)
+                    t.joint_upper, shortcuts, t.force_upper, t.motion_jacobian, t.motion_bias)
         except RuntimeError as exc:  # a singular system: what numpy raises on the Python path
             raise np.linalg.LinAlgError(str(exc)) from None
         views = self._views.get(m)

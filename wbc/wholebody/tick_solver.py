@@ -56,13 +56,11 @@ class TickSolver:
             form, effort_limit, projection_inverse_weight, swing_task)
         self.workspace = TickWorkspace(structure, solver)
         usable = use_compiled and supports(solver)
-        if structure.rigid_motion:  # (a sole's motion rows are not its force rows)
-            python_only = [*python_only, "soles (robot.sole)"]
         self.compiled = CompiledTick(structure, solver) if usable and not python_only else None
         if usable and python_only and not self._said_python:
             self._said_python = True
             logger.warning("qp_wbc: %s run on the Python path (the compiled tick carries "
-                           "the built-in tasks and point feet only)", ", ".join(python_only))
+                           "the built-in tasks and contacts only)", ", ".join(python_only))
         self._revision = form.revision
         return structure
 

@@ -59,7 +59,7 @@ std::vector<int> ints(const Ints& a) { return std::vector<int>(a.data(), a.data(
 class PyTick {
  public:
   PyTick(int nv, int na, const Ints& manipulator, std::vector<int> force_dims,
-         std::vector<In2> cones, const In1& stance_lower, const In1& stance_upper,
+         std::vector<int> motion_dims, std::vector<In2> cones, const In1& stance_lower, const In1& stance_upper,
          const In1& force_weight, const In1& tool_weight, const In1& trunk_weight,
          const In1& posture_weight, const In1& effort_weight, const In1& swing_weight,
          const In1& projection_inverse_weight, const In1& effort_limit,
@@ -72,6 +72,7 @@ class PyTick {
               s.nv = nv; s.na = na;
               s.manipulator = ints(manipulator);
               s.force_dims = std::move(force_dims);
+              s.motion_dims = std::move(motion_dims);
               for (const In2& cone : cones) s.cones.push_back(mat(cone));
               s.stance_lower = vec(stance_lower); s.stance_upper = vec(stance_upper);
               s.force_weight = vec(force_weight); s.tool_weight = vec(tool_weight);
@@ -98,15 +99,21 @@ class PyTick {
   nb::tuple solve(const In2& M, const In1& h, const In1& F, const In2& J, const In1& Jb,
                   const In2& Jc, const In1& Jcb, const Bools& stance, const In2& swing,
                   const In1& a_post, std::optional<In1> force_plan, const In1& joint_lower,
-                  const In1& joint_upper, bool shortcuts, std::optional<In1> force_upper) {
+                  const In1& joint_upper, bool shortcuts, std::optional<In1> force_upper,
+                  std::optional<In2> motion_jacobian, std::optional<In1> motion_bias) {
     const auto& s = tick_.structure();
-    const Eigen::Index nv = s.nv, nf = s.nf(), nc = s.force_dims.size();
+    const Eigen::Index nv = s.nv, nf = s.nf(), nm = s.nm(), nc = s.force_dims.size();
     expect(M.shape(0) == size_t(nv) && M.shape(1) == size_t(nv), "mass_matrix");
     expect(h.shape(0) == size_t(nv), "nonlinear_effects");
     expect(J.shape(1) == size_t(nv) && J.shape(0) == F.shape(0) && Jb.shape(0) == F.shape(0),
            "tool_jacobian");
     expect(Jc.shape(0) == size_t(nf) && Jc.shape(1) == size_t(nv) && Jcb.shape(0) == size_t(nf),
            "contact_jacobian");
+    // a sole's motion rows are its own; a point foot's are its contact rows
+    const In2& Jm = motion_jacobian ? *motion_jacobian : Jc;
+    const In1& Jmb = motion_bias ? *motion_bias : Jcb;
+    expect(Jm.shape(0) == size_t(nm) && Jm.shape(1) == size_t(nv) && Jmb.shape(0) == size_t(nm),
+           "motion_jacobian");
     expect(stance.shape(0) == size_t(nc) && swing.shape(0) == size_t(nc) &&
                swing.shape(1) == 3, "stance");
     expect(a_post.shape(0) == size_t(nv), "posture_acceleration");
@@ -117,7 +124,8 @@ class PyTick {
     const l1wbc::Arrays t{view(M), view(h), view(F), view(J), view(Jb), view(Jc), view(Jcb),
                           stance.data(), view(swing), view(a_post),
                           force_plan ? force_plan->data() : nullptr, view(joint_lower),
-                          view(joint_upper), force_upper ? force_upper->data() : nullptr};
+                          view(joint_upper), force_upper ? force_upper->data() : nullptr,
+                          view(Jm), view(Jmb)};
     {
       nb::gil_scoped_release release;
       tick_.solve(t, shortcuts, out_);
@@ -384,7 +392,8 @@ NB_MODULE(_l1wbc_tick, m) {
                             std::to_string(EIGEN_MAJOR_VERSION) + "." +
                             std::to_string(EIGEN_MINOR_VERSION);
   nb::class_<PyTick>(m, "Tick")
-      .def(nb::init<int, int, const Ints&, std::vector<int>, std::vector<In2>, const In1&,
+      .def(nb::init<int, int, const Ints&, std::vector<int>, std::vector<int>,
+                    std::vector<In2>, const In1&,
                     const In1&, const In1&, const In1&, const In1&, const In1&, const In1&,
                     const In1&, const In1&, const In1&, const Ints&, bool, double, double, int,
                     bool, bool, bool, double, Out2, Out1, Out2, Out1, Out2, Out1, Out1, Out1,
@@ -393,7 +402,8 @@ NB_MODULE(_l1wbc_tick, m) {
            "tool_jacobian"_a, "tool_bias"_a, "contact_jacobian"_a, "contact_bias"_a,
            "stance"_a, "swing_target"_a, "posture_acceleration"_a, "force_plan"_a.none(),
            "joint_lower"_a, "joint_upper"_a, "shortcuts"_a,
-           "force_upper"_a.none() = nb::none())
+           "force_upper"_a.none() = nb::none(), "motion_jacobian"_a.none() = nb::none(),
+           "motion_bias"_a.none() = nb::none())
       .def("reset", &PyTick::reset)
       .def_prop_ro("initializations", &PyTick::initializations)
       .def_prop_ro("cold_retries", &PyTick::cold_retries);

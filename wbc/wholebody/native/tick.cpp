@@ -51,6 +51,12 @@ int Structure::nf() const {
   return total;
 }
 
+int Structure::nm() const {
+  int total = 0;
+  for (int d : motion_dims) total += d;
+  return total;
+}
+
 int Structure::n_in() const {
   int rows = na;
   for (const Matrix& cone : cones) rows += static_cast<int>(cone.rows());
@@ -60,9 +66,13 @@ int Structure::n_in() const {
 Tick::Tick(Structure structure, SolverSettings settings, QPBuffers qp)
     : s_(std::move(structure)), settings_(settings), qp_(qp) {
   if (s_.force_dims.size() > 32) throw std::invalid_argument("at most 32 contacts");
+  if (s_.motion_dims.size() != s_.force_dims.size())
+    throw std::invalid_argument("one motion dimension per contact");
   const int n = s_.n(), nv = s_.nv;
   int start = 0;
   for (int d : s_.force_dims) { force_starts_.push_back(start); start += d; }
+  start = 0;
+  for (int d : s_.motion_dims) { motion_starts_.push_back(start); start += d; }
   diagonal_ = Vector::Zero(n);
   diagonal_.segment(nv - s_.na, s_.na) = s_.posture_weight;
   if (s_.floating_base) diagonal_.head(6) = s_.trunk_weight;
@@ -98,8 +108,9 @@ const Pattern& Tick::pattern(const Arrays& t) {
   Index cone_row = 0;
   for (size_t i = 0; i < nc; ++i) {
     const int start = force_starts_[i], d = s_.force_dims[i];
+    const int row = motion_starts_[i], rows = s_.motion_dims[i];
     if (t.stance[i]) {
-      for (int r = start; r < start + d; ++r) p.stance_rows.push_back(r);
+      for (int r = row; r < row + rows; ++r) p.stance_rows.push_back(r);
       p.force_lower.segment(start, d) = s_.stance_lower.segment(start, d);
       p.force_upper.segment(start, d) = s_.stance_upper.segment(start, d);
       p.stance_cone.block(cone_row, start, s_.cones[i].rows(), d) = s_.cones[i];
@@ -108,7 +119,7 @@ const Pattern& Tick::pattern(const Arrays& t) {
     } else {
       p.all_stance = false;
       if (key >> (32 + i) & 1) {
-        for (int r = start; r < start + 3; ++r) p.swing_rows.push_back(r);
+        for (int r = row; r < row + 3; ++r) p.swing_rows.push_back(r);
         p.swing_contacts.push_back(static_cast<int>(i));
       }
     }
@@ -146,14 +157,14 @@ void Tick::consistent_reference(const Arrays& t, const Pattern& p, Solution& out
   out.rhs.resize(m);
   Index r = 0;
   for (int row : p.stance_rows) {
-    out.rows.row(r) = t.contact_jacobian.row(row);
-    out.rhs[r++] = -t.contact_bias[row];
+    out.rows.row(r) = t.motion_jacobian.row(row);
+    out.rhs[r++] = -t.motion_bias[row];
   }
   for (size_t c = 0; c < p.swing_contacts.size(); ++c) {
     for (int j = 0; j < 3; ++j, ++r) {
       const int row = p.swing_rows[3 * c + j];
-      out.rows.row(r) = t.contact_jacobian.row(row);
-      out.rhs[r] = t.swing_target(p.swing_contacts[c], j) - t.contact_bias[row];
+      out.rows.row(r) = t.motion_jacobian.row(row);
+      out.rhs[r] = t.swing_target(p.swing_contacts[c], j) - t.motion_bias[row];
     }
   }
   out.rows.bottomRows(k) = t.tool_jacobian;
@@ -233,11 +244,11 @@ void Tick::assemble(const Arrays& t, const Pattern& p, const Solution& out) {
               + residual.dot(s_.effort_weight.cwiseProduct(residual));
   qp_.A.topRows(first) = out.dynamics.topRows(first);
   qp_.b.head(first) = -t.nonlinear_effects.head(first);
-  qp_.A.bottomRows(s_.nf()).setZero();
-  qp_.b.tail(s_.nf()).setZero();
+  qp_.A.bottomRows(s_.nm()).setZero();
+  qp_.b.tail(s_.nm()).setZero();
   for (int row : p.stance_rows) {
-    qp_.A.row(first + row).head(nv) = t.contact_jacobian.row(row);
-    qp_.b[first + row] = -t.contact_bias[row];
+    qp_.A.row(first + row).head(nv) = t.motion_jacobian.row(row);
+    qp_.b[first + row] = -t.motion_bias[row];
   }
   qp_.C.topRows(na) = effort;
   qp_.l.head(na) = -s_.effort_limit - e;

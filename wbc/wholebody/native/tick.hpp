@@ -24,7 +24,8 @@ namespace l1wbc {
 struct Structure {
   int nv = 0, na = 0;
   std::vector<int> manipulator;         // entries of v that carry the tool
-  std::vector<int> force_dims;          // each contact's force entries (3 or 6)
+  std::vector<int> force_dims;          // each contact's force entries (3, 6 or 12)
+  std::vector<int> motion_dims;         // each contact's motion rows (its force entries; 6 a sole)
   std::vector<Matrix> cones;            // each contact's cone rows (rows, d)
   Vector stance_lower, stance_upper;    // (nf,) [N, N m]
   Vector force_weight;                  // (nf,)
@@ -39,8 +40,9 @@ struct Structure {
   bool floating_base = false;
 
   int nf() const;
+  int nm() const;
   int n() const { return nv + nf(); }
-  int n_eq() const { return nv - na + nf(); }
+  int n_eq() const { return nv - na + nm(); }
   int n_in() const;
 };
 
@@ -59,6 +61,8 @@ struct Arrays {
   const double* force_plan;        // (nf,) or nullptr
   ConstVectorMap joint_lower, joint_upper;
   const double* force_upper = nullptr;  // (nf,) this tick's caps on the forces, or nullptr
+  ConstRowMap motion_jacobian;     // (nm, nv): the rows a stance contact holds still
+  ConstVectorMap motion_bias;      // (nm,) (contact_jacobian and contact_bias for point feet)
 };
 
 // The buffers of the caller's DenseQP (wbc.qp.problem.DenseQP), written in place.
@@ -123,7 +127,7 @@ class Tick {
   SolverSettings settings_;
   QPBuffers qp_;
   double constant_ = 0.0;
-  std::vector<int> force_starts_;
+  std::vector<int> force_starts_, motion_starts_;
   Vector diagonal_;     // the trunk, posture and force tasks' diagonal (n,)
   Matrix cone_rows_;    // every contact's cone rows on x (rows, n)
   Vector force_lower_, force_upper_;  // this tick's force bounds: the pattern's, capped
