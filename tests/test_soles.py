@@ -109,7 +109,7 @@ def test_the_held_plant_lands_every_corner_and_holds_it(tmp_path: Path) -> None:
 @pytest.mark.parametrize("plant", ["pinocchio", "mujoco"])
 def test_talos_stands_on_its_soles_with_the_quadrupeds_laws(tmp_path: Path, caplog,
                                                             plant: str) -> None:
-    """On both contact plants: PD's steady sag is the plant's weight over k_p (94 kg on
+    """On both contact plants: PD's steady sag is the plant's weight over k_p (93.3 kg on
     k_p = 200 m_hat), L1 + PD's A_m's residual (m_hat / k_p) p_z, as on the quadrupeds,
     both to 2 %; every corner carries its share, nothing slips; no tick leaves the
     compiled path."""
