@@ -65,8 +65,7 @@ def _edited_urdf(urdf: Path, root_link: str = "base") -> str:
         return re.sub(r'(i(?:xy|xz|yz))="[^"]*"', r'\1="0"', mt.group(0))
 
     text = re.sub(rf'<link name="{re.escape(root_link)}">.*?</link>', zero_off_diagonal, text,
-                  count=1,
-                  flags=re.S)
+                  count=1, flags=re.S)
     return re.sub(r"<collision>(?:(?!</collision>).)*<mesh[^>]*/>(?:(?!</collision>).)*"
                   r"</collision>", "", text, flags=re.S)
 
@@ -193,6 +192,7 @@ class MujocoContactPlant(ContactPlantBase):
                  ground_map: tuple[Sequence[float], float] | None = None) -> None:
         super().__init__(model, contact_frames, q0, v0, mu, effort_limit, actuated, push,
                          timestep, foot_radius, ground)
+        root = root_link(model)
         self.mj_model = build_mujoco_model(Path(urdf), self.contact_frames, self.mu,
                                            self.foot_radius, self.timestep,
                                            locked_joints or {}, noslip_iterations,
@@ -200,7 +200,7 @@ class MujocoContactPlant(ContactPlantBase):
                                            ground_map=ground_map,
                                            contact_points=_contact_points(model,
                                                                           self.contact_frames),
-                                           root_link=root_link(model))
+                                           root_link=root)
         self.mj_data = mujoco.MjData(self.mj_model)
         mj = self.mj_model
         if mj.nv != model.nv:
@@ -215,7 +215,7 @@ class MujocoContactPlant(ContactPlantBase):
             mj_v.append(mj.jnt_dofadr[jnt.id])
         self._pin_q, self._pin_v = np.array(pin_q, int), np.array(pin_v, int)
         self._mj_q, self._mj_v = np.array(mj_q, int), np.array(mj_v, int)
-        self._root = mj.body(root_link(model)).id
+        self._root = mj.body(root).id
         self._feet = [mj.body(f).id for f in self.contact_frames]
         self._foot_geoms = {mj.geom(f"{f}_contact").id: i
                             for i, f in enumerate(self.contact_frames)}

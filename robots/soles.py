@@ -12,10 +12,12 @@ joint.
 Four point contacts with Coulomb cones at a rectangle's corners carry exactly the
 wrenches a rigid rectangular sole does under the usual conditions (TSID's ``Contact6d``
 builds its cone from the same four corner forces): the normal force, friction within the
-cone, and a centre of pressure anywhere inside the sole. So the plants, the whole-body QP
-and the support-polygon check take a sole as four feet and need nothing new. Both plants
-see the same corners: the Pinocchio plant through these frames, MuJoCo through a massless
-body at each corner (:func:`robots.mujoco_plant.build_mujoco_model`).
+cone, and a centre of pressure anywhere inside the sole. So the plants and the
+support-polygon check take a sole as four feet: the Pinocchio plant through these frames,
+MuJoCo through a massless body at each corner
+(:func:`robots.mujoco_plant.build_mujoco_model`). The whole-body QP takes the four corner
+forces too, but holds the sole by its 6 rigid-body motion rows, not the corners' 12
+dependent ones (:class:`wbc.wholebody.contacts.SoleContact`).
 """
 
 from __future__ import annotations

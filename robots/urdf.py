@@ -285,7 +285,10 @@ def build_urdf_robot(spec: UrdfRobotSpec, object_mass: float, mass_scale: float 
                                 pin.SE3.Identity())
     feet = expand_contact_frames(model, tuple(spec.contact_frames), q0)
     soles = feet if spec.sole is not None else ()
-    if soles:
+    if spec.sole is not None:
+        if not soles:  # (a preset without feet too)
+            raise ConfigError("robot.sole", list(spec.sole), "is the size of the soles "
+                              "centred on robot.contact_frames: give those frames")
         feet = add_sole_corners(model, soles, spec.sole)
     robot = Robot(model=model, ee_frame=TOOL_FRAME, task_axes=tuple(spec.task_axes),
                   base_joint=model.names[1], contact_frames=feet, sole_frames=soles,

@@ -101,7 +101,7 @@ def check_robot(s: Scenario) -> Robot:
     if s.gait.walking and not robot.contact_frames:
         raise ScenarioError("gait.kind", s.gait.kind, f"needs a legged robot: {robot.name!r} "
                             "has no contact frames")
-    if s.gait.walking and s.robot.sole is not None:
+    if s.gait.walking and robot.sole_frames:
         raise ScenarioError("gait.kind", s.gait.kind, "steps point feet: a robot on flat "
                             "soles (robot.sole) stands (gait.kind = 'stand'); the gaits do "
                             "not step soles")

@@ -348,9 +348,6 @@ def _validate_robot_table(r: RobotConfig) -> None:
             if not 0.0 < x <= MAX_SOLE_M:
                 raise ScenarioError(f"robot.sole[{i}]", x,
                                     f"must lie in (0, {MAX_SOLE_M:g}] m")
-        if not r.contact_frames and r.preset is None:
-            raise ScenarioError("robot.sole", r.sole, "is the size of the soles centred on "
-                                "robot.contact_frames: give those frames")
     for name, x in (r.start_joints or {}).items():
         if not math.isfinite(x):
             raise ScenarioError(f"robot.start_joints.{name}", x, "must be finite")

@@ -165,3 +165,12 @@ def test_mujoco_puts_a_body_at_every_corner() -> None:
     assert np.allclose(plant.foot_positions(), expected, atol=1e-9)
     masses = [plant.mj_model.body(name).mass[0] for name in robot.contact_frames]
     assert max(masses) < 1e-8  # (only the 0.1 mm sphere's, at MuJoCo's default density)
+
+
+def test_soles_on_a_preset_without_feet_are_refused(tmp_path: Path) -> None:
+    """The Panda preset stands on no contact frames: a sole for them is refused, naming the
+    key (it was left unused), through the installed ``l1wbc`` from another folder."""
+    result = installed("check", "panda-reach", "--set", "robot.sole=[0.2, 0.1]",
+                       cwd=tmp_path)
+    one_error_line(result, "robot.sole = [0.2, 0.1]: ")
+    assert "give those frames" in result.stderr

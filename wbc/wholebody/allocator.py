@@ -391,8 +391,8 @@ class WholeBodyAllocator(QPAllocator):
             self._form, self.solver, self.limit, self._projection_inverse_weight,
             self.swing_tasks[0].name if self.swing_tasks else None,
             self.compiled and self.lean,
-            [f"your task {n!r}" for n in self._user_tasks]
-            + [f"your contact {n!r}" for n in self._user_contacts])
+            [f"task {n!r}" for n in self._user_tasks]
+            + [f"contact {n!r}" for n in self._user_contacts])
 
     def _posture_acceleration(self, kin, plan: LeggedPlan | None) -> np.ndarray:
         """PD accelerations towards the start posture (nv,), with the legged plan's trunk

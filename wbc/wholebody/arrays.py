@@ -108,6 +108,16 @@ class TickStructure:
         return tuple(np.cumsum((0,) + self.force_dims[:-1]).tolist()) if self.force_dims else ()
 
     @property
+    def n_eq(self) -> int:
+        """Equality rows of the tick's QP: the unactuated dynamics, each contact's motion."""
+        return (self.nv - self.na) + self.nm
+
+    @property
+    def n_in(self) -> int:
+        """Inequality rows of the tick's QP: the efforts, each contact's cone."""
+        return self.na + sum(c.shape[0] for c in self.cones)
+
+    @property
     def rigid_motion(self) -> bool:
         """Whether some contact's motion rows are not its force rows (a sole): the tick
         then reads :attr:`TickArrays.motion_jacobian`."""

@@ -200,10 +200,10 @@ class SoleContact(Contact):
     """A flat rectangular sole standing on its four corners (TSID's ``Contact6d``): four
     corner forces (12 entries, world axes [N], the corners in ``corners``' order), each in
     its friction pyramid with ``f_min / 4 <= f_z <= f_max / 4`` (the bounds are the sole's,
-    a quarter on each corner), and one rigid-body motion
-    constraint, the sole frame's spatial acceleration ``[a; alpha] = 0`` (6 rows). The four
-    corners' 12 linear rows would say the same six times over (a rigid body has 6 degrees
-    of freedom), which leaves the equality-constrained KKT matrix singular.
+    a quarter on each corner), and one rigid-body motion constraint, the sole frame's
+    spatial acceleration ``[a; alpha] = 0`` (6 rows). The four corners' 12 linear rows
+    would say the same six times over (a rigid body has 6 degrees of freedom), which
+    leaves the equality-constrained KKT matrix singular.
 
     The corner forces carry exactly the wrenches of a rigid sole whose centre of pressure
     stays inside it, so the plants, which see the corners as four point feet

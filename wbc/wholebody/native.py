@@ -52,9 +52,7 @@ class CompiledTick:
             raise RuntimeError(f"the compiled tick is not available: {active_path()}")
         s = self.structure = structure
         self.solver = solver
-        n_eq = (s.nv - s.na) + s.nm
-        n_in = s.na + sum(c.shape[0] for c in s.cones)
-        qp = self.qp = DenseQP.zeros(s.n, n_eq, n_in)
+        qp = self.qp = DenseQP.zeros(s.n, s.n_eq, s.n_in)
         manipulator = np.arange(s.nv)[s.manipulator]
         f = np.ascontiguousarray
         self._tick = module.Tick(

@@ -59,9 +59,7 @@ class TickWorkspace:
 
     def __post_init__(self) -> None:
         s = self.structure
-        n_eq = (s.nv - s.na) + s.nm
-        n_in = s.na + sum(c.shape[0] for c in s.cones)
-        self.qp = DenseQP.zeros(s.n, n_eq, n_in)
+        self.qp = DenseQP.zeros(s.n, s.n_eq, s.n_in)
 
 
 def tool_acceleration(s: TickStructure, t: TickArrays) -> ToolMapping:

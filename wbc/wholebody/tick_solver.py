@@ -59,7 +59,7 @@ class TickSolver:
         self.compiled = CompiledTick(structure, solver) if usable and not python_only else None
         if usable and python_only and not self._said_python:
             self._said_python = True
-            logger.warning("qp_wbc: %s run on the Python path (the compiled tick carries "
+            logger.warning("qp_wbc: your %s run on the Python path (the compiled tick carries "
                            "the built-in tasks and contacts only)", ", ".join(python_only))
         self._revision = form.revision
         return structure

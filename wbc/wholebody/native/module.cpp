@@ -59,7 +59,8 @@ std::vector<int> ints(const Ints& a) { return std::vector<int>(a.data(), a.data(
 class PyTick {
  public:
   PyTick(int nv, int na, const Ints& manipulator, std::vector<int> force_dims,
-         std::vector<int> motion_dims, std::vector<In2> cones, const In1& stance_lower, const In1& stance_upper,
+         std::vector<int> motion_dims, std::vector<In2> cones, const In1& stance_lower,
+         const In1& stance_upper,
          const In1& force_weight, const In1& tool_weight, const In1& trunk_weight,
          const In1& posture_weight, const In1& effort_weight, const In1& swing_weight,
          const In1& projection_inverse_weight, const In1& effort_limit,
