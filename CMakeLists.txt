@@ -62,6 +62,7 @@ if(PINOCCHIO_INCLUDE AND BOOST_INCLUDE)
   # (the trunk PD, wbc/legged/native/, uses only Pinocchio's spatial algebra)
   target_sources(_l1wbc_tick PRIVATE robots/native/dynamics_pass.cpp
                  robots/native/contact_step.cpp robots/native/contact_step_module.cpp
+                 wbc/wholebody/native/allocate_step.cpp
                  wbc/legged/native/trunk_pd.cpp)
   target_include_directories(_l1wbc_tick SYSTEM PRIVATE "${PINOCCHIO_INCLUDE}" "${BOOST_INCLUDE}")
   set_source_files_properties(robots/native/dynamics_pass.cpp robots/native/contact_step.cpp

@@ -6,6 +6,7 @@
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
@@ -145,6 +146,11 @@ void DynamicsPass::dynamics(const double* q_data, const double* v_data, double* 
   mass = p.dynamics.M;
   Eigen::Map<Eigen::VectorXd> nonlinear(out + nv * nv, nv);
   nonlinear = pinocchio::nonLinearEffects(p.model, p.dynamics, q, v);
+}
+
+void DynamicsPass::difference(const double* q0, const double* q1, double* out) {
+  const Eigen::Map<const Eigen::VectorXd> a(q0, nq_), b(q1, nq_);
+  Eigen::Map<Eigen::VectorXd>(out, nv_) = pinocchio::difference(impl_->model, a, b);
 }
 
 }  // namespace l1wbc

@@ -58,6 +58,8 @@ class DynamicsPass {
   /// Doubles dynamics() writes: M (nv x nv, row-major), then h (nv).
   size_t dynamics_size() const { return size_t(nv_) * nv_ + nv_; }
   void dynamics(const double* q, const double* v, double* out);
+  /// pinocchio::difference(q0, q1): the velocity (nv) that integrates q0 to q1 in unit time.
+  void difference(const double* q0, const double* q1, double* out);
 
  private:
   struct Impl;

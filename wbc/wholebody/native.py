@@ -26,7 +26,8 @@ from wbc.qp.solvers import INFEASIBILITY_TOLERANCE, ProxsuiteSolver, SolveResult
 from wbc.wholebody.arrays import Reference, TickArrays, TickSolution, TickStructure, ToolMapping
 from wbc.wholebody.tick import applied_force
 
-__all__ = ["PATH_VARIABLE", "CompiledTick", "active_path", "extension", "supports"]
+__all__ = ["PATH_VARIABLE", "CompiledTick", "active_path", "extension", "solution_of",
+           "supports"]
 
 
 def supports(solver: object) -> bool:
@@ -92,25 +93,8 @@ class CompiledTick:
                     t.joint_upper, shortcuts, t.force_upper, t.motion_jacobian, t.motion_bias)
         except RuntimeError as exc:  # a singular system: what numpy raises on the Python path
             raise np.linalg.LinAlgError(str(exc)) from None
-        views = self._views.get(m)
-        if views is None:
-            views = self._views[m] = self._layout(t.tool_force.shape[0], m)
-        (a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, applied,
-         inverse_lambda, rows, dynamics) = views
-        b = buffer
-        a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, applied = (
-            b[a_des], b[drift], b[a_ref], b[f_ref], b[tau_ref], b[x_ref], b[rhs],
-            b[row_weights], b[x], b[tau], b[applied])
-        inverse_lambda = b[inverse_lambda[0]].reshape(inverse_lambda[1])
-        rows = b[rows[0]].reshape(rows[1])
-        dynamics = b[dynamics[0]].reshape(dynamics[1])
-        result = SolveResult(x, success, status, iterations, solve_time, objective)
-        tool = ToolMapping(a_des, inverse_lambda, drift)
-        if not np.isfinite(applied[0]):  # (not PD, or x not finite): as the Python path does
-            applied = applied_force(tool, t, x)
-        return TickSolution(result, PATHS[path], tau, tool,
-                            Reference(a_ref, f_ref, tau_ref, x_ref, rows, rhs, row_weights,
-                                      dynamics), assembly_time, applied)
+        return solution_of(self, t, buffer, m, (success, status, iterations, solve_time,
+                                                assembly_time, objective, path))
 
     def _layout(self, k: int, m: int) -> list:
         """Where each array sits in the buffer a tick returns (wbc/wholebody/native/
@@ -123,3 +107,31 @@ class CompiledTick:
         ends = np.cumsum(sizes).tolist()
         return [slice(end - size, end) if shape is None else (slice(end - size, end), shape)
                 for size, end, shape in zip(sizes, ends, shapes, strict=True)]
+
+
+def solution_of(compiled: CompiledTick, t: TickArrays, buffer: np.ndarray, m: int,
+                scalars: tuple) -> TickSolution:
+    """The :class:`~wbc.wholebody.arrays.TickSolution` in ``buffer`` (a compiled call's,
+    the layout of :meth:`CompiledTick._layout` with ``m`` projection rows) for the arrays
+    ``t``; ``scalars``: (success, status, iterations, solve time [s], assembly time [s],
+    objective, path index)."""
+    success, status, iterations, solve_time, assembly_time, objective, path = scalars
+    views = compiled._views.get(m)
+    if views is None:
+        views = compiled._views[m] = compiled._layout(t.tool_force.shape[0], m)
+    (a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, applied,
+     inverse_lambda, rows, dynamics) = views
+    b = buffer
+    a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, applied = (
+        b[a_des], b[drift], b[a_ref], b[f_ref], b[tau_ref], b[x_ref], b[rhs],
+        b[row_weights], b[x], b[tau], b[applied])
+    inverse_lambda = b[inverse_lambda[0]].reshape(inverse_lambda[1])
+    rows = b[rows[0]].reshape(rows[1])
+    dynamics = b[dynamics[0]].reshape(dynamics[1])
+    result = SolveResult(x, success, status, iterations, solve_time, objective)
+    tool = ToolMapping(a_des, inverse_lambda, drift)
+    if not np.isfinite(applied[0]):  # (not PD, or x not finite): as the Python path does
+        applied = applied_force(tool, t, x)
+    return TickSolution(result, PATHS[path], tau, tool,
+                        Reference(a_ref, f_ref, tau_ref, x_ref, rows, rhs, row_weights,
+                                  dynamics), assembly_time, applied)

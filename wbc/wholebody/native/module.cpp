@@ -7,6 +7,7 @@
 // solution against the QP it solved exactly as on its own path.
 #include <algorithm>
 #include <array>
+#include <initializer_list>
 #include <limits>
 #include <memory>
 #include <stdexcept>
@@ -17,6 +18,7 @@
 #include <nanobind/stl/vector.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/array.h>
+#include <nanobind/stl/tuple.h>
 
 #include <proxsuite/config.hpp>
 
@@ -27,6 +29,7 @@
 #include "../../../robots/native/contact_step_module.hpp"
 #include "../../../robots/native/dynamics_pass.hpp"
 #include "../../legged/native/trunk_pd.hpp"
+#include "allocate_step.hpp"
 #endif
 
 namespace nb = nanobind;
@@ -55,6 +58,29 @@ Matrix mat(const In2& a) { return ConstRowMap(a.data(), a.shape(0), a.shape(1));
 ConstRowMap view(const In2& a) { return ConstRowMap(a.data(), a.shape(0), a.shape(1)); }
 ConstVectorMap view(const In1& a) { return ConstVectorMap(a.data(), a.shape(0)); }
 std::vector<int> ints(const Ints& a) { return std::vector<int>(a.data(), a.data() + a.shape(0)); }
+
+// A tick's solution as one fresh numpy buffer (creating one array costs microseconds), in
+// the order of wbc/wholebody/native.py's layout: its vectors, its matrices row by row, then
+// the caller's extra vectors.
+nb::object pack(const l1wbc::Solution& o, std::initializer_list<const Vector*> extra) {
+  const Vector* vectors[] = {&o.a_des, &o.drift, &o.a_ref, &o.f_ref, &o.tau_ref, &o.x_ref,
+                             &o.rhs, &o.row_weights, &o.x, &o.tau, &o.applied_force};
+  const Matrix* matrices[] = {&o.inverse_lambda, &o.rows, &o.dynamics};
+  size_t total = 0;
+  for (const Vector* v : vectors) total += v->size();
+  for (const Matrix* m : matrices) total += m->size();
+  for (const Vector* v : extra) total += v->size();
+  auto* data = new double[total > 0 ? total : 1];
+  double* at = data;
+  for (const Vector* v : vectors) { VectorMap(at, v->size()) = *v; at += v->size(); }
+  for (const Matrix* m : matrices) {
+    RowMap(at, m->rows(), m->cols()) = *m;
+    at += m->size();
+  }
+  for (const Vector* v : extra) { VectorMap(at, v->size()) = *v; at += v->size(); }
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
+}
 
 class PyTick {
  public:
@@ -131,30 +157,15 @@ class PyTick {
       nb::gil_scoped_release release;
       tick_.solve(t, shortcuts, out_);
     }
-    // every array in one buffer (one numpy array a tick: creating one costs microseconds),
-    // in the order of wbc/wholebody/native.py's _LAYOUT
+    nb::object buffer = pack(out_, {});
     const auto& o = out_;
-    const Vector* vectors[] = {&o.a_des, &o.drift, &o.a_ref, &o.f_ref, &o.tau_ref, &o.x_ref,
-                               &o.rhs, &o.row_weights, &o.x, &o.tau, &o.applied_force};
-    const Matrix* matrices[] = {&o.inverse_lambda, &o.rows, &o.dynamics};
-    size_t total = 0;
-    for (const Vector* v : vectors) total += v->size();
-    for (const Matrix* m : matrices) total += m->size();
-    auto* data = new double[total];
-    double* at = data;
-    for (const Vector* v : vectors) { VectorMap(at, v->size()) = *v; at += v->size(); }
-    for (const Matrix* m : matrices) {
-      RowMap(at, m->rows(), m->cols()) = *m;
-      at += m->size();
-    }
-    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
-    nb::object buffer = nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(data, {total}, owner));
     return nb::make_tuple(buffer, static_cast<int>(o.rows.rows()), o.success, o.status,
                           o.iterations, o.solve_time_s, o.assembly_time_s, o.objective,
                           static_cast<int>(o.path));
   }
 
   void reset() { tick_.reset(); }
+  l1wbc::Tick& tick() { return tick_; }
   int initializations() const { return tick_.initializations; }
   int cold_retries() const { return tick_.cold_retries; }
 
@@ -327,6 +338,7 @@ class PyDynamicsPass {
   int nq() const { return pass_.nq(); }
   int nv() const { return pass_.nv(); }
   int frames() const { return pass_.frames(); }
+  l1wbc::DynamicsPass& pass() { return pass_; }
 
  private:
   using Step = void (l1wbc::DynamicsPass::*)(const double*, const double*, double*);
@@ -343,6 +355,117 @@ class PyDynamicsPass {
   }
 
   l1wbc::DynamicsPass pass_;
+};
+
+/// qp_wbc's allocate with every foot down (allocate_step.hpp), on a Tick and a
+/// DynamicsPass of Python's; the built-in tasks' and contacts' targets are written in place.
+class PyAllocateStep {
+ public:
+  // targets: (the task's or contact's target array, its source: 0 a_des, 1 a_ref, 2 f_ref,
+  // 3 tau_ref, and the source's entries it takes)
+  PyAllocateStep(nb::object tick, nb::object pass, const In1& q_nominal, double posture_kp,
+                 double posture_kd, bool trunk, double trunk_kp, double trunk_kd,
+                 const std::array<double, 9>& trunk_path, const In1& start_translation,
+                 const In2& start_rotation, const Ints& bound_q, const Ints& bound_v,
+                 const In1& q_min, const In1& q_max, double horizon, double horizon_squared,
+                 const In1& effort_limit, const In1& saturation_level,
+                 double feasibility_tol, int contact_row,
+                 std::vector<std::tuple<Out1, int, Ints>> targets)
+      : tick_object_(tick), pass_object_(pass),
+        step_(nb::cast<PyTick&>(tick).tick(), nb::cast<PyDynamicsPass&>(pass).pass(), [&] {
+          if (start_translation.shape(0) != 3 || start_rotation.shape(0) != 3 ||
+              start_rotation.shape(1) != 3)
+            throw nb::value_error("AllocateStep: the start pose needs 3 and 3 x 3 entries");
+          l1wbc::AllocateSpec s;
+          s.q_nominal = vec(q_nominal);
+          s.posture_kp = posture_kp; s.posture_kd = posture_kd;
+          s.trunk = trunk; s.trunk_kp = trunk_kp; s.trunk_kd = trunk_kd;
+          std::copy(trunk_path.begin(), trunk_path.end(), s.trunk_path);
+          std::copy(start_translation.data(), start_translation.data() + 3, s.start_translation);
+          std::copy(start_rotation.data(), start_rotation.data() + 9, s.start_rotation);
+          s.bound_q = ints(bound_q); s.bound_v = ints(bound_v);
+          s.q_min = vec(q_min); s.q_max = vec(q_max);
+          s.horizon = horizon; s.horizon_squared = horizon_squared;
+          s.effort_limit = vec(effort_limit);
+          s.saturation_level = vec(saturation_level);
+          s.feasibility_tol = feasibility_tol;
+          s.contact_row = contact_row;
+          return s;
+        }()) {
+    const l1wbc::Structure& structure = nb::cast<PyTick&>(tick).tick().structure();
+    tick_nf_ = structure.nf();
+    tick_nc_ = int(structure.force_dims.size());
+    for (auto& [array, source, rows] : targets) {
+      const long sizes[] = {long(structure.tool_weight.size()), long(structure.nv),
+                            long(structure.nf()), long(structure.na)};  // a_des, a_ref, ...
+      if (source < 0 || source > 3 || array.shape(0) != rows.shape(0))
+        throw nb::value_error("AllocateStep: a target's source or its rows");
+      for (size_t i = 0; i < rows.shape(0); ++i)
+        if (rows.data()[i] < 0 || rows.data()[i] >= sizes[source])
+          throw nb::value_error("AllocateStep: a target's row is out of range");
+      targets_.push_back(Target{array, source, ints(rows)});
+    }
+  }
+
+  nb::tuple step(const In1& q, const In1& v, const In1& F, const In2& J, const In1& Jb,
+                 const In2& frame_jacobians, const In1& frame_biases, bool shortcuts,
+                 std::optional<Bools> stance, std::optional<In2> swing_target,
+                 std::optional<In1> trunk_acceleration, std::optional<In1> force_plan,
+                 std::optional<In1> force_upper) {
+    const auto& s = step_.spec();
+    const size_t nv = J.shape(1), k = F.shape(0), nf = size_t(tick_nf_), nc = size_t(tick_nc_);
+    const size_t rows = size_t(s.contact_row) + nf;
+    if (q.shape(0) != size_t(s.q_nominal.size()) || v.shape(0) != nv || J.shape(0) != k ||
+        Jb.shape(0) != k || frame_jacobians.shape(1) != nv ||
+        frame_jacobians.shape(0) < rows || frame_biases.shape(0) < rows)
+      throw nb::value_error("AllocateStep.step: q, v, F, J or the frames' rows disagree");
+    if ((stance && stance->shape(0) != nc) ||
+        (swing_target && (swing_target->shape(0) != nc || swing_target->shape(1) != 3)) ||
+        (trunk_acceleration && trunk_acceleration->shape(0) != 6) ||
+        (force_plan && force_plan->shape(0) != nf) || (force_upper && force_upper->shape(0) != nf))
+      throw nb::value_error("AllocateStep.step: the plan's stance, swing_target, "
+                            "trunk_acceleration, force_plan or force_upper has the wrong shape");
+    l1wbc::TickPlan plan;
+    if (stance) plan.stance = stance->data();
+    if (swing_target) plan.swing_target = swing_target->data();
+    if (trunk_acceleration) plan.trunk_acceleration = trunk_acceleration->data();
+    if (force_plan) plan.force_plan = force_plan->data();
+    if (force_upper) plan.force_upper = force_upper->data();
+    try {
+      step_.step(q.data(), v.data(), F.data(), J.data(), Jb.data(), frame_jacobians.data(),
+                 frame_biases.data(), int(k), plan, shortcuts, solution_, out_);
+    } catch (const std::runtime_error& exc) {  // a singular system: Python redoes the tick
+      return nb::make_tuple(nb::none(), std::string(exc.what()));
+    }
+    if (!out_.finite_input) return nb::make_tuple(nb::none(), std::string("non-finite input"));
+    const auto& o = solution_;
+    for (Target& target : targets_) {
+      const Vector& source = target.source == 0 ? o.a_des : target.source == 1 ? o.a_ref
+                             : target.source == 2 ? o.f_ref : o.tau_ref;
+      double* data = target.array.data();
+      for (size_t i = 0; i < target.rows.size(); ++i) data[i] = source[target.rows[i]];
+    }
+    nb::object buffer = pack(o, {&out_.tau_clipped, &out_.mass_matrix_rows,
+                                 &out_.posture_acceleration, &out_.joint_lower,
+                                 &out_.joint_upper});
+    return nb::make_tuple(buffer, static_cast<int>(o.rows.rows()), out_.ok, o.success,
+                          o.status, o.iterations, o.solve_time_s, o.assembly_time_s,
+                          o.objective, static_cast<int>(o.path), out_.violation,
+                          out_.prepare_time_s, out_.saturated);
+  }
+
+ private:
+  struct Target {
+    Out1 array;
+    int source;
+    std::vector<int> rows;
+  };
+  nb::object tick_object_, pass_object_;  // (kept alive: the step holds references)
+  l1wbc::AllocateStep step_;
+  l1wbc::Solution solution_;
+  l1wbc::AllocateOut out_;
+  std::vector<Target> targets_;
+  int tick_nf_ = 0, tick_nc_ = 0;
 };
 
 nb::object trunk_pd(const In1& q, const In1& v, const std::array<double, 9>& path,
@@ -445,6 +568,21 @@ NB_MODULE(_l1wbc_tick, m) {
       .def_prop_ro("nq", &PyDynamicsPass::nq)
       .def_prop_ro("nv", &PyDynamicsPass::nv)
       .def_prop_ro("frames", &PyDynamicsPass::frames);
+  nb::class_<PyAllocateStep>(m, "AllocateStep")
+      .def(nb::init<nb::object, nb::object, const In1&, double, double, bool, double, double,
+                    const std::array<double, 9>&, const In1&, const In2&, const Ints&,
+                    const Ints&, const In1&, const In1&, double, double, const In1&,
+                    const In1&, double, int, std::vector<std::tuple<Out1, int, Ints>>>(),
+           "tick"_a, "dynamics_pass"_a, "q_nominal"_a, "posture_kp"_a, "posture_kd"_a,
+           "trunk"_a, "trunk_kp"_a, "trunk_kd"_a, "trunk_path"_a, "start_translation"_a,
+           "start_rotation"_a, "bound_q"_a, "bound_v"_a, "q_min"_a, "q_max"_a, "horizon"_a,
+           "horizon_squared"_a, "effort_limit"_a, "saturation_level"_a, "feasibility_tol"_a,
+           "contact_row"_a, "targets"_a)
+      .def("step", &PyAllocateStep::step, "q"_a, "v"_a, "force"_a, "tool_jacobian"_a,
+           "tool_bias"_a, "frame_jacobians"_a, "frame_biases"_a, "shortcuts"_a,
+           "stance"_a.none() = nb::none(), "swing_target"_a.none() = nb::none(),
+           "trunk_acceleration"_a.none() = nb::none(), "force_plan"_a.none() = nb::none(),
+           "force_upper"_a.none() = nb::none());
   m.def("trunk_pd", &trunk_pd, "q"_a, "v"_a, "path"_a,
         "start_translation"_a, "start_rotation"_a, "kp"_a, "kd"_a, "loop"_a.none());
   m.def("trunk_state", &trunk_state, "q"_a, "v"_a);

@@ -106,6 +106,8 @@ class Tick {
   void reset() { solver_.reset(); }
 
   const Structure& structure() const { return s_; }
+  // The largest violation of the QP the latest solve wrote (wbc.qp.problem.DenseQP's).
+  double max_violation(const Vector& x) const;
   int initializations = 0;  // how many times the persistent QP was (re)built
   int cold_retries = 0;     // failed warm starts retried from scratch
 
@@ -117,7 +119,6 @@ class Tick {
                                             const Solution& out) const;
   void assemble(const Arrays& t, const Pattern& p, const Solution& out);
   bool equality_optimum(Vector& x) const;
-  double max_violation(const Vector& x) const;
   double objective(const Vector& x) const;
   bool qp_is_finite() const;
   void proxqp_solve(Solution& out);
