@@ -21,9 +21,11 @@ compiled code it cannot skip today, not a bound on a compiled tick (docs/perform
 The ticks per solve path are printed under each table. BLAS runs on one thread, as in a run.
 
 ``--path`` times the compiled tick (``_l1wbc_tick``: the Pinocchio pass of the
-controller's model, the L1 steps and the seam), the Python reference (Pinocchio's Python
-calls, the numpy L1 steps and the numpy seam), or both (the default where the extension
-is built), repeats interleaved in one process.
+controller's model, the L1 steps, and ``qp_wbc``'s allocate in one call,
+:mod:`wbc.wholebody.compiled_allocate`), the layered compiled tick (the same compiled
+calls one by one: ``WholeBodyAllocator.fused = False``), the Python reference (Pinocchio's
+Python calls, the numpy L1 steps and the numpy seam), or both = compiled and python (the
+default where the extension is built), repeats interleaved in one process.
 
 ``--json FILE`` writes ``{"standing": {"median_us", "p99_us"}, "walking": {...},
 "floor_us": {"standing", "walking"}, "phases": {...}, "paths": {...}, "mpc_us":
@@ -84,11 +86,14 @@ def tick_phases(scenario: str, ticks: int, offset: int = 1000,
     """Per-tick phase times [us] replaying ``ticks`` states of a closed-loop run from
     tick ``offset`` on, the seam on ``path`` (``compiled`` or ``python``); ``pace``: each
     tick starts at its control period's wall-clock slot (:func:`_wait_for`)."""
-    WholeBodyAllocator.compiled = L1AdaptiveController.compiled = path == "compiled"
+    compiled = path in ("compiled", "layered")
+    WholeBodyAllocator.compiled = L1AdaptiveController.compiled = compiled
+    WholeBodyAllocator.fused = path == "compiled"
     try:
-        return _tick_phases(scenario, ticks, offset, path == "compiled", pace)
+        return _tick_phases(scenario, ticks, offset, compiled, pace)
     finally:
         WholeBodyAllocator.compiled = L1AdaptiveController.compiled = True
+        WholeBodyAllocator.fused = True
 
 
 def _wait_for(slot: float) -> None:
@@ -164,8 +169,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=3000)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--path", choices=("both", "compiled", "python"), default="both",
-                        help="the seam's implementation(s) to time (default: both)")
+    parser.add_argument("--path", choices=("both", "compiled", "layered", "python"),
+                        default="both",
+                        help="the tick's implementation(s) to time: compiled (qp_wbc's "
+                        "allocate in one call), layered (the compiled calls one by one), "
+                        "python, or both = compiled and python (default)")
     parser.add_argument("--json", metavar="FILE", help="also write the summary as JSON")
     parser.add_argument("--pace", action="store_true",
                         help="start each tick at its control period's wall-clock slot, as a "
@@ -174,7 +182,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.path != "python" and native.extension() is None:
         print(f"the compiled tick is not available: {native.active_path()}")
-        if args.path == "compiled":
+        if args.path in ("compiled", "layered"):
             raise SystemExit(2)
         args.path = "python"
     with threadpool_limits(limits=1, user_api="blas"):

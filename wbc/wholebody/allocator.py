@@ -77,6 +77,7 @@ from wbc.qp.problem import DenseQP, TickContext
 from wbc.qp.solvers import DEFAULT_SOLVER, ProxsuiteSolver, SolveResult
 from wbc.wholebody.arrays import Reference, TickArrays, TickSolution, TickStructure, ToolMapping
 from wbc.wholebody.builtin import add_builtin_terms, projection_inverse_weight
+from wbc.wholebody.compiled_allocate import CompiledAllocate, SettledAttribute
 from wbc.wholebody.contacts import Contact, to_contact_axes
 from wbc.wholebody.formulation import WholeBodyFormulation
 from wbc.wholebody.terms import WholeBodyGains
@@ -112,6 +113,19 @@ class WholeBodyAllocator(QPAllocator):
     compiled = True
     """On the lean path, solve each tick with the compiled tick (:mod:`wbc.wholebody.native`)
     where it is active; False keeps the numpy reference (the same numbers: tested)."""
+    fused = True
+    """On the compiled path, take each tick (but the run's first) in one compiled call
+    (:mod:`wbc.wholebody.compiled_allocate`) where the run qualifies; False keeps the layered
+    calls (the same numbers: tested)."""
+
+    # the latest tick's objects; after a compiled call, built when first read
+    tick_arrays = SettledAttribute()
+    last_tick = SettledAttribute()
+    plan = SettledAttribute()
+    last_solution = SettledAttribute()
+    _reference = SettledAttribute()
+    _tool = SettledAttribute()
+    _ctx = SettledAttribute()
 
     def __init__(self, effort_limit: Sequence[float] | np.ndarray | None = None,
                  solver: str = DEFAULT_SOLVER, gains: WholeBodyGains | None = None,
@@ -119,6 +133,11 @@ class WholeBodyAllocator(QPAllocator):
                  trunk_loop: TrunkLoopGains | None = None, control_period: float = 1e-3,
                  joint_limit_horizon: float = 0.05, feasibility_tol: float = 1e-4,
                  ground: Ground | None = None) -> None:
+        self._pending_step: CompiledAllocate | None = None
+        """The compiled call whose tick's objects are still to be built."""
+        self._one_call: CompiledAllocate | None = None
+        """The run's compiled call (None: the layered calls)."""
+        self._one_call_revision: int | None = None  # the formulation it was last built for
         super().__init__(effort_limit, solver, None, feasibility_tol)
         if isinstance(self.solver, ProxsuiteSolver):  # exact near a changed active set
             self.solver.initial_guess = "equality"
@@ -243,6 +262,7 @@ class WholeBodyAllocator(QPAllocator):
                                                                         strict=True)]
         """Each built-in contact with the robot's feet it stands on (first, stop)."""
         self.plan = None
+        self._pending_step = self._one_call = self._one_call_revision = None
         self._form = form
         self._index_contacts()
         return form
@@ -281,6 +301,28 @@ class WholeBodyAllocator(QPAllocator):
         return self._form.dynamics.efforts(x)
 
     # -- per tick -------------------------------------------------------------------
+
+    def allocate(self, force: np.ndarray, kin) -> AllocationResult:
+        """This tick's efforts (see :class:`~wbc.qp.allocators.QPAllocator`): in one
+        compiled call where the run qualifies (:mod:`wbc.wholebody.compiled_allocate`),
+        else through the layered calls."""
+        step = self._one_call
+        if step is not None:
+            if step.current(self, kin):
+                result = step.allocate(self, force, kin)
+                if result is not None:
+                    return result
+            else:  # (a change since it was built: rebuilt after this tick)
+                self._one_call = self._one_call_revision = None
+        if self._pending_step is not None:  # the latest tick's objects, before this one's
+            self._pending_step.settle(self)
+        result = super().allocate(force, kin)
+        if self._one_call is None and self.fused and self._form is not None \
+                and self._one_call_revision != self._form.revision \
+                and self._q_nominal is not None:
+            self._one_call_revision = self._form.revision
+            self._one_call = CompiledAllocate.build(self, kin)
+        return result
 
     def prepare(self, ctx: TickContext) -> None:
         """M, h; the legged plan; the tick's arrays (:class:`~wbc.wholebody.tick.TickArrays`).
