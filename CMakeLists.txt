@@ -50,6 +50,8 @@ nanobind_add_module(_l1wbc_tick NB_STATIC NOMINSIZE
   wbc/wholebody/native/module.cpp
   wbc/wholebody/native/tick.cpp
   wbc/qp/native/realized_force.cpp
+  wbc/legged/native/gait_step.cpp
+  wbc/legged/native/gait_step_module.cpp
   l1/native/l1_kernel.cpp)
 target_include_directories(_l1wbc_tick SYSTEM PRIVATE "${EIGEN_INCLUDE}" "${PROXSUITE_INCLUDE}")
 # Eigen's and ProxQP's arithmetic in the order the Python reference is compared against:

@@ -113,7 +113,7 @@ class LeggedController:
         self.trunk_loop = trunk_loop if trunk_loop is not None and trunk_loop.adaptive else None
         self.control_period = float(control_period)
         self.compiled = compiled
-        self.stepper = Stepper(self.gait, self.feet, self.ground) \
+        self.stepper = Stepper(self.gait, self.feet, self.ground, compiled) \
             if self.gait is not None and feet else None
         planned = self.gait is not None and self.gait.mpc.enabled
         self.force_planner = (ForcePlanner(self.gait.mpc, model, len(self.feet), cone.pyramid,

@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from robots.extension import extension
 from robots.terrain import Ground, shaped
 from wbc.legged.footholds import safe_foothold
 from wbc.legged.gait import SwingTrajectory, raibert_touchdown
@@ -47,10 +48,17 @@ class Stepper:
     again for the few milliseconds left, and it touches down twice."""
 
     def __init__(self, plan: GaitPlan, feet: tuple[str, ...],
-                 ground: Ground | None = None) -> None:
+                 ground: Ground | None = None, compiled: bool = True) -> None:
         self.plan, self.feet = plan, feet
         self.ground = shaped(ground)
         """The ground's shape the footholds land on (None: flat, z = 0)."""
+        self.compiled = compiled
+        """Take the ticks between events in the extension's ``GaitStep`` where it is built,
+        on flat ground and the compiled kinematics pass (the same numbers: a test)."""
+        self._step = None  # the GaitStep of the run (built at the first update)
+        self.compiled_updates = 0
+        """Calls of :meth:`update` the compiled step took (the others: the Python code)."""
+        self._offsets_of: tuple = (None, None)  # (the schedule, its offsets as an array)
         self.schedule = plan.schedule
         """The contact schedule of the gait that runs now."""
         self.origin = plan.start_time
@@ -138,10 +146,16 @@ class Stepper:
                 self.place(float(self._trunk0[0]), float(self._trunk0[1]), 0.0)
             if self._z0 is not None:
                 self._height = self._z0 - sum(self._ground) / len(self._ground)
-        positions, velocities = kin.points(self._frames)
+            self._step = self._compiled_step(kin)
         previous = self._stance
         if self._switches and not self._settling and t >= self._switches[0].time - 1e-12:
             self._settling = True  # from now on no foot lifts off
+        if self._step is not None and not self._settling and self.walking \
+                and t - self.origin >= 0.0:
+            out = self._between_events(kin, t, previous)
+            if out is not None:
+                return out
+        positions, velocities = kin.points(self._frames)
         stance = self._scheduled(t, positions)
         if self._settling:
             stance = [down or bool(before) for down, before in zip(stance, previous,
@@ -172,6 +186,7 @@ class Stepper:
             self._swings[i] = SwingTrajectory(positions[i].copy(), end,
                                               self.schedule.swing_time, self.plan.step_height)
             self._lift_off[i] = t
+            self._share_swing(i)
         self._stance = stance_array = np.array(stance)
         targets: dict[int, np.ndarray] = {}
         kp, kd = self.plan.swing_kp, self.plan.swing_kd
@@ -187,9 +202,67 @@ class Stepper:
                     positions[i].copy(), positions[i].copy(), self.schedule.swing_time,
                     self.plan.step_height)
                 self._lift_off[i] = t
+                self._share_swing(i)
             targets[i] = swing.target(t - self._lift_off[i], position_list[i],
                                       velocity_list[i], kp, kd)
         return stance_array, targets
+
+    # -- the compiled step between events -------------------------------------------------
+
+    def _compiled_step(self, kin):
+        """The extension's ``GaitStep`` for this run, or None: not compiled, shaped ground
+        (the ground's height is Python's), no compiled kinematics pass, or feet that are
+        not consecutive frames of it. It owns the early-landing flags from now on (both
+        steps read and write them) and mirrors the swing trajectories."""
+        module = extension()
+        computed = getattr(kin, "_computed", None)
+        if not self.compiled or self.ground is not None or module is None \
+                or not hasattr(module, "GaitStep") or computed is None:
+            return None
+        first = kin._first_row(self._frames)
+        if first < 0:
+            return None
+        step = module.GaitStep(len(self.feet), first, [float(z) for z in self._ground],
+                               float(self.plan.swing_kp), float(self.plan.swing_kd),
+                               TOUCHDOWN_PROGRESS, TOUCHDOWN_HEIGHT_M)
+        step.early[:] = self._early
+        self._early = step.early
+        return step
+
+    def _share_swing(self, i: int) -> None:
+        """Copy foot i's new swing trajectory into the compiled step's rows."""
+        if self._step is not None:
+            swing = self._swings[i]
+            (travel, _) = swing._direction_floats
+            self._step.swings[i] = [*swing._start_floats, *travel, swing.step_height,
+                                    swing.duration, self._lift_off[i]]
+
+    def _between_events(self, kin, t: float, previous: np.ndarray
+                        ) -> tuple[np.ndarray, dict[int, np.ndarray]] | None:
+        """:meth:`update`'s result from the compiled step, or None on a tick with an event
+        (a foot lifts off, or swings without a trajectory), which the Python code takes
+        from the same state."""
+        schedule = self.schedule
+        known, offsets = self._offsets_of
+        if known is not schedule:
+            offsets = np.array(schedule.offsets, dtype=float)
+            self._offsets_of = (schedule, offsets)
+        kin._check()  # (a stale Kinematics is refused, as kin.points refuses it)
+        computed = kin._computed
+        out = self._step.step(t, t - self.origin, schedule.period, offsets,
+                              schedule.duty_factor, previous, computed.positions,
+                              computed.velocities)
+        if out is None:
+            return None
+        stance, targets, landings, landed = out
+        self.compiled_updates += 1
+        self.early_touchdowns += landings
+        if landed:
+            for i in range(len(self.feet)):
+                if landed >> i & 1:
+                    self._touchdown[i] = t
+        self._stance = stance
+        return stance, {i: targets[i] for i, down in enumerate(stance.tolist()) if not down}
 
     def ramp(self, t: float, duration: float) -> list[float]:
         """Each foot's force ramp s in [0, 1] at time t (call after :meth:`update`): 0 in

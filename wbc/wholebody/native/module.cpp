@@ -25,6 +25,8 @@
 #include "tick.hpp"
 #include "../../qp/native/realized_force.hpp"
 #include "../../../l1/native/l1_kernel.hpp"
+#include "../../legged/native/gait_step_module.hpp"
+
 #ifdef L1WBC_WITH_PINOCCHIO
 #include "../../../robots/native/contact_step_module.hpp"
 #include "../../../robots/native/dynamics_pass.hpp"
@@ -556,6 +558,7 @@ NB_MODULE(_l1wbc_tick, m) {
       .def_prop_ro("sigma", &PyL1Kernel::sigma)
       .def_prop_ro("filter_state", &PyL1Kernel::filter_state)
       .def_prop_ro("steps", &PyL1Kernel::steps);
+  l1wbc::bind_gait_step(m);
 #ifdef L1WBC_WITH_PINOCCHIO
   nb::class_<PyDynamicsPass>(m, "DynamicsPass")
       .def(nb::init<std::vector<int>, std::vector<int>, std::vector<double>, std::vector<double>,
