@@ -141,7 +141,7 @@ class ForcePlanner:
         self.last_arrival = None
         if self._deferred is not None:  # (a caller that did not send it: now, or refused)
             self.submit_deferred()
-        stance = tuple(bool(s) for s in stance_now)
+        stance = tuple(np.asarray(stance_now, bool).tolist())  # (Python bools)
         if self._pending is not None and t >= self._pending[0] + self.latency_s - 1e-9:
             before = (self._plan, self._plan_time)
             self._arrive()

@@ -97,7 +97,7 @@ class CompiledAllocate:
             f(bound_v, dtype=np.int64), f(q_min, dtype=float), f(q_max, dtype=float),
             horizon, horizon**2, f(alloc.limit, dtype=float),
             f(alloc._saturation_level, dtype=float), float(alloc.feasibility_tol),
-            self._contact_row(alloc, kin),
+            self._contact_row(alloc, kin), self._observes_trunk(alloc),
             [(target, source, f(rows, dtype=np.int64)) for target, source, rows in targets])
         self.compiled, self.revision, self.robot = compiled, form.revision, kin.robot
         self.limit, self.feasibility_tol = alloc.limit, alloc.feasibility_tol
@@ -107,10 +107,23 @@ class CompiledAllocate:
         self._stance = np.ones(len(form.contacts), dtype=bool)
         self._stance.setflags(write=False)
         self._forces = form.layout.slice("f")
+        self._realized = (structure.na + structure.nv * (structure.nv + 2)
+                          + 2 * len(structure.joint_bounds)) \
+            if self._observes_trunk(alloc) else None
+        """Where the trunk's realized accelerations start in the call's buffer, after the
+        seam's parts (None: the call does not compute them)."""
         self._solver_name = alloc.solver.name
         self._pending: tuple | None = None
         self.ticks = 0
         """How many ticks took this step."""
+
+    def _observes_trunk(self, alloc: WholeBodyAllocator) -> bool:
+        """Whether the call computes the accelerations the trunk's L1 loop is told (as
+        :meth:`LeggedController.observe <wbc.legged.plan.LeggedController.observe>` does,
+        with the extension's formula)."""
+        legged = alloc.legged
+        return (not self.standing and legged is not None and legged.trunk_l1 is not None
+                and legged._compiled_acceleration)
 
     @staticmethod
     def _contact_row(alloc: WholeBodyAllocator, kin: Kinematics) -> int:
@@ -219,7 +232,11 @@ class CompiledAllocate:
         x = buffer[views[8]]
         legged = alloc.legged
         if plan is not None and legged.trunk_l1 is not None:  # (the layered applied_force's)
-            legged.observe(kin.v, x[:s.nv])
+            if self._realized is not None:  # (LeggedController.observe's, from the call)
+                legged.trunk_l1.observe(buffer[extra + self._realized:
+                                               extra + self._realized + 3])
+            else:
+                legged.observe(kin.v, x[:s.nv])
         info = {"status": status, "iterations": iterations, "solve_time_s": solve_time,
                 "objective": objective, "fallback": False, "solver": self._solver_name,
                 "prepare_time_s": planning + prepare_time,

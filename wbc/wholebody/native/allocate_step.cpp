@@ -24,6 +24,8 @@ AllocateStep::AllocateStep(Tick& tick, DynamicsPass& pass, AllocateSpec spec)
   if (spec_.effort_limit.size() != s.na || spec_.saturation_level.size() != s.na)
     throw std::invalid_argument("AllocateStep: effort_limit and saturation_level need na "
                                 "entries");
+  if (spec_.trunk_realized && !s.floating_base)
+    throw std::invalid_argument("AllocateStep: a trunk loop needs a floating base");
   if (spec_.trunk != s.floating_base)
     throw std::invalid_argument("AllocateStep: a trunk PD needs a floating base");
   const size_t nc = s.force_dims.size();
@@ -99,6 +101,11 @@ void AllocateStep::step(const double* q, const double* v, const double* F, const
            solution.x.allFinite() && solution.tau.allFinite();
   out.tau_clipped = solution.tau.cwiseMax(-spec_.effort_limit).cwiseMin(spec_.effort_limit);
   out.saturated = (out.tau_clipped.cwiseAbs().array() >= spec_.saturation_level.array()).any();
+  out.trunk_realized.resize(spec_.trunk_realized ? 3 : 0);
+  if (spec_.trunk_realized && out.ok)
+    trunk_acceleration(q, v, solution.x.data(), out.trunk_realized.data());
+  else
+    out.trunk_realized.setConstant(std::numeric_limits<double>::quiet_NaN());
 }
 
 }  // namespace l1wbc

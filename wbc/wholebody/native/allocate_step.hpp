@@ -11,6 +11,8 @@
 //   the seam             Tick::solve (tick.hpp): references, shortcuts, the QP
 //   checks               a QP solution beyond the feasibility tolerance is a failure
 //   efforts              clip(tau, -limit, limit)
+//   the trunk loop       the accelerations (z, roll, pitch) the solution realizes, for its
+//                        predictor (trunk_pd.hpp's trunk_acceleration)
 // A tick it cannot finish (a failed solve, a violation, a singular system) is left to the
 // Python side, which owns the fallback.
 #pragma once
@@ -39,6 +41,7 @@ struct AllocateSpec {
   Vector saturation_level;       // (na,) |tau| from which an effort counts as saturated
   double feasibility_tol = 1e-4;
   int contact_row = 0;           // the contacts' first row in the kinematics pass's stack
+  bool trunk_realized = false;   // also the trunk accelerations the solution realizes
 };
 
 // The legged plan's per-tick part (wbc.legged.plan.LeggedPlan); nullptr: every foot down,
@@ -55,6 +58,7 @@ struct TickPlan {
 struct AllocateOut {
   Vector mass_matrix_rows, nonlinear_effects, posture_acceleration, joint_lower, joint_upper;
   Vector tau_clipped;
+  Vector trunk_realized;        // (3 or 0) [(R (a_lin + omega x v_lin))_z, a_ang_x, a_ang_y]
   bool finite_input = true;     // false: nothing was computed (the Python side falls back)
   bool ok = false;              // false: the Python side redoes or falls back
   bool saturated = false;       // an effort at its saturation level

@@ -371,7 +371,7 @@ class PyAllocateStep {
                  const In2& start_rotation, const Ints& bound_q, const Ints& bound_v,
                  const In1& q_min, const In1& q_max, double horizon, double horizon_squared,
                  const In1& effort_limit, const In1& saturation_level,
-                 double feasibility_tol, int contact_row,
+                 double feasibility_tol, int contact_row, bool trunk_realized,
                  std::vector<std::tuple<Out1, int, Ints>> targets)
       : tick_object_(tick), pass_object_(pass),
         step_(nb::cast<PyTick&>(tick).tick(), nb::cast<PyDynamicsPass&>(pass).pass(), [&] {
@@ -392,6 +392,7 @@ class PyAllocateStep {
           s.saturation_level = vec(saturation_level);
           s.feasibility_tol = feasibility_tol;
           s.contact_row = contact_row;
+          s.trunk_realized = trunk_realized;
           return s;
         }()) {
     const l1wbc::Structure& structure = nb::cast<PyTick&>(tick).tick().structure();
@@ -449,7 +450,7 @@ class PyAllocateStep {
     }
     nb::object buffer = pack(o, {&out_.tau_clipped, &out_.mass_matrix_rows,
                                  &out_.posture_acceleration, &out_.joint_lower,
-                                 &out_.joint_upper});
+                                 &out_.joint_upper, &out_.trunk_realized});
     return nb::make_tuple(buffer, static_cast<int>(o.rows.rows()), out_.ok, o.success,
                           o.status, o.iterations, o.solve_time_s, o.assembly_time_s,
                           o.objective, static_cast<int>(o.path), out_.violation,
@@ -575,12 +576,12 @@ NB_MODULE(_l1wbc_tick, m) {
       .def(nb::init<nb::object, nb::object, const In1&, double, double, bool, double, double,
                     const std::array<double, 9>&, const In1&, const In2&, const Ints&,
                     const Ints&, const In1&, const In1&, double, double, const In1&,
-                    const In1&, double, int, std::vector<std::tuple<Out1, int, Ints>>>(),
+                    const In1&, double, int, bool, std::vector<std::tuple<Out1, int, Ints>>>(),
            "tick"_a, "dynamics_pass"_a, "q_nominal"_a, "posture_kp"_a, "posture_kd"_a,
            "trunk"_a, "trunk_kp"_a, "trunk_kd"_a, "trunk_path"_a, "start_translation"_a,
            "start_rotation"_a, "bound_q"_a, "bound_v"_a, "q_min"_a, "q_max"_a, "horizon"_a,
            "horizon_squared"_a, "effort_limit"_a, "saturation_level"_a, "feasibility_tol"_a,
-           "contact_row"_a, "targets"_a)
+           "contact_row"_a, "trunk_realized"_a, "targets"_a)
       .def("step", &PyAllocateStep::step, "q"_a, "v"_a, "force"_a, "tool_jacobian"_a,
            "tool_bias"_a, "frame_jacobians"_a, "frame_biases"_a, "shortcuts"_a,
            "stance"_a.none() = nb::none(), "swing_target"_a.none() = nb::none(),
