@@ -102,6 +102,9 @@ class ForcePlanner:
         # with force ramps: (the reference's difference at a plan's arrival [N], when)
         self._fade: tuple[np.ndarray, float] | None = None
         self._deferred: tuple | None = None  # the due problem's state, until it is sent
+        # a step's reference, the same on each of its ticks: (plan, index, stance), forces
+        self._step_key: tuple | None = None
+        self._step_forces = np.zeros(3 * feet)
         self.defer_submission = False
         """Send a due problem at :meth:`submit_deferred` instead of at once, from the
         state captured at its tick; the caller then calls it before the stepper's next
@@ -175,11 +178,15 @@ class ForcePlanner:
                           and tuple(plan.stance[k]) == stance), -1)
             if index < 0:
                 return None
-        out = np.zeros(3 * self.feet)
-        for i, down in enumerate(stance):
-            if down and plan.stance[index, i]:
-                out[3 * i:3 * i + 3] = plan.forces[index, i]
-        return out
+        key = self._step_key
+        if key is None or key[0] is not plan or key[1] != index or key[2] != stance:
+            out = np.zeros(3 * self.feet)
+            for i, down in enumerate(stance):
+                if down and plan.stance[index, i]:
+                    out[3 * i:3 * i + 3] = plan.forces[index, i]
+            out.setflags(write=False)
+            self._step_key, self._step_forces = (plan, index, stance), out
+        return self._step_forces.copy()
 
     def submit_deferred(self) -> None:
         """Build and send the problem that fell due at the latest tick, from the state

@@ -339,8 +339,8 @@ class CompiledAllocate:
         for swing in alloc.swing_tasks:
             target = swing.target = plan.swing_acceleration.get(swing.contact.index)
             if target is not None and not swing.contact.active:
-                if swing_target is None:
-                    swing_target = np.full((len(self._stance), 3), np.nan)
+                if swing_target is None:  # (a copy of the all-NaN targets: cheaper)
+                    swing_target = self._no_swing(self.compiled.structure).copy()
                 swing_target[swing.contact.index] = target
         return plan, swing_target
 
