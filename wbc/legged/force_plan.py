@@ -102,9 +102,9 @@ class ForcePlanner:
         # with force ramps: (the reference's difference at a plan's arrival [N], when)
         self._fade: tuple[np.ndarray, float] | None = None
         self._deferred: tuple | None = None  # the due problem's state, until it is sent
-        # a step's reference, the same on each of its ticks: (plan, index, stance), forces
+        # a step's reference, the same on each of its ticks, and (plan, index, stance) of it
         self._step_key: tuple | None = None
-        self._step_forces = np.zeros(3 * feet)
+        self._step_forces: np.ndarray | None = None
         self.defer_submission = False
         """Send a due problem at :meth:`submit_deferred` instead of at once, from the
         state captured at its tick; the caller then calls it before the stepper's next
