@@ -88,6 +88,7 @@ class CompiledAllocate:
             targets.append((alloc.trunk_task.target, _A_REF, alloc.trunk_task.indices))
         for contact, rows in alloc._force_rows:
             targets.append((contact.target, _F_REF, np.arange(rows.start, rows.stop)))
+        contact_row, observes_trunk = self._contact_row(alloc, kin), self._observes_trunk(alloc)
         f = np.ascontiguousarray
         self._step = module.AllocateStep(
             compiled._tick, kin._compiled._pass, f(alloc._q_nominal, dtype=float),
@@ -97,19 +98,18 @@ class CompiledAllocate:
             f(bound_v, dtype=np.int64), f(q_min, dtype=float), f(q_max, dtype=float),
             horizon, horizon**2, f(alloc.limit, dtype=float),
             f(alloc._saturation_level, dtype=float), float(alloc.feasibility_tol),
-            self._contact_row(alloc, kin), self._observes_trunk(alloc),
+            contact_row, observes_trunk,
             [(target, source, f(rows, dtype=np.int64)) for target, source, rows in targets])
         self.compiled, self.revision, self.robot = compiled, form.revision, kin.robot
         self.limit, self.feasibility_tol = alloc.limit, alloc.feasibility_tol
-        self._rows = slice(self._contact_row(alloc, kin),
-                           self._contact_row(alloc, kin) + structure.nf)
+        self._rows = slice(contact_row, contact_row + structure.nf)
         """The contacts' rows in the kinematics pass's stacked Jacobians and biases."""
         self._stance = np.ones(len(form.contacts), dtype=bool)
         self._stance.setflags(write=False)
         self._forces = form.layout.slice("f")
         self._realized = (structure.na + structure.nv * (structure.nv + 2)
                           + 2 * len(structure.joint_bounds)) \
-            if self._observes_trunk(alloc) else None
+            if observes_trunk else None
         """Where the trunk's realized accelerations start in the call's buffer, after the
         seam's parts (None: the call does not compute them)."""
         self._solver_name = alloc.solver.name
@@ -218,9 +218,7 @@ class CompiledAllocate:
         self._pending = (buffer, m, out, kin, force, frames.jacobians[self._rows],
                          frames.biases[self._rows], plan, swing_target)
         self.ticks += 1
-        views = compiled._views.get(m)
-        if views is None:
-            views = compiled._views[m] = compiled._layout(force.shape[0], m)
+        views = compiled.views(force.shape[0], m)
         tau = buffer[views[9]]
         alloc._last_tau = tau
         applied = buffer[views[10]]

@@ -96,6 +96,14 @@ class CompiledTick:
         return solution_of(self, t, buffer, m, (success, status, iterations, solve_time,
                                                 assembly_time, objective, path))
 
+    def views(self, k: int, m: int) -> list:
+        """:meth:`_layout` for a k-dimensional tool force and ``m`` projection rows, made
+        once per m."""
+        views = self._views.get(m)
+        if views is None:
+            views = self._views[m] = self._layout(k, m)
+        return views
+
     def _layout(self, k: int, m: int) -> list:
         """Where each array sits in the buffer a tick returns (wbc/wholebody/native/
         module.cpp): the vectors (a slice each), then the matrices row by row ((slice,
@@ -116,9 +124,7 @@ def solution_of(compiled: CompiledTick, t: TickArrays, buffer: np.ndarray, m: in
     ``t``; ``scalars``: (success, status, iterations, solve time [s], assembly time [s],
     objective, path index)."""
     success, status, iterations, solve_time, assembly_time, objective, path = scalars
-    views = compiled._views.get(m)
-    if views is None:
-        views = compiled._views[m] = compiled._layout(t.tool_force.shape[0], m)
+    views = compiled.views(t.tool_force.shape[0], m)
     (a_des, drift, a_ref, f_ref, tau_ref, x_ref, rhs, row_weights, x, tau, applied,
      inverse_lambda, rows, dynamics) = views
     b = buffer
